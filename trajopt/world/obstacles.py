@@ -1,0 +1,550 @@
+"""Keep-out zones: the obstacle kinds of ``spec/scene.md`` and their packed form.
+
+Every obstacle is a closed convex set that may translate at constant velocity
+from ``t = 0``: its position at time ``t`` is its position at ``t = 0`` plus
+``velocity * t``.  A query at time ``t`` against a moving obstacle is therefore
+the same query at ``t = 0`` with the point shifted by ``-velocity * t``; the
+collision kernels rely on this.
+
+3D kinds: :class:`Sphere`, :class:`Cylinder` (vertical, capped),
+:class:`Box` (oriented), :class:`Polyhedron` (convex hull of vertices).
+2D kinds: :class:`Circle`, :class:`Rectangle` (oriented), :class:`Polygon`.
+
+:func:`pack_obstacles` turns a sequence of obstacles into the flat arrays of
+:class:`PackedObstacles` that the compiled kernels read.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+#: Kind codes of the packed form.
+BALL, CYLINDER, BOX, POLYTOPE = 0, 1, 2, 3
+
+
+def _arr(x: Any, n: int | None = None) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    a = np.array(a, dtype=float, copy=True)
+    a.setflags(write=False)
+    if n is not None and a.shape != (n,):
+        raise ValueError(f"expected {n} numbers, got shape {a.shape}")
+    return a
+
+
+def rotation_from_rpy(rpy_deg: np.ndarray) -> np.ndarray:
+    """Rotation matrix of roll, pitch, yaw in degrees.
+
+    Convention: intrinsic Z-Y-X (yaw about z, then pitch about the new y, then
+    roll about the new x), i.e. ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.  The
+    columns of ``R`` are the box's local axes expressed in the world frame.
+
+    Parameters
+    ----------
+    rpy_deg : array_like, shape (3,)
+        Roll, pitch, yaw in degrees.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+    """
+    r, p, y = np.deg2rad(np.asarray(rpy_deg, dtype=float))
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def rotation_2d(angle_deg: float) -> np.ndarray:
+    """Rotation matrix of a counter-clockwise angle in degrees, shape (2, 2)."""
+    a = math.radians(angle_deg)
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """Base of the obstacle kinds.
+
+    Attributes
+    ----------
+    velocity : numpy.ndarray or None, shape (d,)
+        Constant velocity in m/s from ``t = 0``; ``None`` for a static obstacle.
+    label : str or None
+        Free-form name used in reports (``"radar-1"``).
+    """
+
+    kind: ClassVar[str] = ""
+    dim: ClassVar[int] = 3
+    velocity: np.ndarray | None = field(default=None, kw_only=True)
+    label: str | None = field(default=None, kw_only=True)
+
+    def __post_init__(self) -> None:
+        if self.velocity is not None:
+            object.__setattr__(self, "velocity", _arr(self.velocity, self.dim))
+
+    @property
+    def moving(self) -> bool:
+        """True when the obstacle has a non-zero velocity."""
+        return self.velocity is not None and bool(np.any(self.velocity != 0.0))
+
+    def offset(self, t: float) -> np.ndarray:
+        """Displacement at time ``t`` (s) relative to ``t = 0``, shape (d,)."""
+        if self.velocity is None:
+            return np.zeros(self.dim)
+        return self.velocity * float(t)
+
+    def vertices(self) -> np.ndarray:  # pragma: no cover - overridden
+        """Vertices of a polytope at ``t = 0``; empty for round kinds."""
+        return np.zeros((0, self.dim))
+
+    def aabb(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+        """Axis-aligned bounding box ``(lo, hi)`` at time ``t``."""
+        raise NotImplementedError
+
+    def _params(self) -> dict[str, Any]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        """The obstacle in the form of ``spec/scene.md`` (``{kind: {...}}``)."""
+        body = self._params()
+        if self.velocity is not None:
+            body["velocity"] = self.velocity.tolist()
+        if self.label is not None:
+            body["label"] = self.label
+        return {self.kind: body}
+
+    def __eq__(self, other: object) -> bool:
+        return type(self) is type(other) and _deep_equal(self.to_dict(), other.to_dict())  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash(repr(self.to_dict()))
+
+
+def _deep_equal(a: Any, b: Any) -> bool:
+    return a == b
+
+
+@dataclass(frozen=True, eq=False)
+class Sphere(Obstacle):
+    """Ball ``|x - center| <= radius`` in 3D (m)."""
+
+    kind: ClassVar[str] = "sphere"
+    dim: ClassVar[int] = 3
+    center: np.ndarray
+    radius: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "center", _arr(self.center, self.dim))
+        object.__setattr__(self, "radius", float(self.radius))
+
+    def aabb(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        c = self.center + self.offset(t)
+        return c - self.radius, c + self.radius
+
+    def _params(self) -> dict[str, Any]:
+        return {"center": self.center.tolist(), "radius": self.radius}
+
+
+@dataclass(frozen=True, eq=False)
+class Circle(Sphere):
+    """Disc ``|x - center| <= radius`` in 2D (m)."""
+
+    kind: ClassVar[str] = "circle"
+    dim: ClassVar[int] = 2
+
+
+@dataclass(frozen=True, eq=False)
+class Cylinder(Obstacle):
+    """Vertical capped cylinder: ``|xy - center| <= radius`` and ``z[0] <= z <= z[1]``."""
+
+    kind: ClassVar[str] = "cylinder"
+    dim: ClassVar[int] = 3
+    center: np.ndarray
+    radius: float
+    z: np.ndarray
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "center", _arr(self.center, 2))
+        object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "z", _arr(self.z, 2))
+
+    def aabb(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        o = self.offset(t)
+        lo = np.array([self.center[0] - self.radius, self.center[1] - self.radius, self.z[0]])
+        hi = np.array([self.center[0] + self.radius, self.center[1] + self.radius, self.z[1]])
+        return lo + o, hi + o
+
+    def _params(self) -> dict[str, Any]:
+        return {"center": self.center.tolist(), "radius": self.radius, "z": self.z.tolist()}
+
+
+@dataclass(frozen=True, eq=False)
+class Box(Obstacle):
+    """Oriented box in 3D: ``size`` full edge lengths (m), ``rpy_deg`` orientation.
+
+    See :func:`rotation_from_rpy` for the angle convention.
+    """
+
+    kind: ClassVar[str] = "box"
+    dim: ClassVar[int] = 3
+    center: np.ndarray
+    size: np.ndarray
+    rpy_deg: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "center", _arr(self.center, self.dim))
+        object.__setattr__(self, "size", _arr(self.size, self.dim))
+        object.__setattr__(self, "rpy_deg", _arr(self.rpy_deg, 3))
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Columns are the box axes in the world frame, shape (d, d)."""
+        return rotation_from_rpy(self.rpy_deg)
+
+    def vertices(self) -> np.ndarray:
+        d = self.dim
+        signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * d), indexing="ij")).reshape(d, -1).T
+        return self.center + (signs * (self.size / 2.0)) @ self.rotation.T
+
+    def aabb(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        ext = np.abs(self.rotation) @ (self.size / 2.0)
+        c = self.center + self.offset(t)
+        return c - ext, c + ext
+
+    def _params(self) -> dict[str, Any]:
+        return {"center": self.center.tolist(), "size": self.size.tolist(), "rpy_deg": self.rpy_deg.tolist()}
+
+
+@dataclass(frozen=True, eq=False)
+class Rectangle(Box):
+    """Oriented rectangle in 2D: ``size`` full side lengths (m), ``angle_deg`` CCW."""
+
+    kind: ClassVar[str] = "rectangle"
+    dim: ClassVar[int] = 2
+    rpy_deg: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    angle_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "angle_deg", float(self.angle_deg))
+        super().__post_init__()
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return rotation_2d(self.angle_deg)
+
+    def _params(self) -> dict[str, Any]:
+        return {"center": self.center.tolist(), "size": self.size.tolist(), "angle_deg": self.angle_deg}
+
+
+@dataclass(frozen=True)
+class HullFaces:
+    """Faces of a convex hull.
+
+    Attributes
+    ----------
+    normals : numpy.ndarray, shape (F, d)
+        Unit outward normals; the hull is ``{x : normals @ x <= offsets}``.
+    offsets : numpy.ndarray, shape (F,)
+    loops : tuple of numpy.ndarray
+        For each face the indices into ``vertices`` of its boundary, ordered
+        counter-clockwise seen from outside (3D), or the two endpoints of the
+        edge (2D).
+    vertices : numpy.ndarray, shape (V, d)
+        The hull's extreme points.
+    """
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    loops: tuple[np.ndarray, ...]
+    vertices: np.ndarray
+
+
+def convex_hull_faces(points: np.ndarray, tol: float = 1e-9) -> HullFaces:
+    """Convex hull of ``points`` with coplanar facets merged into polygons.
+
+    Parameters
+    ----------
+    points : numpy.ndarray, shape (k, d), d in {2, 3}
+    tol : float
+        Relative tolerance for merging coplanar facets.
+
+    Raises
+    ------
+    ValueError
+        If the points do not span a full-dimensional hull (flat or degenerate).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.asarray(points, dtype=float)
+    k, d = pts.shape
+    if k < d + 1:
+        raise ValueError(f"needs at least {d + 1} vertices")
+    scale = float(np.max(np.ptp(pts, axis=0))) or 1.0
+    try:
+        hull = ConvexHull(pts)
+    except QhullError as exc:
+        raise ValueError("vertices are flat or degenerate (not affinely independent)") from exc
+    if hull.volume <= (tol * scale) ** 1 * scale ** (d - 1) * 1e-3:
+        raise ValueError("vertices are flat or degenerate (not affinely independent)")
+    used = np.unique(hull.vertices)
+    remap = {int(old): i for i, old in enumerate(used)}
+    verts = pts[used]
+    if d == 2:
+        order = [remap[int(i)] for i in hull.vertices]  # counter-clockwise in 2D
+        normals, offsets, loops = [], [], []
+        for j in range(len(order)):
+            a, b = verts[order[j]], verts[order[(j + 1) % len(order)]]
+            e = b - a
+            n = np.array([e[1], -e[0]]) / np.linalg.norm(e)
+            normals.append(n)
+            offsets.append(float(n @ a))
+            loops.append(np.array([order[j], order[(j + 1) % len(order)]]))
+        return HullFaces(np.array(normals), np.array(offsets), tuple(loops), verts)
+    # 3D: group triangles by plane, then order each face's vertices CCW about its normal.
+    groups: list[tuple[np.ndarray, float, set[int]]] = []
+    for simplex, eq in zip(hull.simplices, hull.equations, strict=True):
+        n, off = eq[:3], -eq[3]
+        for gn, goff, members in groups:
+            if float(gn @ n) > 1.0 - tol and abs(goff - off) <= tol * scale:
+                members.update(remap[int(i)] for i in simplex)
+                break
+        else:
+            groups.append((n / np.linalg.norm(n), float(off), {remap[int(i)] for i in simplex}))
+    normals, offsets, loops = [], [], []
+    for n, off, members in groups:
+        idx = np.array(sorted(members))
+        p = verts[idx]
+        c = p.mean(axis=0)
+        u = p[0] - c
+        u = u - n * (u @ n)
+        u /= np.linalg.norm(u)
+        w = np.cross(n, u)
+        ang = np.arctan2((p - c) @ w, (p - c) @ u)
+        normals.append(n)
+        offsets.append(off)
+        loops.append(idx[np.argsort(ang)])
+    return HullFaces(np.array(normals), np.array(offsets), tuple(loops), verts)
+
+
+@dataclass(frozen=True, eq=False)
+class Polyhedron(Obstacle):
+    """Convex hull of ``vertices`` in 3D, shape (k, 3), k >= 4, full-dimensional."""
+
+    kind: ClassVar[str] = "polyhedron"
+    dim: ClassVar[int] = 3
+    points: np.ndarray
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        pts = np.array(self.points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != self.dim:
+            raise ValueError(f"vertices must have shape (k, {self.dim})")
+        pts.setflags(write=False)
+        object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "_hull", convex_hull_faces(pts))
+
+    @property
+    def hull(self) -> HullFaces:
+        """Faces of the hull (merged, oriented); computed once."""
+        return self._hull  # type: ignore[attr-defined,no-any-return]
+
+    def vertices(self) -> np.ndarray:
+        return self.hull.vertices
+
+    def aabb(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        v = self.hull.vertices + self.offset(t)
+        return v.min(axis=0), v.max(axis=0)
+
+    def _params(self) -> dict[str, Any]:
+        return {"vertices": self.points.tolist()}
+
+
+@dataclass(frozen=True, eq=False)
+class Polygon(Polyhedron):
+    """Convex hull of ``vertices`` in 2D, shape (k, 2), k >= 3, not collinear."""
+
+    kind: ClassVar[str] = "polygon"
+    dim: ClassVar[int] = 2
+
+
+#: Obstacle classes by the YAML key of ``spec/scene.md``.
+KINDS_3D: dict[str, type[Obstacle]] = {"sphere": Sphere, "cylinder": Cylinder, "box": Box, "polyhedron": Polyhedron}
+KINDS_2D: dict[str, type[Obstacle]] = {"circle": Circle, "rectangle": Rectangle, "polygon": Polygon}
+
+
+class PackedObstacles(NamedTuple):
+    """Flat arrays read by the compiled kernels (all at ``t = 0``).
+
+    ``n`` obstacles in ``d`` dimensions; ``F`` faces and ``E`` face edges of
+    all polytopes together.  Unused fields of a kind hold zeros.
+
+    Attributes
+    ----------
+    kind : int64 (n,)
+        ``BALL`` (sphere, circle), ``CYLINDER``, ``BOX`` (box, rectangle),
+        ``POLYTOPE`` (polyhedron, polygon).
+    center : float64 (n, d)
+        Ball centre; cylinder ``(x, y, (z0 + z1) / 2)``; box centre;
+        polytope vertex mean.
+    velocity : float64 (n, d)
+        Zero for static obstacles.
+    radius : float64 (n,)
+        Ball or cylinder radius.
+    half : float64 (n, d)
+        Box half extents along its own axes; cylinder ``(r, r, (z1 - z0) / 2)``.
+    rot : float64 (n, d, d)
+        Box axes as columns (world from local); identity for other kinds.
+    face_ptr : int64 (n + 1,)
+        Faces of obstacle ``i`` are ``face_ptr[i]:face_ptr[i + 1]``.
+    face_normal : float64 (F, d)
+        Unit outward normals; inside is ``normal @ x <= offset`` for all faces.
+    face_offset : float64 (F,)
+    edge_ptr : int64 (F + 1,)
+        Boundary edges of face ``f`` are ``edge_ptr[f]:edge_ptr[f + 1]``;
+        in 3D ordered counter-clockwise seen from outside; in 2D a face is an
+        edge and has exactly one entry, the edge itself.
+    edge_a, edge_b : float64 (E, d)
+        Edge endpoints.
+    vert_ptr : int64 (n + 1,)
+        Vertices of polytope ``i`` are ``vertices[vert_ptr[i]:vert_ptr[i + 1]]``
+        (also filled for boxes, empty for round kinds).
+    vertices : float64 (V, d)
+    aabb_lo, aabb_hi : float64 (n, d)
+        Bounding boxes at ``t = 0``.
+    moving : bool (n,)
+    """
+
+    kind: np.ndarray
+    center: np.ndarray
+    velocity: np.ndarray
+    radius: np.ndarray
+    half: np.ndarray
+    rot: np.ndarray
+    face_ptr: np.ndarray
+    face_normal: np.ndarray
+    face_offset: np.ndarray
+    edge_ptr: np.ndarray
+    edge_a: np.ndarray
+    edge_b: np.ndarray
+    vert_ptr: np.ndarray
+    vertices: np.ndarray
+    aabb_lo: np.ndarray
+    aabb_hi: np.ndarray
+    moving: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of obstacles."""
+        return int(self.kind.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """Dimension d."""
+        return int(self.center.shape[1])
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the arrays, bytes."""
+        return int(sum(a.nbytes for a in self))
+
+
+def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -> PackedObstacles:
+    """Pack ``obstacles`` into :class:`PackedObstacles`.
+
+    Parameters
+    ----------
+    obstacles : sequence of Obstacle
+        All of dimension ``dim``.
+    dim : int
+        2 or 3.
+    """
+    n = len(obstacles)
+    kind = np.zeros(n, dtype=np.int64)
+    center = np.zeros((n, dim))
+    velocity = np.zeros((n, dim))
+    radius = np.zeros(n)
+    half = np.zeros((n, dim))
+    rot = np.tile(np.eye(dim), (n, 1, 1))
+    aabb_lo = np.zeros((n, dim))
+    aabb_hi = np.zeros((n, dim))
+    moving = np.zeros(n, dtype=np.bool_)
+    face_ptr = np.zeros(n + 1, dtype=np.int64)
+    vert_ptr = np.zeros(n + 1, dtype=np.int64)
+    normals: list[np.ndarray] = []
+    offsets: list[float] = []
+    edge_counts: list[int] = []
+    ea: list[np.ndarray] = []
+    eb: list[np.ndarray] = []
+    verts: list[np.ndarray] = []
+    for i, ob in enumerate(obstacles):
+        if ob.dim != dim:
+            raise ValueError(f"obstacle {i} ({ob.kind}) is {ob.dim}D in a {dim}D scene")
+        if ob.velocity is not None:
+            velocity[i] = ob.velocity
+        moving[i] = ob.moving
+        aabb_lo[i], aabb_hi[i] = ob.aabb(0.0)
+        if isinstance(ob, Sphere):
+            kind[i] = BALL
+            center[i] = ob.center
+            radius[i] = ob.radius
+        elif isinstance(ob, Cylinder):
+            kind[i] = CYLINDER
+            center[i] = [ob.center[0], ob.center[1], 0.5 * (ob.z[0] + ob.z[1])]
+            radius[i] = ob.radius
+            half[i] = [ob.radius, ob.radius, 0.5 * (ob.z[1] - ob.z[0])]
+        elif isinstance(ob, Box):
+            kind[i] = BOX
+            center[i] = ob.center
+            half[i] = ob.size / 2.0
+            rot[i] = ob.rotation
+            verts.append(ob.vertices())
+        elif isinstance(ob, Polyhedron):
+            kind[i] = POLYTOPE
+            h = ob.hull
+            center[i] = h.vertices.mean(axis=0)
+            verts.append(h.vertices)
+            for nrm, off, loop in zip(h.normals, h.offsets, h.loops, strict=True):
+                normals.append(nrm)
+                offsets.append(off)
+                if dim == 2:
+                    ea.append(h.vertices[loop[0]])
+                    eb.append(h.vertices[loop[1]])
+                    edge_counts.append(1)
+                else:
+                    m = len(loop)
+                    for j in range(m):
+                        ea.append(h.vertices[loop[j]])
+                        eb.append(h.vertices[loop[(j + 1) % m]])
+                    edge_counts.append(m)
+        else:  # pragma: no cover - closed set of kinds
+            raise TypeError(f"unknown obstacle type {type(ob).__name__}")
+        face_ptr[i + 1] = len(normals)
+        vert_ptr[i + 1] = vert_ptr[i] + (len(verts[-1]) if kind[i] in (BOX, POLYTOPE) else 0)
+    edge_ptr = np.zeros(len(normals) + 1, dtype=np.int64)
+    edge_ptr[1:] = np.cumsum(edge_counts, dtype=np.int64) if edge_counts else np.zeros(0, dtype=np.int64)
+    return PackedObstacles(
+        kind=kind,
+        center=center,
+        velocity=velocity,
+        radius=radius,
+        half=half,
+        rot=rot,
+        face_ptr=face_ptr,
+        face_normal=np.array(normals, dtype=float).reshape(-1, dim),
+        face_offset=np.array(offsets, dtype=float),
+        edge_ptr=edge_ptr,
+        edge_a=np.array(ea, dtype=float).reshape(-1, dim),
+        edge_b=np.array(eb, dtype=float).reshape(-1, dim),
+        vert_ptr=vert_ptr,
+        vertices=(np.concatenate(verts) if verts else np.zeros((0, dim))),
+        aabb_lo=aabb_lo,
+        aabb_hi=aabb_hi,
+        moving=moving,
+    )
