@@ -29,7 +29,24 @@ _EXPORTS: dict[str, str] = {
     "Certificate": "trajopt.certify",
 }
 
-__all__ = sorted([*_EXPORTS, "__version__"])
+__all__ = [
+    "BSplineCurve",
+    "BackendUnavailableError",
+    "Certificate",
+    "CollisionChecker",
+    "InvalidParameterError",
+    "Path",
+    "SampledTrajectory",
+    "Scene",
+    "SceneError",
+    "Status",
+    "TrajoptError",
+    "Vehicle",
+    "__version__",
+    "certify",
+    "load_scene",
+    "scene_from_dict",
+]
 
 if TYPE_CHECKING:  # pragma: no cover
     from trajopt.certify import Certificate, certify

@@ -52,7 +52,14 @@ def rotation_from_rpy(rpy_deg: np.ndarray) -> np.ndarray:
     numpy.ndarray, shape (3, 3)
     """
     r, p, y = np.deg2rad(np.asarray(rpy_deg, dtype=float))
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
@@ -219,7 +226,11 @@ class Box(Obstacle):
         return c - ext, c + ext
 
     def _params(self) -> dict[str, Any]:
-        return {"center": self.center.tolist(), "size": self.size.tolist(), "rpy_deg": self.rpy_deg.tolist()}
+        return {
+            "center": self.center.tolist(),
+            "size": self.size.tolist(),
+            "rpy_deg": self.rpy_deg.tolist(),
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,7 +251,11 @@ class Rectangle(Box):
         return rotation_2d(self.angle_deg)
 
     def _params(self) -> dict[str, Any]:
-        return {"center": self.center.tolist(), "size": self.size.tolist(), "angle_deg": self.angle_deg}
+        return {
+            "center": self.center.tolist(),
+            "size": self.size.tolist(),
+            "angle_deg": self.angle_deg,
+        }
 
 
 @dataclass(frozen=True)
@@ -375,7 +390,12 @@ class Polygon(Polyhedron):
 
 
 #: Obstacle classes by the YAML key of ``spec/scene.md``.
-KINDS_3D: dict[str, type[Obstacle]] = {"sphere": Sphere, "cylinder": Cylinder, "box": Box, "polyhedron": Polyhedron}
+KINDS_3D: dict[str, type[Obstacle]] = {
+    "sphere": Sphere,
+    "cylinder": Cylinder,
+    "box": Box,
+    "polyhedron": Polyhedron,
+}
 KINDS_2D: dict[str, type[Obstacle]] = {"circle": Circle, "rectangle": Rectangle, "polygon": Polygon}
 
 
@@ -528,7 +548,9 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         face_ptr[i + 1] = len(normals)
         vert_ptr[i + 1] = vert_ptr[i] + (len(verts[-1]) if kind[i] in (BOX, POLYTOPE) else 0)
     edge_ptr = np.zeros(len(normals) + 1, dtype=np.int64)
-    edge_ptr[1:] = np.cumsum(edge_counts, dtype=np.int64) if edge_counts else np.zeros(0, dtype=np.int64)
+    edge_ptr[1:] = (
+        np.cumsum(edge_counts, dtype=np.int64) if edge_counts else np.zeros(0, dtype=np.int64)
+    )
     return PackedObstacles(
         kind=kind,
         center=center,

@@ -1,0 +1,238 @@
+"""The front end's entry point: :func:`plan`.
+
+Problem (:class:`Problem`), planner (a registered function) and result
+(:class:`PlanResult`) are kept apart, as in OMPL's
+ProblemDefinition / Planner / solution path.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from sampling.registry import get_planner
+from trajopt.core.errors import InvalidParameterError
+from trajopt.core.path import Path
+from trajopt.core.status import Status
+
+if TYPE_CHECKING:  # pragma: no cover
+    from trajopt.world.collision import CollisionChecker
+    from trajopt.world.scene import Scene
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A planning query built from a scene.
+
+    Attributes
+    ----------
+    scene : Scene
+    checker : CollisionChecker
+        Built for ``scene.inflation`` (vehicle radius + margin), including the
+        bounds and the altitude band.
+    start, goal : numpy.ndarray, shape (d,)
+    lo, hi : numpy.ndarray, shape (d,)
+        Sampling box: the bounds, narrowed in z to the altitude band.
+    speed : float
+        ``vehicle.cruise_speed`` (m/s) used to time states against moving
+        obstacles (arrival time = cumulative path length / speed); ``inf``
+        when nothing moves, so every time is 0.
+    """
+
+    scene: Scene
+    checker: CollisionChecker
+    start: np.ndarray
+    goal: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    speed: float
+
+    @property
+    def dim(self) -> int:
+        """Dimension d."""
+        return int(self.start.shape[0])
+
+    @property
+    def has_moving(self) -> bool:
+        """True when any obstacle moves (states must then be timed)."""
+        return bool(np.any(self.checker.packed.moving))
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> Problem:
+        """Build the problem (and its collision checker) for ``scene``."""
+        from trajopt.world.collision import CollisionChecker
+
+        checker = CollisionChecker.from_scene(scene)
+        lo = np.array(scene.bounds_min, dtype=float)
+        hi = np.array(scene.bounds_max, dtype=float)
+        if scene.altitude is not None:
+            lo[2] = max(lo[2], scene.altitude[0])
+            hi[2] = min(hi[2], scene.altitude[1])
+        moving = bool(np.any(checker.packed.moving))
+        speed = scene.vehicle.cruise_speed
+        if moving and speed is None:
+            raise InvalidParameterError(
+                "vehicle.cruise_speed: required when obstacles move "
+                "(states are timed by it), got None"
+            )
+        return cls(
+            scene=scene,
+            checker=checker,
+            start=np.array(scene.start, dtype=float),
+            goal=np.array(scene.goal, dtype=float),
+            lo=lo,
+            hi=hi,
+            speed=float(speed) if moving else float("inf"),
+        )
+
+
+@dataclass
+class PlannerOutput:
+    """What a planner function returns to :func:`plan`.
+
+    Attributes
+    ----------
+    status : Status
+        ``ok`` with a path, ``timeout`` when the budget ran out first,
+        ``infeasible`` when the planner proved there is no path.
+    waypoints : numpy.ndarray or None, shape (k, d)
+    iterations, nodes, collision_checks : int
+    time_to_first_s : float or None
+        Seconds from the start of the run to the first solution.
+    cost_history : list of (float, float)
+        ``(time_s, best_cost_m)`` each time the best solution improved.
+    extra : dict
+        Planner-specific statistics.
+    """
+
+    status: Status
+    waypoints: np.ndarray | None = None
+    iterations: int = 0
+    nodes: int = 0
+    collision_checks: int = 0
+    time_to_first_s: float | None = None
+    cost_history: list[tuple[float, float]] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """Result of :func:`plan`.
+
+    Attributes
+    ----------
+    status : Status
+        ``ok``, ``timeout``, ``infeasible`` or ``invalid_input``.
+    path : Path or None
+        The (unpruned) solution polyline when ``status`` is ``ok``.
+    planner, seed, params :
+        What was run (params with defaults filled).
+    iterations, nodes, collision_checks : int
+    time_s : float
+        Wall time of the whole call (s).
+    time_to_first_s : float or None
+    cost_history : numpy.ndarray, shape (k, 2)
+        ``(time_s, best_cost_m)`` rows.
+    extra : dict
+    message : str
+        Why the status is not ``ok`` (empty otherwise).
+    """
+
+    status: Status
+    path: Path | None
+    planner: str
+    seed: int
+    params: dict[str, Any]
+    iterations: int = 0
+    nodes: int = 0
+    collision_checks: int = 0
+    time_s: float = 0.0
+    time_to_first_s: float | None = None
+    cost_history: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    extra: dict[str, Any] = field(default_factory=dict)
+    message: str = ""
+
+    @property
+    def length(self) -> float | None:
+        """Length of the path in metres, ``None`` without a path."""
+        return None if self.path is None else self.path.length()
+
+
+def plan(
+    scene: Scene,
+    planner: str = "sat-rrt",
+    seed: int = 0,
+    budget: float = 1.0,
+    stop: str = "first",
+    **params: Any,
+) -> PlanResult:
+    """Plan a collision-free polyline from ``scene.start`` to ``scene.goal``.
+
+    Parameters
+    ----------
+    scene : Scene
+    planner : str
+        Registry name (see :func:`sampling.planners`).
+    seed : int
+        Seed of the planner's ``numpy.random.Generator``; the same seed gives
+        the same path.
+    budget : float
+        Wall-time budget in seconds, > 0.
+    stop : {"first", "budget"}
+        Return at the first solution, or keep improving (optimal planners)
+        until the budget is spent.
+    **params
+        Planner parameters; see ``sampling.planners()[name].params``.
+
+    Returns
+    -------
+    PlanResult
+
+    Raises
+    ------
+    BackendUnavailableError
+        Unknown planner.
+    InvalidParameterError
+        Unknown or out-of-range parameter, budget or stop.
+    """
+    spec = get_planner(planner)
+    if not (isinstance(budget, (int, float)) and np.isfinite(budget) and budget > 0):
+        raise InvalidParameterError(
+            f"budget: must be a finite number of seconds > 0, got {budget!r}"
+        )
+    if stop not in ("first", "budget"):
+        raise InvalidParameterError(f"stop: must be one of ['first', 'budget'], got {stop!r}")
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidParameterError(f"seed: must be an integer >= 0, got {seed!r}")
+    resolved = spec.resolve(params)
+    t0 = time.perf_counter()
+    problem = Problem.from_scene(scene)
+    rng = np.random.default_rng(int(seed))
+    out: PlannerOutput = spec.fn(problem, rng, float(budget), stop, resolved)
+    elapsed = time.perf_counter() - t0
+    path = None
+    if out.status == Status.OK and out.waypoints is not None:
+        path = Path(
+            out.waypoints,
+            planner=planner,
+            seed=int(seed),
+            info={"nodes": out.nodes, "iterations": out.iterations, "time_s": elapsed},
+        )
+    return PlanResult(
+        status=Status(out.status),
+        path=path,
+        planner=planner,
+        seed=int(seed),
+        params=resolved,
+        iterations=out.iterations,
+        nodes=out.nodes,
+        collision_checks=out.collision_checks,
+        time_s=elapsed,
+        time_to_first_s=out.time_to_first_s,
+        cost_history=np.array(out.cost_history, dtype=float).reshape(-1, 2),
+        extra=out.extra,
+        message=str(out.extra.get("message", "")),
+    )

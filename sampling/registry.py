@@ -1,0 +1,182 @@
+"""Planner registry and parameter declarations.
+
+Each planner is a function registered under its name with the parameters it
+accepts.  :func:`sampling.plan` validates the user's parameters against the
+declaration before anything runs, so an unknown or out-of-range parameter is
+an :class:`~trajopt.core.errors.InvalidParameterError` that lists the valid
+ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
+
+
+@dataclass(frozen=True)
+class Param:
+    """Declaration of one planner parameter.
+
+    Attributes
+    ----------
+    name : str
+    default : float, int, str or bool
+        Value used when the caller does not give one.  ``None`` means "derived
+        from the scene" (the planner documents how).
+    unit : str
+        Unit shown in help (``"m"``, ``"1"``, ``"s"``).
+    lo, hi : float or None
+        Valid closed range (``None`` = unbounded).  ``lo_open``/``hi_open``
+        make an end open.
+    choices : tuple or None
+        Valid values for a string parameter.
+    doc : str
+        One-line meaning, with the paper's symbol where it has one.
+    """
+
+    name: str
+    default: Any
+    unit: str = "1"
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[Any, ...] | None = None
+    doc: str = ""
+
+    def range_text(self) -> str:
+        """The valid values, e.g. ``in (0, 1)`` or ``one of first, budget``."""
+        if self.choices is not None:
+            return "one of " + ", ".join(map(str, self.choices))
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        left = "(" if self.lo_open or self.lo is None else "["
+        right = ")" if self.hi_open or self.hi is None else "]"
+        return f"in {left}{lo}, {hi}{right}"
+
+    def describe(self) -> str:
+        """Human-readable declaration, e.g. ``step (m) in (0, inf), default None``."""
+        return f"{self.name} ({self.unit}) {self.range_text()}, default {self.default!r}"
+
+    def validate(self, value: Any, planner: str) -> Any:
+        """Return ``value`` converted, or raise :class:`InvalidParameterError`."""
+        if value is None and self.default is None:
+            return None
+        if self.choices is not None:
+            if value not in self.choices:
+                raise InvalidParameterError(
+                    f"{planner}.{self.name}: must be one of {list(self.choices)}, got {value!r}"
+                )
+            return value
+        if isinstance(self.default, bool):
+            if not isinstance(value, (bool, np.bool_)):
+                raise InvalidParameterError(
+                    f"{planner}.{self.name}: must be true or false, got {value!r}"
+                )
+            return bool(value)
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(
+                f"{planner}.{self.name}: must be a number, got {value!r}"
+            ) from None
+        if not np.isfinite(v):
+            raise InvalidParameterError(f"{planner}.{self.name}: must be finite, got {value!r}")
+        bad_lo = self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo)
+        bad_hi = self.hi is not None and (v >= self.hi if self.hi_open else v > self.hi)
+        if bad_lo or bad_hi:
+            raise InvalidParameterError(
+                f"{planner}.{self.name}: must be {self.range_text()}, got {value!r}"
+            )
+        if isinstance(self.default, int) and not isinstance(self.default, bool):
+            if v != int(v):
+                raise InvalidParameterError(
+                    f"{planner}.{self.name}: must be an integer, got {value!r}"
+                )
+            return int(v)
+        return v
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """A registered planner: its function, parameters and documentation."""
+
+    name: str
+    fn: Callable[..., Any]
+    params: tuple[Param, ...] = field(default_factory=tuple)
+    summary: str = ""
+
+    def resolve(self, given: dict[str, Any]) -> dict[str, Any]:
+        """Validate ``given`` against the declaration and fill defaults."""
+        known = {p.name: p for p in self.params}
+        unknown = sorted(set(given) - set(known))
+        if unknown:
+            valid = "; ".join(p.describe() for p in self.params) or "none"
+            raise InvalidParameterError(
+                f"{self.name}: unknown parameter {unknown[0]!r} (valid: {valid})"
+            )
+        out = {}
+        for name, p in known.items():
+            out[name] = p.validate(given[name], self.name) if name in given else p.default
+        return out
+
+
+_PLANNERS: dict[str, PlannerSpec] = {}
+
+
+def register_planner(
+    name: str, params: tuple[Param, ...] = (), summary: str = ""
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator registering a planner function under ``name``."""
+
+    def deco(fn: Callable[..., Any]) -> Callable[..., Any]:
+        _PLANNERS[name] = PlannerSpec(
+            name, fn, tuple(params), summary or (fn.__doc__ or "").strip().split("\n")[0]
+        )
+        return fn
+
+    return deco
+
+
+def get_planner(name: str) -> PlannerSpec:
+    """Return the planner registered as ``name``.
+
+    Raises
+    ------
+    BackendUnavailableError
+        With the list of registered planners when ``name`` is unknown.
+    """
+    _load_builtin()
+    try:
+        return _PLANNERS[name]
+    except KeyError:
+        raise BackendUnavailableError(
+            f"planner: unknown planner {name!r} (available: {', '.join(sorted(_PLANNERS))})"
+        ) from None
+
+
+def planners() -> dict[str, PlannerSpec]:
+    """All registered planners by name."""
+    _load_builtin()
+    return dict(sorted(_PLANNERS.items()))
+
+
+def _load_builtin() -> None:
+    import importlib
+
+    for mod in _BUILTIN_MODULES:
+        importlib.import_module(mod)
+
+
+#: Modules whose import registers the built-in planners.
+_BUILTIN_MODULES: list[str] = [
+    "sampling.rrt",
+    "sampling.bidirectional",
+    "sampling.sat_rrt",
+    "sampling.dynamic_rrt",
+]

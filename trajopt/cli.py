@@ -1,0 +1,222 @@
+"""The ``trajopt`` command.
+
+Every bad input ends with one line on stderr naming the field, its value and
+the rule, and exit code 2, without a traceback (``--debug`` shows it).
+Planning failures exit 1; success exits 0.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path as FsPath
+from typing import Annotated, Any
+
+import typer
+
+from trajopt.core.errors import TrajoptError
+
+app = typer.Typer(
+    name="trajopt",
+    help="Optimisation-centric trajectory toolkit for UAVs.",
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    no_args_is_help=True,
+)
+
+_STATE: dict[str, bool] = {"debug": False}
+
+
+@app.callback()
+def _root(
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of errors.")] = False,
+) -> None:
+    _STATE["debug"] = debug
+
+
+def _console() -> Any:
+    from rich.console import Console
+
+    return Console()
+
+
+def _load_scene_arg(scene: str) -> Any:
+    """A scene argument is a file path or the name of a built-in scene."""
+    from trajopt.world.scene import load_scene
+
+    if FsPath(scene).exists() or scene.endswith((".yaml", ".yml", ".json")):
+        return load_scene(scene)
+    from trajopt.scenes import load_builtin
+
+    return load_builtin(scene)
+
+
+@app.command("scenes")
+def scenes_cmd() -> None:
+    """List the built-in scenes (use a name wherever a SCENE file is expected)."""
+    from rich.table import Table
+
+    from trajopt.scenes import list_scenes
+
+    table = Table(title="built-in scenes")
+    for col in ("name", "dim", "obstacles", "summary"):
+        table.add_column(col)
+    for info in list_scenes():
+        table.add_row(info.name, str(info.dim), str(info.n_obstacles), info.summary)
+    _console().print(table)
+
+
+@app.command("check")
+def check_cmd(
+    scene: Annotated[str, typer.Argument(help="Scene file (YAML/JSON) or built-in name.")],
+    result: Annotated[str, typer.Argument(help="Result file written by `trajopt plan`.")],
+) -> None:
+    """Certify RESULT against every limit of SCENE; exit 0 only when all hold."""
+    from trajopt.results import check_result, read_result
+
+    sc = _load_scene_arg(scene)
+    cert = check_result(sc, read_result(result))
+    _print_certificate(cert)
+    raise typer.Exit(0 if cert.ok else 1)
+
+
+def _print_certificate(cert: Any) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"certificate: {'OK' if cert.ok else 'VIOLATED'}")
+    for col in ("figure", "value", "limit", "where"):
+        table.add_column(col)
+    for row in cert.summary_rows():
+        table.add_row(*[str(x) for x in row])
+    con = _console()
+    con.print(table)
+    for v in cert.violations:
+        con.print(f"[red]violation:[/red] {v}")
+
+
+@app.command("plan")
+def plan_cmd(
+    scene: Annotated[str, typer.Argument(help="Scene file (YAML/JSON) or built-in name.")],
+    planner: Annotated[str, typer.Option(help="Planner registry name.")] = "sat-rrt",
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    budget: Annotated[float, typer.Option(help="Time budget in seconds.")] = 1.0,
+    stop: Annotated[str, typer.Option(help="first | budget")] = "first",
+    smoother: Annotated[str, typer.Option(help="Smoother backend (none).")] = "none",
+    param: Annotated[
+        list[str] | None, typer.Option("--param", "-p", help="Planner parameter NAME=VALUE.")
+    ] = None,
+    out: Annotated[str, typer.Option(help="Result file (spec/result.md).")] = "result.json",
+) -> None:
+    """Plan, prune (and later smooth and retime) a path; write OUT."""
+    from trajopt.pipeline import run_pipeline
+    from trajopt.results import write_result
+
+    sc = _load_scene_arg(scene)
+    params = _parse_params(param or [])
+    result = run_pipeline(
+        sc, planner=planner, seed=seed, budget=budget, stop=stop, smoother=smoother, params=params
+    )
+    write_result(out, result)
+    con = _console()
+    st = result["stages"]["plan"]
+    con.print(
+        f"{result['status']}: planner {planner} seed {seed}, "
+        f"{st.get('nodes', 0)} nodes, plan length {st.get('length')}, "
+        f"pruned {result['stages'].get('prune', {}).get('length')} m -> {out}"
+    )
+    raise typer.Exit(0 if result["status"] == "ok" else 1)
+
+
+def _parse_params(items: list[str]) -> dict[str, Any]:
+    import yaml
+
+    params: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise TrajoptError(f"--param: must be NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        params[k.strip()] = yaml.safe_load(v)
+    return params
+
+
+@app.command("demo")
+def demo_cmd(
+    out_dir: Annotated[str, typer.Option("--out-dir", help="Where outputs go.")] = "trajopt-out",
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+) -> None:
+    """Run every stage on the built-in `demo` scene and write the outputs."""
+    import json
+
+    from trajopt.pipeline import run_pipeline
+    from trajopt.results import write_result
+    from trajopt.scenes import load_builtin
+
+    sc = load_builtin("demo")
+    out = FsPath(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    con = _console()
+    con.print(f"scene [bold]{sc.name}[/bold]: {len(sc.obstacles)} obstacles, {sc.dim}D")
+    result = run_pipeline(
+        sc, planner="sat-rrt", seed=seed, budget=2.0, stop="first", smoother="none"
+    )
+    write_result(out / "result.json", result)
+    (out / "scene.json").write_text(json.dumps(sc.to_dict(), indent=1))
+    for name, st in result["stages"].items():
+        con.print(f"  {name:7s} " + ", ".join(f"{k}={v}" for k, v in st.items()))
+    from trajopt.results import check_result
+
+    cert = check_result(sc, result)
+    _print_certificate(cert)
+    con.print(f"status {result['status']}; wrote {out / 'result.json'} and {out / 'scene.json'}")
+    con.print(f"check it with: trajopt check {out / 'scene.json'} {out / 'result.json'}")
+    raise typer.Exit(0 if result["status"] == "ok" else 1)
+
+
+@app.command("bench")
+def bench_cmd(
+    suite: Annotated[str, typer.Argument(help="Benchmark suite (collision, ...).")],
+    quick: Annotated[bool, typer.Option(help="Smaller sizes, for a smoke test.")] = False,
+    out: Annotated[str | None, typer.Option(help="Also write the table (Markdown) here.")] = None,
+) -> None:
+    """Run a benchmark suite; prints ratios against peers measured in the same run."""
+    from trajopt.bench import run_suite
+
+    text = run_suite(suite, quick=quick)
+    if out:
+        from trajopt.results import atomic_write_text
+
+        atomic_write_text(out, text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console-script entry point; returns the exit code."""
+    import click
+
+    args = sys.argv[1:] if argv is None else argv
+    _STATE["debug"] = "--debug" in args
+    try:
+        rc = app(args=args, standalone_mode=False)
+    except typer.Exit as exc:
+        return int(exc.exit_code)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.UsageError as exc:
+        if _STATE["debug"]:
+            raise
+        print(f"trajopt: {exc.format_message()}".replace("\n", " "), file=sys.stderr)
+        return 2
+    except click.Abort:
+        print("trajopt: aborted", file=sys.stderr)
+        return 130
+    except TrajoptError as exc:
+        if _STATE["debug"]:
+            raise
+        print(
+            f"trajopt: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
+            file=sys.stderr,
+        )
+        return 2
+    return int(rc) if isinstance(rc, int) else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
