@@ -1,0 +1,111 @@
+"""The command line: exit codes and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "trajopt.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+
+
+def test_help_lists_commands() -> None:
+    r = _run("--help")
+    assert r.returncode == 0
+    for cmd in ("scenes", "check", "plan", "demo", "bench"):
+        assert cmd in r.stdout
+
+
+def test_scenes_lists_builtins() -> None:
+    r = _run("scenes")
+    assert r.returncode == 0, r.stderr
+    for name in ("paper000-env1", "paper001-3d-corridor", "demo"):
+        assert name in r.stdout
+
+
+@pytest.mark.parametrize(
+    ("body", "needle"),
+    [
+        (
+            "version: 1\nname: x\nbounds: {min: [0, 0], max: [10, 10]}\nstart: [1, 1]\ngoal: [9, 9]\nobstacles:\n  - circle: {center: [5, 5], radius: -2}\n",
+            "radius",
+        ),
+        (
+            "version: 1\nname: x\nbounds: {min: [0, 0], max: [10, 10]}\nstart: [1, 1]\ngoal: [9, 9]\nvehicel: {}\n",
+            "vehicel",
+        ),
+        ("version: 1\nname: x\nbounds: {min: [0, 0], max: [10, 10]\nstart: [1, 1]\n", "line"),
+        (
+            "version: 1\nname: x\nbounds: {min: [0, 0], max: [10, 10]}\nstart: [5, 5]\ngoal: [9, 9]\nobstacles:\n  - circle: {center: [5, 5], radius: 2}\n",
+            "start",
+        ),
+    ],
+)
+def test_bad_scene_is_one_line_exit_2(tmp_path: Path, body: str, needle: str) -> None:
+    f = tmp_path / "bad.yaml"
+    f.write_text(body)
+    r = _run("plan", str(f), "--out", str(tmp_path / "r.json"))
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_missing_file_and_unknown_planner_exit_2(tmp_path: Path) -> None:
+    r = _run("check", str(tmp_path / "nope.yaml"), str(tmp_path / "nope.json"))
+    assert r.returncode == 2 and "nope.yaml" in r.stderr and "Traceback" not in r.stderr
+    r = _run("plan", "demo", "--planner", "warp-drive", "--out", str(tmp_path / "r.json"))
+    assert r.returncode == 2 and "warp-drive" in r.stderr and "rrt" in r.stderr
+
+
+def test_unknown_option_exit_2() -> None:
+    r = _run("plan", "demo", "--no-such-option")
+    assert r.returncode == 2
+    assert len([ln for ln in r.stderr.splitlines() if ln.strip()]) == 1
+
+
+def test_debug_shows_traceback(tmp_path: Path) -> None:
+    r = _run("--debug", "check", str(tmp_path / "nope.yaml"), str(tmp_path / "nope.json"))
+    assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+def test_plan_then_check_round_trip(tmp_path: Path) -> None:
+    out = tmp_path / "result.json"
+    r = _run("plan", "demo", "--planner", "rrt-connect", "--seed", "1", "--out", str(out))
+    assert r.returncode in (0, 1), r.stderr
+    data = json.loads(out.read_text())
+    for key in (
+        "version",
+        "scene",
+        "planner",
+        "smoother",
+        "seed",
+        "status",
+        "stages",
+        "raw_waypoints",
+        "waypoints",
+        "samples",
+    ):
+        assert key in data
+    assert data["stages"]["plan"]["status"] == "ok"
+    r2 = _run("check", "demo", str(out))
+    assert r2.returncode == (0 if data["certificate"]["ok"] else 1), r2.stdout + r2.stderr
+
+
+def test_demo_writes_outputs(tmp_path: Path) -> None:
+    r = _run("demo", "--out-dir", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "out" / "result.json").exists()
+    assert "result.json" in r.stdout
