@@ -40,7 +40,7 @@ def test_import_trajopt_and_sampling_loads_nothing_heavy() -> None:
 
 def test_import_sampling_does_not_load_back_end() -> None:
     mods = _modules_after("import sampling, sampling.api, sampling.registry")
-    assert "trajopt.certify" not in mods
+    assert "trajopt.certificate" not in mods
     assert "trajopt.pipeline" not in mods
 
 

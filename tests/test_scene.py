@@ -327,7 +327,7 @@ def test_direct_construction_normalises() -> None:
 def test_import_is_light() -> None:
     code = (
         "import sys, trajopt.world.scene; "
-        "print(sorted(m for m in ('scipy', 'numba', 'trajopt.certify', 'sampling') if m in sys.modules))"
+        "print(sorted(m for m in ('scipy', 'numba', 'trajopt.certificate', 'sampling') if m in sys.modules))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code],

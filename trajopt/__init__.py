@@ -25,8 +25,8 @@ _EXPORTS: dict[str, str] = {
     "Path": "trajopt.core.path",
     "BSplineCurve": "trajopt.core.curve",
     "SampledTrajectory": "trajopt.core.trajectory",
-    "certify": "trajopt.certify",
-    "Certificate": "trajopt.certify",
+    "certify": "trajopt.certificate",
+    "Certificate": "trajopt.certificate",
 }
 
 __all__ = [
@@ -49,7 +49,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # pragma: no cover
-    from trajopt.certify import Certificate, certify
+    from trajopt.certificate import Certificate, certify
     from trajopt.core.curve import BSplineCurve
     from trajopt.core.errors import (
         BackendUnavailableError,

@@ -83,7 +83,7 @@ def _print_certificate(cert: Any) -> None:
     from rich.table import Table
 
     table = Table(title=f"certificate: {'OK' if cert.ok else 'VIOLATED'}")
-    for col in ("figure", "value", "limit", "where"):
+    for col in ("figure", "value", "limit", "verdict"):
         table.add_column(col)
     for row in cert.summary_rows():
         table.add_row(*[str(x) for x in row])
@@ -167,8 +167,14 @@ def demo_cmd(
     cert = check_result(sc, result)
     _print_certificate(cert)
     con.print(f"status {result['status']}; wrote {out / 'result.json'} and {out / 'scene.json'}")
+    if not cert.ok:
+        con.print(
+            "the pruned polyline is collision-free but not flyable as it is: its corners break the "
+            "turn-radius limit and it has no speed profile yet (smoothing and retiming stages to come)"
+        )
     con.print(f"check it with: trajopt check {out / 'scene.json'} {out / 'result.json'}")
-    raise typer.Exit(0 if result["status"] == "ok" else 1)
+    # The demo succeeds when every stage ran; planning failures exit 1.
+    raise typer.Exit(0 if result["stages"]["plan"]["status"] == "ok" else 1)
 
 
 @app.command("bench")

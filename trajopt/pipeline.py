@@ -68,7 +68,7 @@ def run_pipeline(
         Unknown planner or smoother, bad parameters.
     """
     import sampling
-    from trajopt.certify import certify
+    from trajopt.certificate import certify, default_spacing
     from trajopt.world.collision import CollisionChecker
 
     if smoother not in SMOOTHERS:
@@ -116,7 +116,7 @@ def run_pipeline(
     }
     result["waypoints"] = pruned.tolist()
     cert = certify(pruned, scene)
-    result["samples"] = _polyline_samples(pruned, _sample_spacing(scene)).tolist()
+    result["samples"] = _polyline_samples(pruned, default_spacing(scene)).tolist()
     result["certificate"] = cert.to_dict()
     statuses = [plan.status]
     if not cert.ok:
@@ -132,8 +132,3 @@ def _timing_speed(scene: Scene) -> float:
     if moving and scene.vehicle.cruise_speed is not None:
         return float(scene.vehicle.cruise_speed)
     return float("inf")
-
-
-def _sample_spacing(scene: Scene) -> float:
-    diag = float(np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min)))
-    return scene.margin / 10.0 if scene.margin > 0 else diag / 1000.0

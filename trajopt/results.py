@@ -1,0 +1,461 @@
+"""Reading, writing and checking result files (``spec/result.md``).
+
+- :func:`write_result` writes a result dictionary atomically: the JSON goes to
+  a temporary file in the same directory, which then replaces the target
+  (``os.replace``), so a reader never sees a partial file and an exception
+  leaves the previous file (or none) in place.
+- :func:`read_result` parses and validates a file; every problem raises a
+  one-line :class:`~trajopt.core.errors.ResultFileError` naming the file,
+  the key path and the rule.
+- :func:`result_object` picks the best geometric object of a result to
+  certify; :func:`check_result` certifies a result against a scene (what
+  ``trajopt check SCENE RESULT`` runs).
+
+Non-finite numbers
+------------------
+JSON has no infinity, yet a certificate can hold one (``min_clearance`` in a
+scene without obstacles, ``max_curvature`` of a polyline with a corner).
+:func:`write_result` writes strict JSON and encodes a non-finite float as the
+string ``"inf"``, ``"-inf"`` or ``"nan"`` (which ``float()`` parses back);
+:func:`read_result` decodes those strings to floats in ``certificate`` and in
+``stages`` (except their ``status``/``backend_status``).
+
+Rules checked by :func:`read_result`
+------------------------------------
+Always: ``version`` is 1; ``scene`` and ``planner`` are strings;
+``smoother`` a string or null; ``seed`` an integer or null; ``status`` and
+every ``stages.<name>.status`` one of :class:`~trajopt.core.status.Status`;
+``stages`` an object of objects whose ``time_s`` is a number >= 0.
+When present: ``raw_waypoints``, ``waypoints``, ``samples`` lists of finite
+points of one dimension (2 or 3), the same for all (an empty list stands for
+"not reached", as a failed run writes it); ``curve`` a valid curve
+(:func:`~trajopt.core.curve.curve_from_dict`); ``trajectory`` a valid
+:class:`~trajopt.core.trajectory.SampledTrajectory`; ``certificate`` with
+``ok`` (bool), the six figures (number, null or an encoded non-finite) and
+``violations`` (list of strings).
+With ``status: "ok"``: ``raw_waypoints``, ``waypoints`` and ``samples`` are
+non-empty, ``certificate`` is present and ``certificate.ok`` is true (a
+curve is never written uncertified under ``ok``).  ``curve`` and
+``trajectory`` are not required: a run without a smoother or a retiming
+stage has none, and its polyline is what the certificate covers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path as FilePath
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from trajopt.certificate import Certificate, certify, combine
+from trajopt.core.curve import BSplineCurve, PiecewiseBezier, curve_from_dict
+from trajopt.core.errors import ResultFileError, format_value
+from trajopt.core.status import Status
+from trajopt.core.trajectory import SampledTrajectory
+
+if TYPE_CHECKING:  # pragma: no cover
+    from trajopt.world.scene import Scene
+
+__all__ = [
+    "CERTIFICATE_KEYS",
+    "REQUIRED_KEYS",
+    "REQUIRED_WHEN_OK",
+    "RESULT_VERSION",
+    "atomic_write_text",
+    "check_result",
+    "read_result",
+    "result_object",
+    "to_jsonable",
+    "validate_result",
+    "write_result",
+]
+
+RESULT_VERSION = 1
+#: Keys every result file has, whatever its status.
+REQUIRED_KEYS = ("version", "scene", "planner", "smoother", "seed", "status", "stages")
+#: Keys a result with ``status: "ok"`` must also have (point lists non-empty).
+REQUIRED_WHEN_OK = ("raw_waypoints", "waypoints", "samples", "certificate")
+#: Keys of the ``certificate`` object.
+CERTIFICATE_KEYS = (
+    "ok",
+    "min_clearance",
+    "max_pitch_deg",
+    "max_turn_deg",
+    "max_curvature",
+    "max_speed",
+    "max_accel",
+    "violations",
+)
+_POINT_KEYS = ("raw_waypoints", "waypoints", "samples")
+_NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+_STRING_STAGE_KEYS = ("status", "backend_status")
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON encoding
+# ---------------------------------------------------------------------------------------------
+def to_jsonable(value: Any, key: str = "") -> Any:
+    """Turn ``value`` into plain JSON types.
+
+    numpy arrays and scalars become lists and Python numbers; objects with a
+    ``to_dict()`` (curves, trajectories, certificates) their dictionary;
+    tuples lists; non-finite floats the strings ``"inf"``, ``"-inf"``, ``"nan"``.
+
+    Raises
+    ------
+    ResultFileError
+        For a value of another type (``key`` names where it was found).
+    """
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, np.integer)) and not isinstance(value, np.bool_):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, (float, np.floating)):
+        x = float(value)
+        if math.isfinite(x):
+            return x
+        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(value, np.ndarray):
+        return (
+            [to_jsonable(v, key) for v in value.tolist()]
+            if value.ndim
+            else to_jsonable(value.item(), key)
+        )
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v, f"{key}.{k}" if key else str(k)) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v, f"{key}[{i}]") for i, v in enumerate(value)]
+    to_dict = getattr(value, "to_dict", None)
+    if callable(to_dict):
+        return to_jsonable(to_dict(), key)
+    raise ResultFileError(f"{key or 'result'}: cannot be written as JSON ({type(value).__name__})")
+
+
+def _decode_nonfinite(obj: dict[str, Any], skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in obj.items():
+        if k in skip:
+            out[k] = v
+        elif isinstance(v, str) and v in _NONFINITE:
+            out[k] = _NONFINITE[v]
+        elif isinstance(v, dict):
+            out[k] = _decode_nonfinite(v, skip)
+        else:
+            out[k] = v
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation
+# ---------------------------------------------------------------------------------------------
+class _Fail(Exception):
+    def __init__(self, key: str, rule: str, value: Any = None, show: bool = False) -> None:
+        msg = f"{key}: {rule}"
+        if show:
+            msg += f", got {format_value(value)}"
+        super().__init__(msg)
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_number(x: Any, nonfinite: bool = False) -> bool:
+    if isinstance(x, bool):
+        return False
+    if isinstance(x, (int, float)):
+        return nonfinite or math.isfinite(x)
+    return nonfinite and isinstance(x, str) and x in _NONFINITE
+
+
+def _points(key: str, value: Any) -> int | None:
+    """Dimension of a list of points (``None`` for an empty list)."""
+    if not isinstance(value, list):
+        raise _Fail(key, "must be a list of points", value, show=True)
+    dim = None
+    for i, p in enumerate(value):
+        if not isinstance(p, list) or len(p) not in (2, 3) or not all(_is_number(x) for x in p):
+            raise _Fail(f"{key}[{i}]", "must be a point of 2 or 3 finite numbers", p, show=True)
+        if dim is None:
+            dim = len(p)
+        elif len(p) != dim:
+            raise _Fail(f"{key}[{i}]", f"must have {dim} coordinates like {key}[0]", p, show=True)
+    return dim
+
+
+def validate_result(result: Any) -> None:
+    """Check ``result`` against ``spec/result.md`` (see the module docstring for the rules).
+
+    Raises
+    ------
+    ResultFileError
+        One line: ``"<key path>: <rule>[, got <value>]"``.
+    """
+    try:
+        _validate(result)
+    except _Fail as exc:
+        raise ResultFileError(str(exc)) from None
+
+
+def _validate(r: Any) -> None:
+    if not isinstance(r, dict):
+        raise _Fail("result", "must be a JSON object", type(r).__name__, show=True)
+    if "version" in r and (not _is_int(r["version"]) or r["version"] != RESULT_VERSION):
+        raise _Fail("version", f"must be {RESULT_VERSION}", r["version"], show=True)
+    for key in REQUIRED_KEYS:
+        if key not in r:
+            raise _Fail(key, "required key is missing")
+    for key in ("scene", "planner"):
+        if not isinstance(r[key], str):
+            raise _Fail(key, "must be a string", r[key], show=True)
+    if r["smoother"] is not None and not isinstance(r["smoother"], str):
+        raise _Fail("smoother", "must be a string or null", r["smoother"], show=True)
+    if r["seed"] is not None and not _is_int(r["seed"]):
+        raise _Fail("seed", "must be an integer or null", r["seed"], show=True)
+    statuses = [s.value for s in Status]
+    if r["status"] not in statuses:
+        raise _Fail("status", f"must be one of {statuses}", r["status"], show=True)
+    if not isinstance(r["stages"], dict):
+        raise _Fail("stages", "must be an object", r["stages"], show=True)
+    for name, stage in r["stages"].items():
+        if not isinstance(stage, dict):
+            raise _Fail(f"stages.{name}", "must be an object", stage, show=True)
+        if "status" in stage and stage["status"] not in statuses:
+            raise _Fail(
+                f"stages.{name}.status", f"must be one of {statuses}", stage["status"], show=True
+            )
+        if "time_s" in stage and not (_is_number(stage["time_s"]) and stage["time_s"] >= 0):
+            raise _Fail(
+                f"stages.{name}.time_s", "must be a number >= 0", stage["time_s"], show=True
+            )
+    dims: dict[str, int | None] = {key: _points(key, r[key]) for key in _POINT_KEYS if key in r}
+    if "curve" in r:
+        try:
+            dims["curve"] = curve_from_dict(r["curve"]).dim
+        except (ValueError, TypeError, KeyError) as exc:
+            raise _Fail("curve", str(exc)) from None
+    if "trajectory" in r:
+        try:
+            dims["trajectory"] = SampledTrajectory.from_dict(r["trajectory"]).dim
+        except (ValueError, TypeError, KeyError) as exc:
+            raise _Fail("trajectory", str(exc)) from None
+    if len({d for d in dims.values() if d is not None}) > 1:
+        raise _Fail("result", f"points of different dimensions: {dims}")
+    if "certificate" in r:
+        _certificate(r["certificate"])
+    if r["status"] == Status.OK.value:
+        for key in REQUIRED_WHEN_OK:
+            if key not in r:
+                raise _Fail(key, 'required when status is "ok"')
+            if key in _POINT_KEYS and not r[key]:
+                raise _Fail(key, 'must not be empty when status is "ok"')
+        if r["certificate"]["ok"] is not True:
+            raise _Fail(
+                "certificate.ok",
+                'must be true when status is "ok"',
+                r["certificate"]["ok"],
+                show=True,
+            )
+
+
+def _certificate(c: Any) -> None:
+    if not isinstance(c, dict):
+        raise _Fail("certificate", "must be an object", c, show=True)
+    for key in CERTIFICATE_KEYS:
+        if key not in c:
+            raise _Fail(f"certificate.{key}", "required key is missing")
+    if not isinstance(c["ok"], bool):
+        raise _Fail("certificate.ok", "must be true or false", c["ok"], show=True)
+    for key in CERTIFICATE_KEYS[1:-1]:
+        v = c[key]
+        if v is not None and not _is_number(v, nonfinite=True):
+            raise _Fail(
+                f"certificate.{key}", 'must be a number, null, "inf" or "-inf"', v, show=True
+            )
+    v = c["violations"]
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise _Fail("certificate.violations", "must be a list of strings", v, show=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Files
+# ---------------------------------------------------------------------------------------------
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically.
+
+    The text goes to a temporary file in the target's directory, is flushed
+    to disk (``fsync``) and moved onto ``path`` with :func:`os.replace`; on
+    any error the temporary file is removed and ``path`` is left as it was.
+    The file gets the usual permissions (``0o666`` minus the umask).
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written.
+    """
+    target = FilePath(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_result(
+    path: str | os.PathLike[str], result: dict[str, Any], *, validate: bool = True
+) -> None:
+    """Write ``result`` to ``path`` as JSON, atomically (:func:`atomic_write_text`).
+
+    The whole text is encoded first (:func:`to_jsonable`, strict JSON), so an
+    unencodable or invalid result never touches the file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Target file; its directory must exist.
+    result : dict
+        The result; may hold numpy values and objects with ``to_dict()``.
+    validate : bool
+        Check the encoded result against ``spec/result.md`` first (default).
+
+    Raises
+    ------
+    ResultFileError
+        If the result is invalid or cannot be encoded (prefixed with ``path``).
+    OSError
+        If the file cannot be written.
+    """
+    target = FilePath(path)
+    try:
+        data = to_jsonable(result)
+        if validate:
+            validate_result(data)
+    except ResultFileError as exc:
+        raise ResultFileError(f"{target}: {exc}") from None
+    atomic_write_text(target, json.dumps(data, indent=1, allow_nan=False) + "\n")
+
+
+def read_result(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate a result file.
+
+    Returns
+    -------
+    dict
+        The parsed JSON, with encoded non-finite numbers of ``certificate``
+        and ``stages`` decoded to floats.
+
+    Raises
+    ------
+    ResultFileError
+        One line ``"<path>: <key path>: <rule>"`` for unreadable text,
+        invalid JSON or a broken rule.
+    """
+    target = FilePath(path)
+    try:
+        text = target.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ResultFileError(f"{target}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ResultFileError(f"{target}: not UTF-8 text") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ResultFileError(
+            f"{target}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
+        ) from None
+    try:
+        validate_result(data)
+    except ResultFileError as exc:
+        raise ResultFileError(f"{target}: {exc}") from None
+    if "certificate" in data:
+        data["certificate"] = _decode_nonfinite(data["certificate"], ("violations",))
+    data["stages"] = {
+        k: _decode_nonfinite(v, _STRING_STAGE_KEYS) for k, v in data["stages"].items()
+    }
+    return data
+
+
+# ---------------------------------------------------------------------------------------------
+# Checking
+# ---------------------------------------------------------------------------------------------
+def result_object(
+    result: dict[str, Any],
+) -> BSplineCurve | PiecewiseBezier | SampledTrajectory | np.ndarray:
+    """The best geometric object of a result to certify.
+
+    In order of preference: the ``curve``; else the ``trajectory``; else the
+    ``samples`` polyline; else the ``waypoints`` polyline (a run that stopped
+    before smoothing).  Empty point lists count as absent.
+
+    Raises
+    ------
+    ResultFileError
+        If the chosen entry is malformed or the result has none of them.
+    """
+    try:
+        if "curve" in result:
+            return curve_from_dict(result["curve"])
+        if "trajectory" in result:
+            return SampledTrajectory.from_dict(result["trajectory"])
+        for key in ("samples", "waypoints"):
+            if result.get(key):
+                _points(key, result[key])
+                return np.asarray(result[key], dtype=float)
+    except _Fail as exc:
+        raise ResultFileError(str(exc)) from None
+    except (ValueError, TypeError, KeyError) as exc:
+        key = "curve" if "curve" in result else "trajectory"
+        raise ResultFileError(f"{key}: {exc}") from None
+    raise ResultFileError("result: has no curve, trajectory, samples or waypoints to check")
+
+
+def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
+    """Certify a result against ``scene``, independently of the certificate it carries.
+
+    The geometry of :func:`result_object` is certified; when the result also
+    has a ``trajectory`` (and the geometry is not that trajectory), the
+    trajectory is certified too and both are joined with
+    :func:`trajopt.certificate.combine` (so speed and acceleration are checked,
+    and with moving obstacles the clearance is the trajectory's).  A speed or
+    acceleration limit of the scene that no trajectory in the result can be
+    checked against is a violation.  ``trajopt check`` exits 0 only when the
+    returned certificate is ``ok``.
+
+    Raises
+    ------
+    ResultFileError
+        If the result has nothing to check or a malformed entry.
+    InvalidParameterError
+        If its dimension differs from the scene's.
+    """
+    obj = result_object(result)
+    cert = certify(obj, scene)
+    if not isinstance(obj, SampledTrajectory) and "trajectory" in result:
+        try:
+            traj = SampledTrajectory.from_dict(result["trajectory"])
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ResultFileError(f"trajectory: {exc}") from None
+        cert = combine(cert, certify(traj, scene))
+    if cert.max_speed is None:
+        missing = [k for k in ("max_speed", "max_accel") if getattr(scene.vehicle, k) is not None]
+        if missing:
+            extra = [f"{k}: no trajectory in the result to check it against" for k in missing]
+            fields = {k: v for k, v in cert.__dict__.items() if k not in ("ok", "violations")}
+            cert = Certificate(ok=False, violations=[*cert.violations, *extra], **fields)
+    return cert
