@@ -1,0 +1,511 @@
+"""Statistical tests of the single-tree planners (rrt, goal-rrt, rrt-star, improved-rrt-star).
+
+Fixed seeds, success rate >= threshold, every returned path certified
+independently (dense sampling with the numpy reference distances, bounds and
+altitude band), determinism, timeouts, moving obstacles in space-time,
+monotone RRT* cost, parameter validation and the tree primitives.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from sampling.api import plan
+from sampling.registry import get_planner
+from trajopt.core.errors import InvalidParameterError
+from trajopt.core.status import Status
+from trajopt.world.reference import min_signed_distance
+from trajopt.world.scene import Scene, scene_from_dict
+
+PLANNERS = ["rrt", "goal-rrt", "rrt-star", "improved-rrt-star"]
+
+
+# --------------------------------------------------------------------------- scenes
+
+
+def scene_2d() -> Scene:
+    """200 m x 200 m, circles and rectangles between the corners."""
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "rrt-test-2d",
+            "bounds": {"min": [0, 0], "max": [200, 200]},
+            "start": [10, 10],
+            "goal": [190, 190],
+            "vehicle": {"radius": 1.0},
+            "margin": 0.5,
+            "obstacles": [
+                {"circle": {"center": [60, 60], "radius": 25}},
+                {"circle": {"center": [140, 140], "radius": 25}},
+                {"circle": {"center": [140, 60], "radius": 20}},
+                {"circle": {"center": [60, 140], "radius": 20}},
+                {"rectangle": {"center": [100, 100], "size": [60, 12], "angle_deg": -45}},
+                {"rectangle": {"center": [100, 30], "size": [10, 50]}},
+            ],
+        }
+    )
+
+
+def scene_3d() -> Scene:
+    """20 m cube with spheres, boxes and a cylinder, altitude band 1..19 m."""
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "rrt-test-3d",
+            "bounds": {"min": [0, 0, 0], "max": [20, 20, 20]},
+            "altitude": [1, 19],
+            "start": [1, 1, 2],
+            "goal": [19, 19, 18],
+            "vehicle": {"radius": 0.3},
+            "obstacles": [
+                {"sphere": {"center": [7, 7, 7], "radius": 3}},
+                {"sphere": {"center": [13, 13, 13], "radius": 3}},
+                {"box": {"center": [10, 4, 10], "size": [2, 6, 16]}},
+                {"box": {"center": [4, 14, 8], "size": [6, 2, 10], "rpy_deg": [0, 0, 30]}},
+                {"cylinder": {"center": [15, 6], "radius": 2, "z": [0, 15]}},
+            ],
+        }
+    )
+
+
+def scene_3d_cluttered(seed: int = 7, n: int = 40) -> Scene:
+    """20 m cube, ``n`` random spheres kept clear of start and goal."""
+    rng = np.random.default_rng(seed)
+    start, goal = np.array([1.0, 1.0, 1.0]), np.array([19.0, 19.0, 19.0])
+    obs = []
+    while len(obs) < n:
+        c = rng.uniform(2, 18, 3)
+        r = float(rng.uniform(0.8, 2.2))
+        if min(np.linalg.norm(c - start), np.linalg.norm(c - goal)) > r + 1.5:
+            obs.append({"sphere": {"center": c.tolist(), "radius": r}})
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "rrt-test-3d-cluttered",
+            "bounds": {"min": [0, 0, 0], "max": [20, 20, 20]},
+            "start": start.tolist(),
+            "goal": goal.tolist(),
+            "vehicle": {"radius": 0.3},
+            "obstacles": obs,
+        }
+    )
+
+
+def scene_enclosed() -> Scene:
+    """The goal sits in a closed square room: no path exists."""
+    walls = [
+        {"rectangle": {"center": [150, 130], "size": [44, 4]}},
+        {"rectangle": {"center": [150, 170], "size": [44, 4]}},
+        {"rectangle": {"center": [130, 150], "size": [4, 44]}},
+        {"rectangle": {"center": [170, 150], "size": [4, 44]}},
+    ]
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "rrt-test-enclosed",
+            "bounds": {"min": [0, 0], "max": [200, 200]},
+            "start": [10, 10],
+            "goal": [150, 150],
+            "vehicle": {"radius": 1.0},
+            "obstacles": walls,
+        }
+    )
+
+
+def scene_moving() -> Scene:
+    """A disc sweeps across the straight line start -> goal while the vehicle flies it."""
+    # vehicle at 10 m/s reaches x = 50 at t = 4.5 s; the disc (r = 12) moves
+    # down through (50, 50) at that time.
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "rrt-test-moving",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [5, 50],
+            "goal": [95, 50],
+            "vehicle": {"radius": 0.5, "cruise_speed": 10.0},
+            "obstacles": [
+                {"circle": {"center": [50, 77], "radius": 12, "velocity": [0, -6]}},
+                {"circle": {"center": [75, 15], "radius": 6}},
+            ],
+        }
+    )
+
+
+# --------------------------------------------------------------------------- certificate
+
+
+def path_times(w: np.ndarray, speed: float | None) -> np.ndarray:
+    """Arrival times at the waypoints: cumulative length / speed (0 when static)."""
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w, axis=0), axis=1))])
+    return np.zeros_like(cum) if speed is None or not np.isfinite(speed) else cum / speed
+
+
+def densify(w: np.ndarray, times: np.ndarray, ds: float) -> tuple[np.ndarray, np.ndarray]:
+    pts, ts = [w[:1]], [times[:1]]
+    for a, b, ta, tb in zip(w[:-1], w[1:], times[:-1], times[1:], strict=True):
+        k = max(2, int(np.ceil(np.linalg.norm(b - a) / ds)) + 1)
+        s = np.linspace(0.0, 1.0, k)[1:]
+        pts.append(a + s[:, None] * (b - a))
+        ts.append(ta + s * (tb - ta))
+    return np.concatenate(pts), np.concatenate(ts)
+
+
+def certify_path(scene: Scene, w: np.ndarray) -> None:
+    """Independent check: clearance >= inflation at the arrival times, bounds, band, endpoints."""
+    w = np.asarray(w, float)
+    assert w.ndim == 2 and w.shape[1] == scene.dim and len(w) >= 2
+    np.testing.assert_allclose(w[0], scene.start, atol=1e-12)
+    np.testing.assert_allclose(w[-1], scene.goal, atol=1e-12)
+    moving = any(ob.moving for ob in scene.obstacles)
+    speed = scene.vehicle.cruise_speed if moving else None
+    diag = float(np.linalg.norm(scene.bounds_max - scene.bounds_min))
+    pts, ts = densify(w, path_times(w, speed), diag / 4000.0)
+    if scene.obstacles:
+        vals, _ = min_signed_distance(scene.obstacles, pts, ts)
+        assert vals.min() >= scene.inflation - 1e-9, f"clearance {vals.min()} < {scene.inflation}"
+    assert np.all(pts >= scene.bounds_min - 1e-12) and np.all(pts <= scene.bounds_max + 1e-12)
+    if scene.altitude is not None:
+        assert np.all(pts[:, 2] > scene.altitude[0]) and np.all(pts[:, 2] < scene.altitude[1])
+    # the project's own certificate as well (pitch/turn limits do not apply to a raw polyline)
+    from trajopt.certificate import certify
+
+    cert = certify(w, scene)
+    geometric = ("min_clearance", "bounds", "altitude", "start", "goal", "timing")
+    bad = [v for v in cert.violations if v.startswith(geometric)]
+    assert not bad, bad
+
+
+# --------------------------------------------------------------------------- warm-up
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm() -> None:
+    """Compile (or load from cache) once so timing assertions see no JIT."""
+    for name in PLANNERS:
+        plan(scene_2d(), name, seed=0, budget=2.0)
+        plan(scene_3d(), name, seed=0, budget=2.0)
+    plan(scene_moving(), "rrt-star", seed=0, budget=2.0)
+    plan(scene_moving(), "improved-rrt-star", seed=0, budget=2.0)
+
+
+# --------------------------------------------------------------------------- success + certificate
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+@pytest.mark.parametrize("make", [scene_2d, scene_3d], ids=["2d", "3d"])
+def test_success_rate_and_certified(name: str, make) -> None:
+    scene = make()
+    seeds = range(10)
+    ok = 0
+    for seed in seeds:
+        res = plan(scene, name, seed=seed, budget=1.0)
+        if res.status == Status.OK:
+            ok += 1
+            certify_path(scene, res.path.waypoints)
+            assert res.nodes >= 2 and res.iterations >= 1 and res.collision_checks >= 1
+            assert res.time_to_first_s is not None and res.time_to_first_s <= 1.0 + 0.05
+            assert len(res.cost_history) >= 1
+        else:
+            assert res.status == Status.TIMEOUT and res.path is None
+    assert ok >= 9, f"{name}: {ok}/10 successes"
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_cluttered_3d(name: str) -> None:
+    scene = scene_3d_cluttered()
+    ok = 0
+    for seed in range(5):
+        res = plan(scene, name, seed=seed, budget=1.0)
+        if res.status == Status.OK:
+            ok += 1
+            certify_path(scene, res.path.waypoints)
+    assert ok >= 4
+
+
+@pytest.mark.parametrize("builtin", ["paper001-2d-simple", "paper000-env1"])
+@pytest.mark.parametrize("name", PLANNERS)
+def test_builtin_scenes(builtin: str, name: str) -> None:
+    scenes = pytest.importorskip("trajopt.scenes")
+    load = getattr(scenes, "load_builtin", None)
+    if load is None:
+        pytest.skip("trajopt.scenes.load_builtin not available")
+    try:
+        scene = load(builtin)
+    except Exception as exc:  # the built-in may not exist yet
+        pytest.skip(f"built-in {builtin!r} unavailable: {exc}")
+    ok = 0
+    for seed in range(5):
+        res = plan(scene, name, seed=seed, budget=2.0)
+        if res.status == Status.OK:
+            ok += 1
+            certify_path(scene, res.path.waypoints)
+    assert ok >= 4, f"{name} on {builtin}: {ok}/5"
+
+
+# --------------------------------------------------------------------------- determinism
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_same_seed_same_path(name: str) -> None:
+    scene = scene_3d()
+    a = plan(scene, name, seed=3, budget=2.0)
+    b = plan(scene, name, seed=3, budget=2.0)
+    c = plan(scene, name, seed=4, budget=2.0)
+    assert a.status == b.status == Status.OK
+    assert np.array_equal(a.path.waypoints, b.path.waypoints)
+    assert a.iterations == b.iterations and a.nodes == b.nodes
+    assert a.collision_checks == b.collision_checks
+    assert c.status != Status.OK or not np.array_equal(a.path.waypoints, c.path.waypoints)
+
+
+def test_same_seed_same_path_budget_mode_with_iteration_limit() -> None:
+    scene = scene_2d()
+    a = plan(scene, "rrt-star", seed=5, budget=5.0, stop="budget", max_iterations=3000)
+    b = plan(scene, "rrt-star", seed=5, budget=5.0, stop="budget", max_iterations=3000)
+    assert a.iterations == b.iterations == 3000
+    assert np.array_equal(a.path.waypoints, b.path.waypoints)
+    np.testing.assert_array_equal(a.cost_history[:, 1], b.cost_history[:, 1])
+
+
+# --------------------------------------------------------------------------- timeouts
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_enclosed_goal_times_out(name: str) -> None:
+    scene = scene_enclosed()
+    budget = 0.3
+    t = time.perf_counter()
+    res = plan(scene, name, seed=1, budget=budget)
+    wall = time.perf_counter() - t
+    assert res.status == Status.TIMEOUT
+    assert res.path is None and res.length is None
+    assert wall <= budget + 0.25, wall
+    assert "no path" in res.message
+
+
+def test_node_limit_ends_run() -> None:
+    res = plan(scene_enclosed(), "rrt", seed=0, budget=5.0, max_nodes=300)
+    assert res.status == Status.TIMEOUT and res.nodes <= 300
+    assert "max_nodes" in res.message
+    assert res.time_s < 5.0
+
+
+# --------------------------------------------------------------------------- moving obstacles
+
+
+def test_moving_obstacle_blocks_the_straight_line() -> None:
+    """The test scene is meaningful: flying straight at cruise speed collides."""
+    scene = scene_moving()
+    w = np.array([scene.start, scene.goal])
+    pts, ts = densify(w, path_times(w, scene.vehicle.cruise_speed), 0.05)
+    vals, _ = min_signed_distance(scene.obstacles, pts, ts)
+    assert vals.min() < scene.inflation
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_moving_obstacle_avoided_in_space_time(name: str) -> None:
+    scene = scene_moving()
+    ok = 0
+    for seed in range(6):
+        res = plan(scene, name, seed=seed, budget=1.0, stop="first")
+        if res.status == Status.OK:
+            ok += 1
+            certify_path(scene, res.path.waypoints)
+    assert ok >= 5
+
+
+def test_moving_obstacle_rrt_star_budget_rewiring_stays_safe() -> None:
+    scene = scene_moving()
+    for seed in range(3):
+        res = plan(scene, "rrt-star", seed=seed, budget=0.4, stop="budget")
+        assert res.status == Status.OK
+        certify_path(scene, res.path.waypoints)
+        res = plan(scene, "improved-rrt-star", seed=seed, budget=0.4, stop="budget")
+        assert res.status == Status.OK
+        certify_path(scene, res.path.waypoints)
+
+
+# --------------------------------------------------------------------------- optimality
+
+
+@pytest.mark.parametrize("name", ["rrt-star", "improved-rrt-star"])
+def test_rrt_star_cost_non_increasing(name: str) -> None:
+    scene = scene_2d()
+    for seed in range(3):
+        res = plan(scene, name, seed=seed, budget=0.5, stop="budget")
+        assert res.status == Status.OK
+        h = res.cost_history
+        assert h.shape[0] >= 2
+        assert np.all(np.diff(h[:, 1]) <= 1e-12), h
+        assert np.all(np.diff(h[:, 0]) >= 0)
+        assert h[-1, 1] < h[0, 1]
+        assert res.iterations > 1000
+        # the tree cost of the final path equals the last recorded cost
+        if name == "rrt-star":
+            assert res.length == pytest.approx(h[-1, 1], rel=1e-9)
+        else:
+            assert res.length <= res.extra["unpruned_length"] + 1e-9
+            assert res.extra["unpruned_length"] == pytest.approx(h[-1, 1], rel=1e-9)
+        certify_path(scene, res.path.waypoints)
+
+
+def test_rrt_star_beats_rrt_on_average() -> None:
+    scene = scene_2d()
+    rrt = [plan(scene, "rrt", seed=s, budget=1.0).length for s in range(6)]
+    star = [plan(scene, "rrt-star", seed=s, budget=0.3, stop="budget").length for s in range(6)]
+    assert np.mean(star) < np.mean(rrt)
+    straight = float(np.linalg.norm(scene.goal - scene.start))
+    assert min(star) >= straight - 1e-9
+
+
+@pytest.mark.parametrize("bias", ["uniform-p0", "fixed", "decaying"])
+@pytest.mark.parametrize("prune_mode", ["furthest", "paper"])
+def test_improved_variants(bias: str, prune_mode: str) -> None:
+    scene = scene_3d()
+    for seed in range(3):
+        res = plan(scene, "improved-rrt-star", seed=seed, budget=1.0, bias=bias, prune_mode=prune_mode)
+        assert res.status == Status.OK
+        certify_path(scene, res.path.waypoints)
+        assert res.length <= res.extra["unpruned_length"] + 1e-9
+        assert len(res.path) <= res.extra["unpruned_waypoints"]
+
+
+def test_improved_without_prune_returns_tree_path() -> None:
+    scene = scene_2d()
+    res = plan(scene, "improved-rrt-star", seed=2, budget=1.0, prune=False)
+    assert res.status == Status.OK and "unpruned_length" not in res.extra
+    assert res.length == pytest.approx(res.cost_history[-1, 1], rel=1e-9)
+
+
+def test_goal_visible_from_start() -> None:
+    scene = scene_from_dict(
+        {
+            "version": 1,
+            "name": "open",
+            "bounds": {"min": [0, 0], "max": [10, 10]},
+            "start": [1, 1],
+            "goal": [1.4, 1.4],
+            "obstacles": [],
+        }
+    )
+    for name in PLANNERS:  # |goal - start| = 0.57 m < step = 14.1 / 20 m
+        res = plan(scene, name, seed=0, budget=0.5)
+        assert res.status == Status.OK and res.iterations == 0
+        np.testing.assert_allclose(res.path.waypoints, [[1, 1], [1.4, 1.4]])
+    far = plan(scene, "improved-rrt-star", seed=0, budget=0.5, goal_tolerance=0.1, step=0.1)
+    assert far.status == Status.OK and len(far.path) == 2  # pruned to the straight line
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_unknown_parameter_lists_valid_ones(name: str) -> None:
+    with pytest.raises(InvalidParameterError) as exc:
+        plan(scene_2d(), name, seed=0, budget=0.1, stepsize=3.0)
+    msg = str(exc.value)
+    assert "stepsize" in msg
+    for p in get_planner(name).params:
+        assert p.name in msg
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [
+        ("rrt", {"step": -1.0}),
+        ("rrt", {"step": 0.0}),
+        ("rrt", {"max_nodes": 1}),
+        ("rrt", {"max_nodes": 10.5}),
+        ("goal-rrt", {"goal_bias": 1.5}),
+        ("goal-rrt", {"goal_tolerance": -2.0}),
+        ("rrt-star", {"eta": 0.0}),
+        ("rrt-star", {"gamma_factor": -1.0}),
+        ("improved-rrt-star", {"bias": "sometimes"}),
+        ("improved-rrt-star", {"prune": "yes"}),
+        ("improved-rrt-star", {"prune_mode": "best"}),
+        ("improved-rrt-star", {"goal_bias": float("nan")}),
+    ],
+)
+def test_out_of_range_parameter(name: str, params: dict) -> None:
+    with pytest.raises(InvalidParameterError) as exc:
+        plan(scene_2d(), name, seed=0, budget=0.1, **params)
+    assert next(iter(params)) in str(exc.value)
+
+
+def test_parameters_declared() -> None:
+    for name in PLANNERS:
+        spec = get_planner(name)
+        names = {p.name for p in spec.params}
+        assert {"step", "goal_tolerance", "max_nodes"} <= names
+        assert spec.summary
+
+
+def test_explicit_step_is_used() -> None:
+    scene = scene_2d()
+    res = plan(scene, "rrt", seed=0, budget=1.0, step=5.0)
+    assert res.status == Status.OK
+    seg = np.linalg.norm(np.diff(res.path.waypoints, axis=0), axis=1)
+    assert seg[:-1].max() <= 5.0 + 1e-9
+    assert res.extra["step"] == 5.0
+
+
+# --------------------------------------------------------------------------- tree primitives
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_tree_nearest_and_near_match_brute_force(dim: int) -> None:
+    from sampling.tree import Tree, add_node, near, nearest, path_to
+
+    rng = np.random.default_rng(dim)
+    lo = np.zeros(dim)
+    hi = np.array([100.0, 50.0, 5.0][:dim])
+    tree = Tree(dim, lo, hi, cap=16)
+    tree.add_root(lo + 1)
+    for k in range(3000):
+        tree.reserve(1)
+        p = lo + rng.random(dim) * (hi - lo)
+        if k % 3 == 0:  # clustered nodes, as goal bias makes them
+            p = p * 0.1
+        add_node(tree.arrays, p, int(rng.integers(tree.n)), 0.0, 0.0, True)
+    pos = tree.arrays.pos[: tree.n]
+    out = np.zeros(tree.cap, np.int64)
+    for _ in range(500):
+        q = lo - 5 + rng.random(dim) * (hi - lo + 10)
+        d = np.linalg.norm(pos - q, axis=1)
+        assert d[nearest(tree.arrays, q)] == pytest.approx(d.min(), abs=1e-12)
+        r = float(rng.random() * 20)
+        m = near(tree.arrays, q, r, out)
+        assert set(out[:m].tolist()) == set(np.nonzero(d <= r)[0].tolist())
+    w = path_to(tree.arrays, tree.n - 1)
+    assert np.array_equal(w[0], pos[0]) and np.array_equal(w[-1], pos[-1])
+
+
+def test_tree_rewire_propagates_costs() -> None:
+    from sampling.tree import Tree, add_node, propagate, set_parent
+
+    tree = Tree(2, np.zeros(2), np.ones(2) * 10)
+    tr = tree.arrays
+    tree.add_root(np.array([0.0, 0.0]))
+    a = add_node(tr, np.array([0.0, 5.0]), 0, 5.0, 0.5, True)
+    b = add_node(tr, np.array([5.0, 5.0]), a, 10.0, 1.0, True)
+    c = add_node(tr, np.array([5.0, 8.0]), b, 13.0, 1.3, True)
+    set_parent(tr, b, 0)
+    tr.cost[b] = np.hypot(5, 5)
+    tr.time[b] = tr.cost[b] / 10.0
+    assert propagate(tr, b, 10.0, tree.work) == 1
+    assert tr.cost[c] == pytest.approx(np.hypot(5, 5) + 3.0)
+    assert tr.time[c] == pytest.approx(tr.cost[c] / 10.0)
+    assert tr.first_child[a] == -1
+
+
+def test_tree_100k_nodes_memory() -> None:
+    from sampling.tree import Tree
+
+    tree = Tree(3, np.zeros(3), np.array([20000.0, 20000.0, 2000.0]))
+    tree.reserve(100_000)
+    assert tree.cap >= 100_000
+    assert tree.nbytes() < 100e6
