@@ -193,34 +193,52 @@ def bench_cmd(
         atomic_write_text(out, text)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Console-script entry point; returns the exit code."""
+def _usage_error_types() -> tuple[type[BaseException], ...]:
+    """Usage-error classes of click and of the click copy typer may vendor."""
     import click
 
+    types: list[type[BaseException]] = [click.UsageError]
+    try:
+        from typer._click.exceptions import UsageError as VendoredUsageError
+
+        types.append(VendoredUsageError)
+    except ImportError:  # pragma: no cover - typer without a vendored click
+        pass
+    return tuple(types)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console-script entry point; returns the exit code.
+
+    0 success, 1 a planning failure or a violated certificate, 2 bad input
+    (one line on stderr, no traceback unless ``--debug``).
+    """
     args = sys.argv[1:] if argv is None else argv
     _STATE["debug"] = "--debug" in args
+    usage_errors = _usage_error_types()
     try:
         rc = app(args=args, standalone_mode=False)
     except typer.Exit as exc:
         return int(exc.exit_code)
-    except click.exceptions.Exit as exc:
-        return int(exc.exit_code)
-    except click.UsageError as exc:
+    except usage_errors as exc:
         if _STATE["debug"]:
             raise
-        print(f"trajopt: {exc.format_message()}".replace("\n", " "), file=sys.stderr)
+        message = _one_line(exc.format_message())  # type: ignore[attr-defined]
+        if message:  # empty when no arguments were given and help was shown
+            print(f"trajopt: {message}", file=sys.stderr)
         return 2
-    except click.Abort:
-        print("trajopt: aborted", file=sys.stderr)
-        return 130
     except TrajoptError as exc:
         if _STATE["debug"]:
             raise
-        print(
-            f"trajopt: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
-            file=sys.stderr,
-        )
+        print(f"trajopt: {_one_line(str(exc)) or type(exc).__name__}", file=sys.stderr)
         return 2
+    except (KeyboardInterrupt, typer.Abort):
+        print("trajopt: interrupted", file=sys.stderr)
+        return 130
     return int(rc) if isinstance(rc, int) else 0
 
 
