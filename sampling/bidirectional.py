@@ -1,1 +1,643 @@
-"""Planners (being written)."""
+"""Bidirectional planners: B-RRT (paper 001, §1.2) and RRT-Connect (Kuffner & LaValle 2000).
+
+Registered names: ``birrt``, ``rrt-connect``.  Both -- and ``sat-rrt``
+(:mod:`sampling.sat_rrt`) -- are one compiled growth loop
+(:func:`bidir_chunk`) over two :class:`sampling.tree.Tree` s, ``T_s`` rooted at
+the start and ``T_g`` rooted at the goal, with two pluggable pieces: how the
+active tree extends (straight towards a uniform sample, or along the APF
+sampling direction of SAT-RRT) and how the other tree answers (one step, or
+CONNECT).
+
+Iteration
+---------
+The trees swap roles every iteration: ``T_a`` is ``T_s`` on odd iterations
+(1st, 3rd, ...) and ``T_g`` on even ones; ``T_b`` is the other.
+
+1. Sample ``q`` uniformly in the sampling box ``[lo, hi]`` (the bounds,
+   narrowed in z to the altitude band).
+2. EXTEND ``T_a``: ``x_near = nearest(T_a, q)``,
+   ``x_new = x_near + min(1, step/|q - x_near|)(q - x_near)`` (``sat-rrt``:
+   mostly the APF step instead, :func:`sat_extend` and
+   :mod:`sampling.sat_rrt`); ``x_new`` joins ``T_a`` when the state and the
+   edge are free (below).
+3. ``T_b`` is extended towards ``a``, the newest node of ``T_a``:
+
+   * ``birrt`` (B-RRT, paper 001 §1.2): one step
+     ``b_new = steer(nearest(T_b, a), a)``, also when step 2 failed (then
+     towards the previous newest node).  The trees are *connected* when
+     ``|b_new - a| <= step`` and the joining segment is free.
+   * ``rrt-connect`` (Kuffner & LaValle 2000, "RRT-Connect: an efficient
+     approach to single-query path planning", ICRA): only when step 2 was not
+     *Trapped*, CONNECT -- repeated EXTEND of ``T_b`` towards ``a`` until it is
+     *Reached* (connected) or *Trapped* (an edge is blocked).  Repeated
+     nearest-neighbour queries are not needed: each new node is closer to
+     ``a`` than the first nearest node, hence the nearest itself.
+
+4. Swap ``T_a`` and ``T_b``.
+
+Space-time validity (moving obstacles)
+--------------------------------------
+A state of ``T_s`` is checked at its arrival time ``t = cost / problem.speed``
+(``speed = inf`` in static scenes, every ``t = 0``) and every edge with
+``segment_free_nb(data, a, b, t_a, t_b)``.  For ``T_g`` the arrival times are
+unknown until the trees connect (they depend on the length of the start-side
+branch), so ``T_g`` is grown against an *estimate*: a node at cost-to-go
+``g`` (path length to the goal along ``T_g``) is timed
+``tau = max(0, T_hat - g / speed)`` with ``T_hat = |goal - start| / speed``,
+the straight-line flight time -- exact when the joined path is the straight
+line, and consistent along each branch (consecutive nodes differ by the
+edge's flight time).  When the trees meet, at ``s`` in ``T_s`` and ``g`` in
+``T_g``, the joined path is **re-validated in space-time** with its true
+times: the joining segment from ``time(s)``, and every goal-side edge from
+``y`` to its parent at ``(cost(s) + |s - g| + g_g - g_y) / speed``.  If an
+edge fails, the connection is rejected (``extra["st_rejections"]``) and the
+validated prefix of the goal branch -- the nodes the vehicle does reach
+safely at those times -- is *grafted* onto ``T_s`` with its true costs
+(``extra["grafted"]``, at most ``max_chain`` nodes), so ``T_s`` advances along
+it and the failing edge, now a start-side edge with true times, is never
+proposed again through that branch.  Growth continues.  The returned path is
+therefore free at its own arrival times, always.
+
+Time budget and statistics
+--------------------------
+As in :mod:`sampling.tree`: compiled chunks, the budget counted after JIT
+warm-up (``time_to_first_s`` too), randomness pre-drawn (``d + 1`` uniforms
+per iteration: the sample and SAT-RRT's step choice), so the same seed gives
+the same path.  When the start and the goal are within one step and the
+segment between them is free (at its true times) the straight segment is
+returned after 0 iterations.  ``stop="budget"`` is the same as ``"first"``
+(these planners do not improve a solution).  ``iterations`` counts samples,
+``nodes`` the nodes of both trees (grafted nodes included),
+``collision_checks`` the calls of the point and segment kernels.  Without a
+connection when the budget (or ``max_nodes`` / ``max_iterations``) ends:
+status ``timeout``, no path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from sampling.apf import amplify_nb, apf_direction_nb
+from sampling.api import PlannerOutput, Problem
+from sampling.registry import Param, register_planner
+from sampling.rrt import default_step
+from sampling.tree import (
+    META_CAP,
+    META_N,
+    ChunkClock,
+    RandomStream,
+    Tree,
+    TreeArrays,
+    add_node,
+    dist,
+    nearest,
+    steer,
+)
+from trajopt.core.status import Status
+from trajopt.world.kernels import first_hit_nb, point_free_nb, segment_free_nb
+
+__all__ = ["BidirConfig", "run_bidirectional"]
+
+# modes of the compiled loop
+MODE_BRRT, MODE_CONNECT, MODE_SAT = 0, 1, 2
+
+# int64 loop state (``cnt``)
+C_ITER, C_CHECKS, C_SWAP, C_JOINS, C_REJECT, C_GRAFT, C_AMP, C_APF, C_NEW_S, C_NEW_G = range(10)
+C_S, C_G = 10, 11  # the connection found (node of T_s, node of T_g)
+C_FALLBACK = 12
+_N_CNT = 13
+
+# float64 parameters (``prm``)
+P_STEP, P_SPEED, P_THAT, P_ALPHA, P_D0, P_KS, P_KD, P_RHO, P_LAM, P_CAP, P_GAMMA = range(11)
+_N_PRM = 11
+
+# int64 parameters (``iprm``)
+I_MODE, I_CONNECT, I_ATTRACT_NEWEST, I_MAX_CHAIN, I_FROM_NEWEST, I_COMBINE, I_FALLBACK = range(7)
+_N_IPRM = 7
+
+# SAT-RRT direction combination
+COMBINE_SUM, COMBINE_MIXTURE = 0, 1
+
+# chunk status
+RUNNING, FOUND, NEED_ROOM = 0, 1, 2
+
+
+# ----------------------------------------------------------------------------
+# compiled loop
+# ----------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def node_time(is_goal: bool, cost: float, speed: float, t_hat: float) -> float:
+    """Time stamp of a node: ``cost / speed`` in ``T_s``; ``max(0, T_hat - cost / speed)`` in ``T_g``.
+
+    ``cost`` is the cost-to-come in ``T_s`` and the cost-to-go in ``T_g`` (m);
+    0 when ``speed`` is infinite (static scene).
+    """
+    if not math.isfinite(speed):
+        return 0.0
+    if is_goal:
+        t = t_hat - cost / speed
+        return t if t > 0.0 else 0.0
+    return cost / speed
+
+
+@njit(cache=True)
+def extend_edge(
+    data: Any, tr: TreeArrays, is_goal: bool, i: int, x: np.ndarray, speed: float, t_hat: float,
+    cnt: np.ndarray,
+) -> int:
+    """Add ``x`` under node ``i`` if the state and the edge are free; return its index or -1.
+
+    The state is checked at its time stamp (:func:`node_time`), the edge
+    ``pos[i] -> x`` with the times of both ends.
+    """
+    c = tr.cost[i] + dist(tr.pos[i], x)
+    t = node_time(is_goal, c, speed, t_hat)
+    cnt[C_CHECKS] += 1
+    if not point_free_nb(data, x, t):
+        return -1
+    cnt[C_CHECKS] += 1
+    if not segment_free_nb(data, tr.pos[i], x, tr.time[i], t):
+        return -1
+    return add_node(tr, x, i, c, t, True)
+
+
+@njit(cache=True)
+def join_trees(
+    data: Any, ts: TreeArrays, tg: TreeArrays, s: int, g: int, speed: float, max_chain: int,
+    cnt: np.ndarray,
+) -> int:
+    """Try to connect ``s`` (in ``T_s``) to ``g`` (in ``T_g``), validated at the true times.
+
+    Returns
+    -------
+    int
+        1: connected (``cnt[C_S], cnt[C_G]`` set); 0: the joining segment is
+        free but a goal-side edge is not at its true time (rejected, the
+        validated prefix grafted onto ``T_s``); -1: the joining segment is
+        blocked.
+    """
+    cnt[C_JOINS] += 1
+    ps = ts.pos[s]
+    pg = tg.pos[g]
+    lj = dist(ps, pg)
+    finite = math.isfinite(speed)
+    t0 = ts.time[s]
+    t1 = t0 + lj / speed if finite else 0.0
+    if lj > 0.0:
+        cnt[C_CHECKS] += 1
+        if not segment_free_nb(data, ps, pg, t0, t1):
+            return -1
+    bad = -1
+    if finite:
+        base = ts.cost[s] + lj + tg.cost[g]  # total path length
+        y = g
+        while tg.parent[y] >= 0:
+            p = tg.parent[y]
+            cnt[C_CHECKS] += 1
+            if not segment_free_nb(
+                data, tg.pos[y], tg.pos[p], (base - tg.cost[y]) / speed, (base - tg.cost[p]) / speed
+            ):
+                bad = y
+                break
+            y = p
+    if bad < 0:
+        cnt[C_S] = s
+        cnt[C_G] = g
+        return 1
+    cnt[C_REJECT] += 1
+    if lj > 0.0:  # graft (a zero-length join means this branch was grafted already)
+        prev = s
+        y = g
+        n = 0
+        while n < max_chain:
+            c = ts.cost[prev] + dist(ts.pos[prev], tg.pos[y])
+            prev = add_node(ts, tg.pos[y], prev, c, c / speed, True)
+            n += 1
+            if y == bad:
+                break
+            y = tg.parent[y]
+        cnt[C_GRAFT] += n
+        cnt[C_NEW_S] = prev
+    return 0
+
+
+@njit(cache=True)
+def random_extend(
+    data: Any, tr: TreeArrays, is_goal: bool, i: int, q: np.ndarray, step: float, speed: float,
+    t_hat: float, cnt: np.ndarray, x: np.ndarray,
+) -> int:
+    """RRT's EXTEND: ``x = steer(pos[i], q)`` added under ``i`` if free; index or -1."""
+    if steer(tr.pos[i], q, step, x) <= 0.0:
+        return -1
+    return extend_edge(data, tr, is_goal, i, x, speed, t_hat, cnt)
+
+
+@njit(cache=True)
+def sat_extend(
+    data: Any,
+    ts: TreeArrays,
+    ta: TreeArrays,
+    a_goal: bool,
+    inear: int,
+    q: np.ndarray,
+    coin: float,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    prm: np.ndarray,
+    iprm: np.ndarray,
+    cnt: np.ndarray,
+    amp: np.ndarray,
+    amp_iter: np.ndarray,
+    ibuf: np.ndarray,
+    dbuf: np.ndarray,
+    gbuf: np.ndarray,
+    x: np.ndarray,
+    fdir: np.ndarray,
+) -> int:
+    """SAT-RRT's extension of ``T_a`` (see :mod:`sampling.sat_rrt`); new node index or -1.
+
+    ``combine="mixture"``: the random step (towards ``q`` from ``inear``) with
+    probability ``alpha`` (``coin < alpha``), else the APF step
+    ``p_current + delta F/|F|``; ``combine="sum"``: always the step along
+    ``alpha d_random + (1 - alpha) F/|F|``.  A blocked APF step amplifies the
+    obstacle hit first and, with ``fallback``, is replaced by the random step.
+    """
+    d = q.shape[0]
+    step = prm[P_STEP]
+    speed = prm[P_SPEED]
+    t_hat = prm[P_THAT]
+    alpha = prm[P_ALPHA]
+    mixture = iprm[I_COMBINE] == COMBINE_MIXTURE
+    if mixture and coin < alpha:
+        return random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
+    ic = inear
+    if iprm[I_FROM_NEWEST] != 0:
+        ic = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
+    pc = ta.pos[ic]
+    target = goal
+    if a_goal:
+        target = ts.pos[cnt[C_NEW_S]] if iprm[I_ATTRACT_NEWEST] != 0 else start
+    cnt[C_APF] += 1
+    apf_direction_nb(
+        data, pc, ta.time[ic], target, prm[P_D0], prm[P_KS], prm[P_KD], prm[P_RHO],
+        amp, amp_iter, prm[P_GAMMA], cnt[C_ITER], ibuf, dbuf, gbuf, fdir,
+    )
+    if not mixture:  # the paper's vector sum
+        nr = dist(q, pc)
+        for j in range(d):
+            dr = (q[j] - pc[j]) / nr if nr > 0.0 else 0.0
+            fdir[j] = alpha * dr + (1.0 - alpha) * fdir[j]
+    nd = 0.0
+    for j in range(d):
+        nd += fdir[j] * fdir[j]
+    nd = math.sqrt(nd)
+    anew = -1
+    if nd > 1e-12:
+        for j in range(d):
+            x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
+        lx = dist(pc, x)
+        if lx > 0.0:
+            anew = extend_edge(data, ta, a_goal, ic, x, speed, t_hat, cnt)
+            if anew < 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
+                tx = node_time(a_goal, ta.cost[ic] + lx, speed, t_hat)
+                _s, j = first_hit_nb(data, pc, x, ta.time[ic], tx)
+                if j >= 0:
+                    amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA],
+                               cnt[C_ITER])
+                    cnt[C_AMP] += 1
+    else:  # no force (e.g. at the attractor): no guided direction, take the random step
+        return random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
+    if anew < 0 and iprm[I_FALLBACK] != 0:
+        cnt[C_FALLBACK] += 1
+        anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
+    return anew
+
+
+@njit(cache=True)
+def bidir_chunk(
+    ts: TreeArrays,
+    tg: TreeArrays,
+    data: Any,
+    U: np.ndarray,
+    k_iter: int,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    prm: np.ndarray,
+    iprm: np.ndarray,
+    cnt: np.ndarray,
+    amp: np.ndarray,
+    amp_iter: np.ndarray,
+    ibuf: np.ndarray,
+    dbuf: np.ndarray,
+    gbuf: np.ndarray,
+) -> tuple[int, int]:
+    """Run up to ``k_iter`` iterations; return ``(used, status)``.
+
+    ``status`` is ``FOUND`` (connection in ``cnt[C_S], cnt[C_G]``),
+    ``NEED_ROOM`` (a tree has less than ``2 max_chain + 4`` free slots: reserve
+    and call again; ``used`` rows were consumed) or ``RUNNING``.  ``U`` holds
+    ``k_iter`` rows of ``d + 1`` uniforms (the sample, SAT-RRT's step choice).
+    All loop state is in ``cnt`` and the amplification arrays, so chunks
+    compose.  Preconditions: both trees have a root; ``cnt[C_NEW_S]``,
+    ``cnt[C_NEW_G]`` index nodes of them.
+    """
+    d = lo.shape[0]
+    step = prm[P_STEP]
+    speed = prm[P_SPEED]
+    t_hat = prm[P_THAT]
+    mode = iprm[I_MODE]
+    connect = iprm[I_CONNECT] != 0
+    max_chain = iprm[I_MAX_CHAIN]
+    need = 2 * max_chain + 4
+    q = np.empty(d)
+    x = np.empty(d)
+    fdir = np.empty(d)
+    for it in range(k_iter):
+        if (ts.meta[META_CAP] - ts.meta[META_N] < need
+                or tg.meta[META_CAP] - tg.meta[META_N] < need):
+            return it, NEED_ROOM
+        cnt[C_ITER] += 1
+        a_goal = cnt[C_SWAP] == 1
+        cnt[C_SWAP] = 1 - cnt[C_SWAP]
+        ta = tg if a_goal else ts
+        tb = ts if a_goal else tg
+        for j in range(d):
+            q[j] = lo[j] + U[it, j] * (hi[j] - lo[j])
+        # --- 2. extend T_a
+        inear = nearest(ta, q)
+        if mode == MODE_SAT:
+            anew = sat_extend(
+                data, ts, ta, a_goal, inear, q, U[it, d], lo, hi, start, goal, prm, iprm, cnt,
+                amp, amp_iter, ibuf, dbuf, gbuf, x, fdir,
+            )
+        else:
+            anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
+        if anew >= 0:
+            if a_goal:
+                cnt[C_NEW_G] = anew
+            else:
+                cnt[C_NEW_S] = anew
+        elif connect:
+            continue
+        # --- 3. extend T_b towards the newest node of T_a
+        an = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
+        tgt = ta.pos[an]
+        b = nearest(tb, tgt)
+        steps = max_chain if connect else 1
+        while True:
+            if dist(tb.pos[b], tgt) <= step:
+                s = b if a_goal else an
+                g = an if a_goal else b
+                r = join_trees(data, ts, tg, s, g, speed, max_chain, cnt)
+                if r == 1:
+                    return it + 1, FOUND
+                break
+            if steps == 0:
+                break
+            steer(tb.pos[b], tgt, step, x)
+            nb = extend_edge(data, tb, not a_goal, b, x, speed, t_hat, cnt)
+            if nb < 0:
+                break
+            if a_goal:
+                cnt[C_NEW_S] = nb
+            else:
+                cnt[C_NEW_G] = nb
+            b = nb
+            steps -= 1
+    return k_iter, RUNNING
+
+
+# ----------------------------------------------------------------------------
+# Python driver
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BidirConfig:
+    """Settings of one run of :func:`bidir_chunk` (built by the planners).
+
+    Attributes
+    ----------
+    mode : int
+        ``MODE_BRRT``, ``MODE_CONNECT`` or ``MODE_SAT``.
+    connect : bool
+        ``T_b`` answers with CONNECT (and not after a trapped ``T_a``) instead
+        of one step.
+    step : float or None
+        Edge length (m); ``None`` -> :func:`sampling.rrt.default_step`.
+    max_nodes : int
+        Size limit of each tree.
+    max_iterations : int
+        Iteration limit, 0 = none.
+    sat : dict
+        SAT-RRT settings, ``MODE_SAT`` only (built by
+        :func:`sampling.sat_rrt.sat_config`): ``alpha, d0, kappa_sparse,
+        kappa_dense, rho_threshold, lam, cap, gamma`` (floats) and
+        ``attract_newest, from_newest, mixture, fallback`` (bools).
+    """
+
+    mode: int
+    connect: bool
+    step: float | None
+    max_nodes: int
+    max_iterations: int = 0
+    sat: dict[str, Any] = field(default_factory=dict)
+
+
+def _branch(tree: Tree, i: int) -> np.ndarray:
+    """Positions from node ``i`` up to the root of ``tree``, shape (k, d)."""
+    return tree.path_to(i)[::-1]
+
+
+def run_bidirectional(
+    problem: Problem, rng: np.random.Generator, budget: float, cfg: BidirConfig
+) -> tuple[PlannerOutput, Tree, Tree]:
+    """Grow ``T_s`` and ``T_g`` until they connect or the budget / limits end.
+
+    Parameters
+    ----------
+    problem : Problem
+    rng : numpy.random.Generator
+    budget : float
+        Seconds, counted after JIT warm-up.
+    cfg : BidirConfig
+
+    Returns
+    -------
+    (PlannerOutput, Tree, Tree)
+        The output -- ``ok`` with the waypoints ``start, ..., goal`` (shape
+        (k, d), m), or ``timeout`` without a path -- and the trees ``T_s``,
+        ``T_g`` for inspection.
+    """
+    d = problem.dim
+    lo = np.ascontiguousarray(problem.lo, dtype=float)
+    hi = np.ascontiguousarray(problem.hi, dtype=float)
+    start = np.ascontiguousarray(problem.start, dtype=float)
+    goal = np.ascontiguousarray(problem.goal, dtype=float)
+    step = float(cfg.step) if cfg.step is not None else default_step(problem)
+    speed = float(problem.speed)
+    t_hat = float(np.linalg.norm(goal - start)) / speed if math.isfinite(speed) else 0.0
+    data = problem.checker.data
+    max_chain = math.ceil(float(np.linalg.norm(hi - lo)) / step) + 2
+    prm = np.zeros(_N_PRM)
+    prm[P_STEP] = step
+    prm[P_SPEED] = speed
+    prm[P_THAT] = t_hat
+    iprm = np.zeros(_N_IPRM, np.int64)
+    iprm[I_MODE] = cfg.mode
+    iprm[I_CONNECT] = int(cfg.connect)
+    iprm[I_MAX_CHAIN] = max_chain
+    if cfg.mode == MODE_SAT:
+        sat = cfg.sat
+        for key, idx in (("alpha", P_ALPHA), ("d0", P_D0), ("kappa_sparse", P_KS),
+                         ("kappa_dense", P_KD), ("rho_threshold", P_RHO), ("lam", P_LAM),
+                         ("cap", P_CAP), ("gamma", P_GAMMA)):
+            prm[idx] = float(sat[key])
+        iprm[I_ATTRACT_NEWEST] = int(bool(sat["attract_newest"]))
+        iprm[I_FROM_NEWEST] = int(bool(sat["from_newest"]))
+        iprm[I_COMBINE] = COMBINE_MIXTURE if sat["mixture"] else COMBINE_SUM
+        iprm[I_FALLBACK] = int(bool(sat["fallback"]))
+    n_obs = int(problem.checker.packed.n) if cfg.mode == MODE_SAT else 0
+    amp = np.ones(n_obs)
+    amp_iter = np.zeros(n_obs, np.int64)
+    m = max(1, min(int(problem.checker.packed.n), 64))
+    ibuf = np.zeros(m, np.int64)
+    dbuf = np.zeros(m)
+    gbuf = np.zeros((m, d))
+    cnt = np.zeros(_N_CNT, np.int64)
+
+    ts = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
+    tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
+    ts.add_root(start, 0.0)
+    tg.add_root(goal, t_hat)
+    stream = RandomStream(rng, d + 1)
+
+    def chunk(u: np.ndarray, k: int) -> tuple[int, int]:
+        return bidir_chunk(
+            ts.arrays, tg.arrays, data, u, k, lo, hi, start, goal, prm, iprm, cnt, amp, amp_iter,
+            ibuf, dbuf, gbuf,
+        )
+
+    chunk(np.zeros((0, d + 1)), 0)  # JIT warm-up (compilation or cache load), not charged
+    clock = ChunkClock(budget)
+    need = 2 * max_chain + 4
+    found = False
+    t_first: float | None = None
+    message = "time budget spent"
+    if float(np.linalg.norm(goal - start)) <= step:  # the roots see each other
+        found = join_trees(data, ts.arrays, tg.arrays, 0, 0, speed, max_chain, cnt) == 1
+        t_first = clock.now() if found else None
+    while not found:
+        if clock.expired():
+            break
+        if cfg.max_iterations and clock.iterations >= cfg.max_iterations:
+            message = "max_iterations reached"
+            break
+        k = clock.next_chunk()
+        if cfg.max_iterations:
+            k = min(k, cfg.max_iterations - clock.iterations)
+        if ts.reserve(min(k, 4096) + need) < need or tg.reserve(min(k, 4096) + need) < need:
+            message = "max_nodes reached"
+            break
+        u = stream.block(k)
+        used, status = chunk(u, k)
+        stream.consume(used)
+        t_end = clock.record(used)
+        if status == FOUND:
+            found = True
+            t_first = t_end
+            break
+    waypoints = None
+    extra: dict[str, Any] = {
+        "step": step,
+        "nodes_start": ts.n,
+        "nodes_goal": tg.n,
+        "joins_tried": int(cnt[C_JOINS]),
+        "st_rejections": int(cnt[C_REJECT]),
+        "grafted": int(cnt[C_GRAFT]),
+        "t_hat_s": t_hat,
+    }
+    if cfg.mode == MODE_SAT:
+        extra["apf_evaluations"] = int(cnt[C_APF])
+        extra["amplifications"] = int(cnt[C_AMP])
+        extra["fallback_steps"] = int(cnt[C_FALLBACK])
+        extra["d0"] = float(prm[P_D0])
+    cost_history: list[tuple[float, float]] = []
+    if found:
+        s, g = int(cnt[C_S]), int(cnt[C_G])
+        head = ts.path_to(s)
+        tail = _branch(tg, g)
+        if np.array_equal(head[-1], tail[0]):
+            tail = tail[1:]
+        waypoints = np.concatenate([head, tail])
+        length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
+        cost_history.append((float(t_first or 0.0), length))
+    else:
+        extra["message"] = f"no path: {message}"
+    out = PlannerOutput(
+        status=Status.OK if found else Status.TIMEOUT,
+        waypoints=waypoints,
+        iterations=int(cnt[C_ITER]),
+        nodes=ts.n + tg.n,
+        collision_checks=int(cnt[C_CHECKS]),
+        time_to_first_s=t_first,
+        cost_history=cost_history,
+        extra=extra,
+    )
+    return out, ts, tg
+
+
+# ----------------------------------------------------------------------------
+# registered planners
+# ----------------------------------------------------------------------------
+
+#: Parameters shared by the bidirectional planners.
+COMMON_PARAMS = (
+    Param("step", None, "m", lo=0.0, lo_open=True,
+          doc="edge length delta; default 1/20 of the sampling-box diagonal"),
+    Param("max_nodes", 200_000, "1", lo=2, doc="size limit of each tree"),
+    Param("max_iterations", 0, "1", lo=0, doc="iteration limit, 0 = none (budget only)"),
+)
+
+
+@register_planner("birrt", params=COMMON_PARAMS,
+                  summary="B-RRT (paper 001 §1.2): two trees, one step each per iteration")
+def plan_birrt(
+    problem: Problem, rng: np.random.Generator, budget: float, stop: str, params: dict[str, Any]
+) -> PlannerOutput:
+    """B-RRT as paper 001 §1.2 describes it (see the module docstring).
+
+    Each iteration extends one tree a step towards a uniform sample and the
+    other a step towards the first tree's newest node; the trees swap roles.
+    ``stop`` is ignored (the first connection is returned).
+    """
+    cfg = BidirConfig(MODE_BRRT, False, params["step"], params["max_nodes"],
+                      params["max_iterations"])
+    return run_bidirectional(problem, rng, budget, cfg)[0]
+
+
+@register_planner("rrt-connect", params=COMMON_PARAMS,
+                  summary="RRT-Connect (Kuffner & LaValle 2000): EXTEND + greedy CONNECT")
+def plan_rrt_connect(
+    problem: Problem, rng: np.random.Generator, budget: float, stop: str, params: dict[str, Any]
+) -> PlannerOutput:
+    """RRT-Connect (Kuffner & LaValle 2000), see the module docstring.
+
+    EXTEND one tree towards a uniform sample; unless trapped, CONNECT the
+    other greedily (repeated steps) to the new node; swap.  ``stop`` is
+    ignored (the first connection is returned).
+    """
+    cfg = BidirConfig(MODE_CONNECT, True, params["step"], params["max_nodes"],
+                      params["max_iterations"])
+    return run_bidirectional(problem, rng, budget, cfg)[0]
