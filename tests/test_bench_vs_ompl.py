@@ -1,0 +1,326 @@
+"""The OMPL peer, the resumable run records and the ``vs-ompl`` suite."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from trajopt.bench import records as rec_mod
+from trajopt.bench.records import RunLog, json_safe
+from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
+
+
+def _tiny_scene():
+    from trajopt.world.scene import scene_from_dict
+
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "tiny-wall",
+            "bounds": {"min": [0, 0, 0], "max": [10, 10, 10]},
+            "start": [1, 1, 1],
+            "goal": [9, 9, 9],
+            "vehicle": {"radius": 0.3},
+            "obstacles": [{"box": {"center": [5, 5, 5], "size": [1, 8, 8]}}],
+        }
+    )
+
+
+# --------------------------------------------------------------------------- #
+# ompl_plan
+# --------------------------------------------------------------------------- #
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    from sampling.api import Problem
+
+    scene = _tiny_scene()
+    return scene, Problem.from_scene(scene)
+
+
+def test_ompl_plan_rrtconnect_smoke(tiny):
+    pytest.importorskip("ompl")
+    from trajopt.bench.ompl_peer import exact_check, ompl_plan
+
+    scene, problem = tiny
+    out = ompl_plan(scene, "RRTConnect", seed=0, budget=2.0, problem=problem)
+    assert out["status"] == "ok"
+    path = out["path"]
+    assert path.shape[1] == 3 and len(path) >= 2
+    np.testing.assert_allclose(path[0], scene.start)
+    np.testing.assert_allclose(path[-1], scene.goal)
+    straight = float(np.linalg.norm(scene.goal - scene.start))
+    assert out["length"] >= straight - 1e-9
+    assert out["time_to_first_s"] is not None and 0 < out["time_to_first_s"] <= 2.5
+    assert out["nodes"] >= 2 and out["validity_calls"] > 0
+    assert out["step_m"] == pytest.approx(scene.inflation)
+    assert out["exact_valid"] == (exact_check(problem.checker, path) == 0)
+    # OMPL's discrete motion checks at step = rho bound the entry into the margin by the sagitta
+    rho = scene.inflation
+    assert out["min_clearance_m"] >= -(rho - math.sqrt(rho**2 - rho**2 / 4)) - 1e-9
+    # the same seed gives the same path
+    again = ompl_plan(scene, "RRTConnect", seed=0, budget=2.0, problem=problem)
+    np.testing.assert_allclose(again["path"], path)
+    # the two callbacks are the same test: the same decisions, the same path
+    slow = ompl_plan(scene, "RRTConnect", seed=0, budget=2.0, problem=problem, callback="is_free")
+    np.testing.assert_allclose(slow["path"], path)
+
+
+def test_ompl_plan_optimal_first_and_budget(tiny):
+    pytest.importorskip("ompl")
+    from trajopt.bench.ompl_peer import ompl_plan
+
+    scene, problem = tiny
+    first = ompl_plan(scene, "RRTstar", seed=1, budget=2.0, stop="first", problem=problem)
+    assert first["status"] == "ok"
+    assert first["time_to_first_s"] is not None and first["time_to_first_s"] < 1.5
+    full = ompl_plan(
+        scene, "BITstar", seed=1, budget=0.2, stop="budget", simplify=True, problem=problem
+    )
+    assert full["status"] == "ok"
+    assert full["time_to_first_s"] is None  # not observable through the bindings
+    assert full["time_s"] >= 0.19
+    assert full["length"] <= full["length_raw"] + 1e-9
+    assert full["simplify_time_s"] is not None
+    rho = scene.inflation
+    assert full["min_clearance_m"] >= -(rho - math.sqrt(rho**2 - rho**2 / 4)) - 1e-9
+
+
+def test_ompl_plan_rejects_bad_input(tiny):
+    pytest.importorskip("ompl")
+    from trajopt.bench.ompl_peer import ompl_plan
+
+    scene, problem = tiny
+    with pytest.raises(InvalidParameterError, match="budget"):
+        ompl_plan(scene, "RRTConnect", budget=-1.0, problem=problem)
+    with pytest.raises(InvalidParameterError, match="stop"):
+        ompl_plan(scene, "RRTConnect", stop="never", problem=problem)
+    with pytest.raises(InvalidParameterError, match="step"):
+        ompl_plan(scene, "RRTConnect", step=0.0, problem=problem)
+    with pytest.raises(InvalidParameterError, match="callback"):
+        ompl_plan(scene, "RRTConnect", callback="numpy", problem=problem)
+    with pytest.raises(BackendUnavailableError, match="NoSuchPlanner"):
+        ompl_plan(scene, "NoSuchPlanner", problem=problem)
+
+
+def test_ompl_missing_says_how_to_install(monkeypatch):
+    from trajopt.bench import ompl_peer
+
+    monkeypatch.setitem(sys.modules, "ompl", None)  # makes `from ompl import ...` fail
+    assert not ompl_peer.ompl_available()
+    with pytest.raises(BackendUnavailableError, match=r"pip install 'trajopt-uav\[bench\]'"):
+        ompl_peer.ompl_plan(_tiny_scene())
+
+
+def test_sampled_clearance(tiny):
+    from trajopt.bench.ompl_peer import sampled_clearance
+
+    _, problem = tiny
+    through = np.array([[1.0, 1.0, 1.0], [9.0, 9.0, 9.0]])  # straight through the wall
+    assert sampled_clearance(problem.checker, through, 0.01) < -0.4
+    around = np.array([[1.0, 1.0, 1.0], [1.0, 9.7, 9.7], [9.0, 9.0, 9.0]])  # over the wall edge
+    # nearest approach to the wall's top edge (x = 5.5, y = z = 9) at t = 73.96 / 129.96 of
+    # the last segment: distance sqrt((8t - 4.5)^2 + 2 (0.7 (1 - t))^2) = 0.4298, minus R = 0.3
+    c = sampled_clearance(problem.checker, around, 0.01)
+    assert c == pytest.approx(0.1298, abs=2e-3)
+
+
+def test_motion_step_is_the_inflation_by_default():
+    from trajopt.bench.ompl_peer import motion_step
+
+    scene = _tiny_scene()
+    extent = float(np.linalg.norm(scene.bounds_max - scene.bounds_min))
+    step, frac = motion_step(scene, extent)
+    assert step == pytest.approx(0.3)
+    assert frac == pytest.approx(0.3 / extent)
+    assert motion_step(scene, extent, step=0.1)[0] == pytest.approx(0.1)
+
+
+# --------------------------------------------------------------------------- #
+# RunLog: resumable JSON lines
+# --------------------------------------------------------------------------- #
+
+
+def _lines(path):
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def test_runlog_interrupt_and_resume_loses_nothing(tmp_path):
+    path = tmp_path / "sub" / "runs.jsonl"
+    keys = [f"k{i}" for i in range(6)]
+    calls: list[str] = []
+
+    def work(key, interrupt_at=None):
+        def fn():
+            if key == interrupt_at:
+                raise KeyboardInterrupt
+            calls.append(key)
+            return {"value": int(key[1:]) ** 2}
+
+        return fn
+
+    log = RunLog(path)
+    with pytest.raises(KeyboardInterrupt):
+        for k in keys:
+            log.run(k, work(k, interrupt_at="k3"))
+    assert calls == ["k0", "k1", "k2"]
+    assert [r["key"] for r in _lines(path)] == ["k0", "k1", "k2"]
+
+    resumed = RunLog(path)
+    assert len(resumed) == 3
+    got = [resumed.run(k, work(k)) for k in keys]
+    assert calls == ["k0", "k1", "k2", "k3", "k4", "k5"]  # nothing ran twice
+    assert [g["value"] for g in got] == [i * i for i in range(6)]
+    stored = _lines(path)
+    assert sorted(r["key"] for r in stored) == keys  # no duplicates, none lost
+
+    # a third pass runs nothing at all
+    again = RunLog(path)
+    for k in keys:
+        again.run(k, work(k, interrupt_at=k))  # would raise if called
+    assert len(_lines(path)) == 6
+
+
+def test_runlog_torn_last_line_and_duplicates(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    log = RunLog(path)
+    log.append({"key": "a", "x": 1})
+    with open(path, "a") as fh:
+        fh.write('{"key": "b", "x"')  # a writer killed mid-line
+    log2 = RunLog(path)
+    assert log2.skipped_lines == 1 and "a" in log2 and "b" not in log2
+    log2.append({"key": "b", "x": 2})
+    log2.append({"key": "b", "x": 3})  # duplicate: not written
+    log3 = RunLog(path)
+    assert log3.get("b")["x"] == 2 and len(log3) == 2
+    assert log3.skipped_lines == 1
+    with pytest.raises(ValueError, match="key"):
+        log3.append({"x": 1})
+    fresh = RunLog(path, fresh=True)
+    assert len(fresh) == 0 and not path.exists()
+
+
+def test_json_safe():
+    out = json_safe(
+        {"a": np.float64(1.5), "b": np.int64(2), "c": np.array([1, 2]), "d": math.inf,
+         "e": np.bool_(True), "f": (np.nan, None, "s")}
+    )
+    assert out == {"a": 1.5, "b": 2, "c": [1, 2], "d": None, "e": True, "f": [None, None, "s"]}
+    json.dumps(out, allow_nan=False)
+
+
+def test_default_path():
+    p = rec_mod.default_path("vs-ompl", quick=True, root="/x")
+    assert str(p) == "/x/trajopt-out/bench/vs-ompl-quick.jsonl"
+
+
+# --------------------------------------------------------------------------- #
+# The suite's runner and statistics
+# --------------------------------------------------------------------------- #
+
+
+def test_runner_resumes_per_seed(tmp_path, monkeypatch):
+    from trajopt.bench import vs_ompl
+
+    calls: list[int] = []
+
+    def fake(bench, planner, seed, budget, stop):
+        if seed == 2 and not calls.count(-1):
+            calls.append(-1)
+            raise KeyboardInterrupt
+        calls.append(seed)
+        return {"status": "ok", "time_to_first_s": 0.01 * (seed + 1), "nodes": 10 + seed}
+
+    monkeypatch.setattr(vs_ompl, "ours_record", fake)
+    monkeypatch.setattr(vs_ompl.Runner, "_warmup", lambda *a: None)
+    bench = vs_ompl.Bench(_tiny_scene(), "tiny")
+    path = tmp_path / "r.jsonl"
+    with pytest.raises(KeyboardInterrupt):
+        vs_ompl.Runner(RunLog(path), seeds=5).seeds_of(bench, "trajopt", "rrt", "first", 1.0)
+    runner = vs_ompl.Runner(RunLog(path), seeds=5)
+    recs = runner.seeds_of(bench, "trajopt", "rrt", "first", 1.0)
+    assert [c for c in calls if c >= 0] == [0, 1, 2, 3, 4]
+    assert runner.ran == 3 and runner.recalled == 2
+    assert [r["nodes"] for r in recs] == [10, 11, 12, 13, 14]
+    keys = [r["key"] for r in _lines(path)]
+    assert len(keys) == len(set(keys)) == 5
+    assert all(f"@{bench.fp}|" in k for k in keys)
+    # another budget is another configuration
+    other = vs_ompl.run_key(bench, "trajopt", "rrt", "first", 2.0, 0)
+    assert other not in keys
+
+
+def test_statistics_count_failures_as_inf():
+    from trajopt.bench.vs_ompl import median_of, median_time, successes
+
+    recs = [
+        {"status": "ok", "time_to_first_s": 0.1, "nodes": 5},
+        {"status": "timeout", "time_to_first_s": None, "nodes": 900},
+        {"status": "ok", "time_to_first_s": 0.3, "nodes": 7},
+    ]
+    assert successes(recs) == 2
+    assert median_time(recs) == pytest.approx(0.3)
+    assert median_time(recs[1:2]) == math.inf
+    assert median_of(recs, "nodes") == pytest.approx(6.0)
+
+
+def test_generated_scenes_are_valid():
+    from trajopt.bench import vs_ompl
+    from trajopt.world.collision import CollisionChecker
+
+    for scene in (
+        vs_ompl.threat_field(),
+        vs_ompl.box_clutter(),
+        vs_ompl.corridor(),
+        vs_ompl.scale_scene(200),
+        vs_ompl.box_clutter(sealed_goal=True),
+    ):
+        ch = CollisionChecker.from_scene(scene)
+        assert ch.is_free(scene.start) and ch.is_free(scene.goal), scene.name
+    sealed = vs_ompl.box_clutter(sealed_goal=True)
+    ch = CollisionChecker.from_scene(sealed)
+    # the goal is enclosed: no straight escape along any axis
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            far = np.array(sealed.goal, dtype=float)
+            far[axis] += sign * 1.5
+            far = np.clip(far, sealed.bounds_min, sealed.bounds_max)
+            assert not ch.segment_free(sealed.goal, far)
+
+
+def test_tiny_suite_end_to_end(tmp_path):
+    """The whole suite at toy sizes: a table with every figure, then a full resume."""
+    from trajopt.bench import vs_ompl
+
+    st = vs_ompl.Settings(
+        seeds=1, first_budget=0.5, ours_length_budget=0.1, ompl_length_budget=0.1,
+        corridor_budget=0.3, scale_counts=(5, 40), memory_nodes=3000,
+    )
+    path = tmp_path / "suite.jsonl"
+    t0 = time.perf_counter()
+    text = vs_ompl.run(records=path, settings=st)
+    assert "| scene | measure |" in text
+    for word in ("time to first solution", "path length", "successes within", "nodes at first",
+                 "scale:", "memory of"):
+        assert word in text, word
+    n = len(_lines(path))
+    assert n > 10
+    if time.perf_counter() - t0 > 50:  # pragma: no cover - slow machine
+        pytest.skip("suite too slow here to check the resume timing")
+    text2 = vs_ompl.run(records=path, settings=st)
+    assert len(_lines(path)) == n  # everything recalled, nothing added
+    assert "0 runs measured now" in text2
+
+
+@pytest.mark.slow
+def test_quick_suite(tmp_path):
+    from trajopt.bench import vs_ompl
+
+    text = vs_ompl.run(quick=True, records=tmp_path / "q.jsonl")
+    assert "trajopt bench vs-ompl (quick)" in text
