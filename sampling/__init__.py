@@ -18,7 +18,7 @@ _EXPORTS = {
     "planners": "sampling.registry",
     "get_planner": "sampling.registry",
     "Param": "sampling.registry",
-    "prune": "sampling.prune",
+    "prune": "sampling.pruning",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -149,7 +149,13 @@ def node_time(is_goal: bool, cost: float, speed: float, t_hat: float) -> float:
 
 @njit(cache=True)
 def extend_edge(
-    data: Any, tr: TreeArrays, is_goal: bool, i: int, x: np.ndarray, speed: float, t_hat: float,
+    data: Any,
+    tr: TreeArrays,
+    is_goal: bool,
+    i: int,
+    x: np.ndarray,
+    speed: float,
+    t_hat: float,
     cnt: np.ndarray,
 ) -> int:
     """Add ``x`` under node ``i`` if the state and the edge are free; return its index or -1.
@@ -170,7 +176,13 @@ def extend_edge(
 
 @njit(cache=True)
 def join_trees(
-    data: Any, ts: TreeArrays, tg: TreeArrays, s: int, g: int, speed: float, max_chain: int,
+    data: Any,
+    ts: TreeArrays,
+    tg: TreeArrays,
+    s: int,
+    g: int,
+    speed: float,
+    max_chain: int,
     cnt: np.ndarray,
 ) -> int:
     """Try to connect ``s`` (in ``T_s``) to ``g`` (in ``T_g``), validated at the true times.
@@ -230,8 +242,16 @@ def join_trees(
 
 @njit(cache=True)
 def random_extend(
-    data: Any, tr: TreeArrays, is_goal: bool, i: int, q: np.ndarray, step: float, speed: float,
-    t_hat: float, cnt: np.ndarray, x: np.ndarray,
+    data: Any,
+    tr: TreeArrays,
+    is_goal: bool,
+    i: int,
+    q: np.ndarray,
+    step: float,
+    speed: float,
+    t_hat: float,
+    cnt: np.ndarray,
+    x: np.ndarray,
 ) -> int:
     """RRT's EXTEND: ``x = steer(pos[i], q)`` added under ``i`` if free; index or -1."""
     if steer(tr.pos[i], q, step, x) <= 0.0:
@@ -288,8 +308,22 @@ def sat_extend(
         target = ts.pos[cnt[C_NEW_S]] if iprm[I_ATTRACT_NEWEST] != 0 else start
     cnt[C_APF] += 1
     apf_direction_nb(
-        data, pc, ta.time[ic], target, prm[P_D0], prm[P_KS], prm[P_KD], prm[P_RHO],
-        amp, amp_iter, prm[P_GAMMA], cnt[C_ITER], ibuf, dbuf, gbuf, fdir,
+        data,
+        pc,
+        ta.time[ic],
+        target,
+        prm[P_D0],
+        prm[P_KS],
+        prm[P_KD],
+        prm[P_RHO],
+        amp,
+        amp_iter,
+        prm[P_GAMMA],
+        cnt[C_ITER],
+        ibuf,
+        dbuf,
+        gbuf,
+        fdir,
     )
     if not mixture:  # the paper's vector sum
         nr = dist(q, pc)
@@ -311,8 +345,7 @@ def sat_extend(
                 tx = node_time(a_goal, ta.cost[ic] + lx, speed, t_hat)
                 _s, j = first_hit_nb(data, pc, x, ta.time[ic], tx)
                 if j >= 0:
-                    amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA],
-                               cnt[C_ITER])
+                    amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
                     cnt[C_AMP] += 1
     else:  # no force (e.g. at the attractor): no guided direction, take the random step
         return random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
@@ -364,8 +397,7 @@ def bidir_chunk(
     x = np.empty(d)
     fdir = np.empty(d)
     for it in range(k_iter):
-        if (ts.meta[META_CAP] - ts.meta[META_N] < need
-                or tg.meta[META_CAP] - tg.meta[META_N] < need):
+        if ts.meta[META_CAP] - ts.meta[META_N] < need or tg.meta[META_CAP] - tg.meta[META_N] < need:
             return it, NEED_ROOM
         cnt[C_ITER] += 1
         a_goal = cnt[C_SWAP] == 1
@@ -378,8 +410,27 @@ def bidir_chunk(
         inear = nearest(ta, q)
         if mode == MODE_SAT:
             anew = sat_extend(
-                data, ts, ta, a_goal, inear, q, U[it, d], lo, hi, start, goal, prm, iprm, cnt,
-                amp, amp_iter, ibuf, dbuf, gbuf, x, fdir,
+                data,
+                ts,
+                ta,
+                a_goal,
+                inear,
+                q,
+                U[it, d],
+                lo,
+                hi,
+                start,
+                goal,
+                prm,
+                iprm,
+                cnt,
+                amp,
+                amp_iter,
+                ibuf,
+                dbuf,
+                gbuf,
+                x,
+                fdir,
             )
         else:
             anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
@@ -500,9 +551,16 @@ def run_bidirectional(
     iprm[I_MAX_CHAIN] = max_chain
     if cfg.mode == MODE_SAT:
         sat = cfg.sat
-        for key, idx in (("alpha", P_ALPHA), ("d0", P_D0), ("kappa_sparse", P_KS),
-                         ("kappa_dense", P_KD), ("rho_threshold", P_RHO), ("lam", P_LAM),
-                         ("cap", P_CAP), ("gamma", P_GAMMA)):
+        for key, idx in (
+            ("alpha", P_ALPHA),
+            ("d0", P_D0),
+            ("kappa_sparse", P_KS),
+            ("kappa_dense", P_KD),
+            ("rho_threshold", P_RHO),
+            ("lam", P_LAM),
+            ("cap", P_CAP),
+            ("gamma", P_GAMMA),
+        ):
             prm[idx] = float(sat[key])
         iprm[I_ATTRACT_NEWEST] = int(bool(sat["attract_newest"]))
         iprm[I_FROM_NEWEST] = int(bool(sat["from_newest"]))
@@ -525,8 +583,23 @@ def run_bidirectional(
 
     def chunk(u: np.ndarray, k: int) -> tuple[int, int]:
         return bidir_chunk(
-            ts.arrays, tg.arrays, data, u, k, lo, hi, start, goal, prm, iprm, cnt, amp, amp_iter,
-            ibuf, dbuf, gbuf,
+            ts.arrays,
+            tg.arrays,
+            data,
+            u,
+            k,
+            lo,
+            hi,
+            start,
+            goal,
+            prm,
+            iprm,
+            cnt,
+            amp,
+            amp_iter,
+            ibuf,
+            dbuf,
+            gbuf,
         )
 
     chunk(np.zeros((0, d + 1)), 0)  # JIT warm-up (compilation or cache load), not charged
@@ -604,15 +677,24 @@ def run_bidirectional(
 
 #: Parameters shared by the bidirectional planners.
 COMMON_PARAMS = (
-    Param("step", None, "m", lo=0.0, lo_open=True,
-          doc="edge length delta; default 1/20 of the sampling-box diagonal"),
+    Param(
+        "step",
+        None,
+        "m",
+        lo=0.0,
+        lo_open=True,
+        doc="edge length delta; default 1/20 of the sampling-box diagonal",
+    ),
     Param("max_nodes", 200_000, "1", lo=2, doc="size limit of each tree"),
     Param("max_iterations", 0, "1", lo=0, doc="iteration limit, 0 = none (budget only)"),
 )
 
 
-@register_planner("birrt", params=COMMON_PARAMS,
-                  summary="B-RRT (paper 001 §1.2): two trees, one step each per iteration")
+@register_planner(
+    "birrt",
+    params=COMMON_PARAMS,
+    summary="B-RRT (paper 001 §1.2): two trees, one step each per iteration",
+)
 def plan_birrt(
     problem: Problem, rng: np.random.Generator, budget: float, stop: str, params: dict[str, Any]
 ) -> PlannerOutput:
@@ -622,13 +704,17 @@ def plan_birrt(
     other a step towards the first tree's newest node; the trees swap roles.
     ``stop`` is ignored (the first connection is returned).
     """
-    cfg = BidirConfig(MODE_BRRT, False, params["step"], params["max_nodes"],
-                      params["max_iterations"])
+    cfg = BidirConfig(
+        MODE_BRRT, False, params["step"], params["max_nodes"], params["max_iterations"]
+    )
     return run_bidirectional(problem, rng, budget, cfg)[0]
 
 
-@register_planner("rrt-connect", params=COMMON_PARAMS,
-                  summary="RRT-Connect (Kuffner & LaValle 2000): EXTEND + greedy CONNECT")
+@register_planner(
+    "rrt-connect",
+    params=COMMON_PARAMS,
+    summary="RRT-Connect (Kuffner & LaValle 2000): EXTEND + greedy CONNECT",
+)
 def plan_rrt_connect(
     problem: Problem, rng: np.random.Generator, budget: float, stop: str, params: dict[str, Any]
 ) -> PlannerOutput:
@@ -638,6 +724,7 @@ def plan_rrt_connect(
     other greedily (repeated steps) to the new node; swap.  ``stop`` is
     ignored (the first connection is returned).
     """
-    cfg = BidirConfig(MODE_CONNECT, True, params["step"], params["max_nodes"],
-                      params["max_iterations"])
+    cfg = BidirConfig(
+        MODE_CONNECT, True, params["step"], params["max_nodes"], params["max_iterations"]
+    )
     return run_bidirectional(problem, rng, budget, cfg)[0]

@@ -85,9 +85,7 @@ RUNNING, FOUND, NEED_ROOM = 0, 1, 2
 
 
 @njit(cache=True)
-def trim_invalid(
-    tr: TreeArrays, data: Any, speed: float, t_hat: float, cnt: np.ndarray
-) -> int:
+def trim_invalid(tr: TreeArrays, data: Any, speed: float, t_hat: float, cnt: np.ndarray) -> int:
     """Re-stamp every live node for ``t_hat`` and trim invalid edges with their subtrees.
 
     A node is *live* when it is in the nearest-neighbour grid (``in_grid``).
@@ -207,13 +205,22 @@ def drrt_chunk(
 
 DRRT_PARAMS = (
     *COMMON_PARAMS,
-    Param("bias", 0.05, "1", lo=0.0, hi=1.0,
-          doc="probability that the sample is the start (the tree is rooted at the goal)"),
+    Param(
+        "bias",
+        0.05,
+        "1",
+        lo=0.0,
+        hi=1.0,
+        doc="probability that the sample is the start (the tree is rooted at the goal)",
+    ),
 )
 
 
-@register_planner("dynamic-rrt", params=DRRT_PARAMS,
-                  summary="Dynamic RRT (DRRT, Ferguson et al. 2006): goal-rooted, trim + regrow")
+@register_planner(
+    "dynamic-rrt",
+    params=DRRT_PARAMS,
+    summary="Dynamic RRT (DRRT, Ferguson et al. 2006): goal-rooted, trim + regrow",
+)
 def plan_dynamic_rrt(
     problem: Problem, rng: np.random.Generator, budget: float, stop: str, params: dict[str, Any]
 ) -> PlannerOutput:

@@ -4,7 +4,7 @@ Registered names: ``rrt``, ``goal-rrt``, ``rrt-star``, ``improved-rrt-star``.
 They are one compiled growth loop (:func:`_grow_chunk`) with pluggable
 sampling (goal bias) and an optional optimising step (choose-parent + rewire),
 composed rather than subclassed; the improved RRT* adds greedy pruning
-(:func:`sampling.prune.prune`) as a post-process.
+(:func:`sampling.pruning.prune`) as a post-process.
 
 Iteration (all compiled, :mod:`sampling.tree` storage)
 -------------------------------------------------------
@@ -174,8 +174,14 @@ def _better(c: float, best: float) -> bool:
 
 @njit(cache=True)
 def _subtree_free(
-    tr: TreeArrays, data: Any, i: int, delta: float, speed: float, stack: np.ndarray,
-    state: np.ndarray, limit: int,
+    tr: TreeArrays,
+    data: Any,
+    i: int,
+    delta: float,
+    speed: float,
+    stack: np.ndarray,
+    state: np.ndarray,
+    limit: int,
 ) -> bool:
     """All edges strictly below ``i`` free with every time shifted by ``-delta/speed``."""
     top = 0
@@ -451,9 +457,31 @@ def run_single_tree(
 
     # JIT warm-up (compilation or cache load) is not charged to the budget.
     _grow_chunk(
-        tree.arrays, data, np.zeros((0, d + 2)), 0, state, fstate, goal, lo, hi, step_v, speed, tol,
-        star, gamma, eta, bias_code, float(goal_bias), float(bias_half_life), stop == "first",
-        moving, tree.work, np.zeros(tree.cap), tree.work2, np.zeros(1, np.int64), np.zeros(1),
+        tree.arrays,
+        data,
+        np.zeros((0, d + 2)),
+        0,
+        state,
+        fstate,
+        goal,
+        lo,
+        hi,
+        step_v,
+        speed,
+        tol,
+        star,
+        gamma,
+        eta,
+        bias_code,
+        float(goal_bias),
+        float(bias_half_life),
+        stop == "first",
+        moving,
+        tree.work,
+        np.zeros(tree.cap),
+        tree.work2,
+        np.zeros(1, np.int64),
+        np.zeros(1),
     )
     extra: dict[str, Any] = {"step": step_v, "goal_tolerance": tol}
     if star:
@@ -499,9 +527,31 @@ def run_single_tree(
         t_start = clock.now()
         tr = tree.arrays
         used, done = _grow_chunk(
-            tr, data, u, k, state, fstate, goal, lo, hi, step_v, speed, tol, star, gamma, eta,
-            bias_code, float(goal_bias), float(bias_half_life), stop == "first", moving,
-            tree.work, cbuf, tree.work2, hist_it, hist_cost,
+            tr,
+            data,
+            u,
+            k,
+            state,
+            fstate,
+            goal,
+            lo,
+            hi,
+            step_v,
+            speed,
+            tol,
+            star,
+            gamma,
+            eta,
+            bias_code,
+            float(goal_bias),
+            float(bias_half_life),
+            stop == "first",
+            moving,
+            tree.work,
+            cbuf,
+            tree.work2,
+            hist_it,
+            hist_cost,
         )
         stream.consume(used)
         t_end = clock.record(used)
@@ -538,21 +588,41 @@ def run_single_tree(
 # ----------------------------------------------------------------------------
 
 _COMMON = (
-    Param("step", None, "m", lo=0.0, lo_open=True,
-          doc="edge length; default 1/20 of the sampling-box diagonal"),
-    Param("goal_tolerance", None, "m", lo=0.0, lo_open=True,
-          doc="a node this close to the goal tries a straight edge to it; default step"),
+    Param(
+        "step",
+        None,
+        "m",
+        lo=0.0,
+        lo_open=True,
+        doc="edge length; default 1/20 of the sampling-box diagonal",
+    ),
+    Param(
+        "goal_tolerance",
+        None,
+        "m",
+        lo=0.0,
+        lo_open=True,
+        doc="a node this close to the goal tries a straight edge to it; default step",
+    ),
     Param("max_nodes", 200_000, "1", lo=2, doc="tree size limit (root and goal included)"),
     Param("max_iterations", 0, "1", lo=0, doc="iteration limit, 0 = none (budget only)"),
 )
 _STAR = (
-    Param("gamma_factor", 1.1, "1", lo=0.0, lo_open=True,
-          doc="r_n = min(f*gamma*(log n/n)^(1/d), eta*step), gamma of Karaman-Frazzoli; f > 1"),
+    Param(
+        "gamma_factor",
+        1.1,
+        "1",
+        lo=0.0,
+        lo_open=True,
+        doc="r_n = min(f*gamma*(log n/n)^(1/d), eta*step), gamma of Karaman-Frazzoli; f > 1",
+    ),
     Param("eta", 2.0, "1", lo=0.0, lo_open=True, doc="neighbourhood cap in steps"),
 )
 
 
-def _out_only(problem: Problem, rng: np.random.Generator, budget: float, stop: str, **kw: Any) -> PlannerOutput:
+def _out_only(
+    problem: Problem, rng: np.random.Generator, budget: float, stop: str, **kw: Any
+) -> PlannerOutput:
     return run_single_tree(problem, rng, budget, stop, **kw)[0]
 
 
@@ -566,8 +636,17 @@ def plan_rrt(
 
 @register_planner(
     "goal-rrt",
-    params=(*_COMMON, Param("goal_bias", 0.05, "1", lo=0.0, hi=1.0,
-                            doc="p0: probability that the sample is the goal")),
+    params=(
+        *_COMMON,
+        Param(
+            "goal_bias",
+            0.05,
+            "1",
+            lo=0.0,
+            hi=1.0,
+            doc="p0: probability that the sample is the goal",
+        ),
+    ),
     summary="goal-biased RRT (fixed p0, default 0.05)",
 )
 def plan_goal_rrt(
@@ -579,8 +658,13 @@ def plan_goal_rrt(
 
 @register_planner(
     "rrt-star",
-    params=(*_COMMON, *_STAR, Param("goal_bias", 0.0, "1", lo=0.0, hi=1.0,
-                                    doc="p0: probability that the sample is the goal")),
+    params=(
+        *_COMMON,
+        *_STAR,
+        Param(
+            "goal_bias", 0.0, "1", lo=0.0, hi=1.0, doc="p0: probability that the sample is the goal"
+        ),
+    ),
     summary="RRT* (Karaman & Frazzoli 2011)",
 )
 def plan_rrt_star(
@@ -595,14 +679,32 @@ def plan_rrt_star(
     params=(
         *_COMMON,
         *_STAR,
-        Param("bias", "uniform-p0", "", choices=("uniform-p0", "fixed", "decaying"),
-              doc="p0 ~ U(0,1) per iteration (paper 000 §2.1), fixed goal_bias, or decaying"),
-        Param("goal_bias", 0.5, "1", lo=0.0, hi=1.0, doc="p0 for bias=fixed, p0 at k=0 for decaying"),
-        Param("bias_half_life", 500.0, "1", lo=0.0, lo_open=True,
-              doc="iterations to halve p0 for bias=decaying"),
+        Param(
+            "bias",
+            "uniform-p0",
+            "",
+            choices=("uniform-p0", "fixed", "decaying"),
+            doc="p0 ~ U(0,1) per iteration (paper 000 §2.1), fixed goal_bias, or decaying",
+        ),
+        Param(
+            "goal_bias", 0.5, "1", lo=0.0, hi=1.0, doc="p0 for bias=fixed, p0 at k=0 for decaying"
+        ),
+        Param(
+            "bias_half_life",
+            500.0,
+            "1",
+            lo=0.0,
+            lo_open=True,
+            doc="iterations to halve p0 for bias=decaying",
+        ),
         Param("prune", True, "", doc="greedy redundant-node pruning of the path (paper 000 §2.2)"),
-        Param("prune_mode", "furthest", "", choices=("furthest", "paper"),
-              doc="furthest free later waypoint, or the one before the first blocked"),
+        Param(
+            "prune_mode",
+            "furthest",
+            "",
+            choices=("furthest", "paper"),
+            doc="furthest free later waypoint, or the one before the first blocked",
+        ),
     ),
     summary="improved RRT* (paper 000): dynamic goal bias p0 + greedy pruning",
 )
@@ -615,7 +717,7 @@ def plan_improved_rrt_star(
     ``prune=True`` the returned waypoints are the pruned path; the tree's
     (unpruned) cost stays in ``cost_history`` and ``extra["unpruned_length"]``.
     """
-    from sampling.prune import prune
+    from sampling.pruning import prune
 
     p = dict(params)
     do_prune = bool(p.pop("prune"))

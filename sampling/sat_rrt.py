@@ -157,32 +157,82 @@ def influence_distance(problem: Problem, step: float, v_max: float | None = None
 
 SAT_PARAMS = (
     *COMMON_PARAMS,
-    Param("alpha", 0.3, "1", lo=0.0, hi=1.0, lo_open=True,
-          doc="alpha: probability of a random step (weight of d_random); > 0 for completeness"),
+    Param(
+        "alpha",
+        0.3,
+        "1",
+        lo=0.0,
+        hi=1.0,
+        lo_open=True,
+        doc="alpha: probability of a random step (weight of d_random); > 0 for completeness",
+    ),
     Param("k_rep_sparse", 0.5, "1", lo=0.0, doc="k_rep / k_att where rho < rho_threshold"),
     Param("k_rep_dense", 0.8, "1", lo=0.0, doc="k_rep / k_att where rho >= rho_threshold"),
-    Param("rho_threshold", 2.0, "1", lo=0.0, lo_open=True,
-          doc="rho_threshold: obstacles within d0 of p from which the area is dense"),
-    Param("lambda_amp", 2.0, "1", lo=1.0, lo_open=True,
-          doc="lambda: gain factor for an obstacle that blocked an APF step"),
+    Param(
+        "rho_threshold",
+        2.0,
+        "1",
+        lo=0.0,
+        lo_open=True,
+        doc="rho_threshold: obstacles within d0 of p from which the area is dense",
+    ),
+    Param(
+        "lambda_amp",
+        2.0,
+        "1",
+        lo=1.0,
+        lo_open=True,
+        doc="lambda: gain factor for an obstacle that blocked an APF step",
+    ),
     Param("amp_cap", 8.0, "1", lo=1.0, doc="largest amplification of a gain"),
-    Param("amp_decay", 0.95, "1", lo=0.0, hi=1.0, lo_open=True,
-          doc="per-iteration decay of the extra gain back to the base gain"),
-    Param("v_max", None, "m/s", lo=0.0, lo_open=True,
-          doc="v_max of d0 = R + 0.3 v_max; default vehicle.max_speed"),
-    Param("goal_attractor", "newest", "", choices=("newest", "start"),
-          doc="attractor of the goal tree: the start tree's newest node, or the start"),
-    Param("expand_from", "newest", "", choices=("newest", "nearest"),
-          doc="p_current of an APF step: the tree's newest node, or the node nearest to q"),
-    Param("combine", "mixture", "", choices=("mixture", "sum"),
-          doc="random step w.p. alpha else APF step, or the paper's literal vector sum"),
+    Param(
+        "amp_decay",
+        0.95,
+        "1",
+        lo=0.0,
+        hi=1.0,
+        lo_open=True,
+        doc="per-iteration decay of the extra gain back to the base gain",
+    ),
+    Param(
+        "v_max",
+        None,
+        "m/s",
+        lo=0.0,
+        lo_open=True,
+        doc="v_max of d0 = R + 0.3 v_max; default vehicle.max_speed",
+    ),
+    Param(
+        "goal_attractor",
+        "newest",
+        "",
+        choices=("newest", "start"),
+        doc="attractor of the goal tree: the start tree's newest node, or the start",
+    ),
+    Param(
+        "expand_from",
+        "newest",
+        "",
+        choices=("newest", "nearest"),
+        doc="p_current of an APF step: the tree's newest node, or the node nearest to q",
+    ),
+    Param(
+        "combine",
+        "mixture",
+        "",
+        choices=("mixture", "sum"),
+        doc="random step w.p. alpha else APF step, or the paper's literal vector sum",
+    ),
     Param("fallback", True, "", doc="a blocked APF step is replaced by the random step"),
     Param("connect", False, "", doc="the other tree answers by CONNECT instead of one step"),
 )
 
 
-@register_planner("sat-rrt", params=SAT_PARAMS,
-                  summary="SAT-RRT (paper 001): APF-guided bidirectional RRT, exact volume checks")
+@register_planner(
+    "sat-rrt",
+    params=SAT_PARAMS,
+    summary="SAT-RRT (paper 001): APF-guided bidirectional RRT, exact volume checks",
+)
 def plan_sat_rrt(
     problem: Problem, rng: np.random.Generator, budget: float, stop: str, params: dict[str, Any]
 ) -> PlannerOutput:
@@ -223,5 +273,11 @@ def sat_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
         "mixture": params["combine"] == "mixture",
         "fallback": params["fallback"],
     }
-    return BidirConfig(MODE_SAT, bool(params["connect"]), step, params["max_nodes"],
-                       params["max_iterations"], sat=sat)
+    return BidirConfig(
+        MODE_SAT,
+        bool(params["connect"]),
+        step,
+        params["max_nodes"],
+        params["max_iterations"],
+        sat=sat,
+    )

@@ -639,7 +639,9 @@ class Tree:
     def add_root(self, p: np.ndarray, t: float = 0.0) -> int:
         """Add a root node (parent ``-1``, cost 0) and return its index."""
         self.reserve(1)
-        return int(add_node(self.arrays, np.ascontiguousarray(p, dtype=float), -1, 0.0, float(t), True))
+        return int(
+            add_node(self.arrays, np.ascontiguousarray(p, dtype=float), -1, 0.0, float(t), True)
+        )
 
     def reserve(self, extra: int) -> int:
         """Make room for ``extra`` more nodes, doubling the capacity as needed.
@@ -718,7 +720,9 @@ class ChunkClock:
         remaining budget (at least ``kmin`` iterations).
     """
 
-    def __init__(self, budget: float, target: float = 0.002, kmin: int = 8, kmax: int = 65536) -> None:
+    def __init__(
+        self, budget: float, target: float = 0.002, kmin: int = 8, kmax: int = 65536
+    ) -> None:
         self.t0 = time.perf_counter()
         self.deadline = self.t0 + float(budget)
         self.target = float(target)

@@ -208,8 +208,14 @@ def test_runlog_torn_last_line_and_duplicates(tmp_path):
 
 def test_json_safe():
     out = json_safe(
-        {"a": np.float64(1.5), "b": np.int64(2), "c": np.array([1, 2]), "d": math.inf,
-         "e": np.bool_(True), "f": (np.nan, None, "s")}
+        {
+            "a": np.float64(1.5),
+            "b": np.int64(2),
+            "c": np.array([1, 2]),
+            "d": math.inf,
+            "e": np.bool_(True),
+            "f": (np.nan, None, "s"),
+        }
     )
     assert out == {"a": 1.5, "b": 2, "c": [1, 2], "d": None, "e": True, "f": [None, None, "s"]}
     json.dumps(out, allow_nan=False)
@@ -299,15 +305,26 @@ def test_tiny_suite_end_to_end(tmp_path):
     from trajopt.bench import vs_ompl
 
     st = vs_ompl.Settings(
-        seeds=1, first_budget=0.5, ours_length_budget=0.1, ompl_length_budget=0.1,
-        corridor_budget=0.3, scale_counts=(5, 40), memory_nodes=3000,
+        seeds=1,
+        first_budget=0.5,
+        ours_length_budget=0.1,
+        ompl_length_budget=0.1,
+        corridor_budget=0.3,
+        scale_counts=(5, 40),
+        memory_nodes=3000,
     )
     path = tmp_path / "suite.jsonl"
     t0 = time.perf_counter()
     text = vs_ompl.run(records=path, settings=st)
     assert "| scene | measure |" in text
-    for word in ("time to first solution", "path length", "successes within", "nodes at first",
-                 "scale:", "memory of"):
+    for word in (
+        "time to first solution",
+        "path length",
+        "successes within",
+        "nodes at first",
+        "scale:",
+        "memory of",
+    ):
         assert word in text, word
     n = len(_lines(path))
     assert n > 10

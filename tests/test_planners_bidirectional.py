@@ -70,8 +70,17 @@ def scene_3d() -> Scene:
                 {"box": {"center": [10, 4, 10], "size": [2, 6, 16]}},
                 {"box": {"center": [4, 14, 8], "size": [6, 2, 10], "rpy_deg": [0, 0, 30]}},
                 {"cylinder": {"center": [15, 6], "radius": 2, "z": [0, 15]}},
-                {"polyhedron": {"vertices": [[11, 11, 11], [16, 12, 11], [12, 16, 12],
-                                             [13, 13, 16], [14, 14, 10]]}},
+                {
+                    "polyhedron": {
+                        "vertices": [
+                            [11, 11, 11],
+                            [16, 12, 11],
+                            [12, 16, 12],
+                            [13, 13, 16],
+                            [14, 14, 10],
+                        ]
+                    }
+                },
             ],
         }
     )
@@ -209,7 +218,8 @@ def test_success_rate_and_certified(name: str, make) -> None:
 
 
 @pytest.mark.parametrize(
-    "builtin_name", ["paper001-2d-simple", "paper001-2d-complex", "paper001-3d-simple", "paper000-env1"]
+    "builtin_name",
+    ["paper001-2d-simple", "paper001-2d-complex", "paper001-3d-simple", "paper000-env1"],
 )
 @pytest.mark.parametrize("name", PLANNERS)
 def test_builtin_scenes(builtin_name: str, name: str) -> None:
@@ -280,8 +290,13 @@ def test_edges_respect_step(name: str) -> None:
 @pytest.mark.parametrize("name", PLANNERS)
 def test_goal_within_one_step(name: str) -> None:
     scene = scene_from_dict(
-        {"version": 1, "name": "open", "bounds": {"min": [0, 0], "max": [10, 10]},
-         "start": [1, 1], "goal": [1.4, 1.4]}
+        {
+            "version": 1,
+            "name": "open",
+            "bounds": {"min": [0, 0], "max": [10, 10]},
+            "start": [1, 1],
+            "goal": [1.4, 1.4],
+        }
     )
     res = plan(scene, name, seed=0, budget=0.5)
     assert res.status == Status.OK
@@ -406,9 +421,15 @@ def test_dynamic_rrt_reports_repairs() -> None:
 def test_random_scenes_certified_or_timeout(circles, seed) -> None:
     try:
         scene = scene_from_dict(
-            {"version": 1, "name": "h", "bounds": {"min": [0, 0], "max": [100, 100]},
-             "start": [3, 3], "goal": [97, 97], "vehicle": {"radius": 0.5},
-             "obstacles": [{"circle": {"center": [x, y], "radius": r}} for x, y, r in circles]}
+            {
+                "version": 1,
+                "name": "h",
+                "bounds": {"min": [0, 0], "max": [100, 100]},
+                "start": [3, 3],
+                "goal": [97, 97],
+                "vehicle": {"radius": 0.5},
+                "obstacles": [{"circle": {"center": [x, y], "radius": r}} for x, y, r in circles],
+            }
         )
     except SceneError:
         return
@@ -433,9 +454,22 @@ def _apf(scene: Scene, p, target, d0, amp=None, it=0, gamma=0.9, ks=0.5, kd=0.8,
     out = np.zeros(d)
     m = max(1, n)
     count = apf_direction_nb(
-        checker.data, np.asarray(p, float), 0.0, np.asarray(target, float), d0, ks, kd, rho,
-        amp, np.zeros(n, np.int64), gamma, it, np.zeros(m, np.int64), np.zeros(m),
-        np.zeros((m, d)), out,
+        checker.data,
+        np.asarray(p, float),
+        0.0,
+        np.asarray(target, float),
+        d0,
+        ks,
+        kd,
+        rho,
+        amp,
+        np.zeros(n, np.int64),
+        gamma,
+        it,
+        np.zeros(m, np.int64),
+        np.zeros(m),
+        np.zeros((m, d)),
+        out,
     )
     return out, count
 
@@ -459,9 +493,14 @@ def _apf_reference(scene: Scene, p, target, d0, ks=0.5, kd=0.8, rho=2.0, amp=Non
 
 def _circles(*circles) -> Scene:
     return scene_from_dict(
-        {"version": 1, "name": "apf", "bounds": {"min": [0, 0], "max": [100, 100]},
-         "start": [1, 1], "goal": [99, 99],
-         "obstacles": [{"circle": {"center": [x, y], "radius": r}} for x, y, r in circles]}
+        {
+            "version": 1,
+            "name": "apf",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [1, 1],
+            "goal": [99, 99],
+            "obstacles": [{"circle": {"center": [x, y], "radius": r}} for x, y, r in circles],
+        }
     )
 
 
@@ -591,8 +630,12 @@ def test_paper001_node_counts() -> None:
     figures).
     """
     rows = []
-    for sc_name in ["paper001-2d-simple", "paper001-2d-complex", "paper001-3d-simple",
-                    "paper001-3d-corridor"]:
+    for sc_name in [
+        "paper001-2d-simple",
+        "paper001-2d-complex",
+        "paper001-3d-simple",
+        "paper001-3d-corridor",
+    ]:
         scene = builtin(sc_name)
         med = {}
         for name in ["goal-rrt", "rrt-connect", "sat-rrt"]:

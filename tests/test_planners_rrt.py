@@ -367,7 +367,9 @@ def test_rrt_star_beats_rrt_on_average() -> None:
 def test_improved_variants(bias: str, prune_mode: str) -> None:
     scene = scene_3d()
     for seed in range(3):
-        res = plan(scene, "improved-rrt-star", seed=seed, budget=1.0, bias=bias, prune_mode=prune_mode)
+        res = plan(
+            scene, "improved-rrt-star", seed=seed, budget=1.0, bias=bias, prune_mode=prune_mode
+        )
         assert res.status == Status.OK
         certify_path(scene, res.path.waypoints)
         assert res.length <= res.extra["unpruned_length"] + 1e-9

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from sampling.prune import prune
+from sampling.pruning import prune
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.world.reference import min_signed_distance
@@ -63,8 +63,13 @@ def assert_pruned_ok(scene: Scene, checker, w: np.ndarray, out: np.ndarray, spee
         assert vals.min() >= scene.inflation - 1e-9
 
 
-def scene_around(w: np.ndarray, discs: list[tuple[float, ...]], hi: float, speed: float | None,
-                 inflation: float = 0.5) -> Scene:
+def scene_around(
+    w: np.ndarray,
+    discs: list[tuple[float, ...]],
+    hi: float,
+    speed: float | None,
+    inflation: float = 0.5,
+) -> Scene:
     """A scene with the discs/balls that keep clear of the polyline ``w`` at t = 0."""
     dim = w.shape[1]
     kind = "circle" if dim == 2 else "sphere"
@@ -270,7 +275,7 @@ def test_moving_shortcut_rejected_when_it_makes_the_rest_too_early() -> None:
     w = np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0], [10.0, 0.0], [20.0, 0.0]])
     assert all_segments_free(checker, w, speed)
     # ignoring the time shift (the naive greedy) gives A C D E, unsafe in time
-    from sampling.prune import _prune_nb
+    from sampling.pruning import _prune_nb
 
     naive = w[_prune_nb(checker.data, w, 0.0, speed, False, True, np.zeros(1, np.int64))]
     np.testing.assert_array_equal(naive, w[[0, 2, 3, 4]])

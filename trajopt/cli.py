@@ -123,7 +123,8 @@ def plan_cmd(
         f"{st.get('nodes', 0)} nodes, plan length {st.get('length')}, "
         f"pruned {result['stages'].get('prune', {}).get('length')} m -> {out}"
     )
-    raise typer.Exit(0 if result["status"] == "ok" else 1)
+    # 0 when a path was planned (the file's status says whether it is certified), 1 otherwise.
+    raise typer.Exit(0 if st["status"] == "ok" else 1)
 
 
 def _parse_params(items: list[str]) -> dict[str, Any]:

@@ -68,7 +68,8 @@ def run_pipeline(
         Unknown planner or smoother, bad parameters.
     """
     import sampling
-    from trajopt.certificate import certify, default_spacing
+    from trajopt.certificate import default_spacing
+    from trajopt.results import check_result
     from trajopt.world.collision import CollisionChecker
 
     if smoother not in SMOOTHERS:
@@ -115,8 +116,9 @@ def run_pipeline(
         "waypoints": len(pruned),
     }
     result["waypoints"] = pruned.tolist()
-    cert = certify(pruned, scene)
     result["samples"] = _polyline_samples(pruned, default_spacing(scene)).tolist()
+    # The stored certificate is exactly what `trajopt check` recomputes from the file.
+    cert = check_result(scene, result)
     result["certificate"] = cert.to_dict()
     statuses = [plan.status]
     if not cert.ok:

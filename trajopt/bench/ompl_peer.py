@@ -107,7 +107,15 @@ OPTIMAL_PLANNERS = frozenset(
 )
 
 #: Planners :func:`ompl_plan` accepts (each is ``ompl.geometric.<name>(si)``).
-PLANNERS = ("RRT", "RRTConnect", "KPIECE1", "BKPIECE1", "LBKPIECE1", "PRM", *sorted(OPTIMAL_PLANNERS))
+PLANNERS = (
+    "RRT",
+    "RRTConnect",
+    "KPIECE1",
+    "BKPIECE1",
+    "LBKPIECE1",
+    "PRM",
+    *sorted(OPTIMAL_PLANNERS),
+)
 
 
 def import_ompl() -> tuple[ModuleType, ModuleType, ModuleType]:
@@ -351,8 +359,20 @@ def ompl_plan(
     ou.setLogLevel(max(previous_level, ou.LOG_WARN, key=lambda lv: lv.value))
     try:
         return _solve(
-            ob, og, problem, checker, planner, int(seed), float(budget), simplify, stop,
-            optimal, d, scene, step, callback,
+            ob,
+            og,
+            problem,
+            checker,
+            planner,
+            int(seed),
+            float(budget),
+            simplify,
+            stop,
+            optimal,
+            d,
+            scene,
+            step,
+            callback,
         )
     finally:
         ou.setLogLevel(previous_level)

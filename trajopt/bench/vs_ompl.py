@@ -270,7 +270,9 @@ def corridor(hole: float = 1.5, radius: float = 0.3) -> Scene:
 
     c, h, t = 10.0, hole / 2.0, 1.0
     walls = [  # four slabs around the square hole centred at (y, z) = (10, 10)
-        Box(np.array([c, (c + h + 20.0) / 2, 10.0]), np.array([t, 20.0 - c - h, 20.0]), np.zeros(3)),
+        Box(
+            np.array([c, (c + h + 20.0) / 2, 10.0]), np.array([t, 20.0 - c - h, 20.0]), np.zeros(3)
+        ),
         Box(np.array([c, (c - h) / 2, 10.0]), np.array([t, c - h, 20.0]), np.zeros(3)),
         Box(np.array([c, c, (c + h + 20.0) / 2]), np.array([t, 2 * h, 20.0 - c - h]), np.zeros(3)),
         Box(np.array([c, c, (c - h) / 2]), np.array([t, 2 * h, c - h]), np.zeros(3)),
@@ -443,8 +445,14 @@ def ompl_record(
 ) -> dict[str, Any]:
     """Run :func:`~trajopt.bench.ompl_peer.ompl_plan` once; the record (no path)."""
     out = ompl_plan(
-        bench.scene, planner, seed=seed, budget=budget, simplify=simplify, stop=stop,
-        problem=bench.problem, callback=callback,
+        bench.scene,
+        planner,
+        seed=seed,
+        budget=budget,
+        simplify=simplify,
+        stop=stop,
+        problem=bench.problem,
+        callback=callback,
     )
     path = out.pop("path")
     out["waypoints"] = None if path is None else len(path)
@@ -522,11 +530,10 @@ class Runner:
                 f"- {len(todo)} runs ({len(keys) - len(todo)} recorded)"
             )
             self._warmup(bench, impl, planner)
+
         def measure(seed: int) -> dict[str, Any]:
             if impl == "ompl":
-                return ompl_record(
-                    bench, planner, seed, budget, stop, simplify, self.ompl_callback
-                )
+                return ompl_record(bench, planner, seed, budget, stop, simplify, self.ompl_callback)
             return ours_record(bench, planner, seed, budget, stop)
 
         out = []
@@ -546,8 +553,14 @@ class Runner:
         self._warm.add(tag)
         seed = 10_000
         if impl == "ompl":
-            ompl_plan(bench.scene, "RRTConnect", seed=seed, budget=0.2, problem=bench.problem,
-                      callback=self.ompl_callback)
+            ompl_plan(
+                bench.scene,
+                "RRTConnect",
+                seed=seed,
+                budget=0.2,
+                problem=bench.problem,
+                callback=self.ompl_callback,
+            )
         else:
             import sampling
 
@@ -571,8 +584,7 @@ def successes(recs: Sequence[dict[str, Any]]) -> int:
 def median_time(recs: Sequence[dict[str, Any]]) -> float:
     """Median time to first solution (s); a failed run counts as ``+inf``."""
     vals = [
-        float(r["time_to_first_s"]) if _ok(r) and r.get("time_to_first_s") is not None
-        else math.inf
+        float(r["time_to_first_s"]) if _ok(r) and r.get("time_to_first_s") is not None else math.inf
         for r in recs
     ]
     return statistics.median(vals) if vals else math.nan
@@ -642,8 +654,11 @@ def _time_rows(
 ) -> tuple[list[Row], list[dict[str, Any]]]:
     rows: list[Row] = []
     ompl_all: list[dict[str, Any]] = []
-    pairs = (("rrt-connect", "RRTConnect"), ("sat-rrt", "RRTConnect"),
-             ("improved-rrt-star", "RRTstar"))
+    pairs = (
+        ("rrt-connect", "RRTConnect"),
+        ("sat-rrt", "RRTConnect"),
+        ("improved-rrt-star", "RRTstar"),
+    )
     ompl_cache: dict[str, list[dict[str, Any]]] = {}
     for ours, peer in pairs:
         mine = runner.seeds_of(bench, "trajopt", ours, "first", st.first_budget)
@@ -662,22 +677,25 @@ def _time_rows(
             verdict = _verdict(None if math.isnan(ratio) else ratio <= TIME_RATIO_TARGET)
         else:
             peer_text, ratio, verdict = "OMPL not installed", math.nan, "n/a"
-        rows.append((
-            bench.label,
-            f"time to first solution: {ours} vs OMPL {peer}",
-            f"{_ms(t_ours)} ({_succ_text(mine)}; call {_ms(median_of(mine, 'call_time_s'))})",
-            peer_text,
-            _fmt_ratio(ratio),
-            "<= 0.2",
-            verdict,
-        ))
+        rows.append(
+            (
+                bench.label,
+                f"time to first solution: {ours} vs OMPL {peer}",
+                f"{_ms(t_ours)} ({_succ_text(mine)}; call {_ms(median_of(mine, 'call_time_s'))})",
+                peer_text,
+                _fmt_ratio(ratio),
+                "<= 0.2",
+                verdict,
+            )
+        )
     # path length: ours 0.2 s pruned vs BIT* 1 s + simplifyMax
     mine = runner.seeds_of(bench, "trajopt", "improved-rrt-star", "budget", st.ours_length_budget)
     l_ours = median_of(mine, "length")
     straight = float(np.linalg.norm(bench.scene.goal - bench.scene.start))
     if have_ompl:
-        theirs = runner.seeds_of(bench, "ompl", "BITstar", "budget", st.ompl_length_budget,
-                                 simplify=True)
+        theirs = runner.seeds_of(
+            bench, "ompl", "BITstar", "budget", st.ompl_length_budget, simplify=True
+        )
         ompl_all += theirs
         l_peer = median_of(theirs, "length")
         ratio = _ratio(l_ours, l_peer)
@@ -688,16 +706,18 @@ def _time_rows(
         verdict = _verdict(None if math.isnan(ratio) else ratio <= 1.0)
     else:
         peer_text, ratio, verdict = "OMPL not installed", math.nan, "n/a"
-    rows.append((
-        bench.label,
-        f"path length: improved-rrt-star {st.ours_length_budget:g} s pruned vs OMPL BITstar "
-        f"{st.ompl_length_budget:g} s + simplifyMax (straight line {_len(straight)})",
-        f"{_len(l_ours)} ({_succ_text(mine)})",
-        peer_text,
-        _fmt_ratio(ratio),
-        "<= 1",
-        verdict,
-    ))
+    rows.append(
+        (
+            bench.label,
+            f"path length: improved-rrt-star {st.ours_length_budget:g} s pruned vs OMPL BITstar "
+            f"{st.ompl_length_budget:g} s + simplifyMax (straight line {_len(straight)})",
+            f"{_len(l_ours)} ({_succ_text(mine)})",
+            peer_text,
+            _fmt_ratio(ratio),
+            "<= 1",
+            verdict,
+        )
+    )
     return rows, ompl_all
 
 
@@ -744,16 +764,19 @@ def _corridor_rows(
     for planner in ("sat-rrt", "improved-rrt-star"):
         mine = runner.seeds_of(bench, "trajopt", planner, "first", st.corridor_budget)
         n = successes(mine)
-        rows.append((
-            bench.label,
-            f"successes within {st.corridor_budget:g} s: {planner} vs OMPL RRTstar",
-            f"{n}/{len(mine)} (median {_ms(median_time(mine))})",
-            "OMPL not installed" if n_peer is None
-            else f"{_ompl_succ_text(theirs)} (median {_ms(median_time(theirs))})",
-            "n/a" if not n_peer else _fmt_ratio(n / n_peer),
-            ">= OMPL",
-            _verdict(None if n_peer is None else n >= n_peer),
-        ))
+        rows.append(
+            (
+                bench.label,
+                f"successes within {st.corridor_budget:g} s: {planner} vs OMPL RRTstar",
+                f"{n}/{len(mine)} (median {_ms(median_time(mine))})",
+                "OMPL not installed"
+                if n_peer is None
+                else f"{_ompl_succ_text(theirs)} (median {_ms(median_time(theirs))})",
+                "n/a" if not n_peer else _fmt_ratio(n / n_peer),
+                ">= OMPL",
+                _verdict(None if n_peer is None else n >= n_peer),
+            )
+        )
     return rows, theirs
 
 
@@ -775,8 +798,10 @@ def _scale_rows(
     scene_text = f"100 m cube, {small:,} vs {large:,} boxes"
     peer_text, ompl_all = "OMPL not installed", []
     if have_ompl:
-        theirs = {n: runner.seeds_of(b, "ompl", "RRTConnect", "first", st.first_budget)
-                  for n, b in benches.items()}
+        theirs = {
+            n: runner.seeds_of(b, "ompl", "RRTConnect", "first", st.first_budget)
+            for n, b in benches.items()
+        }
         ompl_all = theirs[small] + theirs[large]
         tp = {n: median_time(r) for n, r in theirs.items()}
         peer_text = (
@@ -785,23 +810,27 @@ def _scale_rows(
         )
     rows: list[Row] = []
     for planner in ("rrt-connect", "sat-rrt"):
-        recs = {n: runner.seeds_of(b, "trajopt", planner, "first", st.first_budget)
-                for n, b in benches.items()}
+        recs = {
+            n: runner.seeds_of(b, "trajopt", planner, "first", st.first_budget)
+            for n, b in benches.items()
+        }
         t = {n: median_time(r) for n, r in recs.items()}
         it = {n: _per_iteration(r) for n, r in recs.items()}
         nodes = {n: median_of(r, "nodes") for n, r in recs.items()}
         ratio = _ratio(t[large], t[small])
-        rows.append((
-            scene_text,
-            f"scale: {planner} time to first solution, {large:,} / {small:,} obstacles",
-            f"{_ms(t[large])} vs {_ms(t[small])} ({_succ_text(recs[large])} vs "
-            f"{_succ_text(recs[small])}); per iteration {_us(it[large])} vs {_us(it[small])}; "
-            f"nodes {_num(nodes[large])} vs {_num(nodes[small])}",
-            peer_text,
-            _fmt_ratio(ratio),
-            f"<= {SCALE_RATIO_TARGET:g}",
-            _verdict(None if math.isnan(ratio) else ratio <= SCALE_RATIO_TARGET),
-        ))
+        rows.append(
+            (
+                scene_text,
+                f"scale: {planner} time to first solution, {large:,} / {small:,} obstacles",
+                f"{_ms(t[large])} vs {_ms(t[small])} ({_succ_text(recs[large])} vs "
+                f"{_succ_text(recs[small])}); per iteration {_us(it[large])} vs {_us(it[small])}; "
+                f"nodes {_num(nodes[large])} vs {_num(nodes[small])}",
+                peer_text,
+                _fmt_ratio(ratio),
+                f"<= {SCALE_RATIO_TARGET:g}",
+                _verdict(None if math.isnan(ratio) else ratio <= SCALE_RATIO_TARGET),
+            )
+        )
     return rows, ompl_all
 
 
@@ -894,21 +923,35 @@ def _memory_row(log: RunLog, st: Settings, console: Any) -> Row:
     def probe() -> dict[str, Any]:
         if console is not None:
             console.log(f"memory: {planner} tree of {st.memory_nodes:,} nodes (subprocess)")
-        cmd = [sys.executable, "-m", "trajopt.bench.vs_ompl", "--memory-probe",
-               str(st.memory_nodes), planner]
+        cmd = [
+            sys.executable,
+            "-m",
+            "trajopt.bench.vs_ompl",
+            "--memory-probe",
+            str(st.memory_nodes),
+            planner,
+        ]
         env = dict(os.environ)
         root = str(FsPath(__file__).resolve().parents[2])
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
-        done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900,
-                              check=False)
+        done = subprocess.run(
+            cmd, capture_output=True, text=True, env=env, timeout=900, check=False
+        )
         if done.returncode != 0:
             return {"status": "error", "message": done.stderr.strip().splitlines()[-1:]}
         return dict(json.loads(done.stdout.strip().splitlines()[-1]))
 
     rec = log.run(key, probe)
     if rec.get("status") == "error":
-        return ("open scene, sealed goal", f"memory of a {st.memory_nodes:,}-node tree",
-                f"probe failed: {rec.get('message')}", "", "", "< 100 MB", "n/a")
+        return (
+            "open scene, sealed goal",
+            f"memory of a {st.memory_nodes:,}-node tree",
+            f"probe failed: {rec.get('message')}",
+            "",
+            "",
+            "< 100 MB",
+            "n/a",
+        )
     tree = rec.get("tree_bytes")
     rss = rec.get("rss_growth_bytes")
     worst = max(v for v in (tree, rss, 0) if v is not None)
@@ -1050,8 +1093,7 @@ def _main(argv: list[str]) -> int:
         planner = argv[2] if len(argv) > 2 else "rrt-star"
         print(json.dumps(memory_probe(int(argv[1]), planner)))
         return 0
-    print("usage: python -m trajopt.bench.vs_ompl --memory-probe NODES [PLANNER]",
-          file=sys.stderr)
+    print("usage: python -m trajopt.bench.vs_ompl --memory-probe NODES [PLANNER]", file=sys.stderr)
     return 2
 
 

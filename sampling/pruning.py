@@ -64,29 +64,42 @@ def _first_bad(data: Any, w: np.ndarray, t0: float, speed: float) -> int:
     length = 0.0
     for i in range(n - 1):
         seg = np.sqrt(np.sum((w[i + 1] - w[i]) ** 2))
-        if not segment_free_nb(data, w[i], w[i + 1], _t(t0, length, speed), _t(t0, length + seg, speed)):
+        if not segment_free_nb(
+            data, w[i], w[i + 1], _t(t0, length, speed), _t(t0, length + seg, speed)
+        ):
             return 2 * i + 1
         length += seg
     return -1
 
 
 @njit(cache=True)
-def _suffix_free(data: Any, w: np.ndarray, j: int, tj_len: float, t0: float, speed: float,
-                 counter: np.ndarray) -> bool:
+def _suffix_free(
+    data: Any, w: np.ndarray, j: int, tj_len: float, t0: float, speed: float, counter: np.ndarray
+) -> bool:
     length = tj_len
     for k in range(j, w.shape[0] - 1):
         seg = np.sqrt(np.sum((w[k + 1] - w[k]) ** 2))
         counter[0] += 1
-        if not segment_free_nb(data, w[k], w[k + 1], _t(t0, length, speed),
-                               _t(t0, length + seg, speed)):
+        if not segment_free_nb(
+            data, w[k], w[k + 1], _t(t0, length, speed), _t(t0, length + seg, speed)
+        ):
             return False
         length += seg
     return True
 
 
 @njit(cache=True)
-def _ok(data: Any, w: np.ndarray, i: int, j: int, li: float, t0: float, speed: float,
-        moving: bool, counter: np.ndarray) -> bool:
+def _ok(
+    data: Any,
+    w: np.ndarray,
+    i: int,
+    j: int,
+    li: float,
+    t0: float,
+    speed: float,
+    moving: bool,
+    counter: np.ndarray,
+) -> bool:
     seg = np.sqrt(np.sum((w[j] - w[i]) ** 2))
     counter[0] += 1
     if not segment_free_nb(data, w[i], w[j], _t(t0, li, speed), _t(t0, li + seg, speed)):
@@ -97,8 +110,15 @@ def _ok(data: Any, w: np.ndarray, i: int, j: int, li: float, t0: float, speed: f
 
 
 @njit(cache=True)
-def _prune_nb(data: Any, w: np.ndarray, t0: float, speed: float, moving: bool, furthest: bool,
-              counter: np.ndarray) -> np.ndarray:
+def _prune_nb(
+    data: Any,
+    w: np.ndarray,
+    t0: float,
+    speed: float,
+    moving: bool,
+    furthest: bool,
+    counter: np.ndarray,
+) -> np.ndarray:
     n = w.shape[0]
     keep = np.empty(n, np.int64)
     keep[0] = 0
@@ -166,7 +186,9 @@ def prune(
         first offending waypoint or segment).
     """
     if mode not in ("furthest", "paper"):
-        raise InvalidParameterError(f"prune.mode: must be one of ['furthest', 'paper'], got {mode!r}")
+        raise InvalidParameterError(
+            f"prune.mode: must be one of ['furthest', 'paper'], got {mode!r}"
+        )
     w = getattr(path_or_waypoints, "waypoints", path_or_waypoints)
     w = np.ascontiguousarray(np.asarray(w, dtype=float))
     dim = int(checker.packed.dim) if hasattr(checker.packed, "dim") else w.shape[-1]
@@ -182,7 +204,9 @@ def prune(
     bad = int(_first_bad(checker.data, w, float(t0), speed))
     if bad >= 0:
         what = f"waypoint {bad // 2}" if bad % 2 == 0 else f"segment {bad // 2} -> {bad // 2 + 1}"
-        raise InvalidParameterError(f"prune.path: {what} is not collision-free; only a free path can be pruned")
+        raise InvalidParameterError(
+            f"prune.path: {what} is not collision-free; only a free path can be pruned"
+        )
     if w.shape[0] <= 2:
         return w.copy()
     moving = bool(np.any(checker.packed.moving)) and math.isfinite(speed)
