@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from pathcheck import certify_path, densify, path_times
 
 from sampling.api import plan
 from sampling.registry import get_planner
@@ -136,47 +137,6 @@ def scene_moving() -> Scene:
 
 
 # --------------------------------------------------------------------------- certificate
-
-
-def path_times(w: np.ndarray, speed: float | None) -> np.ndarray:
-    """Arrival times at the waypoints: cumulative length / speed (0 when static)."""
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w, axis=0), axis=1))])
-    return np.zeros_like(cum) if speed is None or not np.isfinite(speed) else cum / speed
-
-
-def densify(w: np.ndarray, times: np.ndarray, ds: float) -> tuple[np.ndarray, np.ndarray]:
-    pts, ts = [w[:1]], [times[:1]]
-    for a, b, ta, tb in zip(w[:-1], w[1:], times[:-1], times[1:], strict=True):
-        k = max(2, int(np.ceil(np.linalg.norm(b - a) / ds)) + 1)
-        s = np.linspace(0.0, 1.0, k)[1:]
-        pts.append(a + s[:, None] * (b - a))
-        ts.append(ta + s * (tb - ta))
-    return np.concatenate(pts), np.concatenate(ts)
-
-
-def certify_path(scene: Scene, w: np.ndarray) -> None:
-    """Independent check: clearance >= inflation at the arrival times, bounds, band, endpoints."""
-    w = np.asarray(w, float)
-    assert w.ndim == 2 and w.shape[1] == scene.dim and len(w) >= 2
-    np.testing.assert_allclose(w[0], scene.start, atol=1e-12)
-    np.testing.assert_allclose(w[-1], scene.goal, atol=1e-12)
-    moving = any(ob.moving for ob in scene.obstacles)
-    speed = scene.vehicle.cruise_speed if moving else None
-    diag = float(np.linalg.norm(scene.bounds_max - scene.bounds_min))
-    pts, ts = densify(w, path_times(w, speed), diag / 4000.0)
-    if scene.obstacles:
-        vals, _ = min_signed_distance(scene.obstacles, pts, ts)
-        assert vals.min() >= scene.inflation - 1e-9, f"clearance {vals.min()} < {scene.inflation}"
-    assert np.all(pts >= scene.bounds_min - 1e-12) and np.all(pts <= scene.bounds_max + 1e-12)
-    if scene.altitude is not None:
-        assert np.all(pts[:, 2] > scene.altitude[0]) and np.all(pts[:, 2] < scene.altitude[1])
-    # the project's own certificate as well (pitch/turn limits do not apply to a raw polyline)
-    from trajopt.certificate import certify
-
-    cert = certify(w, scene)
-    geometric = ("min_clearance", "bounds", "altitude", "start", "goal", "timing")
-    bad = [v for v in cert.violations if v.startswith(geometric)]
-    assert not bad, bad
 
 
 # --------------------------------------------------------------------------- warm-up
