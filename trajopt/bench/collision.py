@@ -5,8 +5,9 @@ Measured in one run on the same points:
 1. throughput of batch point queries (``is_free``) against 30 oriented boxes,
    against (a) the vectorised numpy implementation of the same exact test
    (:mod:`trajopt.world.reference`, the certificate's code path) and (b)
-   python-fcl's ``DynamicAABBTreeCollisionManager`` queried with one sphere
-   object per point, the way a Python user drives FCL (targets: >= 5x numpy,
+   python-fcl's ``DynamicAABBTreeCollisionManager`` queried once per point
+   with a sphere object moved there, the way a Python user drives FCL (FCL
+   timed on the first 20,000 points and scaled; targets: >= 5x numpy,
    >= 10x FCL);
 2. per-query time at 10,000 obstacles divided by that at 30, with the
    workspace scaled so the obstacle density stays the same (target <= 3);

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple, cast
 
 import numpy as np
 
@@ -475,6 +475,49 @@ class PackedObstacles(NamedTuple):
         return int(sum(a.nbytes for a in self))
 
 
+def _box_signs_t(d: int) -> np.ndarray:
+    """Vertex sign patterns of a d-box, shape (d, 2**d): the transpose of :meth:`Box.vertices`' ``signs``."""
+    return np.array(np.meshgrid(*([[-1.0, 1.0]] * d), indexing="ij")).reshape(d, -1)
+
+
+def _cos_sin(angles_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``math.cos`` and ``math.sin`` elementwise (libm, as the scalar code uses; not numpy's SIMD)."""
+    flat = angles_rad.ravel().tolist()
+    cos = np.fromiter(map(math.cos, flat), dtype=float, count=len(flat))
+    sin = np.fromiter(map(math.sin, flat), dtype=float, count=len(flat))
+    return cos.reshape(angles_rad.shape), sin.reshape(angles_rad.shape)
+
+
+def _rotations_rpy(rpy_deg: np.ndarray) -> np.ndarray:
+    """:func:`rotation_from_rpy` of each row of ``rpy_deg`` (m, 3), bit for bit; shape (m, 3, 3).
+
+    Same operations in the same order: ``np.deg2rad``, libm cos/sin, then the
+    stacked products ``(Rz @ Ry) @ Rx`` (numpy's matmul runs the same per-matrix
+    routine for a stack as for a single 3 x 3 product).
+    """
+    m = rpy_deg.shape[0]
+    cos, sin = _cos_sin(np.deg2rad(rpy_deg))
+    cr, cp, cy = cos[:, 0], cos[:, 1], cos[:, 2]
+    sr, sp, sy = sin[:, 0], sin[:, 1], sin[:, 2]
+    rz = np.zeros((m, 3, 3))
+    rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = cy, -sy, sy, cy, 1.0
+    ry = np.zeros((m, 3, 3))
+    ry[:, 0, 0], ry[:, 0, 2], ry[:, 1, 1], ry[:, 2, 0], ry[:, 2, 2] = cp, sp, 1.0, -sp, cp
+    rx = np.zeros((m, 3, 3))
+    rx[:, 0, 0], rx[:, 1, 1], rx[:, 1, 2], rx[:, 2, 1], rx[:, 2, 2] = 1.0, cr, -sr, sr, cr
+    return np.matmul(np.matmul(rz, ry), rx)
+
+
+def _rotations_2d(angles_deg: list[float]) -> np.ndarray:
+    """:func:`rotation_2d` of each angle, bit for bit; shape (m, 2, 2)."""
+    m = len(angles_deg)
+    rad = np.fromiter(map(math.radians, angles_deg), dtype=float, count=m)
+    cos, sin = _cos_sin(rad)
+    rot = np.empty((m, 2, 2))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1] = cos, -sin, sin, cos
+    return rot
+
+
 def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -> PackedObstacles:
     """Pack ``obstacles`` into :class:`PackedObstacles`.
 
@@ -484,6 +527,24 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         All of dimension ``dim``.
     dim : int
         2 or 3.
+
+    Raises
+    ------
+    ValueError
+        An obstacle of another dimension (the first one is named).
+    TypeError
+        An object that is not one of the obstacle kinds.
+
+    Notes
+    -----
+    Spheres, circles, cylinders, boxes and rectangles are packed a whole kind
+    at a time (one stacked rotation product for all boxes, their vertices and
+    bounding boxes in a few array operations); polytopes and subclasses of
+    the kinds go one by one through their own ``hull``, ``vertices`` and
+    ``aabb``.  The arrays are bit for bit those of packing each obstacle on
+    its own with :meth:`Box.rotation`, :meth:`Box.vertices` and
+    :meth:`Obstacle.aabb` (``tests/test_pack_obstacles.py`` keeps that
+    reference).
     """
     n = len(obstacles)
     kind = np.zeros(n, dtype=np.int64)
@@ -494,63 +555,163 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
     rot = np.tile(np.eye(dim), (n, 1, 1))
     aabb_lo = np.zeros((n, dim))
     aabb_hi = np.zeros((n, dim))
-    moving = np.zeros(n, dtype=np.bool_)
-    face_ptr = np.zeros(n + 1, dtype=np.int64)
-    vert_ptr = np.zeros(n + 1, dtype=np.int64)
-    normals: list[np.ndarray] = []
-    offsets: list[float] = []
-    edge_counts: list[int] = []
-    ea: list[np.ndarray] = []
-    eb: list[np.ndarray] = []
-    verts: list[np.ndarray] = []
+    n_faces = np.zeros(n, dtype=np.int64)
+    n_verts = np.zeros(n, dtype=np.int64)
+
+    # One pass in order: validation (first error wins) and grouping by exact type.
+    balls: list[int] = []
+    cyls: list[int] = []
+    boxes: list[int] = []
+    ball_obs: list[Sphere] = []
+    cyl_obs: list[Cylinder] = []
+    box_obs: list[Box] = []
+    others: list[int] = []  # polytopes and subclasses: packed one by one
+    with_vel: list[int] = []
     for i, ob in enumerate(obstacles):
         if ob.dim != dim:
             raise ValueError(f"obstacle {i} ({ob.kind}) is {ob.dim}D in a {dim}D scene")
+        t = type(ob)
+        if t is Sphere or t is Circle:
+            balls.append(i)
+            ball_obs.append(cast(Sphere, ob))
+        elif t is Cylinder:
+            cyls.append(i)
+            cyl_obs.append(cast(Cylinder, ob))
+        elif t is Box or t is Rectangle:
+            boxes.append(i)
+            box_obs.append(cast(Box, ob))
+        elif isinstance(ob, (Sphere, Cylinder, Box, Polyhedron)):
+            others.append(i)
+        else:  # pragma: no cover - closed set of kinds
+            ob.aabb(0.0)  # (what the per-obstacle packing evaluated before the kind)
+            raise TypeError(f"unknown obstacle type {type(ob).__name__}")
         if ob.velocity is not None:
-            velocity[i] = ob.velocity
+            with_vel.append(i)
+
+    if with_vel:
+        velocity[with_vel] = np.array([obstacles[i].velocity for i in with_vel])
+    moving = np.any(velocity != 0.0, axis=1)
+    off0 = velocity * 0.0  # Obstacle.offset(0.0) of every obstacle
+
+    if balls:
+        idx = np.array(balls)
+        c = np.array([ob.center for ob in ball_obs])
+        r = np.array([ob.radius for ob in ball_obs])
+        kind[idx] = BALL
+        center[idx] = c
+        radius[idx] = r
+        c0 = c + off0[idx]
+        aabb_lo[idx] = c0 - r[:, None]
+        aabb_hi[idx] = c0 + r[:, None]
+    if cyls:
+        idx = np.array(cyls)
+        xy = np.array([ob.center for ob in cyl_obs])
+        z = np.array([ob.z for ob in cyl_obs])
+        r = np.array([ob.radius for ob in cyl_obs])
+        kind[idx] = CYLINDER
+        center[idx] = np.stack([xy[:, 0], xy[:, 1], 0.5 * (z[:, 0] + z[:, 1])], axis=1)
+        radius[idx] = r
+        half[idx] = np.stack([r, r, 0.5 * (z[:, 1] - z[:, 0])], axis=1)
+        o = off0[idx]
+        aabb_lo[idx] = np.stack([xy[:, 0] - r, xy[:, 1] - r, z[:, 0]], axis=1) + o
+        aabb_hi[idx] = np.stack([xy[:, 0] + r, xy[:, 1] + r, z[:, 1]], axis=1) + o
+    box_verts = None
+    if boxes:
+        idx = np.array(boxes)
+        c = np.array([ob.center for ob in box_obs])
+        hb = np.array([ob.size for ob in box_obs]) / 2.0
+        if dim == 3:  # all Box
+            rb = _rotations_rpy(np.array([ob.rpy_deg for ob in box_obs]))
+        else:  # all Rectangle
+            rb = _rotations_2d([cast(Rectangle, ob).angle_deg for ob in box_obs])
+        kind[idx] = BOX
+        center[idx] = c
+        half[idx] = hb
+        rot[idx] = rb
+        # Box.vertices: center + (signs * half) @ R.T, with signs laid out as there
+        # (column-major (2**d, d)) so that every per-box product is the same BLAS call.
+        sg = (_box_signs_t(dim)[None, :, :] * hb[:, :, None]).transpose(0, 2, 1)
+        box_verts = c[:, None, :] + np.matmul(sg, rb.transpose(0, 2, 1))
+        n_verts[idx] = 2**dim
+        # Box.aabb: |R| @ half about the centre
+        ext = np.matmul(np.abs(rb), hb[:, :, None])[:, :, 0]
+        c0 = c + off0[idx]
+        aabb_lo[idx] = c0 - ext
+        aabb_hi[idx] = c0 + ext
+
+    other_verts: list[np.ndarray] = []
+    hulls: list[HullFaces] = []
+    for i in others:
+        ob = obstacles[i]
         moving[i] = ob.moving
         aabb_lo[i], aabb_hi[i] = ob.aabb(0.0)
         if isinstance(ob, Sphere):
             kind[i] = BALL
             center[i] = ob.center
             radius[i] = ob.radius
+            other_verts.append(np.zeros((0, dim)))
         elif isinstance(ob, Cylinder):
             kind[i] = CYLINDER
             center[i] = [ob.center[0], ob.center[1], 0.5 * (ob.z[0] + ob.z[1])]
             radius[i] = ob.radius
             half[i] = [ob.radius, ob.radius, 0.5 * (ob.z[1] - ob.z[0])]
+            other_verts.append(np.zeros((0, dim)))
         elif isinstance(ob, Box):
             kind[i] = BOX
             center[i] = ob.center
             half[i] = ob.size / 2.0
             rot[i] = ob.rotation
-            verts.append(ob.vertices())
-        elif isinstance(ob, Polyhedron):
+            other_verts.append(ob.vertices())
+        else:
+            assert isinstance(ob, Polyhedron)
             kind[i] = POLYTOPE
             h = ob.hull
             center[i] = h.vertices.mean(axis=0)
-            verts.append(h.vertices)
-            for nrm, off, loop in zip(h.normals, h.offsets, h.loops, strict=True):
-                normals.append(nrm)
-                offsets.append(off)
-                if dim == 2:
-                    ea.append(h.vertices[loop[0]])
-                    eb.append(h.vertices[loop[1]])
-                    edge_counts.append(1)
-                else:
-                    m = len(loop)
-                    for j in range(m):
-                        ea.append(h.vertices[loop[j]])
-                        eb.append(h.vertices[loop[(j + 1) % m]])
-                    edge_counts.append(m)
-        else:  # pragma: no cover - closed set of kinds
-            raise TypeError(f"unknown obstacle type {type(ob).__name__}")
-        face_ptr[i + 1] = len(normals)
-        vert_ptr[i + 1] = vert_ptr[i] + (len(verts[-1]) if kind[i] in (BOX, POLYTOPE) else 0)
-    edge_ptr = np.zeros(len(normals) + 1, dtype=np.int64)
-    edge_ptr[1:] = (
-        np.cumsum(edge_counts, dtype=np.int64) if edge_counts else np.zeros(0, dtype=np.int64)
-    )
+            other_verts.append(h.vertices)
+            hulls.append(h)
+            n_faces[i] = len(h.normals)
+        n_verts[i] = len(other_verts[-1])
+
+    vert_ptr = np.zeros(n + 1, dtype=np.int64)
+    vert_ptr[1:] = np.cumsum(n_verts)
+    vertices = np.empty((int(vert_ptr[-1]), dim))
+    if box_verts is not None:
+        rows = vert_ptr[np.array(boxes)][:, None] + np.arange(2**dim)
+        vertices[rows.ravel()] = box_verts.reshape(-1, dim)
+    for i, v in zip(others, other_verts, strict=True):
+        vertices[vert_ptr[i] : vert_ptr[i + 1]] = v
+
+    face_ptr = np.zeros(n + 1, dtype=np.int64)
+    face_ptr[1:] = np.cumsum(n_faces)
+    n_f = int(face_ptr[-1])
+    edge_ptr = np.zeros(n_f + 1, dtype=np.int64)
+    if n_f:
+        polys = [i for i in others if kind[i] == POLYTOPE]
+        face_normal = np.concatenate([np.asarray(h.normals, dtype=float) for h in hulls])
+        face_normal = face_normal.reshape(-1, dim)
+        face_offset = np.concatenate([np.asarray(h.offsets, dtype=float) for h in hulls])
+        loops = [loop for h in hulls for loop in h.loops]
+        lens = np.fromiter(map(len, loops), dtype=np.int64, count=len(loops))
+        # each face's loop indexes its polytope's block of ``vertices``
+        base = np.repeat(vert_ptr[np.array(polys)], n_faces[np.array(polys)])
+        cat = np.concatenate(loops).astype(np.int64) + np.repeat(base, lens)
+        ends = np.cumsum(lens)
+        starts = ends - lens
+        if dim == 2:  # a face is one edge: (loop[0], loop[1])
+            ia, ib = cat[starts], cat[starts + 1]
+            edge_ptr[1:] = np.arange(1, n_f + 1)
+        else:  # (loop[j], loop[(j + 1) % m]) for each face
+            nxt = np.arange(1, cat.size + 1)
+            nz = lens > 0
+            nxt[ends[nz] - 1] = starts[nz]
+            ia, ib = cat, cat[nxt]
+            edge_ptr[1:] = ends
+        edge_a, edge_b = vertices[ia], vertices[ib]
+    else:
+        face_normal = np.zeros((0, dim))
+        face_offset = np.zeros(0)
+        edge_a = np.zeros((0, dim))
+        edge_b = np.zeros((0, dim))
     return PackedObstacles(
         kind=kind,
         center=center,
@@ -559,13 +720,13 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         half=half,
         rot=rot,
         face_ptr=face_ptr,
-        face_normal=np.array(normals, dtype=float).reshape(-1, dim),
-        face_offset=np.array(offsets, dtype=float),
+        face_normal=face_normal,
+        face_offset=face_offset,
         edge_ptr=edge_ptr,
-        edge_a=np.array(ea, dtype=float).reshape(-1, dim),
-        edge_b=np.array(eb, dtype=float).reshape(-1, dim),
+        edge_a=edge_a,
+        edge_b=edge_b,
         vert_ptr=vert_ptr,
-        vertices=(np.concatenate(verts) if verts else np.zeros((0, dim))),
+        vertices=vertices,
         aabb_lo=aabb_lo,
         aabb_hi=aabb_hi,
         moving=moving,
