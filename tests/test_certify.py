@@ -16,6 +16,7 @@ from trajopt.core.curve import BSplineCurve, PiecewiseBezier
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.core.trajectory import SampledTrajectory
+from trajopt.world.obstacles import rotation_from_rpy
 from trajopt.world.reference import min_signed_distance, signed_distance
 from trajopt.world.scene import scene_from_dict
 
@@ -265,6 +266,414 @@ def test_curve_clearance_and_bezier_corner() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
+# Rigorous clearance: tangent paths pass, penetrations between samples fail
+# ---------------------------------------------------------------------------------------------
+SCALE = math.sqrt(1000**2 + 1000**2 + 500**2)  # bounds diagonal of make_scene
+
+
+def old_sampled_clearance(scene: Any, pts: np.ndarray) -> float:
+    """What a samples-only certificate sees: the clearance at the dense samples (margin / 10)."""
+    h = scene.margin / 10
+    fine = np.concatenate(
+        [line(p, q, math.ceil(np.linalg.norm(q - p) / h) + 1) for p, q in itertools.pairwise(pts)]
+    )
+    return float(min_signed_distance(scene.obstacles, fine)[0].min()) - scene.vehicle.radius
+
+
+def unit(v: Any) -> np.ndarray:
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.floats(10.0, 200.0),
+    st.floats(0.0, 5.0),
+    st.floats(1.0, 60.0),
+    st.floats(0, 2 * math.pi),
+    st.floats(-0.5, 0.5),
+    st.floats(0.05, 0.95),
+)
+def test_polyline_tangent_to_an_inflated_sphere_is_ok(
+    r: float, radius: float, margin: float, phi: float, tilt: float, where: float
+) -> None:
+    centre = np.array([500.0, 500.0, 250.0])
+    normal = np.array([math.cos(phi), math.sin(phi), 0.0])
+    along = unit(np.cross(normal, [0.0, 0.0, 1.0]) + tilt * np.array([0.0, 0.0, 1.0]))
+    touch = centre + (r + radius + margin) * normal  # the line touches the inflated ball here
+    a, b = touch - where * 300 * along, touch + (1 - where) * 300 * along
+    scene = make_scene(
+        start=a.tolist(),
+        goal=b.tolist(),
+        margin=margin,
+        vehicle={"radius": radius},
+        obstacles=[{"sphere": {"center": centre.tolist(), "radius": r}}],
+    )
+    c = certify(np.array([a, touch, b]), scene)  # the touch point is even a vertex...
+    assert c.ok, c.violations
+    c = certify(np.array([a, b]), scene)  # ...or not
+    assert c.ok, c.violations
+    assert c.min_clearance == pytest.approx(margin, abs=1e-9 * SCALE)
+    assert margin - 1e-9 * SCALE <= c.clearance_lower_bound <= c.min_clearance
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.tuples(st.floats(40, 300), st.floats(40, 300), st.floats(40, 200)),
+    st.floats(0, 90),
+    st.floats(1.0, 60.0),
+    st.floats(-0.9, 0.9),
+    st.floats(0.0, 1.5),
+    st.sampled_from(["face", "edge"]),
+)
+def test_polyline_tangent_to_an_inflated_box_is_ok(
+    size: tuple, yaw: float, margin: float, y0: float, beta: float, where: str
+) -> None:
+    size_ = np.array(size)
+    hx, hy, hz = size_ / 2
+    centre = np.array([500.0, 500.0, 250.0])
+    radius = 0.5
+    rho = margin + radius
+    if where == "face":  # in the plane x = hx + rho, any direction within the face's extent
+        p0 = np.array([hx + rho, y0 * hy, 0.0])
+        w = np.array([0.0, math.cos(beta), math.sin(beta)])
+        half = 0.9 * min(hy * (1 - abs(y0)), hz) / 2
+    else:  # across the edge x = hx, z = hz at distance rho; direction (1, 0, -1) tilted by beta
+        p0 = np.array([hx + rho / math.sqrt(2), y0 * hy, hz + rho / math.sqrt(2)])
+        w = unit([math.cos(beta) / math.sqrt(2), math.sin(beta), -math.cos(beta) / math.sqrt(2)])
+        half = 120.0
+    rot = rotation_from_rpy(np.array([0.0, 0.0, yaw]))
+    a, b = centre + rot @ (p0 - half * w), centre + rot @ (p0 + half * w)
+    scene = make_scene(  # the scene's start and goal stay away: an end on the margin is refused
+        margin=margin,
+        vehicle={"radius": radius},
+        obstacles=[
+            {"box": {"center": centre.tolist(), "size": list(size), "rpy_deg": [0, 0, yaw]}}
+        ],
+    )
+    c = certify(np.array([a, b]), scene)
+    assert [v.split(":")[0] for v in c.violations] == ["start", "goal"]
+    assert c.min_clearance == pytest.approx(margin, abs=1e-9 * SCALE)
+    assert c.min_clearance - c.clearance_lower_bound <= 1e-9 * SCALE
+
+
+@pytest.mark.parametrize("kind", ["sphere", "box-edge", "cylinder"])
+def test_polyline_penetrating_between_samples_is_not_ok(kind: str) -> None:
+    margin, radius = 40.0, 2.0
+    delta = 1e-6 * SCALE  # penetration of the margin
+    h = margin / 10
+    length = 300.0
+    n = math.ceil(length / h)
+    k = n // 2
+    centre = np.array([500.0, 500.0, 250.0])
+    x_dir = np.array([1.0, 0.0, 0.0])
+    w = np.array([0.0, 1.0, 0.0])  # direction of flight
+    if kind == "sphere":
+        ob = {"sphere": {"center": centre.tolist(), "radius": 100.0}}
+        closest = centre + (100.0 + radius + margin - delta) * x_dir
+    elif kind == "box-edge":  # the edge x = z = 50 along y, passed across at 45 degrees
+        ob = {"box": {"center": centre.tolist(), "size": [100, 300, 100]}}
+        e = unit([1.0, 0.0, 1.0])
+        closest = centre + np.array([50.0, 0.0, 50.0]) + (radius + margin - delta) * e
+        w = unit([1.0, 0.0, -1.0])
+    else:  # a vertical cylinder, passed horizontally
+        ob = {"cylinder": {"center": centre[:2].tolist(), "radius": 80.0, "z": [0, 400]}}
+        closest = centre + (80.0 + radius + margin - delta) * x_dir
+    # the closest approach falls in the middle of a sampling interval
+    a = closest - (k + 0.5) * (length / n) * w
+    b = a + length * w
+    scene = make_scene(
+        start=a.tolist(),
+        goal=b.tolist(),
+        margin=margin,
+        vehicle={"radius": radius},
+        obstacles=[ob],
+    )
+    pts = np.array([a, b])
+    assert old_sampled_clearance(scene, pts) >= margin  # the samples alone miss it
+    c = certify(pts, scene)
+    assert not c.ok
+    assert c.violations == [f"min_clearance {c.min_clearance:.6g} < margin {margin:.6g}"]
+    assert c.min_clearance == pytest.approx(margin - delta, abs=1e-9 * SCALE)
+    assert c.worst["min_clearance"]["point"] == pytest.approx(closest.tolist(), abs=0.05)
+
+
+def random_obstacle(kind: str, rng: np.random.Generator, dim: int, moving: bool) -> Any:
+    from trajopt.world.obstacles import (
+        Box,
+        Circle,
+        Cylinder,
+        Polygon,
+        Polyhedron,
+        Rectangle,
+        Sphere,
+    )
+
+    c = rng.uniform(300, 700, dim)
+    size = rng.uniform(20, 150)
+    vel = rng.normal(0, 5, dim) if moving else None
+    if dim == 2:
+        if kind == "sphere":
+            return Circle(c, size, velocity=vel)
+        if kind == "box":
+            return Rectangle(c, rng.uniform(20, 200, 2), angle_deg=rng.uniform(0, 90), velocity=vel)
+        return Polygon(c + rng.uniform(-size, size, (7, 2)), velocity=vel)
+    if kind == "sphere":
+        return Sphere(c, size, velocity=vel)
+    if kind == "box":
+        return Box(c, rng.uniform(20, 200, 3), rng.uniform(0, 90, 3), velocity=vel)
+    if kind == "cylinder":
+        return Cylinder(c[:2], size, [c[2] - size, c[2] + size], velocity=vel)
+    return Polyhedron(c + rng.uniform(-size, size, (8, 3)), velocity=vel)
+
+
+def brute_segment_min(ob: Any, a: np.ndarray, b: np.ndarray, ta: float, tb: float) -> float:
+    """Dense sampling of phi(x(u), t(u)), then a second dense pass around the best sample."""
+    u = np.linspace(0.0, 1.0, 10001)
+    for _ in range(3):
+        x = a + u[:, None] * (b - a)
+        vals = signed_distance(ob, x, ta + u * (tb - ta))
+        i = int(np.argmin(vals))
+        du = u[1] - u[0]
+        u = np.linspace(max(0.0, u[i] - 2 * du), min(1.0, u[i] + 2 * du), 2001)
+    return float(vals.min())
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.sampled_from(["sphere", "box", "cylinder", "polyhedron"]),
+    st.sampled_from([2, 3]),
+    st.booleans(),
+    st.integers(0, 2**32 - 1),
+)
+def test_exact_segment_minimum_matches_dense_brute_force(
+    kind: str, dim: int, moving: bool, seed: int
+) -> None:
+    from trajopt.certificate import _segment_minimum
+
+    rng = np.random.default_rng(seed)
+    if dim == 2 and kind == "cylinder":
+        kind = "polyhedron"
+    ob = random_obstacle(kind, rng, dim, moving)
+    m = 4
+    xa = rng.uniform(100, 900, (m, dim))
+    xb = np.where(rng.random((m, 1)) < 0.5, rng.uniform(100, 900, (m, dim)), 1000 - xa)
+    ta = rng.uniform(0, 20, m) if moving else None
+    tb = ta + rng.uniform(0, 60, m) if ta is not None else None
+    truth = [
+        brute_segment_min(
+            ob, xa[k], xb[k], 0.0 if ta is None else ta[k], 0.0 if tb is None else tb[k]
+        )
+        for k in range(m)
+    ]
+    tol = 1e-10 * 1500
+    for closed_form in (True, False):
+        start = (math.inf, xa[0], 0.0, None, -1)
+        res = _segment_minimum(
+            [ob], xa, xb, ta, tb, start, np.zeros(m), np.ones(m), tol, closed_form=closed_form
+        )
+        best = min(truth)  # within ~1e-9 above the true minimum
+        assert res.lower <= best + 1e-9  # a lower bound
+        assert best - 1e-6 <= res.value <= best + tol  # an attained value, within tol of the min
+        assert res.value - res.lower <= tol * (1 + 1e-9)
+        if closed_form and kind == "sphere":
+            assert res.value == res.lower
+        # the reported point attains the value
+        t_at = 0.0 if res.time is None else res.time
+        assert signed_distance(ob, res.point, t_at)[0] == pytest.approx(res.value, abs=1e-9)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(["sphere", "box", "cylinder", "polyhedron"]), st.booleans()),
+        min_size=1,
+        max_size=4,
+    ),
+    st.integers(0, 2**32 - 1),
+    st.floats(3.0, 30.0),
+)
+def test_moving_obstacles_polyline_minimum_matches_space_time_sampling(
+    obs: list, seed: int, cruise: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    built = [random_obstacle(kind, rng, 3, moving) for kind, moving in obs]
+    w = np.vstack([[20, 20, 100], rng.uniform(150, 850, (3, 3)), [980, 980, 300]])
+    scene = make_scene(
+        start=w[0].tolist(),
+        goal=w[-1].tolist(),
+        vehicle={"cruise_speed": cruise},
+        obstacles=[ob.to_dict() for ob in built],
+    )
+    c = certify(w, scene)
+    times = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w, axis=0), axis=1))]) / cruise
+    truth = min(
+        brute_segment_min(ob, w[k], w[k + 1], times[k], times[k + 1])
+        for ob in scene.obstacles
+        for k in range(len(w) - 1)
+    )
+    assert c.timing == "cruise_speed" or not any(ob.moving for ob in scene.obstacles)
+    assert truth - 1e-6 <= c.min_clearance <= truth + 1e-10 * SCALE + 1e-9
+    assert c.clearance_lower_bound <= truth + 1e-9
+    assert c.min_clearance - c.clearance_lower_bound <= 1e-9 * SCALE
+    where = c.worst["min_clearance"]
+    ob = scene.obstacles[where["obstacle"]]
+    t = 0.0 if where["time"] is None else where["time"]
+    assert signed_distance(ob, np.array(where["point"]), t)[0] == pytest.approx(c.min_clearance)
+    assert where["param"] / cruise == pytest.approx(t, abs=1e-9) or where["time"] is None
+
+
+def closest_on_curve(curve: Any, centre: np.ndarray) -> tuple[float, float]:
+    """``(distance, s)`` of the point of ``curve`` nearest to ``centre`` (dense + bounded refine)."""
+    from scipy.optimize import minimize_scalar
+
+    s = np.linspace(0.0, 1.0, 100001)
+    d = np.linalg.norm(curve(s) - centre, axis=1)
+    i = int(np.argmin(d))
+    res = minimize_scalar(
+        lambda x: float(np.linalg.norm(curve(x) - centre)),
+        bounds=(s[max(i - 1, 0)], s[min(i + 1, len(s) - 1)]),
+        method="bounded",
+        options={"xatol": 1e-13},
+    )
+    return float(res.fun), float(res.x)
+
+
+@pytest.mark.parametrize("bend", [0.0, 1.0])
+def test_curve_grazing_between_samples_is_caught_by_the_refinement(bend: float) -> None:
+    margin, radius, r = 40.0, 2.0, 20.0
+    tol = 1e-6 * SCALE
+    # a cubic, straight (bend 0) or curved, its closest approach in the middle of an interval
+    ctrl = np.array([[200, 300, 250], [400, 400 + 200 * bend, 250], [600, 400 + 200 * bend, 250],
+                     [800, 300, 250]], float)  # fmt: skip
+    curve = PiecewiseBezier([ctrl])
+    speed = 3 * np.max(np.linalg.norm(np.diff(ctrl, axis=0), axis=1))
+    n = math.ceil(speed / (margin / 10))
+    s_mid = (n // 2 + 0.5) / n
+    p, tangent = curve(s_mid), unit(curve(s_mid, 1))
+    away = unit(np.cross(tangent, [0.0, 0.0, 1.0]))
+    if float(np.dot(away, curve(s_mid, 2))) > 0:  # the ball on the convex side
+        away = -away
+    results, scenes = {}, {}
+    for label, dip in (("tangent", 0.0), ("grazing", 5 * tol), ("clear", -1e-3)):
+        centre = p + away * (r + radius + margin - dip)
+        d, _ = closest_on_curve(curve, centre)
+        scene = make_scene(
+            start=ctrl[0].tolist(),
+            goal=ctrl[-1].tolist(),
+            margin=margin,
+            vehicle={"radius": radius},
+            obstacles=[{"sphere": {"center": centre.tolist(), "radius": r}}],
+        )
+        c = certify(curve, scene)
+        truth = d - r - radius
+        assert c.clearance_lower_bound <= truth + 1e-9 <= c.min_clearance + 1e-8
+        samples = curve(np.linspace(0.0, 1.0, n + 1))
+        sampled = float(np.min(np.linalg.norm(samples - centre, axis=1))) - r - radius
+        assert sampled > margin  # the dense samples alone never see the dip
+        results[label], scenes[label] = c, scene
+    assert results["tangent"].ok and results["clear"].ok, results["tangent"].violations
+    assert results["tangent"].clearance_lower_bound >= margin - tol
+    assert results["tangent"].n_refined > 0
+    assert results["tangent"].limits["tol_clearance"] == pytest.approx(tol)
+    g = results["grazing"]
+    assert not g.ok and g.violations == [f"min_clearance {g.min_clearance:.6g} < margin 40"]
+    assert g.min_clearance < margin - tol
+    # the refinement cap turns "not yet certified" into a violation, never into ok
+    capped = certify(curve, scenes["tangent"], max_refine=10)
+    assert not capped.ok and capped.n_refined <= 10
+    assert capped.violations[0].startswith("clearance: could not be certified: lower bound ")
+    assert capped.min_clearance >= margin - tol
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    st.lists(st.tuples(shapes, point, st.floats(5, 150)), min_size=1, max_size=4),
+    st.lists(point, min_size=4, max_size=7),
+    st.sampled_from([0.0, 5.0, 30.0]),
+    st.integers(0, 2**32 - 1),
+)
+def test_curve_lower_bound_holds_and_the_clearance_verdict_is_rigorous(
+    obs: list, ctrl: list, margin: float, seed: int
+) -> None:
+    from trajopt.world.obstacles import Box, Cylinder, Polyhedron, Sphere
+
+    rng = np.random.default_rng(seed)
+    built: list[Any] = []
+    for kind, c, size in obs:
+        if kind == "sphere":
+            built.append(Sphere(c, size))
+        elif kind == "box":
+            built.append(Box(c, [size, size / 2, size * 1.5], rng.uniform(0, 90, 3)))
+        elif kind == "cylinder":
+            built.append(Cylinder(c[:2], size, [c[2] - size, c[2] + size]))
+        else:
+            built.append(Polyhedron(c + rng.uniform(-size, size, (6, 3))))
+    curve = BSplineCurve(np.array(ctrl), degree=3)
+    try:
+        scene = make_scene(margin=margin, obstacles=[ob.to_dict() for ob in built])
+    except ValueError:
+        assume(False)
+    c = certify(curve, scene)
+    fine = float(min_signed_distance(scene.obstacles, curve(np.linspace(0.0, 1.0, 20001)))[0].min())
+    assert c.clearance_lower_bound <= fine + 1e-9 <= c.min_clearance + c.spacing / 2 + 1e-9
+    certified = c.clearance_lower_bound >= margin - c.limits["tol_clearance"]
+    assert certified == (
+        not any(v.startswith(("min_clearance", "clearance")) for v in c.violations)
+    )
+    if certified:  # never certified with a point below the margin (beyond the tolerance)
+        assert fine >= margin - c.limits["tol_clearance"] - 1e-9
+    elif c.min_clearance >= margin - c.limits["tol_clearance"]:
+        assert any(v.startswith("clearance: could not be certified") for v in c.violations)
+
+
+def test_curve_bounds_and_altitude_by_the_convex_hull_then_subdivision() -> None:
+    h = 1e-3 * SCALE  # default spacing without a margin
+    u_grid = np.linspace(0.0, 1.0, 200_001)
+
+    def samples_of(curve: PiecewiseBezier, ctrl: np.ndarray) -> np.ndarray:
+        n = math.ceil(3 * np.max(np.linalg.norm(np.diff(ctrl, axis=0), axis=1)) / h)
+        return curve(np.linspace(0.0, 1.0, n + 1))
+
+    # altitude: control points below the band, the curve inside it (min z 58.0093 at u 0.435)
+    ctrl = np.array([[100, 500, 100], [300, 500, 30], [700, 500, 60], [900, 500, 100]], float)
+    curve = PiecewiseBezier([ctrl])
+    zmin = float(curve(u_grid)[:, 2].min())
+    kw: dict[str, Any] = {"start": [100, 500, 100], "goal": [900, 500, 100]}
+    inside = certify(curve, make_scene(altitude=[zmin - 1.0, 400], **kw))
+    assert inside.ok, inside.violations
+    assert 0.0 < inside.altitude_lower_bound <= 1.0 <= inside.altitude_margin
+    assert inside.n_refined > 0  # the hull test alone failed
+    lo = zmin + 1e-7  # the curve leaves the open band by 1e-7 between samples
+    assert float(samples_of(curve, ctrl)[:, 2].min()) > lo
+    dip = certify(curve, make_scene(altitude=[lo, 400], **kw))
+    assert not dip.ok and dip.altitude_margin <= 0.0
+    assert dip.violations == [
+        f"altitude: z {dip.worst['altitude']['point'][2]:.6g} not in ({lo:.6g}, 400)"
+    ]
+    assert (
+        certify(curve, make_scene(altitude=[lo, 400], **kw), max_refine=3)
+        .violations[0]
+        .startswith("altitude: could not be certified")
+    )
+    easy = certify(curve, make_scene(altitude=[20, 400], **kw))  # control points inside already
+    assert easy.ok and easy.n_refined == 0 and easy.altitude_lower_bound == pytest.approx(10.0)
+
+    # workspace box: a bulge past y_max between samples, by 50 tolerances
+    ctrl = np.array([[100, 500, 100], [300, 1100, 100], [700, 970, 100], [900, 500, 100]], float)
+    curve = PiecewiseBezier([ctrl])
+    ymax = float(curve(u_grid)[:, 1].max())
+    for top, ok in ((ymax + 1.0, True), (ymax - 5e-8 * SCALE, False)):
+        scene = make_scene(bounds={"min": [0, 0, 0], "max": [1000, top, 500]}, **kw)
+        assert float(samples_of(curve, ctrl)[:, 1].max()) < top
+        c = certify(curve, scene)
+        assert c.ok == ok, c.violations
+        assert c.bounds_lower_bound <= top - ymax + 1e-9
+        if not ok:
+            assert c.violations[0].startswith("bounds: outside the workspace by ")
+
+
+# ---------------------------------------------------------------------------------------------
 # Curvature of curves
 # ---------------------------------------------------------------------------------------------
 @settings(max_examples=10, deadline=None)
@@ -386,6 +795,12 @@ def test_moving_obstacles_are_timed() -> None:
     assert traj.clearance_lower_bound <= -20.0
     joined = combine(fast, traj)  # the trajectory's timing wins over the cruise-speed one
     assert joined.min_clearance == traj.min_clearance and not joined.ok
+    assert joined.clearance_lower_bound == traj.clearance_lower_bound
+    assert (
+        joined.limits["tol_clearance"]
+        == traj.limits["tol_clearance"]
+        > fast.limits["tol_clearance"]
+    )
     assert joined.kind == "polyline+trajectory" and joined.max_speed == pytest.approx(10.0)
 
 

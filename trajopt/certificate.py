@@ -31,23 +31,58 @@ successive samples is at most ``h_k = p max_k |P_{k+1} - P_k| / n_i <= h``
 - raised, if needed, so that at most ``max_samples`` (200 000) intervals are
   used -- the ``spacing`` the certificate reports is the one achieved.
 
+The samples give every figure its value; clearance, bounds and altitude are
+then *certified* for every point of the object, not only at the samples:
+
+Clearance of straight pieces (polylines, degree-1 curves): exact
+    Every obstacle kind is convex, so its signed distance ``phi`` is a convex
+    function along a segment.  A moving obstacle seen from its own frame,
+    ``q = x - velocity t``, with ``t`` linear along the segment (arc length
+    / cruise speed), moves along a straight segment too, so the same holds.
+    Per (segment, obstacle) pair the minimum is found by a convex 1D
+    minimisation (:func:`_segment_minimum`): the closed form for balls
+    (sphere, circle); golden-section search for the other kinds, bracketed
+    by a lower bound from convexity (secant extensions) and the Lipschitz
+    constant ``|q'|``, stopped when that bound is within
+    ``SEGMENT_RTOL * scale`` (1e-10) of the pair's best value or of the best
+    value over all pairs; pairs whose bounding-ball distance is already
+    above the best value are not searched.  A path tangent to an inflated
+    obstacle (clearance exactly the margin, as the planners make them) is
+    thus certified, and one dipping below it anywhere is not.
+Clearance of curved pieces: dense samples plus adaptive refinement
+    Between successive samples phi is at least
+    ``max(psi_l - sigma, psi_r - (H_k - sigma))`` for ``sigma in [0, H_k]``,
+    ``H_k = h_k + v_obs tau_k`` the reach of the interval (arc bound plus
+    obstacle motion during its time step ``tau_k``).  Every interval whose
+    bound is below ``margin + R - CURVE_CLEARANCE_RTOL * scale`` is halved
+    (:func:`_curve_minimum`), until a sample is below it (a true violation)
+    or every bound is above it, or ``max_refine`` (200 000) new samples would
+    be exceeded: then the clearance is *not certified*, a violation.
+Bounds and altitude band: convex hull, then subdivision
+    The margin to the workspace box (or to the band) is concave and a curve
+    piece lies in the hull of its control points, so the smallest margin of
+    the control points bounds it from below (:func:`_hull_bound`; exact for
+    polylines).  Only pieces failing that test are halved by de Casteljau
+    until they pass, a point of the curve fails (a violation), or
+    ``max_refine`` subdivisions would be exceeded (not certified).
+
 Figures
 -------
 ``min_clearance``
-    ``min_k (phi(x_k, t_k) - R)`` over the samples, ``phi`` the signed
-    distance to the nearest obstacle surface and ``R`` the vehicle radius;
-    ``+inf`` without obstacles.  Signed distance is 1-Lipschitz in space and
-    ``v_obs``-Lipschitz in time (``v_obs`` the fastest obstacle), hence for the
-    whole object
-
-    .. math:: \\text{clearance\\_lower\\_bound} = \\min_k c_k
-              - \\max_k \\tfrac{1}{2} (h_k + v_{obs} \\tau_k)
-
-    (``tau_k`` the time step of interval k: a point between samples k and
-    k + 1 is within ``(h_k + v_obs tau_k) / 2`` of one of them in this sense);
-    for static obstacles it is ``min - h / 2``.  The minimum is exact over the
-    samples; the reference distance is evaluated only where an obstacle's
-    bounding box does not already rule the point out (see ``_nearest``).
+    ``min (phi(x, t) - R)`` over every point evaluated -- the samples, plus
+    the points of the segment minimisation or of the refinement: the
+    smallest clearance *found*, attained at ``worst["min_clearance"]``; ``phi``
+    is the signed distance to the nearest obstacle surface and ``R`` the
+    vehicle radius; ``+inf`` without obstacles.  Exact (within
+    ``SEGMENT_RTOL * scale``) for straight pieces.
+``clearance_lower_bound``
+    The *certified* lower bound of the clearance over the whole object:
+    the smallest bound of all (segment, obstacle) pairs, or of all final
+    intervals of the refinement.  The clearance verdict uses it.  phi is
+    1-Lipschitz in space and ``v_obs``-Lipschitz in time (``v_obs`` the
+    fastest obstacle).  Distances come from the reference, evaluated only
+    where an obstacle's bounding box does not rule the point out (see
+    ``_nearest`` and ``_psi``).
 ``max_pitch_deg`` (3D only, else ``None``)
     Paper 001's ``tan(gamma) = |dz| / |d(x, y)|`` applied to the tangent:
     the segment directions of a polyline, the exact ``c'(s)`` of a curve at
@@ -75,10 +110,11 @@ Figures
 ``max_speed``, ``max_accel`` (trajectories only, else ``None``)
     ``max |v(t)|`` over the dense samples of the Hermite velocity and
     ``max_i |a_i|`` over the samples (exact for the linear acceleration).
-``bounds_margin``, ``altitude_margin``
-    ``min_k min(x_k - lo, hi - x_k)`` over all axes (>= 0 inside the
-    workspace box) and ``min_k min(z_k - H_min, H_max - z_k)`` (must be > 0:
-    the band is open), for the centre of the vehicle, as the collision checker.
+``bounds_margin``, ``altitude_margin`` (and their ``*_lower_bound``)
+    ``min min(x - lo, hi - x)`` over all axes (>= 0 inside the workspace box)
+    and ``min min(z - H_min, H_max - z)`` (must be > 0: the band is open), for
+    the centre of the vehicle, as the collision checker: the smallest value
+    found (samples, subdivision points) and the certified lower bound.
 ``start_error``, ``goal_error``
     Distances of the first and last point from the scene's start and goal.
 
@@ -86,20 +122,37 @@ Timing of moving obstacles
 --------------------------
 A trajectory is timed by its own ``t``.  A polyline or curve is flown at
 ``vehicle.cruise_speed``: ``t_k`` = arc length along the samples / cruise
-speed.  When obstacles move and the scene has no cruise speed, a path has no
+speed (for a polyline: exactly its arc length), linear in the parameter
+between successive samples -- the times of the refinement's new samples are
+interpolated so.  When obstacles move and the scene has no cruise speed, a path has no
 timing at all: the clearance is then measured at ``t = 0`` only and the
 certificate is *not ok* (violation ``timing: ...``) -- certify a trajectory
 instead.  Static obstacles ignore time.
 
 Limits and tolerances (``scale`` = diagonal of the bounds)
 ----------------------------------------------------------
-``ok`` holds only when every limit of the scene holds:
-``min_clearance >= margin - 1e-9 scale``; pitch, turn, curvature
-(``<= 1 / min_turn_radius``), speed, acceleration ``<= limit (1 + 1e-9)``;
-``bounds_margin >= -1e-9 scale``; ``altitude_margin > 0``; start and goal
-errors ``<= 1e-6 scale``; a timed clearance when obstacles move.  A limit the
-scene leaves ``null`` is not checked, nor are speed and acceleration of a
-geometric object (see :func:`trajopt.results.check_result` for a result file).
+``ok`` holds only when every limit of the scene holds, judged on the
+certified bounds:
+
+- clearance: ``clearance_lower_bound >= margin - tol_clearance``, with
+  ``tol_clearance = CLEARANCE_RTOL * scale`` (1e-9) for straight pieces (the
+  minimisation itself stops within a tenth of it, so a path tangent to an
+  inflated obstacle passes) and ``CURVE_CLEARANCE_RTOL * scale`` (1e-6) for
+  curved pieces and trajectories (the refinement reaches it with intervals
+  of about ``2 tol_clearance``);
+- ``bounds_lower_bound >= -CLEARANCE_RTOL * scale``;
+  ``altitude_lower_bound > 0`` (the band is open: no tolerance);
+- pitch, turn, curvature (``<= 1 / min_turn_radius``), speed, acceleration
+  ``<= limit (1 + 1e-9)``;
+- start and goal errors ``<= 1e-6 scale``; a timed clearance when obstacles
+  move.
+
+When a sample (or minimiser) itself breaks a limit the violation names it
+(``min_clearance 180.2 < margin 200``); when none does but the bound still
+fails after ``max_refine`` refinements, it says the limit ``could not be
+certified``.  A limit the scene leaves ``null`` is not checked, nor are speed
+and acceleration of a geometric object (see
+:func:`trajopt.results.check_result` for a result file).
 """
 
 from __future__ import annotations
@@ -115,20 +168,28 @@ from trajopt.core.curve import BSplineCurve, PiecewiseBezier, bernstein
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.core.trajectory import SampledTrajectory
+from trajopt.world.obstacles import Sphere
 from trajopt.world.reference import signed_distance
 
 if TYPE_CHECKING:  # pragma: no cover
     from trajopt.world.obstacles import Obstacle
     from trajopt.world.scene import Scene
 
-__all__ = ["MAX_SAMPLES", "Certificate", "certify", "combine", "default_spacing"]
+__all__ = ["MAX_REFINE", "MAX_SAMPLES", "Certificate", "certify", "combine", "default_spacing"]
 
 #: Default cap on the number of sampling intervals.
 MAX_SAMPLES = 200_000
 #: A joint whose one-sided tangents differ by more than this (rad) is a corner.
 CORNER_RAD = 1e-9
+#: Default cap on the samples (or subdivisions) added by the adaptive refinement.
+MAX_REFINE = 200_000
 #: Tolerances, relative to the bounds diagonal (clearance, bounds) or the limit.
+#: Clearance of straight pieces (exact minimisation) and bounds, altitude excepted (open band).
 CLEARANCE_RTOL = 1e-9
+#: The exact segment minimisation stops within this (a tenth of ``CLEARANCE_RTOL``).
+SEGMENT_RTOL = 1e-10
+#: Clearance of curved pieces (dense sampling with adaptive refinement).
+CURVE_CLEARANCE_RTOL = 1e-6
 ENDPOINT_RTOL = 1e-6
 LIMIT_RTOL = 1e-9
 #: Points per call of the reference distance (bounds temporary memory).
@@ -166,15 +227,26 @@ class Certificate:
     violations : list of str
         One short line per broken limit, e.g. ``"min_clearance 180.2 < margin 200"``.
     clearance_lower_bound : float
-        Lower bound of the clearance over the whole object (m).
+        Certified lower bound of the clearance over the whole object (m); the
+        clearance verdict is ``clearance_lower_bound >= margin - tol_clearance``.
     spacing : float
-        Achieved bound ``h`` on the arc length between successive samples (m).
+        Achieved bound ``h`` on the arc length between successive dense samples (m).
     n_samples : int
-        Number of distinct sample points.
+        Number of distinct dense sample points.
+    n_refined : int
+        Extra evaluations made to certify: points of the exact segment
+        minimisation, samples of the adaptive refinement, de Casteljau
+        subdivisions of the bounds and altitude tests.
     bounds_margin : float
-        Smallest distance to the faces of the workspace box (negative outside).
+        Smallest distance to the faces of the workspace box found on the
+        object (negative outside).
+    bounds_lower_bound : float
+        Certified lower bound of that distance over the whole object.
     altitude_margin : float or None
-        Smallest distance to the altitude band (must be > 0); ``None`` without a band.
+        Smallest distance to the altitude band found (must be > 0); ``None``
+        without a band.
+    altitude_lower_bound : float or None
+        Certified lower bound of that distance over the whole object.
     start_error, goal_error : float
         Distances of the first/last point from the scene's start/goal (m).
     kind : str
@@ -202,8 +274,11 @@ class Certificate:
     clearance_lower_bound: float
     spacing: float
     n_samples: int
+    n_refined: int
     bounds_margin: float
+    bounds_lower_bound: float
     altitude_margin: float | None
+    altitude_lower_bound: float | None
     start_error: float
     goal_error: float
     kind: str
@@ -229,8 +304,11 @@ class Certificate:
             "clearance_lower_bound": self.clearance_lower_bound,
             "spacing": self.spacing,
             "n_samples": self.n_samples,
+            "n_refined": self.n_refined,
             "bounds_margin": self.bounds_margin,
+            "bounds_lower_bound": self.bounds_lower_bound,
             "altitude_margin": self.altitude_margin,
+            "altitude_lower_bound": self.altitude_lower_bound,
             "start_error": self.start_error,
             "goal_error": self.goal_error,
             "kind": self.kind,
@@ -248,8 +326,8 @@ class Certificate:
         rows = []
         for figure, value, limit, ok, _ in _checks(self):
             rows.append((figure, value, limit, "-" if ok is None else ("ok" if ok else "VIOLATED")))
-        rows.insert(1, ("clearance_lower_bound", _fmt(self.clearance_lower_bound), "", "-"))
         rows.append(("samples", f"{self.n_samples} (spacing {_fmt(self.spacing)} m)", "", "-"))
+        rows.append(("refinements", str(self.n_refined), "", "-"))
         return rows
 
 
@@ -285,15 +363,30 @@ def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool |
             )
         )
 
-    margin = lim["margin"]
-    mc = f["min_clearance"]
+    margin, tol = lim["margin"], lim["tol_clearance"]
+    mc, lb = f["min_clearance"], f["clearance_lower_bound"]
+    found = bool(mc >= margin - tol)
     out.append(
         (
             "min_clearance",
             _fmt(mc),
             f">= {_fmt(margin)} (margin)",
-            bool(mc >= margin - lim["tol_clearance"]),
+            found,
             f"min_clearance {_fmt(mc)} < margin {_fmt(margin)}",
+        )
+    )
+    # the verdict: the certified bound; its own message only when no point already breaks it
+    out.append(
+        (
+            "clearance_lower_bound",
+            _fmt(lb),
+            f">= {_fmt(margin)} - {_fmt(tol)}",
+            bool(lb >= margin - tol),
+            ""
+            if not found
+            else f"clearance: could not be certified: lower bound {_fmt(lb)} < margin "
+            f"{_fmt(margin)} - {_fmt(tol)} after {f['n_refined']} refinements "
+            f"(cap {lim['max_refine']})",
         )
     )
     at_most("max_pitch_deg", f["max_pitch_deg"], lim["max_pitch_deg"], "max_pitch_deg")
@@ -301,19 +394,22 @@ def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool |
     at_most("max_curvature", f["max_curvature"], lim["max_curvature"], "1/min_turn_radius")
     at_most("max_speed", f["max_speed"], lim["max_speed"], "max_speed")
     at_most("max_accel", f["max_accel"], lim["max_accel"], "max_accel")
-    bm = f["bounds_margin"]
+    bm, bl, tol_b = f["bounds_margin"], f["bounds_lower_bound"], lim["tol_bounds"]
     where = f["worst"].get("bounds", {}).get("point")
     out.append(
         (
             "bounds_margin",
-            _fmt(bm),
+            _with_bound(bm, bl),
             ">= 0",
-            bool(bm >= -lim["tol_bounds"]),
-            f"bounds: outside the workspace by {_fmt(-bm)} at {_fmt_point(where)}",
+            bool(bl >= -tol_b),
+            f"bounds: outside the workspace by {_fmt(-bm)} at {_fmt_point(where)}"
+            if bm < -tol_b
+            else f"bounds: could not be certified: lower bound {_fmt(bl)} < -{_fmt(tol_b)} "
+            f"(cap {lim['max_refine']})",
         )
     )
-    am = f["altitude_margin"]
-    if am is None:
+    am, al = f["altitude_margin"], f["altitude_lower_bound"]
+    if am is None or al is None:
         out.append(("altitude_margin", "-", "-", None, ""))
     else:
         band = lim["altitude"]
@@ -321,10 +417,13 @@ def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool |
         out.append(
             (
                 "altitude_margin",
-                _fmt(am),
+                _with_bound(am, al),
                 "> 0",
-                bool(am > 0.0),
-                f"altitude: z {_fmt(z)} not in ({_fmt(band[0])}, {_fmt(band[1])})",
+                bool(al > 0.0),
+                f"altitude: z {_fmt(z)} not in ({_fmt(band[0])}, {_fmt(band[1])})"
+                if am <= 0.0
+                else f"altitude: could not be certified: lower bound {_fmt(al)} <= 0 "
+                f"(cap {lim['max_refine']})",
             )
         )
     tol_e = lim["tol_endpoint"]
@@ -354,13 +453,19 @@ def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool |
     return out
 
 
+def _with_bound(value: float, lower: float) -> str:
+    """``"600"``, or ``"600 (>= 599.2)"`` when the certified bound is below the value found."""
+    text = _fmt(value)
+    return text if _fmt(lower) == text else f"{text} (>= {_fmt(lower)})"
+
+
 def _fmt_point(p: Sequence[float] | None) -> str:
     return "?" if p is None else "[" + ", ".join(_fmt(float(x)) for x in p) + "]"
 
 
 def _finish(fields: dict[str, Any]) -> Certificate:
     """Judge measured figures against their limits and build the certificate."""
-    violations = [msg for _, _, _, ok, msg in _checks(fields) if ok is False]
+    violations = [msg for _, _, _, ok, msg in _checks(fields) if ok is False and msg]
     return Certificate(ok=not violations, violations=violations, **fields)
 
 
@@ -372,14 +477,26 @@ def _max_opt(a: float | None, b: float | None) -> float | None:
     return max(a, b)
 
 
+def _min_opt(a: float | None, b: float | None) -> float | None:
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return min(a, b)
+
+
 def combine(geometry: Certificate, motion: Certificate) -> Certificate:
     """Join the certificates of a curve and of the trajectory that flies it.
 
     Every ``max_*`` figure, error and sample count is the worse (or the sum)
-    of both; margins are the smaller.  The clearance is the smaller of both
-    when obstacles are static; when they move and ``motion`` is a trajectory,
-    it comes from ``motion`` alone, since its timing is the one flown (a
-    cruise-speed or missing timing of the curve says nothing about it).
+    of both; margins and their lower bounds are the smaller.  The clearance
+    is the smaller of both when obstacles are static, and its lower bound
+    (with the tolerance it is judged with) that of the side closer to failing,
+    i.e. the smaller ``clearance_lower_bound - (margin - tol_clearance)``
+    (the smaller bound when both use the same tolerance); when obstacles move
+    and ``motion`` is a trajectory, both come from ``motion`` alone, since
+    its timing is the one flown (a cruise-speed or missing timing of the
+    curve says nothing about it).
 
     Parameters
     ----------
@@ -402,11 +519,18 @@ def combine(geometry: Certificate, motion: Certificate) -> Certificate:
     fields["min_clearance"] = src.min_clearance
     if "min_clearance" in src.worst:
         worst["min_clearance"] = src.worst["min_clearance"]
-    fields["clearance_lower_bound"] = (
-        b.clearance_lower_bound
-        if motion_clearance
-        else min(a.clearance_lower_bound, b.clearance_lower_bound)
-    )
+    limits = dict(a.limits)
+    if motion_clearance:
+        bound = b
+    else:  # the side closer to failing its own tolerance (the smaller bound when they agree)
+        bound = min(
+            (a, b),
+            key=lambda c: (
+                c.clearance_lower_bound - (c.limits["margin"] - c.limits["tol_clearance"])
+            ),
+        )
+    fields["clearance_lower_bound"] = bound.clearance_lower_bound
+    limits["tol_clearance"] = bound.limits["tol_clearance"]
     fields["timing"] = (
         b.timing if motion_clearance else "+".join(dict.fromkeys((a.timing, b.timing)))
     )
@@ -420,20 +544,20 @@ def combine(geometry: Certificate, motion: Certificate) -> Certificate:
             worst[name] = pick.worst[name]
     for name, key in (("bounds_margin", "bounds"), ("altitude_margin", "altitude")):
         va, vb = getattr(a, name), getattr(b, name)
-        if va is None or vb is None:
-            fields[name] = va if vb is None else vb
-        else:
-            fields[name] = min(va, vb)
+        fields[name] = _min_opt(va, vb)
         pick = b if (va is None or (vb is not None and vb < va)) else a
         if key in pick.worst:
             worst[key] = pick.worst[key]
+    for name in ("bounds_lower_bound", "altitude_lower_bound"):
+        fields[name] = _min_opt(getattr(a, name), getattr(b, name))
     fields["start_error"] = max(a.start_error, b.start_error)
     fields["goal_error"] = max(a.goal_error, b.goal_error)
     fields["spacing"] = max(a.spacing, b.spacing)
     fields["n_samples"] = a.n_samples + b.n_samples
+    fields["n_refined"] = a.n_refined + b.n_refined
     fields["kind"] = f"{a.kind}+{b.kind}"
     fields["worst"] = worst
-    fields["limits"] = a.limits
+    fields["limits"] = limits
     return _finish(fields)
 
 
@@ -483,27 +607,28 @@ def _as_pieces(obj: Any, dim: int, eps: float) -> tuple[str, Pieces, np.ndarray 
     return kind, pieces, None
 
 
-def _end_directions(ctrl: np.ndarray, eps: float) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Unit tangent directions at both ends of a Bezier piece (``None`` if it is a point).
+def _end_directions(ctrl: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit tangent directions at both ends of Bezier pieces ``(P, p + 1, d)``.
 
     At ``u = 0`` the first non-vanishing derivative is along the first
     ``P_k - P_0`` that is not zero; likewise ``P_p - P_{p-k}`` at ``u = 1``.
+
+    Returns
+    -------
+    start, end : (P, d) unit vectors (rows of a point piece are meaningless)
+    live : (P,) bool, False for a piece that is a single point
     """
-    p = ctrl.shape[0] - 1
-    start = end = None
-    for k in range(1, p + 1):
-        v = ctrl[k] - ctrl[0]
-        n = float(np.linalg.norm(v))
-        if n > eps:
-            start = v / n
-            break
-    for k in range(1, p + 1):
-        v = ctrl[p] - ctrl[p - k]
-        n = float(np.linalg.norm(v))
-        if n > eps:
-            end = v / n
-            break
-    return start, end
+    m = ctrl.shape[0]
+    fwd = ctrl[:, 1:] - ctrl[:, :1]  # P_k - P_0, k = 1..p
+    bwd = ctrl[:, -1:] - ctrl[:, -2::-1]  # P_p - P_{p-k}, k = 1..p
+    nf, nb = np.linalg.norm(fwd, axis=2), np.linalg.norm(bwd, axis=2)
+    kf, kb = np.argmax(nf > eps, axis=1), np.argmax(nb > eps, axis=1)
+    rows = np.arange(m)
+    live = nf[rows, kf] > eps
+    with np.errstate(divide="ignore", invalid="ignore"):
+        start = fwd[rows, kf] / nf[rows, kf][:, None]
+        end = bwd[rows, kb] / nb[rows, kb][:, None]
+    return start, end, live
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -526,6 +651,12 @@ class _Dense:
     d1: np.ndarray  # (M, d) derivative w.r.t. the parameter
     d2: np.ndarray
     spacing: float
+    piece: np.ndarray  # (N,) piece of each distinct sample
+    u: np.ndarray  # (N,) its local parameter in [0, 1]
+    ctrl: np.ndarray  # (P, p + 1, d) control points of the pieces
+    s0: np.ndarray  # (P,) start parameter of each piece
+    width: np.ndarray  # (P,) parameter width of each piece
+    speed: np.ndarray  # (P,) bound of |dc/du| on each piece: p max_k |P_{k+1} - P_k|
 
 
 def _sample(
@@ -566,7 +697,22 @@ def _sample(
     param = s0[piece] + u * width[piece]
     keep = (k > 0) | (piece == 0)
     step = np.repeat(arc / n, n)
-    return _Dense(pts[keep], param[keep], step, param, pts, d1, d2, float(step.max()))
+    return _Dense(
+        pts[keep],
+        param[keep],
+        step,
+        param,
+        pts,
+        d1,
+        d2,
+        float(step.max()),
+        piece[keep],
+        u[keep],
+        ctrl,
+        s0,
+        width,
+        arc,
+    )
 
 
 def _nearest(
@@ -602,35 +748,525 @@ def _nearest(
     return best, best_point, best_ob
 
 
+def _frame(ob: Obstacle, pts: np.ndarray, times: np.ndarray | None) -> np.ndarray:
+    """Points in the obstacle's own frame, ``q = x - velocity t`` (static: ``x``)."""
+    if times is None or ob.velocity is None:
+        return pts
+    return pts - times[:, None] * ob.velocity
+
+
+def _aabb_bound(ob: Obstacle, q: np.ndarray) -> np.ndarray:
+    """Distance from ``q`` (obstacle frame) to the obstacle's box: a lower bound of phi.
+
+    ``-inf`` inside the box, where it bounds nothing.
+    """
+    lo, hi = ob.aabb(0.0)
+    gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+    lb = np.linalg.norm(gap, axis=1)
+    lb[~np.any(gap > 0.0, axis=1)] = -np.inf
+    return lb
+
+
+def _psi(
+    obstacles: Sequence[Obstacle], pts: np.ndarray, times: np.ndarray | None, cap: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point lower bound ``psi(x) <= phi(x)`` of the signed distance, exact below ``cap``.
+
+    Obstacle ``j`` is evaluated exactly at a point only where its box bound
+    is below both ``cap`` and the point's best value so far; elsewhere the box
+    bound (``>= cap``) stands in for it.  Hence ``psi <= phi`` everywhere, and
+    ``psi = phi`` wherever ``psi < cap`` (the obstacle attaining it was
+    evaluated, every other one is either evaluated or bounded by ``>= cap``).
+
+    Returns
+    -------
+    values : numpy.ndarray, shape (n,)
+    obstacle : numpy.ndarray of int, shape (n,)
+        Index of the obstacle attaining ``values`` where it is exact, else -1.
+    """
+    n = pts.shape[0]
+    best = np.full(n, np.inf)
+    which = np.full(n, -1, dtype=np.int64)
+    for j, ob in enumerate(obstacles):
+        q = _frame(ob, pts, times)
+        lb = _aabb_bound(ob, q)
+        ev = lb < np.minimum(best, cap)
+        idx = np.flatnonzero(ev)
+        for a in range(0, idx.size, _CHUNK):
+            sub = idx[a : a + _CHUNK]
+            vals = signed_distance(ob, q[sub], 0.0)
+            better = vals < best[sub]
+            best[sub[better]] = vals[better]
+            which[sub[better]] = j
+        rest = ~ev & (lb < best)
+        best[rest] = lb[rest]
+        which[rest] = -1
+    return best, which
+
+
+def _ball_segment(ob: Sphere, qa: np.ndarray, qb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ``(min_u phi, argmin u)`` of a ball over segments ``qa + u (qb - qa)``, closed form.
+
+    ``phi = |x - c| - r`` is smallest at the point of the segment nearest to ``c``.
+    """
+    e = qb - qa
+    len2 = np.einsum("ij,ij->i", e, e)
+    w = ob.center - qa
+    u = np.clip(np.einsum("ij,ij->i", w, e) / np.where(len2 > 0.0, len2, 1.0), 0.0, 1.0)
+    value = np.linalg.norm(qa + u[:, None] * e - ob.center, axis=1) - ob.radius
+    return value, u
+
+
+def _bounding_ball_segment(ob: Obstacle, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """Lower bound of phi over each segment: its distance to the ball around the obstacle's box.
+
+    For ``O`` inside the ball ``B(c, rho)``, ``phi_O(x) >= |x - c| - rho`` everywhere.
+    """
+    lo, hi = ob.aabb(0.0)
+    c, rho = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    e = qb - qa
+    len2 = np.einsum("ij,ij->i", e, e)
+    u = np.clip(np.einsum("ij,ij->i", c - qa, e) / np.where(len2 > 0.0, len2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(qa + u[:, None] * e - c, axis=1) - rho
+
+
+def _bracket_lower_bound(
+    a: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    b: np.ndarray,
+    fa: np.ndarray,
+    fc: np.ndarray,
+    fd: np.ndarray,
+    fb: np.ndarray,
+    lip: np.ndarray,
+) -> np.ndarray:
+    """Lower bound of a convex, ``lip``-Lipschitz ``f`` on ``[a, b]`` from its values at ``a < c < d < b``.
+
+    On each of ``[a, c]``, ``[c, d]``, ``[d, b]`` the larger of two valid bounds:
+    the Lipschitz cone of the interval's ends, ``(f_l + f_r - lip (r - l)) / 2``,
+    and the extension of the neighbouring secants (a convex function lies
+    above every secant line outside the secant's interval): the ``(c, d)``
+    secant on ``[a, c]`` and ``[d, b]``; the larger of the ``(a, c)`` and
+    ``(d, b)`` secants on ``[c, d]``, a convex piecewise-linear function
+    whose minimum is at an end or at the crossing.  Near a smooth minimum the
+    secant bound converges with the square of the bracket, at a kink or a
+    plateau it is exact.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        s_ac = (fc - fa) / (c - a)
+        s_cd = (fd - fc) / (d - c)
+        s_db = (fb - fd) / (b - d)
+        low1 = np.fmax(fc - np.fmax(s_cd, 0.0) * (c - a), 0.5 * (fa + fc - lip * (c - a)))
+        low3 = np.fmax(fd + np.fmin(s_cd, 0.0) * (b - d), 0.5 * (fd + fb - lip * (b - d)))
+        gc = np.fmax(fc, fd - s_db * (d - c))
+        gd = np.fmax(fc + s_ac * (d - c), fd)
+        x = (fd - fc + s_ac * c - s_db * d) / (s_ac - s_db)
+        cross = (s_ac < s_db) & (x > c) & (x < d)
+        gx = np.where(cross, fc + s_ac * (x - c), np.inf)
+        low2 = np.fmax(np.fmin(np.fmin(gc, gd), gx), 0.5 * (fc + fd - lip * (d - c)))
+    low = np.fmin(np.fmin(low1, low2), low3)
+    return np.fmin(low, np.fmin(np.fmin(fa, fc), np.fmin(fd, fb)))
+
+
+_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass
+class _Minimum:
+    """Smallest signed distance found and a certified lower bound over an object."""
+
+    value: float  # best value found (attained at the point below)
+    lower: float  # certified lower bound of phi over the whole object
+    point: np.ndarray
+    param: float
+    time: float | None
+    obstacle: int
+    evaluations: int  # extra reference evaluations beyond the dense samples
+    capped: bool = False
+
+
+def _segment_minimum(
+    obstacles: Sequence[Obstacle],
+    xa: np.ndarray,
+    xb: np.ndarray,
+    ta: np.ndarray | None,
+    tb: np.ndarray | None,
+    best: tuple[float, np.ndarray, float, float | None, int],
+    sa: np.ndarray,
+    sb: np.ndarray,
+    tol: float,
+    max_iter: int = 200,
+    closed_form: bool = True,
+) -> _Minimum:
+    """Exact minimum of phi over straight segments ``x = xa + u (xb - xa)``, ``u in [0, 1]``.
+
+    Every obstacle kind is convex, so its signed distance is convex along a
+    line; a moving obstacle seen from its own frame,
+    ``q(u) = x(u) - velocity t(u)`` with ``t`` linear along the segment, runs
+    along a straight segment too, so ``phi(q(u))`` is again convex, and
+    ``|q'| = |(xb - tb v) - (xa - ta v)|``-Lipschitz in ``u``.  Per (segment,
+    obstacle) pair this is a branch and bound over golden-section brackets:
+
+    - balls (sphere, circle): the closed form (nearest point to the centre);
+    - every other pair whose bounding-ball bound is below the best value so
+      far: golden-section search on ``[0, 1]`` with the lower bound of
+      :func:`_bracket_lower_bound`; a pair stops when that bound is within
+      ``tol`` of its own best value (converged) or of the best value over all
+      pairs (it cannot hold the minimum), or after ``max_iter`` steps.
+
+    The certified lower bound is the smallest bound of all pairs (those culled
+    by the bounding ball included), hence within ``tol`` of the best value.
+
+    Parameters
+    ----------
+    xa, xb : (m, d) segment ends; ta, tb : (m,) their times, or None (static).
+    best : (value, point, param, time, obstacle) already attained (the samples).
+    sa, sb : (m,) object parameter at the ends (for reporting).
+    closed_form : bool
+        False forces the golden-section search on balls too (tests).
+    """
+    value, point, param, time, which = best
+    point = np.asarray(point, dtype=float)
+    lower = math.inf
+    evals = 0
+
+    def where(k: int, u: float) -> tuple[np.ndarray, float, float | None]:
+        p = xa[k] + u * (xb[k] - xa[k])
+        s = float(sa[k] + u * (sb[k] - sa[k]))
+        t = None if ta is None or tb is None else float(ta[k] + u * (tb[k] - ta[k]))
+        return p, s, t
+
+    pair_ob, pair_seg, pair_qa, pair_qb = [], [], [], []
+    generic = []
+    for j, ob in enumerate(obstacles):
+        qa, qb = _frame(ob, xa, ta), _frame(ob, xb, tb)
+        if closed_form and isinstance(ob, Sphere):
+            vals, u = _ball_segment(ob, qa, qb)
+            k = int(np.argmin(vals))
+            lower = min(lower, float(vals[k]))
+            if vals[k] < value:
+                value, which = float(vals[k]), j
+                point, param, time = where(k, float(u[k]))
+            continue
+        generic.append((j, qa, qb))
+    for j, qa, qb in generic:
+        cheap = _bounding_ball_segment(obstacles[j], qa, qb)
+        keep = cheap < value - tol
+        if not np.all(keep):
+            lower = min(lower, float(cheap[~keep].min()))
+        idx = np.flatnonzero(keep)
+        pair_ob.append(np.full(idx.size, j))
+        pair_seg.append(idx)
+        pair_qa.append(qa[idx])
+        pair_qb.append(qb[idx])
+    if not generic or not sum(len(s) for s in pair_seg):
+        return _Minimum(value, min(lower, value), point, param, time, which, evals)
+    ob_of = np.concatenate(pair_ob)
+    seg = np.concatenate(pair_seg)
+    qa = np.concatenate(pair_qa)
+    e = np.concatenate(pair_qb) - qa
+    lip = np.linalg.norm(e, axis=1)
+
+    def evaluate(u: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """phi at ``u`` for the pairs ``rows`` (sorted by obstacle), one reference call per obstacle."""
+        out = np.empty(rows.size)
+        obs = ob_of[rows]
+        cuts = np.flatnonzero(np.diff(obs)) + 1
+        for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, rows.size], strict=True):
+            r = rows[lo:hi]
+            q = qa[r] + u[lo:hi, None] * e[r]
+            out[lo:hi] = signed_distance(obstacles[int(obs[lo])], q, 0.0)
+        return out
+
+    m = seg.size
+    rows = np.arange(m)
+    a, b = np.zeros(m), np.ones(m)
+    c, d = np.full(m, 1.0 - _GOLD), np.full(m, _GOLD)
+    f4 = evaluate(np.stack([a, c, d, b], axis=1).ravel(), np.repeat(rows, 4)).reshape(m, 4)
+    fa, fc, fd, fb = f4[:, 0], f4[:, 1], f4[:, 2], f4[:, 3]
+    evals += 4 * m
+    for it in range(max_iter + 1):
+        us = np.stack([a, c, d, b])
+        fs = np.stack([fa, fc, fd, fb])
+        k4 = np.argmin(fs, axis=0)
+        own = fs[k4, np.arange(rows.size)]
+        i = int(np.argmin(own))
+        if own[i] < value:
+            r = int(rows[i])
+            value, which = float(own[i]), int(ob_of[r])
+            point, param, time = where(int(seg[r]), float(us[k4[i], i]))
+        low = _bracket_lower_bound(a, c, d, b, fa, fc, fd, fb, lip[rows])
+        done = (own - low <= tol) | (low >= value - tol)
+        if it == max_iter:
+            done[:] = True
+        if np.any(done):
+            lower = min(lower, float(low[done].min()))
+            live = ~done
+            rows, a, b, c, d = rows[live], a[live], b[live], c[live], d[live]
+            fa, fb, fc, fd = fa[live], fb[live], fc[live], fd[live]
+        if rows.size == 0:
+            break
+        left = fc <= fd  # the minimum lies in [a, d]
+        a_new = np.where(left, a, c)
+        b_new = np.where(left, d, b)
+        fa, fb = np.where(left, fa, fc), np.where(left, fd, fb)
+        width = b_new - a_new
+        u_new = np.where(left, b_new - _GOLD * width, a_new + _GOLD * width)
+        f_new = evaluate(u_new, rows)
+        evals += rows.size
+        c, d = np.where(left, u_new, d), np.where(left, c, u_new)
+        fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
+        a, b = a_new, b_new
+    return _Minimum(value, min(lower, value), point, param, time, which, evals)
+
+
+def _interval_lower_bound(left: np.ndarray, right: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Lower bound of phi on an interval from lower bounds at its ends and its reach ``H``.
+
+    phi is 1-Lipschitz along the arc and ``v_obs``-Lipschitz in time, and a
+    point of the interval is ``sigma`` from the left end and at most
+    ``H - sigma`` from the right one in that sense, so phi is at least
+    ``max(left - sigma, right - (H - sigma))``, smallest at the crossing
+    ``sigma* = clip((left - right + H) / 2, 0, H)``.
+    """
+    sigma = np.clip(0.5 * (left - right + reach), 0.0, reach)
+    return np.maximum(left - sigma, right - (reach - sigma))
+
+
+def _curve_minimum(
+    obstacles: Sequence[Obstacle],
+    ctrl: np.ndarray,
+    s0: np.ndarray,
+    width: np.ndarray,
+    speed: np.ndarray,
+    pts: np.ndarray,
+    piece: np.ndarray,
+    u: np.ndarray,
+    times: np.ndarray | None,
+    v_obs: float,
+    target: float,
+    max_refine: int,
+) -> _Minimum:
+    """Minimum of phi over Bezier pieces by the dense samples plus adaptive refinement.
+
+    Interval ``k`` between successive samples has the reach
+    ``H_k = S_i du_k + v_obs tau_k`` (``S_i = p max |P_{j+1} - P_j|`` bounds
+    ``|c'(u)|`` on piece ``i``, ``tau_k`` its time step) and the lower bound
+    of :func:`_interval_lower_bound`.  Every interval whose bound is below
+    ``target`` is halved (the new sample evaluated, its time the mean of the
+    ends': time is linear in ``u`` within an interval) until either a sample
+    is below ``target`` (a true violation: refinement stops), or every
+    interval's bound is ``>= target``, or ``max_refine`` new samples would be
+    exceeded (``capped``).
+    """
+    p = ctrl.shape[1] - 1
+    ip = piece[1:]
+    ul = np.where(piece[:-1] == ip, u[:-1], 0.0)
+    ur = u[1:]
+    tl = None if times is None else times[:-1]
+    tr = None if times is None else times[1:]
+    v = v_obs if times is not None else 0.0
+
+    def reach(ip: np.ndarray, ul: np.ndarray, ur: np.ndarray, tl: Any, tr: Any) -> np.ndarray:
+        h = speed[ip] * (ur - ul)
+        return h if tl is None else h + v * np.abs(tr - tl)
+
+    hk = reach(ip, ul, ur, tl, tr)
+    cap = target + 0.5 * float(hk.max()) * (1.0 + 1e-6)
+    psi, which = _psi(obstacles, pts, times, cap)
+    k = int(np.argmin(psi))
+    if psi[k] < cap:
+        value, ob = float(psi[k]), int(which[k])
+    else:  # far from everything: the exact value all the same
+        value, k, ob = _nearest(obstacles, pts, times)
+    point = pts[k]
+    param = float(s0[piece[k]] + u[k] * width[piece[k]])
+    time = None if times is None else float(times[k])
+    lo_b = _interval_lower_bound(psi[:-1], psi[1:], hk)
+    open_ = lo_b < target
+    lower = float(lo_b[~open_].min()) if np.any(~open_) else math.inf
+    pl, pr = psi[:-1][open_], psi[1:][open_]
+    ip, ul, ur, lo_b = ip[open_], ul[open_], ur[open_], lo_b[open_]
+    if tl is not None and tr is not None:
+        tl, tr = tl[open_], tr[open_]
+    evals, capped = 0, False
+    while ip.size and value >= target:
+        if evals + ip.size > max_refine or np.any(ur - ul <= 1e-15):
+            capped = True
+            break
+        um = 0.5 * (ul + ur)
+        xm = np.einsum("mk,mkd->md", bernstein(p, um), ctrl[ip])
+        tm = None if tl is None else 0.5 * (tl + tr)
+        pm, wm = _psi(obstacles, xm, tm, cap)
+        evals += ip.size
+        j = int(np.argmin(pm))
+        if pm[j] < min(value, cap):
+            value, ob, point = float(pm[j]), int(wm[j]), xm[j]
+            param = float(s0[ip[j]] + um[j] * width[ip[j]])
+            time = None if tm is None else float(tm[j])
+        ip = np.concatenate([ip, ip])
+        ul, ur = np.concatenate([ul, um]), np.concatenate([um, ur])
+        pl, pr = np.concatenate([pl, pm]), np.concatenate([pm, pr])
+        if tl is not None and tr is not None and tm is not None:
+            tl, tr = np.concatenate([tl, tm]), np.concatenate([tm, tr])
+        lo_b = _interval_lower_bound(pl, pr, reach(ip, ul, ur, tl, tr))
+        open_ = lo_b < target
+        if np.any(~open_):
+            lower = min(lower, float(lo_b[~open_].min()))
+        pl, pr = pl[open_], pr[open_]
+        ip, ul, ur, lo_b = ip[open_], ul[open_], ur[open_], lo_b[open_]
+        if tl is not None and tr is not None:
+            tl, tr = tl[open_], tr[open_]
+    if lo_b.size:
+        lower = min(lower, float(lo_b.min()))
+    return _Minimum(value, min(lower, value), point, param, time, ob, evals, capped)
+
+
+def _split_half(ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """de Casteljau at ``u = 1/2``: control points of both halves of Bezier pieces (m, p + 1, d)."""
+    p = ctrl.shape[1] - 1
+    rows = [ctrl]
+    for _ in range(p):
+        rows.append(0.5 * (rows[-1][:, :-1] + rows[-1][:, 1:]))
+    left = np.stack([r[:, 0] for r in rows], axis=1)
+    right = np.stack([r[:, -1] for r in rows[::-1]], axis=1)
+    return left, right
+
+
+@dataclass
+class _HullBound:
+    """A concave margin over Bezier pieces: certified lower bound and the smallest value found."""
+
+    lower: float
+    value: float
+    point: np.ndarray | None
+    param: float
+    subdivisions: int
+    capped: bool
+
+
+def _hull_bound(
+    ctrl: np.ndarray,
+    s0: np.ndarray,
+    width: np.ndarray,
+    margin: Any,
+    good: Any,
+    max_refine: int,
+) -> _HullBound:
+    """Certify a concave margin ``m(x)`` (workspace box, altitude band) over Bezier pieces.
+
+    A curve piece lies in the convex hull of its control points and a concave
+    function is smallest over a hull at one of its vertices, so
+    ``min_k m(P_k)`` bounds ``m`` on the piece from below (exact for
+    straight segments).  Pieces whose bound fails ``good`` are halved by de
+    Casteljau (the halves' hulls shrink onto the curve) until every piece
+    passes, or a piece's end point -- a point of the curve -- fails (a true
+    violation), or ``max_refine`` subdivisions would be exceeded.
+    """
+    m = margin(ctrl)  # (P, p + 1)
+    low = m.min(axis=1)
+    ends = np.concatenate([m[:, 0], m[-1:, -1]])
+    k = int(np.argmin(ends))
+    value, param = float(ends[k]), float(s0[k] if k < len(s0) else s0[-1] + width[-1])
+    point: np.ndarray | None = ctrl[k, 0] if k < len(s0) else ctrl[-1, -1]
+    bad = ~good(low)
+    lower = float(low[~bad].min()) if np.any(~bad) else math.inf
+    c, a, w, low = ctrl[bad], s0[bad], width[bad], low[bad]
+    subdivisions, capped = 0, False
+    while c.shape[0]:
+        em = margin(c[:, [0, -1]])
+        if not np.all(good(em)):
+            break  # a point of the curve breaks the limit: a true violation
+        if subdivisions + c.shape[0] > max_refine:
+            capped = True
+            break
+        left, right = _split_half(c)
+        subdivisions += c.shape[0]
+        mid = margin(left[:, -1])
+        j = int(np.argmin(mid))
+        if mid[j] < value:
+            value, point, param = float(mid[j]), left[j, -1], float(a[j] + 0.5 * w[j])
+        c = np.concatenate([left, right])
+        a = np.concatenate([a, a + 0.5 * w])
+        w = np.concatenate([0.5 * w, 0.5 * w])
+        low = margin(c).min(axis=1)
+        bad = ~good(low)
+        if np.any(~bad):
+            lower = min(lower, float(low[~bad].min()))
+        c, a, w, low = c[bad], a[bad], w[bad], low[bad]
+    if low.size:
+        lower = min(lower, float(low.min()))
+    return _HullBound(min(lower, value), value, point, param, subdivisions, capped)
+
+
 def _clearance(
     scene: Scene,
+    dense: _Dense | None,
     pts: np.ndarray,
     param: np.ndarray,
     times: np.ndarray | None,
-    step: np.ndarray,
     v_obs: float,
+    scale: float,
+    max_refine: int,
     worst: dict[str, dict[str, Any]],
-) -> tuple[float, float]:
-    """``(min_clearance, clearance_lower_bound)`` from the reference distances; fills ``worst``.
+) -> tuple[float, float, float, int]:
+    """``(min_clearance, clearance_lower_bound, tol_clearance, evaluations)``; fills ``worst``.
 
-    The bound is ``min_k c_k - max_k (h_k + v_obs tau_k) / 2`` (module docstring).
+    Straight pieces (polylines, degree-1 curves) by :func:`_segment_minimum`,
+    exact within ``SEGMENT_RTOL * scale`` and judged with ``CLEARANCE_RTOL``;
+    curved pieces by :func:`_curve_minimum`, judged with
+    ``CURVE_CLEARANCE_RTOL``; a lone point exactly.
     """
-    if not scene.obstacles:
-        return math.inf, math.inf
-    value, i, ob = _nearest(scene.obstacles, pts, times)
-    clearance = value - scene.vehicle.radius
+    obstacles = scene.obstacles
+    radius = float(scene.vehicle.radius)
+    tol = CLEARANCE_RTOL * scale
+    if not obstacles:
+        return math.inf, math.inf, tol, 0
+    if dense is None or dense.ctrl.shape[1] == 2:
+        value, i, ob = _nearest(obstacles, pts, times)
+        t_i = None if times is None else float(times[i])
+        res = _Minimum(value, value, pts[i], float(param[i]), t_i, ob, 0)
+        if dense is not None:
+            ta = tb = None
+            if times is not None:
+                ta = np.interp(dense.s0, param, times)
+                tb = np.interp(dense.s0 + dense.width, param, times)
+            res = _segment_minimum(
+                obstacles,
+                dense.ctrl[:, 0],
+                dense.ctrl[:, 1],
+                ta,
+                tb,
+                (res.value, res.point, res.param, res.time, res.obstacle),
+                dense.s0,
+                dense.s0 + dense.width,
+                SEGMENT_RTOL * scale,
+            )
+    else:
+        tol = CURVE_CLEARANCE_RTOL * scale
+        res = _curve_minimum(
+            obstacles,
+            dense.ctrl,
+            dense.s0,
+            dense.width,
+            dense.speed,
+            pts,
+            dense.piece,
+            dense.u,
+            times,
+            v_obs,
+            float(scene.margin) + radius - tol,
+            max_refine,
+        )
     worst["min_clearance"] = _loc(
-        pts[i],
-        param[i],
-        None if times is None else float(times[i]),
-        obstacle=ob,
-        label=scene.obstacles[ob].label,
+        res.point,
+        res.param,
+        res.time,
+        obstacle=res.obstacle,
+        label=obstacles[res.obstacle].label,
     )
-    if step.size == 0:
-        return clearance, clearance
-    tau = np.zeros_like(step) if times is None else np.diff(times)
-    v = 0.0 if times is None else v_obs
-    return clearance, clearance - float(np.max(step + v * tau)) / 2.0
+    return res.value - radius, res.lower - radius, tol, res.evaluations
 
 
 def _max_turn(
@@ -691,16 +1327,24 @@ def _tangent_figures(
 
 
 def _first_corner(pieces: Pieces, eps: float) -> tuple[float, np.ndarray] | None:
-    """``(parameter, point)`` of the first joint whose one-sided tangents differ by > CORNER_RAD."""
-    prev_end: np.ndarray | None = None
-    for s0, _, ctrl in pieces:
-        start, end = _end_directions(ctrl, eps)
-        if start is None:  # a piece that is a single point
-            continue
-        if prev_end is not None and float(_angle(prev_end[None], start[None])[0]) > CORNER_RAD:
-            return s0, ctrl[0]
-        prev_end = end
-    return None
+    """``(parameter, point)`` of the first joint whose one-sided tangents differ by > CORNER_RAD.
+
+    Pieces that are single points are skipped: the joint is between the
+    neighbouring pieces that have a tangent.
+    """
+    if len(pieces) < 2:
+        return None
+    ctrl = np.stack([c for _, _, c in pieces])
+    start, end, live = _end_directions(ctrl, eps)
+    idx = np.flatnonzero(live)
+    if idx.size < 2:
+        return None
+    ang = _angle(end[idx[:-1]], start[idx[1:]])
+    bad = np.flatnonzero(ang > CORNER_RAD)
+    if bad.size == 0:
+        return None
+    j = int(idx[bad[0] + 1])
+    return pieces[j][0], ctrl[j, 0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -732,6 +1376,7 @@ def certify(
     *,
     spacing: float | None = None,
     max_samples: int = MAX_SAMPLES,
+    max_refine: int = MAX_REFINE,
 ) -> Certificate:
     """Measure ``obj`` against every limit of ``scene``, independently of how it was made.
 
@@ -749,6 +1394,11 @@ def certify(
         ``margin / 10``, or ``1e-3`` of the bounds diagonal without a margin.
     max_samples : int
         Cap on the number of sampling intervals; ``h`` grows to respect it.
+    max_refine : int
+        Cap on the samples added by the adaptive refinement of a curve's
+        clearance, and (separately) on the de Casteljau subdivisions of its
+        bounds and altitude tests.  A limit still not certified when the cap
+        is reached is a violation (``... could not be certified ...``).
 
     Returns
     -------
@@ -758,7 +1408,8 @@ def certify(
     ------
     InvalidParameterError
         For an object of another type, of the wrong dimension, malformed
-        (non-finite, discontinuous), or a non-positive ``spacing``/``max_samples``.
+        (non-finite, discontinuous), or a non-positive ``spacing``, ``max_samples``
+        or ``max_refine``.
     """
     dim = scene.dim
     lo, hi = np.asarray(scene.bounds_min, float), np.asarray(scene.bounds_max, float)
@@ -772,6 +1423,9 @@ def certify(
             raise InvalidParameterError(f"certify: spacing must be > 0, got {spacing!r}")
     if int(max_samples) < 1:
         raise InvalidParameterError(f"certify: max_samples must be >= 1, got {max_samples!r}")
+    if int(max_refine) < 0:
+        raise InvalidParameterError(f"certify: max_refine must be >= 0, got {max_refine!r}")
+    max_refine = int(max_refine)
     kind, pieces, lone = _as_pieces(obj, dim, eps)
     vehicle = scene.vehicle
     moving = [ob for ob in scene.obstacles if ob.moving]
@@ -788,8 +1442,9 @@ def certify(
     worst: dict[str, dict[str, Any]] = {}
 
     # -- samples ------------------------------------------------------------------------------
+    dense: _Dense | None = None
     if lone is not None:
-        pts, param, step = lone, np.zeros(1), np.zeros(0)
+        pts, param = lone, np.zeros(1)
         all_pts, all_param = np.zeros((0, dim)), np.zeros(0)
         d1 = d2 = np.zeros((0, dim))
         achieved = 0.0
@@ -802,7 +1457,7 @@ def certify(
             1.0 if timing == "trajectory" else 0.0,
             1.0 / cruise if timing == "cruise_speed" and cruise else 0.0,
         )
-        pts, param, step = dense.points, dense.param, dense.step
+        pts, param = dense.points, dense.param
         all_pts, all_param, d1, d2 = dense.all_points, dense.all_param, dense.d1, dense.d2
         achieved = dense.spacing
     chord_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -816,7 +1471,12 @@ def certify(
     def time_at(i: int) -> float | None:
         return None if times is None else float(times[i])
 
-    min_clearance, lower = _clearance(scene, pts, param, times, step, v_obs, worst)
+    def time_of(s: float) -> float | None:
+        return None if times is None else float(np.interp(s, param, times))
+
+    min_clearance, lower, tol_clearance, n_refined = _clearance(
+        scene, dense, pts, param, times, v_obs, scale, max_refine, worst
+    )
     max_turn = _max_turn(pts, param, times, eps, worst)
     if kind == "trajectory":  # tangent figures from the trajectory's own samples
         tr: SampledTrajectory = obj
@@ -845,17 +1505,42 @@ def certify(
         worst["max_accel"] = _loc(tr.position[i], tr.t[i], float(tr.t[i]))
 
     # -- bounds, altitude, endpoints ----------------------------------------------------------
-    margins = np.minimum(pts - lo, hi - pts).min(axis=1)
+    tol_bounds = CLEARANCE_RTOL * scale
+
+    def box_margin(x: np.ndarray) -> np.ndarray:
+        return np.minimum(x - lo, hi - x).min(axis=-1)
+
+    margins = box_margin(pts)
     i = int(np.argmin(margins))
-    bounds_margin = float(margins[i])
+    bounds_margin = bounds_lower = float(margins[i])
     worst["bounds"] = _loc(pts[i], param[i], time_at(i))
-    altitude_margin = None
+    if dense is not None:
+        hb = _hull_bound(
+            dense.ctrl, dense.s0, dense.width, box_margin, lambda m: m >= -tol_bounds, max_refine
+        )
+        bounds_lower, n_refined = hb.lower, n_refined + hb.subdivisions
+        if hb.value < bounds_margin and hb.point is not None:
+            bounds_margin = hb.value
+            worst["bounds"] = _loc(hb.point, hb.param, time_of(hb.param))
+    altitude_margin = altitude_lower = None
     if dim == 3 and scene.altitude is not None:
         z_lo, z_hi = scene.altitude
-        am = np.minimum(pts[:, 2] - z_lo, z_hi - pts[:, 2])
+
+        def band_margin(x: np.ndarray) -> np.ndarray:
+            return np.minimum(x[..., 2] - z_lo, z_hi - x[..., 2])
+
+        am = band_margin(pts)
         i = int(np.argmin(am))
-        altitude_margin = float(am[i])
+        altitude_margin = altitude_lower = float(am[i])
         worst["altitude"] = _loc(pts[i], param[i], time_at(i))
+        if dense is not None:
+            hb = _hull_bound(
+                dense.ctrl, dense.s0, dense.width, band_margin, lambda m: m > 0.0, max_refine
+            )
+            altitude_lower, n_refined = hb.lower, n_refined + hb.subdivisions
+            if hb.value < altitude_margin and hb.point is not None:
+                altitude_margin = hb.value
+                worst["altitude"] = _loc(hb.point, hb.param, time_of(hb.param))
 
     limits = {
         "margin": float(scene.margin),
@@ -866,9 +1551,10 @@ def certify(
         "max_speed": vehicle.max_speed,
         "max_accel": vehicle.max_accel,
         "altitude": None if scene.altitude is None else [float(x) for x in scene.altitude],
-        "tol_clearance": CLEARANCE_RTOL * scale,
-        "tol_bounds": CLEARANCE_RTOL * scale,
+        "tol_clearance": tol_clearance,
+        "tol_bounds": tol_bounds,
         "tol_endpoint": ENDPOINT_RTOL * scale,
+        "max_refine": max_refine,
         "moving_obstacles": len(moving),
     }
     return _finish(
@@ -882,8 +1568,11 @@ def certify(
             "clearance_lower_bound": lower,
             "spacing": achieved,
             "n_samples": int(pts.shape[0]),
+            "n_refined": int(n_refined),
             "bounds_margin": bounds_margin,
+            "bounds_lower_bound": bounds_lower,
             "altitude_margin": altitude_margin,
+            "altitude_lower_bound": altitude_lower,
             "start_error": float(np.linalg.norm(pts[0] - np.asarray(scene.start, float))),
             "goal_error": float(np.linalg.norm(pts[-1] - np.asarray(scene.goal, float))),
             "kind": kind,
