@@ -347,7 +347,10 @@ def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool |
 
     def at_most(name: str, value: float | None, limit: float | None, label: str) -> None:
         if value is None:
-            out.append((name, "-", "-", None, ""))
+            # Not computable from this object (speed of a geometric path): the
+            # limit is shown; whether it counts is decided by the caller
+            # (``results.check_result`` adds a violation when no trajectory exists).
+            out.append((name, "-", "-" if limit is None else f"<= {_fmt(limit)}", None, ""))
             return
         if limit is None:
             out.append((name, _fmt(value), "-", None, ""))

@@ -85,8 +85,10 @@ def _print_certificate(cert: Any) -> None:
     table = Table(title=f"certificate: {'OK' if cert.ok else 'VIOLATED'}")
     for col in ("figure", "value", "limit", "verdict"):
         table.add_column(col)
-    for row in cert.summary_rows():
-        table.add_row(*[str(x) for x in row])
+    for figure, value, limit, verdict in cert.summary_rows():
+        if verdict == "-" and any(v.startswith(f"{figure}:") for v in cert.violations):
+            verdict = "VIOLATED"  # e.g. a speed limit with no trajectory to check it against
+        table.add_row(str(figure), str(value), str(limit), verdict)
     con = _console()
     con.print(table)
     for v in cert.violations:
