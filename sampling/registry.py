@@ -53,6 +53,8 @@ class Param:
         """The valid values, e.g. ``in (0, 1)`` or ``one of first, budget``."""
         if self.choices is not None:
             return "one of " + ", ".join(map(str, self.choices))
+        if isinstance(self.default, bool):
+            return "true or false"
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
         hi = "inf" if self.hi is None else f"{self.hi:g}"
         left = "(" if self.lo_open or self.lo is None else "["
@@ -61,7 +63,8 @@ class Param:
 
     def describe(self) -> str:
         """Human-readable declaration, e.g. ``step (m) in (0, inf), default None``."""
-        return f"{self.name} ({self.unit}) {self.range_text()}, default {self.default!r}"
+        unit = f" ({self.unit})" if self.unit else ""
+        return f"{self.name}{unit} {self.range_text()}, default {self.default!r}"
 
     def validate(self, value: Any, planner: str) -> Any:
         """Return ``value`` converted, or raise :class:`InvalidParameterError`."""

@@ -1,0 +1,225 @@
+"""`trajopt plan` end to end: every planner, the result file, `trajopt check`, failures, bad -p.
+
+Every command runs in a subprocess (``sys.executable -m trajopt.cli``), as a
+user would run it.  The 16 planning runs (8 planners x 2 scenes) and their
+checks are launched concurrently from one module fixture, so the file stays
+well under its 90 s allowance once numba's cache is warm.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import re
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+#: Every registered planner (checked against the registry below).
+PLANNERS = (
+    "birrt",
+    "dynamic-rrt",
+    "goal-rrt",
+    "improved-rrt-star",
+    "rrt",
+    "rrt-connect",
+    "rrt-star",
+    "sat-rrt",
+)
+#: A 2D scene with moving obstacles and a static 3D scene with an altitude band.
+SCENES = ("paper001-2d-simple", "demo")
+#: Top-level keys of ``spec/result.md``.  ``curve`` and ``trajectory`` come from the
+#: smoothing and retiming stages; with ``--smoother none`` there are none, and the
+#: pruned polyline (``waypoints`` / ``samples``) is the final geometry
+#: (``trajopt.results``: "``curve`` and ``trajectory`` are not required").
+SPEC_KEYS = (
+    "version",
+    "scene",
+    "planner",
+    "smoother",
+    "seed",
+    "status",
+    "stages",
+    "raw_waypoints",
+    "waypoints",
+    "curve",
+    "samples",
+    "trajectory",
+    "certificate",
+)
+SMOOTHER_KEYS = ("curve", "trajectory")
+#: The user guide whose parameter tables are generated from the registry.
+PLANNERS_DOC = Path(__file__).resolve().parents[1] / "docs" / "planners.md"
+
+#: The goal sits inside a closed ring of walls: no planner can reach it.
+ENCLOSED = """\
+version: 1
+name: enclosed-goal
+bounds: {min: [0, 0], max: [100, 100]}
+start: [10, 50]
+goal: [80, 50]
+vehicle: {radius: 0.5}
+obstacles:
+  - rectangle: {center: [70, 50], size: [2, 22]}
+  - rectangle: {center: [90, 50], size: [2, 22]}
+  - rectangle: {center: [80, 40], size: [22, 2]}
+  - rectangle: {center: [80, 60], size: [22, 2]}
+"""
+
+
+def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "trajopt.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+def _lines(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if ln.strip()]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], dict[str, Any]]:
+    """Plan every (planner, scene) pair, then check every result file."""
+    tmp = tmp_path_factory.mktemp("plan_cli")
+    jobs = [(p, s) for p in PLANNERS for s in SCENES]
+    out = {job: tmp / f"{job[0]}__{job[1]}.json" for job in jobs}
+
+    def plan(job: tuple[str, str]) -> subprocess.CompletedProcess[str]:
+        p, s = job
+        opts = f"--planner {p} --seed 0 --budget 2 --stop first --smoother none".split()
+        return _run("plan", s, *opts, "--out", str(out[job]), cwd=tmp)
+
+    def check(job: tuple[str, str]) -> subprocess.CompletedProcess[str] | None:
+        if not out[job].exists():
+            return None
+        return _run("check", job[1], str(out[job]), cwd=tmp)
+
+    workers = max(2, min(8, os.cpu_count() or 2))
+    with ThreadPoolExecutor(workers) as pool:
+        planned = dict(zip(jobs, pool.map(plan, jobs), strict=True))
+        checked = dict(zip(jobs, pool.map(check, jobs), strict=True))
+    return {job: {"plan": planned[job], "check": checked[job], "file": out[job]} for job in jobs}
+
+
+def test_planner_list_is_the_registry() -> None:
+    import sampling
+
+    assert tuple(sampling.planners()) == PLANNERS
+
+
+@pytest.mark.parametrize("scene", SCENES)
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_plan_writes_a_spec_result_and_check_agrees(
+    runs: dict[tuple[str, str], dict[str, Any]], planner: str, scene: str
+) -> None:
+    run = runs[(planner, scene)]
+    r = run["plan"]
+    assert "Traceback" not in r.stderr, r.stderr
+    assert run["file"].exists(), (r.stdout, r.stderr)
+    data = json.loads(run["file"].read_text())
+
+    # every top-level key of spec/result.md (no smoother: no curve, no trajectory)
+    missing = [k for k in SPEC_KEYS if k not in data and k not in SMOOTHER_KEYS]
+    assert not missing, missing
+    for k in SMOOTHER_KEYS:
+        assert k not in data, f"{k} written without a smoother"
+    assert data["version"] == 1
+    assert (data["planner"], data["seed"], data["smoother"]) == (planner, 0, "none")
+    assert data["scene"] == scene
+
+    plan = data["stages"]["plan"]
+    assert plan["status"] == "ok", (plan, r.stdout)
+    assert plan["nodes"] >= 2 and plan["length"] > 0
+    assert r.returncode == 0, (r.stdout, r.stderr)  # a path was planned
+    assert data["samples"], "samples must not be empty"
+    assert data["raw_waypoints"] and data["waypoints"]
+    dim = 2 if "2d" in scene else 3
+    assert all(len(p) == dim for p in data["samples"])
+    assert data["stages"]["prune"]["length"] <= plan["length"] + 1e-6
+
+    # the file's status is ok exactly when the certificate is, and check agrees
+    cert = data["certificate"]
+    assert isinstance(cert["ok"], bool)
+    assert (data["status"] == "ok") == cert["ok"], (data["status"], cert["violations"])
+    c = run["check"]
+    assert c is not None
+    assert "Traceback" not in c.stderr, c.stderr
+    assert c.returncode == (0 if cert["ok"] else 1), (cert, c.stdout, c.stderr)
+
+
+@pytest.mark.parametrize("planner", ["rrt", "sat-rrt"])
+def test_planning_failure_exits_1_and_writes_status(tmp_path: Path, planner: str) -> None:
+    scene = tmp_path / "enclosed.yaml"
+    scene.write_text(ENCLOSED)
+    out = tmp_path / "fail.json"
+    args = ["plan", str(scene), "--planner", planner, "--budget", "0.2", "--out", str(out)]
+    r = _run(*args, cwd=tmp_path)
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr, r.stderr
+    data = json.loads(out.read_text())
+    assert data["status"] == "timeout"
+    assert data["stages"]["plan"]["status"] == "timeout"
+    assert data["stages"]["plan"]["length"] is None
+    assert "prune" not in data["stages"]
+    assert "curve" not in data and "trajectory" not in data
+    assert data["raw_waypoints"] == data["waypoints"] == data["samples"] == []
+    # nothing to certify: bad input for `check`, one line, exit 2
+    c = _run("check", str(scene), str(out), cwd=tmp_path)
+    assert c.returncode == 2, (c.stdout, c.stderr)
+    assert len(_lines(c.stderr)) == 1 and "no curve" in c.stderr
+
+
+@pytest.mark.parametrize(
+    ("planner", "param", "needles"),
+    [
+        ("sat-rrt", "alpah=0.5", ["alpah", "unknown parameter"]),
+        ("improved-rrt-star", "prune_modes=paper", ["prune_modes", "unknown parameter"]),
+        ("rrt", "step=-1", ["rrt.step", "(0, inf)", "-1"]),
+        ("sat-rrt", "alpha=0", ["sat-rrt.alpha", "(0, 1]", "got 0"]),
+        ("goal-rrt", "goal_bias=1.5", ["goal-rrt.goal_bias", "[0, 1]", "1.5"]),
+        ("improved-rrt-star", "prune_mode=best", ["prune_mode", "furthest", "paper", "best"]),
+        ("rrt-star", "max_nodes=10.5", ["rrt-star.max_nodes", "integer"]),
+    ],
+)
+def test_bad_param_exits_2_with_one_line(
+    tmp_path: Path, planner: str, param: str, needles: list[str]
+) -> None:
+    import sampling
+
+    out = tmp_path / "r.json"
+    r = _run("plan", "demo", "--planner", planner, "-p", param, "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = _lines(r.stderr)
+    assert len(lines) == 1, r.stderr
+    line = lines[0]
+    assert line.startswith("trajopt: ") and "Traceback" not in line
+    for needle in needles:
+        assert needle in line, line
+    if "unknown parameter" in line:  # lists every valid parameter with its range and default
+        for p in sampling.get_planner(planner).params:
+            assert p.describe() in line, (p.name, line)
+    assert not out.exists(), "bad input must not write a result"
+
+
+def test_planners_doc_parameter_tables_match_the_registry() -> None:
+    """docs/planners.md pastes the output of its own script; both must agree with the registry."""
+    text = PLANNERS_DOC.read_text()
+    script = re.search(r"```python\n# param-tables\n(.*?)```", text, re.S)
+    assert script, "the param-tables script is missing from docs/planners.md"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        exec(compile(script.group(1), "param-tables", "exec"), {})
+    block = re.compile(r"^<!-- params: ([\w-]+) -->\n(.*?)^<!-- /params -->", re.S | re.M)
+    generated = dict(block.findall(buf.getvalue()))
+    assert sorted(generated) == sorted(PLANNERS)
+    assert dict(block.findall(text)) == generated, "regenerate the tables in docs/planners.md"
