@@ -34,10 +34,9 @@ PLANNERS = (
 )
 #: A 2D scene with moving obstacles and a static 3D scene with an altitude band.
 SCENES = ("paper001-2d-simple", "demo")
-#: Top-level keys of ``spec/result.md``.  ``curve`` and ``trajectory`` come from the
-#: smoothing and retiming stages; with ``--smoother none`` there are none, and the
-#: pruned polyline (``waypoints`` / ``samples``) is the final geometry
-#: (``trajopt.results``: "``curve`` and ``trajectory`` are not required").
+#: Top-level keys of ``spec/result.md``: all are always present.  With ``--smoother none``
+#: the curve is the pruned polyline as a degree-1 B-spline and the trajectory is null
+#: (no retiming stage yet).
 SPEC_KEYS = (
     "version",
     "scene",
@@ -53,7 +52,6 @@ SPEC_KEYS = (
     "trajectory",
     "certificate",
 )
-SMOOTHER_KEYS = ("curve", "trajectory")
 #: The user guide whose parameter tables are generated from the registry.
 PLANNERS_DOC = Path(__file__).resolve().parents[1] / "docs" / "planners.md"
 
@@ -128,11 +126,12 @@ def test_plan_writes_a_spec_result_and_check_agrees(
     assert run["file"].exists(), (r.stdout, r.stderr)
     data = json.loads(run["file"].read_text())
 
-    # every top-level key of spec/result.md (no smoother: no curve, no trajectory)
-    missing = [k for k in SPEC_KEYS if k not in data and k not in SMOOTHER_KEYS]
+    # every top-level key of spec/result.md
+    missing = [k for k in SPEC_KEYS if k not in data]
     assert not missing, missing
-    for k in SMOOTHER_KEYS:
-        assert k not in data, f"{k} written without a smoother"
+    assert data["curve"]["degree"] == 1
+    assert data["curve"]["control_points"] == data["waypoints"]
+    assert data["trajectory"] is None
     assert data["version"] == 1
     assert (data["planner"], data["seed"], data["smoother"]) == (planner, 0, "none")
     assert data["scene"] == scene
@@ -171,7 +170,8 @@ def test_planning_failure_exits_1_and_writes_status(tmp_path: Path, planner: str
     assert data["stages"]["plan"]["status"] == "timeout"
     assert data["stages"]["plan"]["length"] is None
     assert "prune" not in data["stages"]
-    assert "curve" not in data and "trajectory" not in data
+    assert all(k in data for k in SPEC_KEYS)
+    assert data["curve"] is None and data["trajectory"] is None and data["certificate"] is None
     assert data["raw_waypoints"] == data["waypoints"] == data["samples"] == []
     # nothing to certify: bad input for `check`, one line, exit 2
     c = _run("check", str(scene), str(out), cwd=tmp_path)

@@ -86,6 +86,20 @@ def test_round_trip(tmp_path: Path, scene: Any) -> None:
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
 
 
+def with_spec_keys(res: dict[str, Any]) -> dict[str, Any]:
+    """Fill the keys of spec/result.md a run did not produce (empty / null)."""
+    out = {
+        "raw_waypoints": [],
+        "waypoints": [],
+        "curve": None,
+        "samples": [],
+        "trajectory": None,
+        "certificate": None,
+    }
+    out.update(res)
+    return out
+
+
 def test_non_finite_numbers_are_strict_json(tmp_path: Path) -> None:
     empty = scene_from_dict({**SCENE, "obstacles": [], "vehicle": {}})
     corner = np.array([[100, 100, 100], [500, 200, 100], [900, 900, 100]], float)
@@ -102,6 +116,7 @@ def test_non_finite_numbers_are_strict_json(tmp_path: Path) -> None:
         "waypoints": corner,
         "certificate": cert,
     }
+    res = with_spec_keys(res)
     path = tmp_path / "r.json"
     write_result(path, res)
     text = path.read_text()
@@ -216,9 +231,11 @@ def _mutations() -> list[tuple[str, Any, str]]:
         ),
         (
             "ok without certificate",
-            drop("certificate"),
-            'certificate: required when status is "ok"',
+            put("certificate", None),
+            'certificate: must not be null when status is "ok"',
         ),
+        ("missing curve key", drop("curve"), "curve: required key is missing"),
+        ("missing trajectory key", drop("trajectory"), "trajectory: required key is missing"),
         ("2d samples in 3d", put("samples", [[0, 0], [1, 1]]), "points of different dimensions"),
     ]
 
@@ -280,6 +297,7 @@ def test_stage_extras_round_trip(
         "status": "timeout",
         "stages": {"plan": extras},
     }
+    res = with_spec_keys(res)
     path = tmp_path_factory.mktemp("extras") / "r.json"
     write_result(path, res)
     assert read_result(path)["stages"]["plan"] == extras
@@ -290,13 +308,13 @@ def test_result_object_preference(scene: Any) -> None:
     assert isinstance(result_object(res), BSplineCurve)
     res["curve"] = PiecewiseBezier([np.linspace(scene.start, scene.goal, 4)]).to_dict()
     assert isinstance(result_object(res), PiecewiseBezier)
-    del res["curve"]
+    res["curve"] = None
     assert isinstance(result_object(res), SampledTrajectory)
-    del res["trajectory"]
+    res["trajectory"] = None
     np.testing.assert_array_equal(result_object(res), res["samples"])
-    del res["samples"]
+    res["samples"] = []
     np.testing.assert_array_equal(result_object(res), res["waypoints"])
-    del res["waypoints"], res["raw_waypoints"]
+    res["waypoints"] = res["raw_waypoints"] = []
     with pytest.raises(ResultFileError, match="no curve, trajectory, samples or waypoints"):
         result_object(res)
 
@@ -309,7 +327,7 @@ def test_check_result(scene: Any) -> None:
     fast = results.to_jsonable(straight_result(scene, speed=15.0))
     cert = check_result(scene, fast)
     assert not cert.ok and cert.violations == ["max_speed 15 > max_speed 12"]
-    no_traj = {k: v for k, v in res.items() if k != "trajectory"}
+    no_traj = {**res, "trajectory": None}
     cert = check_result(scene, no_traj)
     assert not cert.ok
     assert cert.violations == [
@@ -335,7 +353,10 @@ def test_failed_and_polyline_only_runs_are_valid(tmp_path: Path, scene: Any) -> 
         "stages": {"plan": {"status": "timeout", "time_s": 1.0, "length": None}},
         "raw_waypoints": [],
         "waypoints": [],
+        "curve": None,
         "samples": [],
+        "trajectory": None,
+        "certificate": None,
     }
     write_result(tmp_path / "failed.json", failed)
     assert read_result(tmp_path / "failed.json") == failed

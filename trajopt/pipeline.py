@@ -69,6 +69,7 @@ def run_pipeline(
     """
     import sampling
     from trajopt.certificate import default_spacing
+    from trajopt.core.curve import BSplineCurve
     from trajopt.results import check_result
     from trajopt.world.collision import CollisionChecker
 
@@ -86,7 +87,10 @@ def run_pipeline(
         "stages": {},
         "raw_waypoints": [],
         "waypoints": [],
+        "curve": None,
         "samples": [],
+        "trajectory": None,
+        "certificate": None,
     }
     plan = sampling.plan(
         scene, planner=planner, seed=seed, budget=budget, stop=stop, **(params or {})
@@ -116,6 +120,9 @@ def run_pipeline(
         "waypoints": len(pruned),
     }
     result["waypoints"] = pruned.tolist()
+    # Without a smoother the final geometry is the polyline itself: a degree-1
+    # B-spline through the pruned waypoints (retiming fills "trajectory" later).
+    result["curve"] = BSplineCurve(pruned, degree=1).to_dict()
     result["samples"] = _polyline_samples(pruned, default_spacing(scene)).tolist()
     # The stored certificate is exactly what `trajopt check` recomputes from the file.
     cert = check_result(scene, result)

@@ -22,11 +22,12 @@ string ``"inf"``, ``"-inf"`` or ``"nan"`` (which ``float()`` parses back);
 
 Rules checked by :func:`read_result`
 ------------------------------------
-Always: ``version`` is 1; ``scene`` and ``planner`` are strings;
+Always: every key of ``spec/result.md`` is present (``curve``, ``trajectory``
+and ``certificate`` are null when the run did not produce them); ``version`` is 1; ``scene`` and ``planner`` are strings;
 ``smoother`` a string or null; ``seed`` an integer or null; ``status`` and
 every ``stages.<name>.status`` one of :class:`~trajopt.core.status.Status`;
 ``stages`` an object of objects whose ``time_s`` is a number >= 0.
-When present: ``raw_waypoints``, ``waypoints``, ``samples`` lists of finite
+When not null: ``raw_waypoints``, ``waypoints``, ``samples`` lists of finite
 points of one dimension (2 or 3), the same for all (an empty list stands for
 "not reached", as a failed run writes it); ``curve`` a valid curve
 (:func:`~trajopt.core.curve.curve_from_dict`); ``trajectory`` a valid
@@ -36,8 +37,9 @@ points of one dimension (2 or 3), the same for all (an empty list stands for
 With ``status: "ok"``: ``raw_waypoints``, ``waypoints`` and ``samples`` are
 non-empty, ``certificate`` is present and ``certificate.ok`` is true (a
 curve is never written uncertified under ``ok``).  ``curve`` and
-``trajectory`` are not required: a run without a smoother or a retiming
-stage has none, and its polyline is what the certificate covers.
+``trajectory`` may be null: a run without a retiming stage has no
+trajectory (``--smoother none`` writes the pruned polyline as a degree-1
+B-spline curve).
 """
 
 from __future__ import annotations
@@ -77,7 +79,21 @@ __all__ = [
 
 RESULT_VERSION = 1
 #: Keys every result file has, whatever its status.
-REQUIRED_KEYS = ("version", "scene", "planner", "smoother", "seed", "status", "stages")
+REQUIRED_KEYS = (
+    "version",
+    "scene",
+    "planner",
+    "smoother",
+    "seed",
+    "status",
+    "stages",
+    "raw_waypoints",
+    "waypoints",
+    "curve",
+    "samples",
+    "trajectory",
+    "certificate",
+)
 #: Keys a result with ``status: "ok"`` must also have (point lists non-empty).
 REQUIRED_WHEN_OK = ("raw_waypoints", "waypoints", "samples", "certificate")
 #: Keys of the ``certificate`` object.
@@ -236,24 +252,24 @@ def _validate(r: Any) -> None:
                 f"stages.{name}.time_s", "must be a number >= 0", stage["time_s"], show=True
             )
     dims: dict[str, int | None] = {key: _points(key, r[key]) for key in _POINT_KEYS if key in r}
-    if "curve" in r:
+    if r["curve"] is not None:
         try:
             dims["curve"] = curve_from_dict(r["curve"]).dim
         except (ValueError, TypeError, KeyError) as exc:
             raise _Fail("curve", str(exc)) from None
-    if "trajectory" in r:
+    if r["trajectory"] is not None:
         try:
             dims["trajectory"] = SampledTrajectory.from_dict(r["trajectory"]).dim
         except (ValueError, TypeError, KeyError) as exc:
             raise _Fail("trajectory", str(exc)) from None
     if len({d for d in dims.values() if d is not None}) > 1:
         raise _Fail("result", f"points of different dimensions: {dims}")
-    if "certificate" in r:
+    if r["certificate"] is not None:
         _certificate(r["certificate"])
     if r["status"] == Status.OK.value:
         for key in REQUIRED_WHEN_OK:
-            if key not in r:
-                raise _Fail(key, 'required when status is "ok"')
+            if r[key] is None:
+                raise _Fail(key, 'must not be null when status is "ok"')
             if key in _POINT_KEYS and not r[key]:
                 raise _Fail(key, 'must not be empty when status is "ok"')
         if r["certificate"]["ok"] is not True:
@@ -383,7 +399,7 @@ def read_result(path: str | os.PathLike[str]) -> dict[str, Any]:
         validate_result(data)
     except ResultFileError as exc:
         raise ResultFileError(f"{target}: {exc}") from None
-    if "certificate" in data:
+    if data["certificate"] is not None:
         data["certificate"] = _decode_nonfinite(data["certificate"], ("violations",))
     data["stages"] = {
         k: _decode_nonfinite(v, _STRING_STAGE_KEYS) for k, v in data["stages"].items()
@@ -409,9 +425,9 @@ def result_object(
         If the chosen entry is malformed or the result has none of them.
     """
     try:
-        if "curve" in result:
+        if result.get("curve") is not None:
             return curve_from_dict(result["curve"])
-        if "trajectory" in result:
+        if result.get("trajectory") is not None:
             return SampledTrajectory.from_dict(result["trajectory"])
         for key in ("samples", "waypoints"):
             if result.get(key):
@@ -420,7 +436,7 @@ def result_object(
     except _Fail as exc:
         raise ResultFileError(str(exc)) from None
     except (ValueError, TypeError, KeyError) as exc:
-        key = "curve" if "curve" in result else "trajectory"
+        key = "curve" if result.get("curve") is not None else "trajectory"
         raise ResultFileError(f"{key}: {exc}") from None
     raise ResultFileError("result: has no curve, trajectory, samples or waypoints to check")
 
@@ -446,7 +462,7 @@ def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
     """
     obj = result_object(result)
     cert = certify(obj, scene)
-    if not isinstance(obj, SampledTrajectory) and "trajectory" in result:
+    if not isinstance(obj, SampledTrajectory) and result.get("trajectory") is not None:
         try:
             traj = SampledTrajectory.from_dict(result["trajectory"])
         except (ValueError, TypeError, KeyError) as exc:

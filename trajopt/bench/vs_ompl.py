@@ -20,13 +20,23 @@ Figures
 1. **Time to first solution** on the threat field and the cube:
    ``rrt-connect`` and ``sat-rrt`` against OMPL ``RRTConnect``,
    ``improved-rrt-star`` against OMPL ``RRTstar`` (stopped at its first
-   solution).  Target: ratio <= 1/5.  Ours is the planner's own
-   ``time_to_first_s`` (its clock starts at the first compiled iteration);
-   OMPL's the wall time of ``solve`` after ``SimpleSetup.setup``.  Each cell
-   also shows the median *call* time: for us the whole ``sampling.plan``
-   (which builds its collision checker every call), for OMPL the set-up of
-   space, planner and ``SimpleSetup`` plus ``solve`` (its checker is built
-   once, not charged).  A run without a path within the budget counts as
+   solution).  Target: ratio <= 1/5.  Both times run from the start of the
+   solve to the first solution path in hand, and exclude one-off set-up
+   (building the collision checker, JIT compilation): ours is the planner's
+   own ``time_to_first_s`` -- from the start of the planner function (after
+   ``sampling.plan`` built the problem), so tree allocation, seeding, every
+   compiled chunk and the path's extraction are charged; only a process's
+   first call has its JIT compilation / cache load paused out -- and OMPL's
+   is the wall time of ``solve`` after ``SimpleSetup.setup`` (the planner
+   and its nearest-neighbour structures are allocated in ``setup``, not
+   charged; ``solve`` builds the path it returns).  Post-processing is in
+   neither: OMPL's ``RRTstar`` returns its tree path, and the improved
+   RRT*'s pruning (paper 000 §2.2) runs after its first solution (its time
+   is in the record, ``prune_time_s``).  Each cell also shows the median
+   *call* time: for us the whole ``sampling.plan`` (which builds its
+   collision checker every call, and prunes), for OMPL the set-up of space,
+   planner and ``SimpleSetup`` plus ``solve`` (its checker is built once,
+   not charged).  A run without a path within the budget counts as
    ``+inf`` (so the median is honest about failures); success counts shown.
 2. **Path length**: ``improved-rrt-star`` with ``stop="budget"`` for 0.2 s,
    its path pruned (paper 000 §2.2, the planner's default), against OMPL
@@ -428,6 +438,7 @@ def ours_record(bench: Bench, planner: str, seed: int, budget: float, stop: str)
         "length": res.length,
         "waypoints": None if res.path is None else len(res.path),
         "unpruned_length": res.extra.get("unpruned_length"),
+        "prune_time_s": res.extra.get("prune_time_s"),
         "tree_bytes": res.extra.get("tree_bytes"),
         "invalid_segments": invalid,
         "exact_valid": None if invalid is None else invalid == 0,
