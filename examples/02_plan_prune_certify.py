@@ -17,7 +17,7 @@ def main() -> None:
     if result.path is None:
         return
     checker = trajopt.CollisionChecker.from_scene(scene)
-    pruned = sampling.prune(result.path.waypoints, checker)
+    pruned = sampling.prune(result.path.waypoints, checker, speed=scene.vehicle.cruise_speed)
     print(f"length {result.path.length():.0f} m -> pruned {len(pruned)} waypoints")
     cert = trajopt.certify(pruned, scene)
     print(

@@ -167,6 +167,7 @@ def plan(
     seed: int = 0,
     budget: float = 1.0,
     stop: str = "first",
+    problem: Problem | None = None,
     **params: Any,
 ) -> PlanResult:
     """Plan a collision-free polyline from ``scene.start`` to ``scene.goal``.
@@ -184,6 +185,10 @@ def plan(
     stop : {"first", "budget"}
         Return at the first solution, or keep improving (optimal planners)
         until the budget is spent.
+    problem : Problem, optional
+        A problem already built for ``scene`` by :meth:`Problem.from_scene`;
+        reusing one skips rebuilding the collision checker (its build time is
+        then not part of ``time_s``).
     **params
         Planner parameters; see ``sampling.planners()[name].params``.
 
@@ -209,7 +214,10 @@ def plan(
         raise InvalidParameterError(f"seed: must be an integer >= 0, got {seed!r}")
     resolved = spec.resolve(params)
     t0 = time.perf_counter()
-    problem = Problem.from_scene(scene)
+    if problem is None:
+        problem = Problem.from_scene(scene)
+    elif problem.scene is not scene:
+        raise InvalidParameterError("problem: must be built from the scene passed to plan()")
     rng = np.random.default_rng(int(seed))
     out: PlannerOutput = spec.fn(problem, rng, float(budget), stop, resolved)
     elapsed = time.perf_counter() - t0

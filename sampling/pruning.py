@@ -149,7 +149,7 @@ def prune(
     path_or_waypoints: Any,
     checker: Any,
     t0: float = 0.0,
-    speed: float = math.inf,
+    speed: float | None = None,
     mode: str = "furthest",
 ) -> np.ndarray:
     """Remove redundant waypoints greedily (paper 000, §2.2).
@@ -165,9 +165,11 @@ def prune(
         ``segment_free_nb``); bounds and altitude band included.
     t0 : float
         Time (s) at the first waypoint.
-    speed : float
-        Flight speed (m/s) timing the waypoints against moving obstacles;
-        ``inf`` (default) evaluates everything at ``t0``.
+    speed : float, optional
+        Flight speed (m/s) timing the waypoints against moving obstacles
+        (``vehicle.cruise_speed``, as the planners use).  Required when the
+        checker has moving obstacles; without any, it is ignored and every
+        check is at ``t0``.  ``inf`` explicitly evaluates everything at ``t0``.
     mode : {"furthest", "paper"}
         Choice of the next waypoint, see the module docstring.
 
@@ -181,7 +183,7 @@ def prune(
     Raises
     ------
     InvalidParameterError
-        Bad ``mode``, ``speed <= 0``, a non-finite or wrongly shaped input, or
+        Bad ``mode``, ``speed <= 0``, no ``speed`` with moving obstacles, a non-finite or wrongly shaped input, or
         an input that is itself not collision-free (the message names the
         first offending waypoint or segment).
     """
@@ -196,6 +198,12 @@ def prune(
         raise InvalidParameterError(f"prune.path: must have shape (n, {dim}), got {w.shape}")
     if not np.all(np.isfinite(w)):
         raise InvalidParameterError("prune.path: waypoints must be finite")
+    if speed is None:
+        if bool(np.any(checker.packed.moving)):
+            raise InvalidParameterError(
+                "prune.speed: required when obstacles move (pass vehicle.cruise_speed), got None"
+            )
+        speed = math.inf
     speed = float(speed)
     if not (speed > 0.0):
         raise InvalidParameterError(f"prune.speed: must be > 0, got {speed!r}")

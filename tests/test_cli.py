@@ -109,3 +109,36 @@ def test_demo_writes_outputs(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stdout + r.stderr
     assert (tmp_path / "out" / "result.json").exists()
     assert "result.json" in r.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["plan", "demo", "-p", "step=[1"], "not valid YAML"),
+        (["plan", "demo", "-p", "step="], "NAME=VALUE"),
+        (["plan", "demo", "--out", "/nonexistent-dir/r.json"], "does not exist"),
+        (["demo", "--out-dir", "/etc/passwd/x"], "--out-dir"),
+        (["bench", "collision", "--out", "/nonexistent-dir/b.md"], "does not exist"),
+    ],
+)
+def test_bad_options_fail_fast_with_one_line(tmp_path: Path, args: list[str], needle: str) -> None:
+    r = _run(*args, cwd=tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_plan_stages_and_status_are_consistent(tmp_path: Path) -> None:
+    from trajopt.core.status import Status
+
+    out = tmp_path / "r.json"
+    r = _run("plan", "demo", "--planner", "improved-rrt-star", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    stages = data["stages"]
+    assert set(stages) == {"plan", "prune", "certify"}
+    # the file's status is the worst stage status
+    assert data["status"] == Status.worst(*(s["status"] for s in stages.values() if "status" in s))
+    # the planner did not prune itself: the pipeline prunes once, raw stays raw
+    assert len(data["raw_waypoints"]) >= len(data["waypoints"])
+    assert stages["certify"]["status"] in ("ok", "approximate")

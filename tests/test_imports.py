@@ -39,13 +39,24 @@ def test_import_trajopt_and_sampling_loads_nothing_heavy() -> None:
 
 
 def test_import_sampling_does_not_load_back_end() -> None:
-    mods = _modules_after("import sampling, sampling.api, sampling.registry")
-    assert "trajopt.certificate" not in mods
-    assert "trajopt.pipeline" not in mods
+    mods = _modules_after("import sampling, sampling.api, sampling.registry, sampling.pruning")
+    for back_end in (
+        "trajopt.certificate",
+        "trajopt.results",
+        "trajopt.pipeline",
+        "trajopt.bench",
+        "trajopt.cli",
+    ):
+        assert back_end not in mods, back_end
 
 
 def test_lazy_exports_resolve() -> None:
     import trajopt
+    import trajopt.certificate  # importing the submodule must not shadow the function
 
-    for name in ("Scene", "load_scene", "CollisionChecker", "certify", "Status", "TrajoptError"):
-        assert getattr(trajopt, name) is not None
+    assert callable(trajopt.certify) and trajopt.certify is trajopt.certificate.certify
+    assert isinstance(trajopt.Scene, type) and issubclass(trajopt.SceneError, trajopt.TrajoptError)
+    import sampling
+    import sampling.pruning
+
+    assert callable(sampling.prune) and sampling.prune is sampling.pruning.prune

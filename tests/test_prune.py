@@ -287,3 +287,24 @@ def test_moving_shortcut_rejected_when_it_makes_the_rest_too_early() -> None:
     # with an infinite speed every time is 0 and the disc is far away: A C D E is fine
     out = prune(w, checker, speed=np.inf)
     np.testing.assert_array_equal(out, w[[0, 2, 3, 4]])
+
+
+def test_speed_is_required_when_obstacles_move() -> None:
+    from trajopt.world.collision import CollisionChecker
+    from trajopt.world.scene import scene_from_dict
+
+    scene = scene_from_dict(
+        {
+            "version": 1,
+            "name": "movers",
+            "bounds": {"min": [0, 0], "max": [10, 10]},
+            "start": [1, 1],
+            "goal": [9, 9],
+            "vehicle": {"cruise_speed": 1.0},
+            "obstacles": [{"circle": {"center": [5, 1], "radius": 0.5, "velocity": [0, 1]}}],
+        }
+    )
+    checker = CollisionChecker.from_scene(scene)
+    w = np.array([[1.0, 1.0], [1.0, 9.0], [9.0, 9.0]])
+    with pytest.raises(InvalidParameterError, match=r"prune\.speed: required when obstacles move"):
+        prune(w, checker)

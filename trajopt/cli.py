@@ -114,6 +114,7 @@ def plan_cmd(
 
     sc = _load_scene_arg(scene)
     params = _parse_params(param or [])
+    _writable_target(out, "--out")
     result = run_pipeline(
         sc, planner=planner, seed=seed, budget=budget, stop=stop, smoother=smoother, params=params
     )
@@ -134,11 +135,27 @@ def _parse_params(items: list[str]) -> dict[str, Any]:
 
     params: dict[str, Any] = {}
     for item in items:
-        if "=" not in item:
-            raise TrajoptError(f"--param: must be NAME=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        params[k.strip()] = yaml.safe_load(v)
+        k, sep, v = item.partition("=")
+        if not sep or not k.strip() or not v.strip():
+            raise TrajoptError(f"--param: must be NAME=VALUE with both parts, got {item!r}")
+        try:
+            params[k.strip()] = yaml.safe_load(v)
+        except yaml.YAMLError:
+            raise TrajoptError(f"--param {k.strip()}: value is not valid YAML, got {v!r}") from None
     return params
+
+
+def _writable_target(path: str | FsPath, option: str) -> FsPath:
+    """Fail fast (before a long run) when ``path`` cannot be written as a file."""
+    target = FsPath(path)
+    if target.is_dir():
+        raise TrajoptError(f"{option}: is a directory, got {str(target)!r}")
+    parent = target.parent if str(target.parent) else FsPath(".")
+    if not parent.is_dir():
+        raise TrajoptError(
+            f"{option}: directory {str(parent)!r} does not exist, got {str(target)!r}"
+        )
+    return target
 
 
 @app.command("demo")
@@ -155,7 +172,10 @@ def demo_cmd(
 
     sc = load_builtin("demo")
     out = FsPath(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TrajoptError(f"--out-dir: cannot create {out_dir!r}: {exc.strerror or exc}") from None
     con = _console()
     con.print(f"scene [bold]{sc.name}[/bold]: {len(sc.obstacles)} obstacles, {sc.dim}D")
     result = run_pipeline(
@@ -189,6 +209,8 @@ def bench_cmd(
     """Run a benchmark suite; prints ratios against peers measured in the same run."""
     from trajopt.bench import run_suite
 
+    if out:
+        _writable_target(out, "--out")
     text = run_suite(suite, quick=quick)
     if out:
         from trajopt.results import atomic_write_text
@@ -238,6 +260,12 @@ def main(argv: list[str] | None = None) -> int:
         if _STATE["debug"]:
             raise
         print(f"trajopt: {_one_line(str(exc)) or type(exc).__name__}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if _STATE["debug"]:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"trajopt: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, typer.Abort):
         print("trajopt: interrupted", file=sys.stderr)

@@ -71,7 +71,6 @@ def run_pipeline(
     from trajopt.certificate import default_spacing
     from trajopt.core.curve import BSplineCurve
     from trajopt.results import check_result
-    from trajopt.world.collision import CollisionChecker
 
     if smoother not in SMOOTHERS:
         raise BackendUnavailableError(
@@ -92,8 +91,17 @@ def run_pipeline(
         "trajectory": None,
         "certificate": None,
     }
+    params = dict(params or {})
+    spec = sampling.get_planner(planner)
+    declared = {p.name for p in spec.params}
+    prune_mode = str(params.get("prune_mode", "furthest"))
+    if "prune" in declared and "prune" not in params:
+        # Planners that prune themselves (improved RRT*) hand the raw path to
+        # the pipeline, which prunes once, in the planner's mode.
+        params["prune"] = False
+    problem = sampling.Problem.from_scene(scene)
     plan = sampling.plan(
-        scene, planner=planner, seed=seed, budget=budget, stop=stop, **(params or {})
+        scene, planner=planner, seed=seed, budget=budget, stop=stop, problem=problem, **params
     )
     result["stages"]["plan"] = {
         "status": plan.status.value,
@@ -110,8 +118,7 @@ def run_pipeline(
     raw = np.asarray(plan.path.waypoints)
     result["raw_waypoints"] = raw.tolist()
     t0 = time.perf_counter()
-    checker = CollisionChecker.from_scene(scene)
-    pruned = sampling.prune(raw, checker, speed=_timing_speed(scene))
+    pruned = sampling.prune(raw, problem.checker, speed=problem.speed, mode=prune_mode)
     prune_s = time.perf_counter() - t0
     length = float(np.linalg.norm(np.diff(pruned, axis=0), axis=1).sum())
     result["stages"]["prune"] = {
@@ -122,22 +129,39 @@ def run_pipeline(
     result["waypoints"] = pruned.tolist()
     # Without a smoother the final geometry is the polyline itself: a degree-1
     # B-spline through the pruned waypoints (retiming fills "trajectory" later).
-    result["curve"] = BSplineCurve(pruned, degree=1).to_dict()
+    # (a start equal to the goal leaves one point: no curve, the point is the samples)
+    result["curve"] = BSplineCurve(pruned, degree=1).to_dict() if len(pruned) >= 2 else None
     result["samples"] = _polyline_samples(pruned, default_spacing(scene)).tolist()
     # The stored certificate is exactly what `trajopt check` recomputes from the file.
+    t0 = time.perf_counter()
     cert = check_result(scene, result)
     result["certificate"] = cert.to_dict()
-    statuses = [plan.status]
-    if not cert.ok:
-        # The path is collision-free by construction but may break limits a
-        # polyline cannot meet (turn radius, pitch): report, never hide.
-        statuses.append(Status.APPROXIMATE)
-    result["status"] = Status.worst(*statuses).value
+    result["stages"]["certify"] = {
+        "status": certificate_status(cert.violations).value,
+        "time_s": round(time.perf_counter() - t0, 6),
+        "violations": len(cert.violations),
+    }
+    result["status"] = Status.worst(
+        *(st["status"] for st in result["stages"].values() if "status" in st)
+    ).value
     return result
 
 
-def _timing_speed(scene: Scene) -> float:
-    moving = any(ob.moving for ob in scene.obstacles)
-    if moving and scene.vehicle.cruise_speed is not None:
-        return float(scene.vehicle.cruise_speed)
-    return float("inf")
+#: Limits a collision-free polyline may break until a smoother and a retiming
+#: stage exist: breaking only these makes a result ``approximate``.
+FLYABILITY = ("max_pitch_deg", "max_turn_deg", "max_curvature", "max_speed", "max_accel")
+
+
+def certificate_status(violations: list[str]) -> Status:
+    """Status of the certify stage from the certificate's violations.
+
+    ``ok`` without violations; ``approximate`` when only flyability limits
+    (:data:`FLYABILITY`) are broken; ``solver_error`` when clearance, bounds,
+    altitude band, endpoints or timing are broken, which a correct planner and
+    pruner never produce: the result is then wrong, not merely rough.
+    """
+    if not violations:
+        return Status.OK
+    if all(v.startswith(FLYABILITY) for v in violations):
+        return Status.APPROXIMATE
+    return Status.SOLVER_ERROR
