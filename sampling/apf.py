@@ -68,13 +68,37 @@ import math
 import numpy as np
 from numba import njit
 
+from sampling.tree import stack_vec
+from trajopt.world.kernels import _segment_core as _kernel_segment_core
 from trajopt.world.kernels import obstacles_near_nb
 
 #: Distances are floored at this fraction of d0 so the repulsion stays finite.
 D_FLOOR = 1e-3
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
+def blocking_obstacle_nb(data: tuple, a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> int:
+    """The swept-sphere test of ``a -> b`` that also names what blocks it.
+
+    The same exact test as :func:`trajopt.world.kernels.segment_free_nb`, in
+    one pass (it is that kernel's core): ``NO_HIT`` (-2) when the segment is
+    free, ``BOUNDS_HIT`` (-1) when it leaves the bounds or the altitude band,
+    else the index of an obstacle the swept sphere enters -- the first one the
+    test meets while walking the segment from ``a`` (the grid pieces along
+    the segment's major axis, in order), which for an edge of one step is in
+    practice the first along it.  SAT-RRT amplifies that obstacle (§2.2).
+    :func:`trajopt.world.kernels.first_hit_nb` would name the first one
+    exactly, but refines the entry point of every hit obstacle by bisection:
+    ~10 us per blocked edge in ``paper001-3d-simple``, 13 times this test.
+    """
+    d = a.shape[0]
+    _s, idx = _kernel_segment_core(
+        data, a, b, t0, t1, False, False, stack_vec(d), stack_vec(d), stack_vec(d), stack_vec(d)
+    )
+    return idx
+
+
+@njit(cache=True, _nrt=False)
 def amp_value_nb(amp: np.ndarray, amp_iter: np.ndarray, i: int, gamma: float, it: int) -> float:
     """Current amplification multiplier of obstacle ``i`` (>= 1).
 
@@ -99,7 +123,7 @@ def amp_value_nb(amp: np.ndarray, amp_iter: np.ndarray, i: int, gamma: float, it
     return 1.0 + (m - 1.0) * gamma**k
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def amplify_nb(
     amp: np.ndarray, amp_iter: np.ndarray, i: int, lam: float, cap: float, gamma: float, it: int
 ) -> None:
@@ -109,7 +133,7 @@ def amplify_nb(
     amp_iter[i] = it
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def apf_direction_nb(
     data: tuple,
     p: np.ndarray,

@@ -60,10 +60,14 @@ therefore free at its own arrival times, always.
 
 Time budget and statistics
 --------------------------
-As in :mod:`sampling.tree`: compiled chunks, the budget counted after JIT
-warm-up (``time_to_first_s`` too), randomness pre-drawn (``d + 1`` uniforms
+As in :mod:`sampling.tree`: compiled chunks; the clock and the budget start
+when the planner function starts (tree allocation, seeding, every chunk and
+the extraction of the path are charged: ``time_to_first_s`` ends when the
+joined path's waypoints are written, as OMPL's ``solve`` returns its path),
+only the one-off JIT compilation / cache load of a process's first call is
+not.  Random numbers are drawn inside the compiled loop (``d + 1`` uniforms
 per iteration: the sample and SAT-RRT's step choice), so the same seed gives
-the same path.  When the start and the goal are within one step and the
+the same path whatever the chunk sizes.  When the start and the goal are within one step and the
 segment between them is free (at its true times) the straight segment is
 returned after 0 iterations.  ``stop="budget"`` is the same as ``"first"``
 (these planners do not improve a solution).  ``iterations`` counts samples,
@@ -82,24 +86,30 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from sampling.apf import amplify_nb, apf_direction_nb
+from sampling.apf import amplify_nb, apf_direction_nb, blocking_obstacle_nb
 from sampling.api import PlannerOutput, Problem
 from sampling.registry import Param, register_planner
 from sampling.rrt import default_step
 from sampling.tree import (
     META_CAP,
     META_N,
+    PYTHON_CALLED,
     ChunkClock,
-    RandomStream,
     Tree,
     TreeArrays,
     add_node,
     dist,
     nearest,
+    needs_warmup,
+    rand_uniform,
+    rng_state,
+    stack_vec,
     steer,
+    warm_tree_primitives,
+    write_path,
 )
 from trajopt.core.status import Status
-from trajopt.world.kernels import first_hit_nb, point_free_nb, segment_free_nb
+from trajopt.world.kernels import NO_HIT, point_free_nb, segment_free_nb
 
 __all__ = ["BidirConfig", "run_bidirectional"]
 
@@ -110,11 +120,13 @@ MODE_BRRT, MODE_CONNECT, MODE_SAT = 0, 1, 2
 C_ITER, C_CHECKS, C_SWAP, C_JOINS, C_REJECT, C_GRAFT, C_AMP, C_APF, C_NEW_S, C_NEW_G = range(10)
 C_S, C_G = 10, 11  # the connection found (node of T_s, node of T_g)
 C_FALLBACK = 12
-_N_CNT = 13
+C_PATH = 13  # waypoints written to the path buffer when FOUND
+_N_CNT = 14
 
 # float64 parameters (``prm``)
 P_STEP, P_SPEED, P_THAT, P_ALPHA, P_D0, P_KS, P_KD, P_RHO, P_LAM, P_CAP, P_GAMMA = range(11)
-_N_PRM = 11
+P_LENGTH = 11  # output: length of the path written when FOUND (m)
+_N_PRM = 12
 
 # int64 parameters (``iprm``)
 I_MODE, I_CONNECT, I_ATTRACT_NEWEST, I_MAX_CHAIN, I_FROM_NEWEST, I_COMBINE, I_FALLBACK = range(7)
@@ -126,13 +138,19 @@ COMBINE_SUM, COMBINE_MIXTURE = 0, 1
 # chunk status
 RUNNING, FOUND, NEED_ROOM = 0, 1, 2
 
+#: Empty amplification state and APF scratch of the modes without APF (never written).
+_NO_APF = {
+    d: (np.ones(0), np.zeros(0, np.int64), np.empty(1, np.int64), np.empty(1), np.empty((1, d)))
+    for d in (2, 3)
+}
+
 
 # ----------------------------------------------------------------------------
 # compiled loop
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def node_time(is_goal: bool, cost: float, speed: float, t_hat: float) -> float:
     """Time stamp of a node: ``cost / speed`` in ``T_s``; ``max(0, T_hat - cost / speed)`` in ``T_g``.
 
@@ -147,7 +165,7 @@ def node_time(is_goal: bool, cost: float, speed: float, t_hat: float) -> float:
     return cost / speed
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def extend_edge(
     data: Any,
     tr: TreeArrays,
@@ -165,6 +183,8 @@ def extend_edge(
     """
     c = tr.cost[i] + dist(tr.pos[i], x)
     t = node_time(is_goal, c, speed, t_hat)
+    # the point test first: it costs a fifth of the edge test and rejects most
+    # blocked extensions (their end is inside an obstacle)
     cnt[C_CHECKS] += 1
     if not point_free_nb(data, x, t):
         return -1
@@ -174,7 +194,7 @@ def extend_edge(
     return add_node(tr, x, i, c, t, True)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def join_trees(
     data: Any,
     ts: TreeArrays,
@@ -240,7 +260,7 @@ def join_trees(
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def random_extend(
     data: Any,
     tr: TreeArrays,
@@ -259,7 +279,7 @@ def random_extend(
     return extend_edge(data, tr, is_goal, i, x, speed, t_hat, cnt)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def sat_extend(
     data: Any,
     ts: TreeArrays,
@@ -289,7 +309,8 @@ def sat_extend(
     probability ``alpha`` (``coin < alpha``), else the APF step
     ``p_current + delta F/|F|``; ``combine="sum"``: always the step along
     ``alpha d_random + (1 - alpha) F/|F|``.  A blocked APF step amplifies the
-    obstacle hit first and, with ``fallback``, is replaced by the random step.
+    obstacle that blocks it (:func:`sampling.apf.blocking_obstacle_nb`, the
+    same single test) and, with ``fallback``, is replaced by the random step.
     """
     d = q.shape[0]
     step = prm[P_STEP]
@@ -340,13 +361,15 @@ def sat_extend(
             x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
         lx = dist(pc, x)
         if lx > 0.0:
-            anew = extend_edge(data, ta, a_goal, ic, x, speed, t_hat, cnt)
-            if anew < 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
-                tx = node_time(a_goal, ta.cost[ic] + lx, speed, t_hat)
-                _s, j = first_hit_nb(data, pc, x, ta.time[ic], tx)
-                if j >= 0:
-                    amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
-                    cnt[C_AMP] += 1
+            c = ta.cost[ic] + lx
+            tx = node_time(a_goal, c, speed, t_hat)
+            cnt[C_CHECKS] += 1
+            j = blocking_obstacle_nb(data, pc, x, ta.time[ic], tx)
+            if j == NO_HIT:
+                anew = add_node(ta, x, ic, c, tx, True)
+            elif j >= 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
+                amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
+                cnt[C_AMP] += 1
     else:  # no force (e.g. at the attractor): no guided direction, take the random step
         return random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
     if anew < 0 and iprm[I_FALLBACK] != 0:
@@ -355,12 +378,47 @@ def sat_extend(
     return anew
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
+def write_joined(
+    ts: TreeArrays, tg: TreeArrays, s: int, g: int, out: np.ndarray
+) -> tuple[int, float]:
+    """Write the waypoints ``start .. s`` (in ``T_s``) then ``g .. goal`` (in ``T_g``) to ``out``.
+
+    A zero-length join (``pos[s] == pos[g]``) keeps one copy of the point.
+    ``out`` has at least ``n_s + n_g`` rows.  Returns the number of rows
+    written and the polyline's length (m).
+    """
+    n1 = write_path(ts, s, out, False)
+    same = True
+    for c in range(ts.pos.shape[1]):
+        if ts.pos[s, c] != tg.pos[g, c]:
+            same = False
+    k = n1
+    if not same:
+        k += write_path(tg, g, out[n1:], True)
+    elif tg.parent[g] >= 0:
+        k += write_path(tg, tg.parent[g], out[n1:], True)
+    length = 0.0
+    for r in range(1, k):
+        length += dist(out[r - 1], out[r])
+    return k, length
+
+
+@njit(cache=True, _nrt=False)
+def _found(
+    ts: TreeArrays, tg: TreeArrays, cnt: np.ndarray, prm: np.ndarray, out: np.ndarray
+) -> None:
+    k, length = write_joined(ts, tg, cnt[C_S], cnt[C_G], out)
+    cnt[C_PATH] = k
+    prm[P_LENGTH] = length
+
+
+@njit(cache=True, _nrt=False)
 def bidir_chunk(
     ts: TreeArrays,
     tg: TreeArrays,
     data: Any,
-    U: np.ndarray,
+    rs: np.ndarray,
     k_iter: int,
     lo: np.ndarray,
     hi: np.ndarray,
@@ -374,14 +432,21 @@ def bidir_chunk(
     ibuf: np.ndarray,
     dbuf: np.ndarray,
     gbuf: np.ndarray,
+    path: np.ndarray,
 ) -> tuple[int, int]:
     """Run up to ``k_iter`` iterations; return ``(used, status)``.
 
-    ``status`` is ``FOUND`` (connection in ``cnt[C_S], cnt[C_G]``),
+    The first call of a run (both trees empty) adds the roots, ``start`` to
+    ``T_s`` and ``goal`` to ``T_g`` (time ``T_hat``), and joins them when they
+    are within one step.  ``status`` is ``FOUND`` (connection in
+    ``cnt[C_S], cnt[C_G]``; its ``cnt[C_PATH]`` waypoints written to ``path``,
+    which has room for both trees, and its length to ``prm[P_LENGTH]``),
     ``NEED_ROOM`` (a tree has less than ``2 max_chain + 4`` free slots: reserve
-    and call again; ``used`` rows were consumed) or ``RUNNING``.  ``U`` holds
-    ``k_iter`` rows of ``d + 1`` uniforms (the sample, SAT-RRT's step choice).
-    All loop state is in ``cnt`` and the amplification arrays, so chunks
+    and call again; ``used`` iterations were run) or ``RUNNING``.  Every
+    iteration draws ``d + 1`` uniforms from the xoshiro256** state ``rs``
+    (the sample, SAT-RRT's step choice), in every mode, so ``sat-rrt`` with
+    ``alpha = 1`` is ``birrt`` draw for draw.  All loop
+    state is in ``cnt``, ``rs`` and the amplification arrays, so chunks
     compose.  Preconditions: both trees have a root; ``cnt[C_NEW_S]``,
     ``cnt[C_NEW_G]`` index nodes of them.
     """
@@ -393,9 +458,16 @@ def bidir_chunk(
     connect = iprm[I_CONNECT] != 0
     max_chain = iprm[I_MAX_CHAIN]
     need = 2 * max_chain + 4
-    q = np.empty(d)
-    x = np.empty(d)
-    fdir = np.empty(d)
+    q = stack_vec(d)
+    x = stack_vec(d)
+    fdir = stack_vec(d)
+    if ts.meta[META_N] == 0:  # the roots
+        add_node(ts, start, -1, 0.0, 0.0, True)
+        add_node(tg, goal, -1, 0.0, t_hat, True)
+        if dist(start, goal) <= step:  # the roots see each other
+            if join_trees(data, ts, tg, 0, 0, speed, max_chain, cnt) == 1:
+                _found(ts, tg, cnt, prm, path)
+                return 0, FOUND
     for it in range(k_iter):
         if ts.meta[META_CAP] - ts.meta[META_N] < need or tg.meta[META_CAP] - tg.meta[META_N] < need:
             return it, NEED_ROOM
@@ -405,7 +477,8 @@ def bidir_chunk(
         ta = tg if a_goal else ts
         tb = ts if a_goal else tg
         for j in range(d):
-            q[j] = lo[j] + U[it, j] * (hi[j] - lo[j])
+            q[j] = lo[j] + rand_uniform(rs) * (hi[j] - lo[j])
+        coin = rand_uniform(rs)  # drawn in every mode: the same stream for every planner
         # --- 2. extend T_a
         inear = nearest(ta, q)
         if mode == MODE_SAT:
@@ -416,7 +489,7 @@ def bidir_chunk(
                 a_goal,
                 inear,
                 q,
-                U[it, d],
+                coin,
                 lo,
                 hi,
                 start,
@@ -452,6 +525,7 @@ def bidir_chunk(
                 g = an if a_goal else b
                 r = join_trees(data, ts, tg, s, g, speed, max_chain, cnt)
                 if r == 1:
+                    _found(ts, tg, cnt, prm, path)
                     return it + 1, FOUND
                 break
             if steps == 0:
@@ -506,11 +580,6 @@ class BidirConfig:
     sat: dict[str, Any] = field(default_factory=dict)
 
 
-def _branch(tree: Tree, i: int) -> np.ndarray:
-    """Positions from node ``i`` up to the root of ``tree``, shape (k, d)."""
-    return tree.path_to(i)[::-1]
-
-
 def run_bidirectional(
     problem: Problem, rng: np.random.Generator, budget: float, cfg: BidirConfig
 ) -> tuple[PlannerOutput, Tree, Tree]:
@@ -521,7 +590,7 @@ def run_bidirectional(
     problem : Problem
     rng : numpy.random.Generator
     budget : float
-        Seconds, counted after JIT warm-up.
+        Seconds, from the start of the call (a first call's JIT compilation excluded).
     cfg : BidirConfig
 
     Returns
@@ -531,24 +600,27 @@ def run_bidirectional(
         (k, d), m), or ``timeout`` without a path -- and the trees ``T_s``,
         ``T_g`` for inspection.
     """
+    clock = ChunkClock(budget)  # the solve starts here: everything below is charged
+    cold = needs_warmup(bidir_chunk, *PYTHON_CALLED)
+    if cold:  # first call in this process: compilation or cache load is not charged
+        clock.pause()
     d = problem.dim
-    lo = np.ascontiguousarray(problem.lo, dtype=float)
-    hi = np.ascontiguousarray(problem.hi, dtype=float)
-    start = np.ascontiguousarray(problem.start, dtype=float)
-    goal = np.ascontiguousarray(problem.goal, dtype=float)
+    lo = problem.lo
+    hi = problem.hi
+    start = problem.start
+    goal = problem.goal
+    lo_l, hi_l = lo.tolist(), hi.tolist()
     step = float(cfg.step) if cfg.step is not None else default_step(problem)
     speed = float(problem.speed)
-    t_hat = float(np.linalg.norm(goal - start)) / speed if math.isfinite(speed) else 0.0
+    t_hat = math.dist(start.tolist(), goal.tolist()) / speed if math.isfinite(speed) else 0.0
     data = problem.checker.data
-    max_chain = math.ceil(float(np.linalg.norm(hi - lo)) / step) + 2
-    prm = np.zeros(_N_PRM)
-    prm[P_STEP] = step
-    prm[P_SPEED] = speed
-    prm[P_THAT] = t_hat
-    iprm = np.zeros(_N_IPRM, np.int64)
-    iprm[I_MODE] = cfg.mode
-    iprm[I_CONNECT] = int(cfg.connect)
-    iprm[I_MAX_CHAIN] = max_chain
+    max_chain = math.ceil(math.dist(lo_l, hi_l) / step) + 2
+    # parameters as Python lists first (numpy item assignment costs ~0.1 us each)
+    fp = [0.0] * _N_PRM
+    ip = [0] * _N_IPRM
+    fp[P_STEP], fp[P_SPEED], fp[P_THAT] = step, speed, t_hat
+    ip[I_MODE], ip[I_CONNECT], ip[I_MAX_CHAIN] = cfg.mode, int(cfg.connect), max_chain
+    n_obs = 0
     if cfg.mode == MODE_SAT:
         sat = cfg.sat
         for key, idx in (
@@ -561,32 +633,36 @@ def run_bidirectional(
             ("cap", P_CAP),
             ("gamma", P_GAMMA),
         ):
-            prm[idx] = float(sat[key])
-        iprm[I_ATTRACT_NEWEST] = int(bool(sat["attract_newest"]))
-        iprm[I_FROM_NEWEST] = int(bool(sat["from_newest"]))
-        iprm[I_COMBINE] = COMBINE_MIXTURE if sat["mixture"] else COMBINE_SUM
-        iprm[I_FALLBACK] = int(bool(sat["fallback"]))
-    n_obs = int(problem.checker.packed.n) if cfg.mode == MODE_SAT else 0
-    amp = np.ones(n_obs)
-    amp_iter = np.zeros(n_obs, np.int64)
-    m = max(1, min(int(problem.checker.packed.n), 64))
-    ibuf = np.zeros(m, np.int64)
-    dbuf = np.zeros(m)
-    gbuf = np.zeros((m, d))
+            fp[idx] = float(sat[key])
+        ip[I_ATTRACT_NEWEST] = int(bool(sat["attract_newest"]))
+        ip[I_FROM_NEWEST] = int(bool(sat["from_newest"]))
+        ip[I_COMBINE] = COMBINE_MIXTURE if sat["mixture"] else COMBINE_SUM
+        ip[I_FALLBACK] = int(bool(sat["fallback"]))
+        n_obs = int(problem.checker.packed.n)
+    prm = np.array(fp)
+    iprm = np.array(ip, np.int64)
+    if n_obs:
+        amp = np.ones(n_obs)
+        amp_iter = np.zeros(n_obs, np.int64)
+        m = min(n_obs, 64)
+        ibuf = np.empty(m, np.int64)
+        dbuf = np.empty(m)
+        gbuf = np.empty((m, d))
+    else:  # no APF: the compiled loop never touches these
+        amp, amp_iter, ibuf, dbuf, gbuf = _NO_APF[d]
     cnt = np.zeros(_N_CNT, np.int64)
 
     ts = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
     tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
-    ts.add_root(start, 0.0)
-    tg.add_root(goal, t_hat)
-    stream = RandomStream(rng, d + 1)
+    path = np.empty((2 * ts.cap, d))
+    rs = rng_state(rng)
 
-    def chunk(u: np.ndarray, k: int) -> tuple[int, int]:
+    def chunk(k: int) -> tuple[int, int]:
         return bidir_chunk(
             ts.arrays,
             tg.arrays,
             data,
-            u,
+            rs,
             k,
             lo,
             hi,
@@ -600,19 +676,19 @@ def run_bidirectional(
             ibuf,
             dbuf,
             gbuf,
+            path,
         )
 
-    chunk(np.zeros((0, d + 1)), 0)  # JIT warm-up (compilation or cache load), not charged
-    clock = ChunkClock(budget)
     need = 2 * max_chain + 4
     found = False
-    t_first: float | None = None
     message = "time budget spent"
-    if float(np.linalg.norm(goal - start)) <= step:  # the roots see each other
-        found = join_trees(data, ts.arrays, tg.arrays, 0, 0, speed, max_chain, cnt) == 1
-        t_first = clock.now() if found else None
+    started = cold
+    if cold:
+        warm_tree_primitives(d)
+        found = chunk(0)[1] == FOUND  # the roots (and their join when within one step)
+        clock.resume()
     while not found:
-        if clock.expired():
+        if started and clock.expired():  # (the first chunk adds the roots: it always runs)
             break
         if cfg.max_iterations and clock.iterations >= cfg.max_iterations:
             message = "max_iterations reached"
@@ -623,13 +699,13 @@ def run_bidirectional(
         if ts.reserve(min(k, 4096) + need) < need or tg.reserve(min(k, 4096) + need) < need:
             message = "max_nodes reached"
             break
-        u = stream.block(k)
-        used, status = chunk(u, k)
-        stream.consume(used)
-        t_end = clock.record(used)
+        if path.shape[0] < ts.cap + tg.cap:
+            path = np.empty((ts.cap + tg.cap, d))
+        used, status = chunk(k)
+        started = True
+        clock.record(used)
         if status == FOUND:
             found = True
-            t_first = t_end
             break
     waypoints = None
     extra: dict[str, Any] = {
@@ -647,15 +723,12 @@ def run_bidirectional(
         extra["fallback_steps"] = int(cnt[C_FALLBACK])
         extra["d0"] = float(prm[P_D0])
     cost_history: list[tuple[float, float]] = []
+    t_first: float | None = None
     if found:
-        s, g = int(cnt[C_S]), int(cnt[C_G])
-        head = ts.path_to(s)
-        tail = _branch(tg, g)
-        if np.array_equal(head[-1], tail[0]):
-            tail = tail[1:]
-        waypoints = np.concatenate([head, tail])
-        length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
-        cost_history.append((float(t_first or 0.0), length))
+        waypoints = path[: int(cnt[C_PATH])].copy()  # written by the chunk that found it
+        # time to the first solution: the path is extracted, as OMPL's solve returns it
+        t_first = clock.now()
+        cost_history.append((t_first, float(prm[P_LENGTH])))
     else:
         extra["message"] = f"no path: {message}"
     out = PlannerOutput(

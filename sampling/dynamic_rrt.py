@@ -63,14 +63,19 @@ from sampling.rrt import default_step
 from sampling.tree import (
     META_CAP,
     META_N,
+    PYTHON_CALLED,
     ChunkClock,
-    RandomStream,
     Tree,
     TreeArrays,
     dist,
     nearest,
+    needs_warmup,
+    rand_uniform,
     rebuild_grid,
+    rng_state,
+    stack_vec,
     steer,
+    warm_tree_primitives,
 )
 from trajopt.core.status import Status
 from trajopt.world.kernels import segment_free_nb
@@ -84,7 +89,7 @@ _N_CNT = 7
 RUNNING, FOUND, NEED_ROOM = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def trim_invalid(tr: TreeArrays, data: Any, speed: float, t_hat: float, cnt: np.ndarray) -> int:
     """Re-stamp every live node for ``t_hat`` and trim invalid edges with their subtrees.
 
@@ -121,7 +126,7 @@ def trim_invalid(tr: TreeArrays, data: Any, speed: float, t_hat: float, cnt: np.
     return trimmed
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _validate(
     tr: TreeArrays, data: Any, start: np.ndarray, i: int, speed: float, cnt: np.ndarray
 ) -> bool:
@@ -141,11 +146,11 @@ def _validate(
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def drrt_chunk(
     tr: TreeArrays,
     data: Any,
-    U: np.ndarray,
+    rs: np.ndarray,
     k_iter: int,
     lo: np.ndarray,
     hi: np.ndarray,
@@ -158,25 +163,26 @@ def drrt_chunk(
 ) -> tuple[int, int]:
     """Run up to ``k_iter`` iterations; return ``(used, status)``.
 
-    ``U`` has ``k_iter`` rows of ``d + 1`` uniforms (coordinates, bias coin).
+    Every iteration draws from the xoshiro256** state ``rs`` the bias coin,
+    then the ``d`` coordinates unless the sample is the start.
     ``t_hat`` is a 1-element array holding the current ``T_hat`` (s), updated
     by repairs.  ``status``: ``FOUND`` (the node joined to the start in
     ``cnt[D_FOUND]``), ``NEED_ROOM`` (fewer than 2 free slots) or ``RUNNING``.
     """
     d = lo.shape[0]
-    q = np.empty(d)
-    x = np.empty(d)
+    q = stack_vec(d)
+    x = stack_vec(d)
     finite = math.isfinite(speed)
     for it in range(k_iter):
         if tr.meta[META_CAP] - tr.meta[META_N] < 2:
             return it, NEED_ROOM
         cnt[D_ITER] += 1
-        if U[it, d] < bias:
+        if rand_uniform(rs) < bias:
             for j in range(d):
                 q[j] = start[j]
         else:
             for j in range(d):
-                q[j] = lo[j] + U[it, j] * (hi[j] - lo[j])
+                q[j] = lo[j] + rand_uniform(rs) * (hi[j] - lo[j])
         inear = nearest(tr, q)
         if steer(tr.pos[inear], q, step, x) <= 0.0:
             continue
@@ -231,7 +237,7 @@ def plan_dynamic_rrt(
     problem : Problem
     rng : numpy.random.Generator
     budget : float
-        Seconds, after JIT warm-up.
+        Seconds, from the start of the call (a first call's JIT compilation excluded).
     stop : {"first", "budget"}
         Ignored: the first valid path is returned.
     params : dict
@@ -242,6 +248,10 @@ def plan_dynamic_rrt(
     PlannerOutput
         Waypoints ``start, ..., goal`` (shape (k, d), m) or ``timeout``.
     """
+    clock = ChunkClock(budget)  # the solve starts here: everything below is charged
+    cold = needs_warmup(drrt_chunk, *PYTHON_CALLED)
+    if cold:  # first call in this process: compilation or cache load is not charged
+        clock.pause()
     d = problem.dim
     lo = np.ascontiguousarray(problem.lo, dtype=float)
     hi = np.ascontiguousarray(problem.hi, dtype=float)
@@ -259,14 +269,16 @@ def plan_dynamic_rrt(
     cnt = np.zeros(_N_CNT, np.int64)
     cnt[D_FOUND] = -1
     cnt[D_LIVE] = 1
-    stream = RandomStream(rng, d + 1)
+    rs = rng_state(rng)
     bias = float(params["bias"])
 
-    def chunk(u: np.ndarray, k: int) -> tuple[int, int]:
-        return drrt_chunk(tree.arrays, data, u, k, lo, hi, start, step, speed, bias, t_hat, cnt)
+    def chunk(k: int) -> tuple[int, int]:
+        return drrt_chunk(tree.arrays, data, rs, k, lo, hi, start, step, speed, bias, t_hat, cnt)
 
-    chunk(np.zeros((0, d + 1)), 0)  # JIT warm-up, not charged to the budget
-    clock = ChunkClock(budget)
+    if cold:
+        warm_tree_primitives(d)
+        chunk(0)
+        clock.resume()
     found = -1
     t_first: float | None = None
     message = "time budget spent"
@@ -289,13 +301,10 @@ def plan_dynamic_rrt(
         if tree.reserve(min(k, 4096) + 2) < 2:
             message = "max_nodes reached"
             break
-        u = stream.block(k)
-        used, status = chunk(u, k)
-        stream.consume(used)
-        t_end = clock.record(used)
+        used, status = chunk(k)
+        clock.record(used)
         if status == FOUND:
             found = int(cnt[D_FOUND])
-            t_first = t_end
     extra: dict[str, Any] = {
         "step": step,
         "repairs": int(cnt[D_REPAIRS]),
@@ -311,8 +320,10 @@ def plan_dynamic_rrt(
         waypoints = np.concatenate([start[None, :], branch])
         if np.array_equal(waypoints[0], waypoints[1]):
             waypoints = waypoints[1:]
+        # time to the first solution: the path is extracted, as OMPL's solve returns it
+        t_first = clock.now()
         length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
-        history.append((float(t_first or 0.0), length))
+        history.append((t_first, length))
     else:
         extra["message"] = f"no path: {message}"
     return PlannerOutput(

@@ -12,8 +12,14 @@ Iteration (all compiled, :mod:`sampling.tree` storage)
    uniform in the sampling box ``[lo, hi]`` (the bounds, narrowed in z to the
    altitude band).
 2. ``x_near = nearest(q)``; ``x_new = x_near + min(1, step/|q - x_near|)(q - x_near)``.
+   For a goal sample ``x_near`` is the node nearest to the goal, which the
+   loop keeps up to date as nodes are added (no query), and in a static
+   scene a goal sample whose step is the one already found to end in an
+   obstacle is skipped without a test (the same node, the same ``x_new``).
 3. RRT: keep ``x_new`` if the state is free at its arrival time and the edge
-   is free (below).  RRT*: among the nodes within ``r_n`` of ``x_new`` (plus
+   is free (below).  RRT*: in a static scene one point test of ``x_new``
+   comes first (a blocked ``x_new`` costs no neighbour query and no edge
+   test); then among the nodes within ``r_n`` of ``x_new`` (plus
    ``x_near``) choose the parent minimising ``cost(x) + |x - x_new|`` whose
    edge is free (candidates tried in increasing cost, the first free one
    wins), then rewire every neighbour ``x`` with
@@ -75,14 +81,22 @@ rewired (a loss of optimality, never of safety).
 
 Time budget and statistics
 --------------------------
-Growth runs in compiled chunks (:class:`sampling.tree.ChunkClock`); the
-budget counts from the first compiled iteration, after JIT warm-up.
-``stop="first"`` returns at the first solution; ``stop="budget"`` keeps
-improving until the budget, the node limit or ``max_iterations`` is reached,
-recording ``cost_history`` (time of an improvement inside a chunk is
-interpolated linearly over the chunk, error below one chunk, ~2 ms).
-``collision_checks`` counts calls of the point and segment kernels.  The same
-seed gives the same iterations; with ``stop="first"`` (or ``max_iterations``)
+Growth runs in compiled chunks (:class:`sampling.tree.ChunkClock`).  The
+clock and the budget start when the planner function starts: tree
+allocation, seeding, every chunk and the extraction of the path are
+charged; only the one-off JIT compilation / cache load of the first call in
+a process is not.  ``stop="first"`` returns at the first solution, and
+``time_to_first_s`` is then the time until its waypoints are extracted (as
+OMPL's ``solve`` returns its path); the improved RRT*'s pruning runs after
+that, a post-process like OMPL's ``PathSimplifier`` (its time is
+``extra["prune_time_s"]``).  ``stop="budget"`` keeps improving until the
+budget, the node limit or ``max_iterations`` is reached, recording
+``cost_history`` (time of an improvement inside a chunk is interpolated
+linearly over the chunk, error below one chunk, ~2 ms).
+``collision_checks`` counts calls of the point and segment kernels.  Random
+numbers are drawn inside the compiled loop (:func:`sampling.tree.rand_uniform`,
+seeded from the planner's generator), so the same seed gives the same
+iterations whatever the chunk sizes; with ``stop="first"`` (or ``max_iterations``)
 the path is identical run to run.  Without a path when the budget (or node or
 iteration limit) ends: status ``timeout``, no path.
 """
@@ -90,6 +104,7 @@ iteration limit) ends: status ``timeout``, no path.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -99,17 +114,22 @@ from sampling.api import PlannerOutput, Problem
 from sampling.registry import Param, register_planner
 from sampling.tree import (
     META_NGRID,
+    PYTHON_CALLED,
     ChunkClock,
-    RandomStream,
     Tree,
     TreeArrays,
     add_node,
     dist,
     near,
     nearest,
+    needs_warmup,
     propagate,
+    rand_uniform,
+    rng_state,
     set_parent,
+    stack_vec,
     steer,
+    warm_tree_primitives,
 )
 from trajopt.core.status import Status
 from trajopt.world.kernels import point_free_nb, segment_free_nb
@@ -125,8 +145,12 @@ _BIAS_CODES = {"fixed": _BIAS_FIXED, "uniform-p0": _BIAS_UNIFORM, "decaying": _B
 
 # indices of the int64 loop state
 _S_ITER, _S_GOAL, _S_CHECKS, _S_NHIST, _S_REWIRES = 0, 1, 2, 3, 4
+# the node nearest to the goal (-1: not known yet), the node whose step towards
+# the goal is known to end in an obstacle (-1: none)
+_S_GNEAR, _S_GBLOCK = 5, 6
+_N_STATE = 7
 # indices of the float64 loop state
-_F_BEST = 0
+_F_BEST, _F_GDIST2 = 0, 1  # best cost; squared distance of node _S_GNEAR to the goal
 
 
 def default_step(problem: Problem) -> float:
@@ -135,7 +159,7 @@ def default_step(problem: Problem) -> float:
     ``|hi - lo| / 20`` -- 14.1 m on a 200 m x 200 m map, 1.7 m in a
     20 m cube.
     """
-    return float(np.linalg.norm(problem.hi - problem.lo)) / 20.0
+    return math.dist(problem.lo.tolist(), problem.hi.tolist()) / 20.0
 
 
 def unit_ball_volume(d: int) -> float:
@@ -159,12 +183,21 @@ def gamma_rrt_star(lo: np.ndarray, hi: np.ndarray, factor: float = 1.1) -> float
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
+def _dist2(a: np.ndarray, b: np.ndarray) -> float:
+    s = 0.0
+    for i in range(a.shape[0]):
+        e = a[i] - b[i]
+        s += e * e
+    return s
+
+
+@njit(cache=True, _nrt=False)
 def _tof(c: float, speed: float) -> float:
     return c / speed if math.isfinite(speed) else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _better(c: float, best: float) -> bool:
     """``c`` improves on ``best`` by more than a relative 1e-9 (any finite c beats inf)."""
     if not math.isfinite(best):
@@ -172,7 +205,7 @@ def _better(c: float, best: float) -> bool:
     return c < best - 1e-9 * (1.0 + best)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _subtree_free(
     tr: TreeArrays,
     data: Any,
@@ -211,11 +244,11 @@ def _subtree_free(
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _grow_chunk(
     tr: TreeArrays,
     data: Any,
-    U: np.ndarray,
+    rs: np.ndarray,
     k_iter: int,
     state: np.ndarray,
     fstate: np.ndarray,
@@ -242,32 +275,44 @@ def _grow_chunk(
     """Run up to ``k_iter`` iterations; return ``(used, solved_and_stop)``.
 
     Preconditions: room for ``k_iter`` nodes, plus the goal node while it is
-    not in the tree; ``U`` has ``k_iter`` rows of ``d + 2`` uniforms (``d``
-    coordinates, the ``p0`` draw, the goal test).
+    not in the tree; ``hist_it`` / ``hist_cost`` hold ``k_iter + 1`` entries.
+    Every iteration draws, from the xoshiro256** state ``rs``
+    (:func:`sampling.tree.rand_uniform`): the ``p0`` draw (``uniform-p0``
+    only), the goal test, then the ``d`` coordinates unless the sample is the
+    goal.
     """
     d = goal.shape[0]
-    q = np.empty(d)
-    xnew = np.empty(d)
+    q = stack_vec(d)
+    xnew = stack_vec(d)
     n_hist = 0
     eps = 1e-9
     for it in range(k_iter):
         k = state[_S_ITER]
         state[_S_ITER] = k + 1
-        u = U[it]
         # --- sample (paper 000 §2.1: p(Q_rand = Q_goal) = p0)
         if bias_mode == _BIAS_UNIFORM:
-            p0 = u[d]
+            p0 = rand_uniform(rs)
         elif bias_mode == _BIAS_DECAY:
             p0 = goal_bias * 2.0 ** (-k / half_life)
         else:
             p0 = goal_bias
-        if u[d + 1] < p0:
+        to_goal = p0 > 0.0 and rand_uniform(rs) < p0
+        if to_goal:
             for i in range(d):
                 q[i] = goal[i]
+            # the nearest node to the goal is kept up to date as nodes are
+            # added (nodes never move), so a goal sample needs no query
+            if state[_S_GNEAR] < 0:
+                g = nearest(tr, goal)
+                state[_S_GNEAR] = g
+                fstate[_F_GDIST2] = _dist2(tr.pos[g], goal)
+            inear = state[_S_GNEAR]
+            if inear == state[_S_GBLOCK]:
+                continue  # the same step as before, whose end is in an obstacle
         else:
             for i in range(d):
-                q[i] = lo[i] + u[i] * (hi[i] - lo[i])
-        inear = nearest(tr, q)
+                q[i] = lo[i] + rand_uniform(rs) * (hi[i] - lo[i])
+            inear = nearest(tr, q)
         dn = steer(tr.pos[inear], q, step, xnew)
         if dn <= 1e-12:
             continue
@@ -280,13 +325,23 @@ def _grow_chunk(
             c = tr.cost[inear] + dn
             t = _tof(c, speed)
             state[_S_CHECKS] += 1
-            if point_free_nb(data, xnew, t):
+            if point_free_nb(data, xnew, t):  # a fifth of the edge test; rejects most
                 state[_S_CHECKS] += 1
                 if segment_free_nb(data, tr.pos[inear], xnew, tr.time[inear], t):
                     parent = inear
                     cnew = c
                     tnew = t
+            elif to_goal and not moving:
+                state[_S_GBLOCK] = inear
         else:
+            if not moving:
+                # one point test rejects a blocked x_new before the neighbour
+                # query and any segment test
+                state[_S_CHECKS] += 1
+                if not point_free_nb(data, xnew, 0.0):
+                    if to_goal:
+                        state[_S_GBLOCK] = inear
+                    continue
             ng = tr.meta[META_NGRID]
             r = eta * step
             if ng > 1:
@@ -302,29 +357,35 @@ def _grow_chunk(
                 m += 1
             for j in range(m):
                 cbuf[j] = tr.cost[nbuf[j]] + dist(tr.pos[nbuf[j]], xnew)
-            order = np.argsort(cbuf[:m])
-            static_ok = True
-            if not moving:
+            # candidates in increasing cost (ties: lower index first), the
+            # first free edge wins: a lazy selection sort, as the first or
+            # second candidate usually wins
+            for _try in range(m):
+                jm = -1
+                cm = np.inf
+                for j in range(m):
+                    if cbuf[j] < cm:
+                        cm = cbuf[j]
+                        jm = j
+                if jm < 0:
+                    break
+                cbuf[jm] = np.inf
+                j = nbuf[jm]
+                t = _tof(cm, speed)
                 state[_S_CHECKS] += 1
-                static_ok = point_free_nb(data, xnew, 0.0)
-            if static_ok:
-                for oi in range(m):
-                    j = nbuf[order[oi]]
-                    c = cbuf[order[oi]]
-                    t = _tof(c, speed)
-                    if moving:
-                        state[_S_CHECKS] += 1
-                        if not point_free_nb(data, xnew, t):
-                            continue
-                    state[_S_CHECKS] += 1
-                    if segment_free_nb(data, tr.pos[j], xnew, tr.time[j], t):
-                        parent = j
-                        cnew = c
-                        tnew = t
-                        break
+                if segment_free_nb(data, tr.pos[j], xnew, tr.time[j], t):
+                    parent = j
+                    cnew = cm
+                    tnew = t
+                    break
         if parent < 0:
             continue
         inew = add_node(tr, xnew, parent, cnew, tnew, True)
+        if state[_S_GNEAR] >= 0:
+            dg2 = _dist2(xnew, goal)
+            if dg2 < fstate[_F_GDIST2]:
+                state[_S_GNEAR] = inew
+                fstate[_F_GDIST2] = dg2
         gidx = state[_S_GOAL]
         # --- rewire (RRT*)
         if star:
@@ -359,9 +420,8 @@ def _grow_chunk(
             c = cnew + dg
             if _better(c, fstate[_F_BEST]):
                 t = _tof(c, speed)
-                state[_S_CHECKS] += 1
-                ok = point_free_nb(data, goal, t)
-                if ok and dg > 0.0:
+                ok = True
+                if dg > 0.0:
                     state[_S_CHECKS] += 1
                     ok = segment_free_nb(data, xnew, goal, tnew, t)
                 if ok:
@@ -415,7 +475,7 @@ def run_single_tree(
     problem : Problem
     rng : numpy.random.Generator
     budget : float
-        Seconds (after JIT warm-up).
+        Seconds, from the start of the call (a first call's JIT compilation excluded).
     stop : {"first", "budget"}
     step : float or None
         Edge length (m); ``None`` -> :func:`default_step`.
@@ -436,6 +496,10 @@ def run_single_tree(
     (PlannerOutput, Tree)
         The output (unpruned path) and the tree, for inspection.
     """
+    clock = ChunkClock(budget)  # the solve starts here: everything below is charged
+    cold = needs_warmup(_grow_chunk, *PYTHON_CALLED)
+    if cold:  # first call in this process: compilation or cache load is not charged
+        clock.pause()
     d = problem.dim
     lo = np.ascontiguousarray(problem.lo, dtype=float)
     hi = np.ascontiguousarray(problem.hi, dtype=float)
@@ -449,48 +513,57 @@ def run_single_tree(
     gamma = gamma_rrt_star(lo, hi, gamma_factor)
     tree = Tree(d, lo, hi, cap=1024, max_nodes=max_nodes)
     tree.add_root(start, 0.0)
-    state = np.zeros(5, np.int64)
+    state = np.zeros(_N_STATE, np.int64)
     state[_S_GOAL] = -1
-    fstate = np.array([np.inf])
+    state[_S_GNEAR] = -1
+    state[_S_GBLOCK] = -1
+    fstate = np.array([np.inf, np.inf])
     bias_code = _BIAS_CODES[bias]
-    stream = RandomStream(rng, d + 2)
+    rs = rng_state(rng)
+    stop_first = stop == "first"
+    cbuf = np.empty(tree.cap)
+    hist_it = np.empty(1, np.int64)
+    hist_cost = np.empty(1)
 
-    # JIT warm-up (compilation or cache load) is not charged to the budget.
-    _grow_chunk(
-        tree.arrays,
-        data,
-        np.zeros((0, d + 2)),
-        0,
-        state,
-        fstate,
-        goal,
-        lo,
-        hi,
-        step_v,
-        speed,
-        tol,
-        star,
-        gamma,
-        eta,
-        bias_code,
-        float(goal_bias),
-        float(bias_half_life),
-        stop == "first",
-        moving,
-        tree.work,
-        np.zeros(tree.cap),
-        tree.work2,
-        np.zeros(1, np.int64),
-        np.zeros(1),
-    )
+    def chunk(k: int) -> tuple[int, bool]:
+        return _grow_chunk(
+            tree.arrays,
+            data,
+            rs,
+            k,
+            state,
+            fstate,
+            goal,
+            lo,
+            hi,
+            step_v,
+            speed,
+            tol,
+            star,
+            gamma,
+            eta,
+            bias_code,
+            float(goal_bias),
+            float(bias_half_life),
+            stop_first,
+            moving,
+            tree.work,
+            cbuf,
+            tree.work2,
+            hist_it,
+            hist_cost,
+        )
+
+    if cold:
+        warm_tree_primitives(d)
+        chunk(0)
+        clock.resume()
     extra: dict[str, Any] = {"step": step_v, "goal_tolerance": tol}
     if star:
         extra["gamma"] = gamma
-    clock = ChunkClock(budget)
     history: list[tuple[float, float]] = []
     t_first: float | None = None
     message = ""
-    cbuf = np.zeros(0)
     # the start may already see the goal
     d0 = float(np.linalg.norm(goal - start))
     if d0 <= tol:
@@ -519,41 +592,13 @@ def run_single_tree(
             message = "max_nodes reached"
             break
         if cbuf.shape[0] < tree.cap:
-            cbuf = np.zeros(tree.cap)
-        u = stream.block(k)
-        hist_it = np.zeros(k + 1, np.int64)
-        hist_cost = np.zeros(k + 1)
+            cbuf = np.empty(tree.cap)
+        if hist_it.shape[0] < k + 1:
+            hist_it = np.empty(k + 1, np.int64)
+            hist_cost = np.empty(k + 1)
         it0 = int(state[_S_ITER])
         t_start = clock.now()
-        tr = tree.arrays
-        used, done = _grow_chunk(
-            tr,
-            data,
-            u,
-            k,
-            state,
-            fstate,
-            goal,
-            lo,
-            hi,
-            step_v,
-            speed,
-            tol,
-            star,
-            gamma,
-            eta,
-            bias_code,
-            float(goal_bias),
-            float(bias_half_life),
-            stop == "first",
-            moving,
-            tree.work,
-            cbuf,
-            tree.work2,
-            hist_it,
-            hist_cost,
-        )
-        stream.consume(used)
+        used, done = chunk(k)
         t_end = clock.record(used)
         for h in range(int(state[_S_NHIST])):
             frac = (int(hist_it[h]) - it0 + 1) / max(used, 1)
@@ -564,7 +609,13 @@ def run_single_tree(
         if done:
             break
     gidx = int(state[_S_GOAL])
-    waypoints = tree.path_to(gidx) if gidx >= 0 else None
+    waypoints = None
+    if gidx >= 0:
+        waypoints = tree.path_to(gidx)
+        if stop_first:
+            # time to the first solution: the path is extracted, as OMPL's solve returns it
+            t_first = clock.now()
+            history = [(t_first, float(tree.arrays.cost[gidx]))]
     extra["rewires"] = int(state[_S_REWIRES])
     extra["tree_bytes"] = tree.nbytes()
     extra["nn_visited"] = int(tree.arrays.meta[3])
@@ -727,7 +778,11 @@ def plan_improved_rrt_star(
         w = out.waypoints
         out.extra["unpruned_length"] = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum())
         out.extra["unpruned_waypoints"] = int(w.shape[0])
+        t_prune = time.perf_counter()
         pruned = prune(w, problem.checker, t0=0.0, speed=problem.speed, mode=mode)
+        # post-processing of the first (tree) solution, like OMPL's PathSimplifier
+        # after solve: not part of time_to_first_s
+        out.extra["prune_time_s"] = time.perf_counter() - t_prune
         out.waypoints = pruned
         out.extra["pruned_length"] = float(np.linalg.norm(np.diff(pruned, axis=0), axis=1).sum())
     return out

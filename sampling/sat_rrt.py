@@ -36,7 +36,15 @@ Influence distance ``d_0 = R + 0.3 v_max`` (§2.1): ``R = scene.inflation``
 repulsion acts while the *clearance* of the vehicle sphere is below
 ``0.3 v_max``); ``v_max`` = the ``v_max`` parameter, else
 ``vehicle.max_speed``; with neither, the formula has no speed and we use
-``d_0 = R + delta`` (one step).
+``d_0 = R + delta / 2`` (half a step).  Half, not a whole step: in clutter
+a ball of one step's radius holds many obstacles, whose summed far-field
+repulsion deflects the APF steps and costs a query over many grid cells.
+Measured on the generated 100 m cubes of ``trajopt bench vs-ompl``'s scale
+figure (100 seeds, median time to first solution / iterations): 20 boxes
+0.235 ms / 76 with ``R + delta``, 0.217 ms / 68 with ``R + delta / 2``;
+2,000 boxes 2.57 ms / 255 against 0.80 ms / 116 (``R + 0.35 delta`` and
+``R + 0.7 delta`` were in between).  Every built-in scene gives a
+``max_speed``, so the paper's formula applies there.
 
 Density-adaptive gain: ``rho(p)`` = the number of obstacles whose surface is
 within ``d_0`` of ``p`` (obstacles per influence ball).  ``k_rep =
@@ -61,14 +69,15 @@ completeness.  **Taken as a vector sum this is wrong**: with unit
 cone is blocked can never grow, and when that node is the start the start
 tree never grows at all.  Measured with the literal sum (``combine="sum"``,
 ``alpha = 0.1``, ``expand_from="nearest"``, ``fallback=False``; 20 seeds,
-1 s each): ``paper000-env1`` 0/20, ``paper001-2d-complex`` 0/20,
-``paper001-2d-simple`` 5/20, ``paper001-3d-corridor`` 3/20
-(``paper001-3d-simple`` 20/20).  We therefore read the weights as a
-**mixture** (``combine="mixture"``, default): with probability ``alpha`` the
-iteration is a plain RRT step (``x = steer(nearest(T_a, q), q)``, ``q``
-uniform), otherwise the APF step ``p_current + delta F/|F|`` (clipped into
-the sampling box; every edge one step long).  The *expected* direction is
-the paper's weighted combination, and **probabilistic completeness** holds
+at most 20 000 iterations each): ``paper000-env1`` 0/20,
+``paper001-2d-complex`` 0/20, ``paper001-2d-simple`` 5/20,
+``paper001-3d-corridor`` 1/20 (``paper001-3d-simple`` 20/20); the defaults
+solve 20/20 on each.  We therefore read the weights as a **mixture**
+(``combine="mixture"``, default): with probability ``alpha`` the iteration
+is a plain RRT step (``x = steer(nearest(T_a, q), q)``, ``q`` uniform),
+otherwise the APF step ``p_current + delta F/|F|`` (clipped into the
+sampling box; every edge one step long).  The *expected* direction is the
+paper's weighted combination, and **probabilistic completeness** holds
 for every ``alpha > 0``: the random steps alone are a (thinned)
 bidirectional RRT, which is probabilistically complete, and the APF steps
 only add nodes.  ``alpha = 0`` (pure gradient descent, which stalls in APF
@@ -83,18 +92,22 @@ chains and few nodes are grown) or the node nearest to ``q``
 and, with ``fallback=True`` (default), the iteration takes the random step
 instead, so APF local minima do not cost iterations.
 
-Defaults were chosen by measurement on ``paper001-3d-corridor`` (30 seeds,
-1 s; median nodes / time to first solution): the defaults 550 / 9.1 ms;
-``alpha = 0.1`` (the paper's example) 752 / 12.7 ms; ``fallback=False``
-624 / 14.0 ms; ``connect=True`` 754 / 13.1 ms; ``expand_from="nearest"``
-3326 / 58 ms -- all 30/30.  On the other paper 001 scenes the variants
-differ little.
+The paper gives no values for these choices.  On ``paper001-3d-corridor``,
+where they matter, the variants are within the seed-to-seed spread of each
+other (median nodes at the first solution over seed blocks 0-29, 30-59,
+60-89, 1 s, all solved): the defaults 884 / 799 / 966; ``alpha = 0.1`` (the
+paper's example) 1016 / 974 / 1044; ``fallback=False`` 690 / 843 / 1137;
+``connect=True`` 776 / 1083 / 1064.  Only ``expand_from="nearest"`` is
+clearly worse (1646 / 2865 / 1702).  On the other paper 001 scenes the
+variants differ little.  The scripts are in ``docs/planners.md``.
 
 Amplification (§2.2)
 --------------------
-The obstacle that blocked an APF step is the one of the first collision
-along the edge (:func:`trajopt.world.kernels.first_hit_nb`; none when the
-edge first leaves the bounds or the altitude band).  Its gain is amplified,
+The obstacle that blocked an APF step is the one the edge's swept-sphere
+test finds blocking it, walking the edge from its start
+(:func:`sampling.apf.blocking_obstacle_nb`: the same single test that
+rejects the step, so a blocked step costs no second query; none when the
+edge leaves the bounds or the altitude band).  Its gain is amplified,
 ``k_rep,i <- lambda k_rep,i`` (``lambda_amp > 1``), up to ``amp_cap`` times
 the base gain.  "Temporarily": the extra gain decays back to the base gain
 by the factor ``amp_decay`` per iteration (:mod:`sampling.apf`).
@@ -138,7 +151,8 @@ def influence_distance(problem: Problem, step: float, v_max: float | None = None
     ----------
     problem : Problem
     step : float
-        Edge length delta (m), the fallback length when no speed is known.
+        The length (m) added to ``R`` when no speed is known;
+        :func:`sat_config` passes half the edge length delta.
     v_max : float or None
         Overrides ``scene.vehicle.max_speed`` (m/s).
 
@@ -200,7 +214,7 @@ SAT_PARAMS = (
         "m/s",
         lo=0.0,
         lo_open=True,
-        doc="v_max of d0 = R + 0.3 v_max; default vehicle.max_speed",
+        doc="v_max of d0 = R + 0.3 v_max; default vehicle.max_speed (neither: d0 = R + step/2)",
     ),
     Param(
         "goal_attractor",
@@ -243,7 +257,7 @@ def plan_sat_rrt(
     problem : Problem
     rng : numpy.random.Generator
     budget : float
-        Seconds, after JIT warm-up.
+        Seconds, from the start of the call (a first call's JIT compilation excluded).
     stop : {"first", "budget"}
         Ignored: the first connection is returned.
     params : dict
@@ -261,7 +275,7 @@ def sat_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
     step = float(params["step"]) if params["step"] is not None else default_step(problem)
     sat = {
         "alpha": params["alpha"],
-        "d0": influence_distance(problem, step, params["v_max"]),
+        "d0": influence_distance(problem, 0.5 * step, params["v_max"]),
         "kappa_sparse": params["k_rep_sparse"],
         "kappa_dense": params["k_rep_dense"],
         "rho_threshold": params["rho_threshold"],

@@ -29,7 +29,8 @@ allocates, grows and packs.  Planners follow one pattern:
 
 2. **Primitives** (compiled, take ``tr: TreeArrays``): :func:`add_node`,
    :func:`nearest`, :func:`near`, :func:`steer`, :func:`set_parent`,
-   :func:`propagate`, :func:`subtree_size`, :func:`path_to`, :func:`dist`.
+   :func:`propagate`, :func:`subtree_size`, :func:`path_to`, :func:`dist`,
+   :func:`rand_uniform`.
 
 3. **Nearest neighbour** — a uniform bucket grid over the sampling box,
    maintained incrementally (O(1) insertion).  The grid has about ``cap / 2``
@@ -41,30 +42,45 @@ allocates, grows and packs.  Planners follow one pattern:
    back to a linear scan, so one query costs O(min(n, cells visited)).
 
 4. **Time budget** — numba cannot read the clock, so the compiled loop runs
-   in chunks of K iterations (:class:`ChunkClock` picks K so a chunk takes
-   about 2 ms, capped by the remaining budget) and returns to Python, which
-   checks :func:`time.perf_counter` against the budget.  All state lives in
-   the arrays between chunks.
+   in chunks of K iterations and returns to Python, which checks
+   :func:`time.perf_counter` against the budget (:class:`ChunkClock`).  The
+   first chunk is :data:`FIRST_CHUNK` iterations (fewer when the budget is
+   tiny), enough for most queries to be solved in one compiled call; later
+   chunks are sized from the measured time per iteration to take about 2 ms,
+   capped by the remaining budget.  All state lives in arrays between chunks.
+   The clock starts when the planner function starts (tree allocation, path
+   extraction and every chunk are charged); :meth:`ChunkClock.paused`
+   excludes the one-off JIT compilation / cache load (:func:`needs_warmup`).
 
-5. **Randomness** — :class:`RandomStream` pre-draws uniforms from the
-   planner's :class:`numpy.random.Generator` in Python, one row of ``m``
-   numbers per iteration.  A chunk reads rows from the cursor and reports how
-   many it used; unused rows stay for the next chunk.  Row ``i`` is always the
-   ``i``-th row of the stream, whatever the chunk sizes, so the same seed gives
-   the same iterations (and the same path for ``stop="first"``).
+5. **Randomness** — the compiled loops draw their uniforms themselves from a
+   xoshiro256** generator (:func:`rand_uniform`) whose 256-bit state is a
+   ``uint64`` array of 4 seeded from the planner's
+   :class:`numpy.random.Generator` (:func:`rng_state`).  The state lives in
+   that array between chunks and every draw advances it, so the sequence of
+   draws does not depend on the chunk sizes: the same seed gives the same
+   iterations (and the same path for ``stop="first"``).
+
+6. **No reference counting** — every compiled primitive here (and the
+   planners' loops) is compiled with ``_nrt=False`` and allocates nothing
+   (scratch vectors come from :func:`stack_vec`, a stack array of at most 3
+   floats).  With numba's reference counting every use of a field of
+   :class:`TreeArrays` or of the checker's ``data`` tuple in a called function
+   costs atomic increments and decrements, which cost more than the
+   arithmetic of a query (see :mod:`trajopt.world.kernels`).
 
 Example (the skeleton of a planner)::
 
+    clock = ChunkClock(budget)               # the solve starts here
+    if needs_warmup(my_compiled_chunk):
+        with clock.paused():                 # JIT / cache load, not charged
+            warm_up()
     tree = Tree(dim, lo, hi)
     tree.add_root(start)
-    stream = RandomStream(rng, dim + 2)
-    clock = ChunkClock(budget)
+    rs = rng_state(rng)
     while not clock.expired():
         k = clock.next_chunk()
         tree.reserve(k + 1)
-        u = stream.block(k)
-        used, done = my_compiled_chunk(tree.arrays, u, k, ...)
-        stream.consume(used)
+        used, done = my_compiled_chunk(tree.arrays, rs, k, ...)
         clock.record(used)
         if done:
             break
@@ -72,15 +88,28 @@ Example (the skeleton of a planner)::
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from typing import NamedTuple
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 #: Indices into :attr:`TreeArrays.meta`.
 META_N, META_NGRID, META_CAP, META_VISITED = 0, 1, 2, 3
+
+#: Iterations of the first compiled chunk of a run (see :class:`ChunkClock`).
+FIRST_CHUNK = 512
+
+#: Trees with at most this many grid-indexed nodes are searched linearly (measured
+#: crossover with the grid search at the initial capacity of 1024: about 100 nodes).
+LINEAR_NEAREST = 96
 
 
 class TreeArrays(NamedTuple):
@@ -103,11 +132,98 @@ class TreeArrays(NamedTuple):
 
 
 # ----------------------------------------------------------------------------
+# compiled helpers: stack scratch, random numbers
+# ----------------------------------------------------------------------------
+
+
+@intrinsic
+def stack_vec(typingctx: Any, n: Any) -> Any:
+    """A float64 array of length ``n <= 3`` in the calling function's stack frame.
+
+    No heap allocation and no reference counting, so loops compiled with
+    ``_nrt=False`` can have scratch vectors.  The array must not outlive the
+    calling function (do not return it or store it).
+    """
+    arrty = types.Array(types.float64, 1, "C")
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        ptr = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=3)
+        ary = make_array(arrty)(context, builder)
+        itemsize = context.get_constant(types.intp, 8)
+        populate_array(
+            ary,
+            data=ptr,
+            shape=cgutils.pack_array(builder, [args[0]]),
+            strides=cgutils.pack_array(builder, [itemsize]),
+            itemsize=itemsize,
+            meminfo=None,
+        )
+        return ary._getvalue()
+
+    return arrty(types.intp), codegen
+
+
+_U7, _U9, _U5 = np.uint64(7), np.uint64(9), np.uint64(5)
+_U11, _U17, _U45, _U64 = np.uint64(11), np.uint64(17), np.uint64(45), np.uint64(64)
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _rotl(x: np.uint64, k: np.uint64) -> np.uint64:
+    return (x << k) | (x >> (_U64 - k))
+
+
+@njit(cache=True, _nrt=False)
+def rand_u64(s: np.ndarray) -> np.uint64:
+    """Next 64-bit output of xoshiro256** (Blackman & Vigna 2018); advances ``s``.
+
+    Parameters
+    ----------
+    s : ndarray, shape (4,), uint64
+        Generator state (not all zero), see :func:`rng_state`.
+    """
+    s0 = s[0]
+    s1 = s[1]
+    s2 = s[2]
+    s3 = s[3]
+    r = _rotl(s1 * _U5, _U7) * _U9
+    t = s1 << _U17
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, _U45)
+    s[0] = s0
+    s[1] = s1
+    s[2] = s2
+    s[3] = s3
+    return r
+
+
+@njit(cache=True, _nrt=False)
+def rand_uniform(s: np.ndarray) -> float:
+    """A uniform double in [0, 1) (53 random bits); advances the state ``s``."""
+    return float(rand_u64(s) >> _U11) * (1.0 / 9007199254740992.0)
+
+
+def rng_state(rng: np.random.Generator) -> np.ndarray:
+    """A xoshiro256** state (uint64 array of 4) drawn from ``rng``.
+
+    The planners' compiled loops draw from it with :func:`rand_uniform`;
+    the same ``rng`` state gives the same stream.
+    """
+    s = rng.bit_generator.random_raw(4)  # a fresh uint64 array
+    if not s.any():  # the one state xoshiro cannot leave
+        s[0] = 1
+    return s
+
+
+# ----------------------------------------------------------------------------
 # compiled primitives
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def dist(a: np.ndarray, b: np.ndarray) -> float:
     """Euclidean distance ``|a - b|`` (m) of two (d,) vectors."""
     s = 0.0
@@ -117,7 +233,7 @@ def dist(a: np.ndarray, b: np.ndarray) -> float:
     return math.sqrt(s)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def steer(a: np.ndarray, b: np.ndarray, step: float, out: np.ndarray) -> float:
     """Move from ``a`` towards ``b`` by at most ``step``.
 
@@ -147,7 +263,7 @@ def steer(a: np.ndarray, b: np.ndarray, step: float, out: np.ndarray) -> float:
     return step
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def _cell_of(tr: TreeArrays, p: np.ndarray) -> int:
     c = 0
     for i in range(p.shape[0]):
@@ -160,7 +276,7 @@ def _cell_of(tr: TreeArrays, p: np.ndarray) -> int:
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _grid_insert(tr: TreeArrays, i: int) -> None:
     c = _cell_of(tr, tr.pos[i])
     tr.cell_next[i] = tr.grid_head[c]
@@ -169,10 +285,11 @@ def _grid_insert(tr: TreeArrays, i: int) -> None:
     tr.meta[META_NGRID] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def rebuild_grid(tr: TreeArrays) -> None:
     """Re-index every node flagged ``in_grid`` (after the grid was resized)."""
-    tr.grid_head[:] = -1
+    for c in range(tr.grid_head.shape[0]):
+        tr.grid_head[c] = -1
     n = tr.meta[META_N]
     tr.meta[META_NGRID] = 0
     for i in range(n):
@@ -180,7 +297,7 @@ def rebuild_grid(tr: TreeArrays) -> None:
             _grid_insert(tr, i)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def add_node(
     tr: TreeArrays, p: np.ndarray, parent: int, cost: float, t: float, index: bool = True
 ) -> int:
@@ -226,7 +343,7 @@ def add_node(
     return i
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def set_parent(tr: TreeArrays, i: int, new_parent: int) -> None:
     """Re-attach node ``i`` under ``new_parent`` (child lists updated).
 
@@ -254,7 +371,7 @@ def set_parent(tr: TreeArrays, i: int, new_parent: int) -> None:
         tr.first_child[new_parent] = i
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def propagate(tr: TreeArrays, i: int, speed: float, stack: np.ndarray) -> int:
     """Recompute cost and time of every descendant of ``i`` from its own.
 
@@ -293,7 +410,7 @@ def propagate(tr: TreeArrays, i: int, speed: float, stack: np.ndarray) -> int:
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def subtree_size(tr: TreeArrays, i: int, limit: int, stack: np.ndarray) -> int:
     """Number of descendants of ``i`` (excluding ``i``), counting up to ``limit``."""
     top = 0
@@ -315,18 +432,20 @@ def subtree_size(tr: TreeArrays, i: int, limit: int, stack: np.ndarray) -> int:
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _linear_nearest(tr: TreeArrays, q: np.ndarray) -> int:
     best = -1
     bd = np.inf
     n = tr.meta[META_N]
     d = q.shape[0]
+    pos = tr.pos
+    in_grid = tr.in_grid
     for i in range(n):
-        if not tr.in_grid[i]:
+        if not in_grid[i]:
             continue
         s = 0.0
         for k in range(d):
-            e = tr.pos[i, k] - q[k]
+            e = pos[i, k] - q[k]
             s += e * e
         if s < bd:
             bd = s
@@ -335,7 +454,7 @@ def _linear_nearest(tr: TreeArrays, q: np.ndarray) -> int:
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def _scan_cell(tr: TreeArrays, c: int, q: np.ndarray, best: int, bd: float) -> tuple[int, float]:
     d = q.shape[0]
     i = tr.grid_head[c]
@@ -351,81 +470,76 @@ def _scan_cell(tr: TreeArrays, c: int, q: np.ndarray, best: int, bd: float) -> t
     return best, bd
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def nearest(tr: TreeArrays, q: np.ndarray) -> int:
     """Index of the grid-indexed node nearest to ``q`` (exact), ``-1`` if none.
 
     Shell search over the bucket grid with an exact stopping rule, falling
-    back to a linear scan once more cells than nodes would be visited.
+    back to a linear scan for small trees (at most :data:`LINEAR_NEAREST`
+    indexed nodes) and once more cells than nodes would be visited.
     """
     ng = tr.meta[META_NGRID]
     if ng == 0:
         return -1
     d = q.shape[0]
-    if ng <= 32:
+    if ng <= LINEAR_NEAREST:
         return _linear_nearest(tr, q)
-    ci = np.empty(3, np.int64)
-    res = np.ones(3, np.int64)
-    stride = np.zeros(3, np.int64)
-    cs = np.ones(3)
-    for i in range(d):
-        k = math.floor((q[i] - tr.glo[i]) * tr.ginv[i])
-        k = min(max(k, 0), tr.gres[i] - 1)
-        ci[i] = k
-        res[i] = tr.gres[i]
-        stride[i] = tr.gstride[i]
-        cs[i] = 1.0 / tr.ginv[i]
-    if d == 2:
-        ci[2] = 0
+    # query cell and grid shape, per axis (axis 2 is a single cell in 2D)
+    c0 = min(max(math.floor((q[0] - tr.glo[0]) * tr.ginv[0]), 0), tr.gres[0] - 1)
+    c1 = min(max(math.floor((q[1] - tr.glo[1]) * tr.ginv[1]), 0), tr.gres[1] - 1)
+    c2 = 0
+    r0 = tr.gres[0]
+    r1 = tr.gres[1]
+    r2 = 1
+    st0 = tr.gstride[0]
+    st1 = tr.gstride[1]
+    st2 = 0
+    if d == 3:
+        c2 = min(max(math.floor((q[2] - tr.glo[2]) * tr.ginv[2]), 0), tr.gres[2] - 1)
+        r2 = tr.gres[2]
+        st2 = tr.gstride[2]
     best = -1
     bd = np.inf
     visited = 0
-    maxshell = 0
-    for i in range(d):
-        maxshell = max(maxshell, ci[i], res[i] - 1 - ci[i])
+    maxshell = max(c0, r0 - 1 - c0, c1, r1 - 1 - c1, c2, r2 - 1 - c2)
     for k in range(maxshell + 1):
-        lo0, hi0 = ci[0] - k, ci[0] + k
-        lo1, hi1 = ci[1] - k, ci[1] + k
-        lo2, hi2 = ci[2] - k, ci[2] + k
+        lo0, hi0 = c0 - k, c0 + k
+        lo1, hi1 = c1 - k, c1 + k
+        lo2, hi2 = c2 - k, c2 + k
         if d == 2:
             lo2 = 0
             hi2 = 0
         # enumerate the cells of Chebyshev distance exactly k, clipped to the grid
-        for a in range(max(lo0, 0), min(hi0, res[0] - 1) + 1):
+        for a in range(max(lo0, 0), min(hi0, r0 - 1) + 1):
             face_a = a == lo0 or a == hi0
-            for b in range(max(lo1, 0), min(hi1, res[1] - 1) + 1):
+            for b in range(max(lo1, 0), min(hi1, r1 - 1) + 1):
                 face_b = face_a or b == lo1 or b == hi1
                 if d == 2:
                     if face_b:
-                        best, bd = _scan_cell(tr, a * stride[0] + b * stride[1], q, best, bd)
+                        best, bd = _scan_cell(tr, a * st0 + b * st1, q, best, bd)
                         visited += 1
                     continue
                 if face_b:
-                    for c in range(max(lo2, 0), min(hi2, res[2] - 1) + 1):
-                        best, bd = _scan_cell(
-                            tr, a * stride[0] + b * stride[1] + c * stride[2], q, best, bd
-                        )
+                    for c in range(max(lo2, 0), min(hi2, r2 - 1) + 1):
+                        best, bd = _scan_cell(tr, a * st0 + b * st1 + c * st2, q, best, bd)
                         visited += 1
                 else:
                     if lo2 >= 0:
-                        best, bd = _scan_cell(
-                            tr, a * stride[0] + b * stride[1] + lo2 * stride[2], q, best, bd
-                        )
+                        best, bd = _scan_cell(tr, a * st0 + b * st1 + lo2 * st2, q, best, bd)
                         visited += 1
-                    if hi2 <= res[2] - 1 and hi2 != lo2:
-                        best, bd = _scan_cell(
-                            tr, a * stride[0] + b * stride[1] + hi2 * stride[2], q, best, bd
-                        )
+                    if hi2 <= r2 - 1 and hi2 != lo2:
+                        best, bd = _scan_cell(tr, a * st0 + b * st1 + hi2 * st2, q, best, bd)
                         visited += 1
         # distance from q to the unvisited region (cells beyond shell k)
         bound = np.inf
         for i in range(d):
-            lo_i = ci[i] - k
-            hi_i = ci[i] + k
-            if lo_i > 0:
-                bound = min(bound, q[i] - (tr.glo[i] + lo_i * cs[i]))
-            if hi_i < res[i] - 1:
-                bound = min(bound, tr.glo[i] + (hi_i + 1) * cs[i] - q[i])
+            ci = c0 if i == 0 else (c1 if i == 1 else c2)
+            ri = r0 if i == 0 else (r1 if i == 1 else r2)
+            cs = 1.0 / tr.ginv[i]
+            if ci - k > 0:
+                bound = min(bound, q[i] - (tr.glo[i] + (ci - k) * cs))
+            if ci + k < ri - 1:
+                bound = min(bound, tr.glo[i] + (ci + k + 1) * cs - q[i])
         if best >= 0 and bd <= bound * bound:
             break
         if visited > ng:
@@ -435,7 +549,7 @@ def nearest(tr: TreeArrays, q: np.ndarray) -> int:
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def near(tr: TreeArrays, q: np.ndarray, r: float, out: np.ndarray) -> int:
     """Grid-indexed nodes within distance ``r`` of ``q`` (``|p - q| <= r``).
 
@@ -453,15 +567,21 @@ def near(tr: TreeArrays, q: np.ndarray, r: float, out: np.ndarray) -> int:
     ng = tr.meta[META_NGRID]
     r2 = r * r
     m = 0
-    lo = np.zeros(3, np.int64)
-    hi = np.zeros(3, np.int64)
+    lo0 = lo1 = lo2 = 0
+    hi0 = hi1 = hi2 = 0
     cells = 1
     for i in range(d):
         a = math.floor((q[i] - r - tr.glo[i]) * tr.ginv[i])
         b = math.floor((q[i] + r - tr.glo[i]) * tr.ginv[i])
-        lo[i] = min(max(a, 0), tr.gres[i] - 1)
-        hi[i] = min(max(b, 0), tr.gres[i] - 1)
-        cells *= hi[i] - lo[i] + 1
+        lo = min(max(a, 0), tr.gres[i] - 1)
+        hi = min(max(b, 0), tr.gres[i] - 1)
+        cells *= hi - lo + 1
+        if i == 0:
+            lo0, hi0 = lo, hi
+        elif i == 1:
+            lo1, hi1 = lo, hi
+        else:
+            lo2, hi2 = lo, hi
     if cells > ng:
         n = tr.meta[META_N]
         for i in range(n):
@@ -475,14 +595,11 @@ def near(tr: TreeArrays, q: np.ndarray, r: float, out: np.ndarray) -> int:
                     m += 1
         tr.meta[META_VISITED] += n
         return m
-    if d == 2:
-        lo[2] = 0
-        hi[2] = 0
     s0, s1 = tr.gstride[0], tr.gstride[1]
     s2 = tr.gstride[2] if d == 3 else 0
-    for a in range(lo[0], hi[0] + 1):
-        for b in range(lo[1], hi[1] + 1):
-            for c in range(lo[2], hi[2] + 1):
+    for a in range(lo0, hi0 + 1):
+        for b in range(lo1, hi1 + 1):
+            for c in range(lo2, hi2 + 1):
                 j = tr.grid_head[a * s0 + b * s1 + c * s2]
                 while j >= 0:
                     s = 0.0
@@ -497,80 +614,122 @@ def near(tr: TreeArrays, q: np.ndarray, r: float, out: np.ndarray) -> int:
     return m
 
 
-@njit(cache=True)
-def path_to(tr: TreeArrays, i: int) -> np.ndarray:
-    """Positions from the root to node ``i``, shape (k, d)."""
+@njit(cache=True, _nrt=False)
+def path_length(tr: TreeArrays, i: int) -> int:
+    """Number of nodes on the path from the root to node ``i``."""
     k = 0
     j = i
     while j >= 0:
         k += 1
         j = tr.parent[j]
+    return k
+
+
+@njit(cache=True, _nrt=False)
+def write_path(tr: TreeArrays, i: int, out: np.ndarray, reverse: bool) -> int:
+    """Write the positions root .. ``i`` into ``out`` (``i`` .. root when ``reverse``).
+
+    ``out`` has at least :func:`path_length` rows; returns that number.
+    """
+    k = path_length(tr, i)
     d = tr.pos.shape[1]
-    out = np.empty((k, d))
     j = i
-    for r in range(k - 1, -1, -1):
+    for r in range(k):
+        row = r if reverse else k - 1 - r
         for c in range(d):
-            out[r, c] = tr.pos[j, c]
+            out[row, c] = tr.pos[j, c]
         j = tr.parent[j]
-    return out
+    return k
 
 
 @njit(cache=True)
+def path_to(tr: TreeArrays, i: int) -> np.ndarray:
+    """Positions from the root to node ``i``, shape (k, d)."""
+    out = np.empty((path_length(tr, i), tr.pos.shape[1]))
+    write_path(tr, i, out, False)
+    return out
+
+
+@njit(cache=True, _nrt=False)
 def _copy_into(src: TreeArrays, dst: TreeArrays) -> None:
     n = src.meta[META_N]
-    dst.pos[:n] = src.pos[:n]
-    dst.parent[:n] = src.parent[:n]
-    dst.cost[:n] = src.cost[:n]
-    dst.time[:n] = src.time[:n]
-    dst.first_child[:n] = src.first_child[:n]
-    dst.next_sibling[:n] = src.next_sibling[:n]
-    dst.in_grid[:n] = src.in_grid[:n]
+    d = src.pos.shape[1]
+    for i in range(n):
+        for k in range(d):
+            dst.pos[i, k] = src.pos[i, k]
+        dst.parent[i] = src.parent[i]
+        dst.cost[i] = src.cost[i]
+        dst.time[i] = src.time[i]
+        dst.first_child[i] = src.first_child[i]
+        dst.next_sibling[i] = src.next_sibling[i]
+        dst.in_grid[i] = src.in_grid[i]
+        dst.cell_next[i] = -1
     dst.meta[META_N] = n
     dst.meta[META_VISITED] = src.meta[META_VISITED]
     rebuild_grid(dst)
 
 
 # ----------------------------------------------------------------------------
-# Python side: allocation, growth, randomness, time budget
+# Python side: allocation, growth, time budget, warm-up
 # ----------------------------------------------------------------------------
 
 
-def _allocate(dim: int, cap: int, lo: np.ndarray, hi: np.ndarray) -> TreeArrays:
-    ext = np.maximum(np.asarray(hi, float) - np.asarray(lo, float), 1e-12)
+@functools.lru_cache(maxsize=64)
+def _grid_template(
+    dim: int, cap: int, lo_key: bytes, hi_key: bytes
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Grid arrays of a tree of capacity ``cap`` over ``[lo, hi]`` (cached).
+
+    Returns ``(glo, ginv, gres, gstride, grid_head)``: the first four are
+    shared by every tree of that geometry (compiled code never writes them),
+    ``grid_head`` (all ``-1``) is a template that :func:`_allocate` copies.
+    """
+    lo = np.frombuffer(lo_key, dtype=float)
+    hi = np.frombuffer(hi_key, dtype=float)
+    ext = [max(float(h - v), 1e-12) for v, h in zip(lo, hi, strict=True)]
     target = max(1, cap // 2)
-    h = (float(np.prod(ext)) / target) ** (1.0 / dim)
-    gres = np.maximum(1, np.floor(ext / h)).astype(np.int64)
+    h = (math.prod(ext) / target) ** (1.0 / dim)
+    gres = [max(1, math.floor(e / h)) for e in ext]
     # keep the product near the target even for very thin boxes
-    while int(np.prod(gres)) > 2 * target:
-        gres = np.maximum(1, gres // 2)
-    gstride = np.zeros(3, np.int64)
-    gs = np.ones(3, np.int64)
-    gs[:dim] = gres
-    gstride[2] = 1 if dim == 3 else 0
-    if dim == 3:
-        gstride[1] = gs[2]
-        gstride[0] = gs[1] * gs[2]
-    else:
-        gstride[1] = 1
-        gstride[0] = gs[1]
-    ncell = int(np.prod(gres))
+    while math.prod(gres) > 2 * target:
+        gres = [max(1, g // 2) for g in gres]
+    gs = [*gres, 1, 1][:3]
+    stride = (gs[1] * gs[2], gs[2], 1) if dim == 3 else (gs[1], 1, 0)
+    return (
+        lo.copy(),
+        np.array([g / e for g, e in zip(gres, ext, strict=True)], float),
+        np.array(gs, np.int64),
+        np.array(stride, np.int64),
+        np.full(math.prod(gres), -1, np.int64),
+    )
+
+
+def _allocate(dim: int, cap: int, lo: np.ndarray, hi: np.ndarray) -> TreeArrays:
+    """Arrays of a tree of capacity ``cap``.
+
+    Node arrays are left uninitialised: compiled code only reads nodes below
+    ``meta[META_N]``, which :func:`add_node` writes completely.
+    """
+    glo, ginv, gres, gstride, head = _grid_template(dim, cap, lo.tobytes(), hi.tobytes())
     meta = np.zeros(4, np.int64)
     meta[META_CAP] = cap
+    e = np.empty
+    i8 = np.int64
     return TreeArrays(
-        pos=np.zeros((cap, dim)),
-        parent=np.full(cap, -1, np.int64),
-        cost=np.zeros(cap),
-        time=np.zeros(cap),
-        first_child=np.full(cap, -1, np.int64),
-        next_sibling=np.full(cap, -1, np.int64),
-        in_grid=np.zeros(cap, np.bool_),
-        cell_next=np.full(cap, -1, np.int64),
-        grid_head=np.full(ncell, -1, np.int64),
-        glo=np.array(lo, float),
-        ginv=(gres / ext).astype(float),
-        gres=np.concatenate([gres, np.ones(3 - dim, np.int64)]) if dim < 3 else gres.copy(),
-        gstride=gstride,
-        meta=meta,
+        e((cap, dim)),  # pos
+        e(cap, i8),  # parent
+        e(cap),  # cost
+        e(cap),  # time
+        e(cap, i8),  # first_child
+        e(cap, i8),  # next_sibling
+        e(cap, np.bool_),  # in_grid
+        e(cap, i8),  # cell_next
+        head.copy(),  # grid_head
+        glo,
+        ginv,
+        gres,
+        gstride,
+        meta,
     )
 
 
@@ -611,15 +770,15 @@ class Tree:
         if dim not in (2, 3):
             raise ValueError(f"dim must be 2 or 3, got {dim}")
         self.dim = int(dim)
-        self.lo = np.array(lo, dtype=float)
-        self.hi = np.array(hi, dtype=float)
+        self.lo = np.ascontiguousarray(lo, dtype=float)
+        self.hi = np.ascontiguousarray(hi, dtype=float)
         self.max_nodes = None if max_nodes is None else int(max_nodes)
         cap = max(16, int(cap))
         if self.max_nodes is not None:
             cap = min(cap, self.max_nodes)
         self.arrays = _allocate(self.dim, cap, self.lo, self.hi)
-        self.work = np.zeros(cap, np.int64)
-        self.work2 = np.zeros(cap, np.int64)
+        self.work = np.empty(cap, np.int64)
+        self.work2 = np.empty(cap, np.int64)
 
     @property
     def n(self) -> int:
@@ -649,9 +808,11 @@ class Tree:
         Returns the room available afterwards, which is less than ``extra``
         only when ``max_nodes`` caps the growth.
         """
-        need = self.n + int(extra)
-        if need > self.cap and (self.max_nodes is None or self.cap < self.max_nodes):
-            cap = self.cap
+        meta = self.arrays.meta
+        n = int(meta[META_N])
+        cap = int(meta[META_CAP])
+        need = n + int(extra)
+        if need > cap and (self.max_nodes is None or cap < self.max_nodes):
             while cap < need:
                 cap *= 2
             if self.max_nodes is not None:
@@ -659,9 +820,9 @@ class Tree:
             new = _allocate(self.dim, cap, self.lo, self.hi)
             _copy_into(self.arrays, new)
             self.arrays = new
-            self.work = np.zeros(cap, np.int64)
-            self.work2 = np.zeros(cap, np.int64)
-        return self.room
+            self.work = np.empty(cap, np.int64)
+            self.work2 = np.empty(cap, np.int64)
+        return cap - n
 
     def path_to(self, i: int) -> np.ndarray:
         """Waypoints from the root to node ``i``, shape (k, d) (m)."""
@@ -672,38 +833,35 @@ class Tree:
         return int(sum(a.nbytes for a in self.arrays) + self.work.nbytes + self.work2.nbytes)
 
 
-class RandomStream:
-    """Uniform [0, 1) numbers from a Generator, ``m`` per iteration, in blocks.
+_WARM: set[Any] = set()
 
-    Row ``i`` of the stream is the same whatever the block sizes requested,
-    which keeps planners deterministic under the adaptive chunking of
-    :class:`ChunkClock`.
 
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-    m : int
-        Numbers per iteration (columns).
+def needs_warmup(*dispatchers: Any) -> bool:
+    """True when one of the numba ``dispatchers`` has not been compiled (or loaded) yet.
+
+    Once all of them have been, the answer is remembered for this tuple of
+    dispatchers (the check runs at the start of every timed solve).
     """
+    if dispatchers in _WARM:
+        return False
+    for d in dispatchers:  # (``d.signatures`` would cost ~6 us each)
+        if not d.overloads:
+            return True
+    _WARM.add(dispatchers)
+    return False
 
-    def __init__(self, rng: np.random.Generator, m: int) -> None:
-        self.rng = rng
-        self.m = int(m)
-        self._buf = np.zeros((0, self.m))
-        self._pos = 0
 
-    def block(self, k: int) -> np.ndarray:
-        """The next ``k`` unused rows, shape (k, m), C-contiguous."""
-        have = self._buf.shape[0] - self._pos
-        if have < k:
-            fresh = self.rng.random((k - have, self.m))
-            self._buf = np.concatenate([self._buf[self._pos :], fresh])
-            self._pos = 0
-        return np.ascontiguousarray(self._buf[self._pos : self._pos + k])
+#: The tree primitives that planners call from Python (warm them up with the chunk).
+PYTHON_CALLED = (add_node, write_path, path_to, _copy_into)
 
-    def consume(self, used: int) -> None:
-        """Mark the first ``used`` rows of the last block as spent."""
-        self._pos += int(used)
+
+def warm_tree_primitives(dim: int) -> None:
+    """Compile (or load from numba's cache) the primitives called from Python."""
+    t = Tree(dim, np.zeros(dim), np.ones(dim), cap=16)
+    t.add_root(np.zeros(dim))
+    t.reserve(t.cap + 1)  # growth: _copy_into
+    write_path(t.arrays, 0, np.empty((1, dim)), False)
+    t.path_to(0)
 
 
 class ChunkClock:
@@ -712,39 +870,78 @@ class ChunkClock:
     Parameters
     ----------
     budget : float
-        Seconds, counted from construction (create it after warm-up so JIT
-        compilation is not charged).
+        Seconds, counted from construction: create it when the solve starts
+        and wrap one-off JIT compilation in :meth:`paused`.
     target : float
-        Desired duration of one chunk (s); the chunk size K adapts to the
-        measured time per iteration and never exceeds what fits in the
-        remaining budget (at least ``kmin`` iterations).
+        Desired duration of one chunk after the first (s); the chunk size K
+        follows the measured time per iteration and never exceeds what fits
+        in the remaining budget (at least ``kmin`` iterations).
+    first : int
+        Iterations of the first chunk (default :data:`FIRST_CHUNK`), before
+        any time per iteration is known; fewer when the budget is below
+        ``first`` times 20 us.
     """
 
+    #: Pessimistic time per iteration (s) assumed to size the first chunk to tiny budgets.
+    SLOW_ITERATION = 2e-5
+
     def __init__(
-        self, budget: float, target: float = 0.002, kmin: int = 8, kmax: int = 65536
+        self,
+        budget: float,
+        target: float = 0.002,
+        kmin: int = 8,
+        kmax: int = 65536,
+        first: int = FIRST_CHUNK,
     ) -> None:
         self.t0 = time.perf_counter()
         self.deadline = self.t0 + float(budget)
         self.target = float(target)
         self.kmin = int(kmin)
         self.kmax = int(kmax)
+        self.first = int(first)
         self.iterations = 0
-        self._per_iter = 2e-5
+        self._per_iter = -1.0
         self._last = self.t0
+        self._paused_at: float | None = None
 
     def now(self) -> float:
-        """Seconds since the start."""
+        """Seconds since the start (paused time excluded)."""
         return time.perf_counter() - self.t0
 
     def expired(self) -> bool:
         """True when the budget is spent."""
         return time.perf_counter() >= self.deadline
 
+    def pause(self) -> None:
+        """Stop the clock (the budget stops too) until :meth:`resume`."""
+        self._paused_at = time.perf_counter()
+
+    def resume(self) -> None:
+        """Restart the clock stopped by :meth:`pause`; the pause is not charged."""
+        if self._paused_at is not None:
+            dt = time.perf_counter() - self._paused_at
+            self.t0 += dt
+            self.deadline += dt
+            self._last += dt
+            self._paused_at = None
+
+    @contextmanager
+    def paused(self) -> Iterator[None]:
+        """Exclude the time spent in the ``with`` block from the clock and the budget."""
+        self.pause()
+        try:
+            yield
+        finally:
+            self.resume()
+
     def next_chunk(self) -> int:
         """Iterations to run in the next chunk."""
         self._last = time.perf_counter()
         remaining = max(self.deadline - self._last, 0.0)
-        k = min(self.target, remaining) / max(self._per_iter, 1e-9)
+        if self._per_iter < 0.0:  # first chunk: nothing measured yet
+            k = min(float(self.first), remaining / self.SLOW_ITERATION)
+        else:
+            k = min(self.target, remaining) / max(self._per_iter, 1e-9)
         return int(min(max(k, self.kmin), self.kmax))
 
     def record(self, used: int) -> float:
@@ -752,6 +949,6 @@ class ChunkClock:
         t = time.perf_counter()
         if used > 0:
             per = (t - self._last) / used
-            self._per_iter = 0.5 * self._per_iter + 0.5 * per
+            self._per_iter = per if self._per_iter < 0.0 else 0.5 * self._per_iter + 0.5 * per
         self.iterations += int(used)
         return t - self.t0
