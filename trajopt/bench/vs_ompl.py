@@ -32,12 +32,14 @@ Figures
    charged; ``solve`` builds the path it returns).  Post-processing is in
    neither: OMPL's ``RRTstar`` returns its tree path, and the improved
    RRT*'s pruning (paper 000 §2.2) runs after its first solution (its time
-   is in the record, ``prune_time_s``).  Each cell also shows the median
-   *call* time: for us the whole ``sampling.plan`` (which builds its
-   collision checker every call, and prunes), for OMPL the set-up of space,
-   planner and ``SimpleSetup`` plus ``solve`` (its checker is built once,
-   not charged).  A run without a path within the budget counts as
-   ``+inf`` (so the median is honest about failures); success counts shown.
+   is in the record, ``prune_time_s``).  Both sides reuse the scene's
+   collision checker, built once per scene (``sampling.plan(...,
+   problem=...)`` for us).  Each cell also shows the median *call* time: for
+   us the whole ``sampling.plan`` (parameter validation, the solve, and the
+   improved RRT*'s pruning), for OMPL the set-up of space, planner and
+   ``SimpleSetup`` plus ``solve``.  A run without a path within the budget
+   counts as ``+inf`` (so the median is honest about failures); success
+   counts shown.
 2. **Path length**: ``improved-rrt-star`` with ``stop="budget"`` for 0.2 s,
    its path pruned (paper 000 §2.2, the planner's default), against OMPL
    ``BITstar`` after 1 s plus ``PathSimplifier.simplifyMax``.  Target: ours
@@ -412,10 +414,17 @@ def run_key(
 
 
 def ours_record(bench: Bench, planner: str, seed: int, budget: float, stop: str) -> dict[str, Any]:
-    """Run ``sampling.plan`` once; the record (no waypoints)."""
+    """Run ``sampling.plan`` once; the record (no waypoints).
+
+    The scene's prepared problem (:attr:`Bench.problem`) is passed in, so the
+    collision checker is built once per scene and reused by every seed --
+    exactly as OMPL's runs reuse it (:func:`ompl_record`).
+    """
     import sampling
 
-    res = sampling.plan(bench.scene, planner, seed=seed, budget=budget, stop=stop)
+    res = sampling.plan(
+        bench.scene, planner, seed=seed, budget=budget, stop=stop, problem=bench.problem
+    )
     ok = str(res.status) == "ok" and res.path is not None
     invalid = exact_check(bench.problem.checker, res.path.waypoints) if ok else None
     ttf = res.time_to_first_s
@@ -573,9 +582,7 @@ class Runner:
                 callback=self.ompl_callback,
             )
         else:
-            import sampling
-
-            sampling.plan(bench.scene, planner, seed=seed, budget=0.3, stop="first")
+            ours_record(bench, planner, seed, 0.3, "first")
 
 
 # --------------------------------------------------------------------------- #
