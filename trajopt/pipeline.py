@@ -9,7 +9,6 @@ geometry.
 
 from __future__ import annotations
 
-import itertools
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -23,16 +22,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: Smoothers the pipeline knows; later issues add the optimised back ends.
 SMOOTHERS = ("none",)
-
-
-def _polyline_samples(waypoints: np.ndarray, spacing: float) -> np.ndarray:
-    """Densify a polyline so consecutive samples are at most ``spacing`` apart."""
-    out = [waypoints[:1]]
-    for a, b in itertools.pairwise(waypoints):
-        k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
-        s = np.linspace(0.0, 1.0, k + 1)[1:, None]
-        out.append(a + s * (b - a))
-    return np.concatenate(out)
 
 
 def run_pipeline(
@@ -70,6 +59,7 @@ def run_pipeline(
     import sampling
     from trajopt.certificate import default_spacing
     from trajopt.core.curve import BSplineCurve
+    from trajopt.core.path import densify_polyline, polyline_length
     from trajopt.results import check_result
 
     if smoother not in SMOOTHERS:
@@ -120,7 +110,7 @@ def run_pipeline(
     t0 = time.perf_counter()
     pruned = sampling.prune(raw, problem.checker, speed=problem.speed, mode=prune_mode)
     prune_s = time.perf_counter() - t0
-    length = float(np.linalg.norm(np.diff(pruned, axis=0), axis=1).sum())
+    length = polyline_length(pruned)
     result["stages"]["prune"] = {
         "time_s": round(prune_s, 6),
         "length": round(length, 6),
@@ -131,7 +121,7 @@ def run_pipeline(
     # B-spline through the pruned waypoints (retiming fills "trajectory" later).
     # (a start equal to the goal leaves one point: no curve, the point is the samples)
     result["curve"] = BSplineCurve(pruned, degree=1).to_dict() if len(pruned) >= 2 else None
-    result["samples"] = _polyline_samples(pruned, default_spacing(scene)).tolist()
+    result["samples"] = densify_polyline(pruned, default_spacing(scene)).tolist()
     # The stored certificate is exactly what `trajopt check` recomputes from the file.
     t0 = time.perf_counter()
     cert = check_result(scene, result)

@@ -82,6 +82,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
+from trajopt.core.path import polyline_length
 
 if TYPE_CHECKING:  # pragma: no cover
     from sampling.api import Problem
@@ -234,17 +235,9 @@ def sampled_clearance(checker: Any, waypoints: np.ndarray, spacing: float) -> fl
     float
         Metres; ``inf`` without obstacles.
     """
-    w = np.asarray(waypoints, dtype=float)
-    pts = [w[:1]]
-    for a, b in itertools.pairwise(w):
-        n = max(int(np.ceil(np.linalg.norm(b - a) / spacing)), 1)
-        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        pts.append(a + s * (b - a))
-    return float(np.min(checker.clearance(np.concatenate(pts))))
+    from trajopt.core.path import densify_polyline
 
-
-def _polyline_length(w: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum())
+    return float(np.min(checker.clearance(densify_polyline(waypoints, spacing))))
 
 
 def _states_to_array(path: Any, d: int) -> np.ndarray:
@@ -506,7 +499,7 @@ def _solve(
         return out
     sol = og.PathGeometric(ss.getSolutionPath())
     raw = _states_to_array(sol, d)
-    out["length_raw"] = _polyline_length(raw)
+    out["length_raw"] = polyline_length(raw)
     bad_raw = exact_check(checker, raw)
     out["exact_valid_raw"] = bad_raw == 0
     final, bad = raw, bad_raw
@@ -518,7 +511,7 @@ def _solve(
         final = _states_to_array(sol, d)
         bad = exact_check(checker, final)
     out["path"] = final
-    out["length"] = _polyline_length(final)
+    out["length"] = polyline_length(final)
     out["exact_valid"] = bad == 0
     out["invalid_segments"] = bad
     out["min_clearance_m"] = sampled_clearance(checker, final, step_m / 20.0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,7 +44,37 @@ class Path:
 
     def length(self) -> float:
         """Total Euclidean length in metres."""
-        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
+        return polyline_length(self.waypoints)
 
     def __len__(self) -> int:
         return int(self.waypoints.shape[0])
+
+
+def polyline_length(waypoints: np.ndarray) -> float:
+    """Total Euclidean length (m) of a polyline, shape (n, d)."""
+    w = np.asarray(waypoints, dtype=float)
+    return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum())
+
+
+def densify_polyline(waypoints: np.ndarray, spacing: float) -> np.ndarray:
+    """Points along a polyline, consecutive ones at most ``spacing`` (m) apart.
+
+    Every waypoint is kept; each segment is cut into equal pieces.
+
+    Parameters
+    ----------
+    waypoints : numpy.ndarray, shape (n, d)
+    spacing : float
+        Largest distance between consecutive output points, > 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m, d), m >= n
+    """
+    w = np.asarray(waypoints, dtype=float)
+    out = [w[:1]]
+    for a, b in itertools.pairwise(w):
+        k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+        s = np.linspace(0.0, 1.0, k + 1)[1:, None]
+        out.append(a + s * (b - a))
+    return np.concatenate(out)
