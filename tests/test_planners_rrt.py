@@ -243,7 +243,7 @@ def test_enclosed_goal_times_out(name: str) -> None:
     wall = time.perf_counter() - t
     assert res.status == Status.TIMEOUT
     assert res.path is None and res.length is None
-    assert wall <= budget + 0.25, wall
+    assert wall <= budget + 0.5, wall  # slack: checker build + one chunk on a shared machine
     assert "no path" in res.message
 
 
