@@ -142,3 +142,24 @@ def test_plan_stages_and_status_are_consistent(tmp_path: Path) -> None:
     # the planner did not prune itself: the pipeline prunes once, raw stays raw
     assert len(data["raw_waypoints"]) >= len(data["waypoints"])
     assert stages["certify"]["status"] in ("ok", "approximate")
+
+
+def test_a_post_planning_fault_still_yields_a_result_with_its_status(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import sampling
+    from trajopt.core.errors import InvalidParameterError
+    from trajopt.pipeline import run_pipeline
+    from trajopt.results import to_jsonable, validate_result
+    from trajopt.scenes import load_builtin
+
+    def broken_prune(*args: object, **kwargs: object) -> None:
+        raise InvalidParameterError("prune.path: segment 0 -> 1 is not collision-free")
+
+    monkeypatch.setattr(sampling, "prune", broken_prune)
+    result = run_pipeline(load_builtin("demo"), planner="rrt-connect", seed=0, budget=2.0)
+    assert result["status"] == "solver_error"
+    assert result["stages"]["prune"]["status"] == "solver_error"
+    assert "not collision-free" in result["stages"]["prune"]["message"]
+    assert result["curve"] is None and result["certificate"] is None
+    validate_result(to_jsonable(result))  # a valid result file, never an uncertified curve

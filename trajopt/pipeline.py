@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from trajopt.core.errors import BackendUnavailableError
+from trajopt.core.errors import BackendUnavailableError, TrajoptError
 from trajopt.core.status import Status
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -108,7 +108,18 @@ def run_pipeline(
     raw = np.asarray(plan.path.waypoints)
     result["raw_waypoints"] = raw.tolist()
     t0 = time.perf_counter()
-    pruned = sampling.prune(raw, problem.checker, speed=problem.speed, mode=prune_mode)
+    try:
+        pruned = sampling.prune(raw, problem.checker, speed=problem.speed, mode=prune_mode)
+    except TrajoptError as exc:
+        # prune rejects a path that is not collision-free: a planner fault, so
+        # the file is still written, with the status and the reason.
+        result["stages"]["prune"] = {
+            "status": Status.SOLVER_ERROR.value,
+            "time_s": round(time.perf_counter() - t0, 6),
+            "message": str(exc),
+        }
+        result["status"] = Status.worst(plan.status, Status.SOLVER_ERROR).value
+        return result
     prune_s = time.perf_counter() - t0
     length = polyline_length(pruned)
     result["stages"]["prune"] = {
