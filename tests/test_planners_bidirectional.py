@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from pathcheck import certify_path, densify, path_times
+from pathcheck import certify_path, densify, path_times, scene_enclosed, scene_moving
 
 from sampling.api import Problem, plan
 from sampling.registry import get_planner
@@ -82,49 +82,6 @@ def scene_3d() -> Scene:
                         ]
                     }
                 },
-            ],
-        }
-    )
-
-
-def scene_enclosed() -> Scene:
-    """The goal sits in a closed square room: no path exists."""
-    walls = [
-        {"rectangle": {"center": [150, 130], "size": [44, 4]}},
-        {"rectangle": {"center": [150, 170], "size": [44, 4]}},
-        {"rectangle": {"center": [130, 150], "size": [4, 44]}},
-        {"rectangle": {"center": [170, 150], "size": [4, 44]}},
-    ]
-    return scene_from_dict(
-        {
-            "version": 1,
-            "name": "bidir-test-enclosed",
-            "bounds": {"min": [0, 0], "max": [200, 200]},
-            "start": [10, 10],
-            "goal": [150, 150],
-            "vehicle": {"radius": 1.0},
-            "obstacles": walls,
-        }
-    )
-
-
-def scene_moving() -> Scene:
-    """A disc sweeps across the straight line start -> goal while the vehicle flies it.
-
-    At 10 m/s the vehicle reaches x = 50 at t = 4.5 s; the disc (r = 12) moves
-    down through (50, 50) at t = 4.5 s.
-    """
-    return scene_from_dict(
-        {
-            "version": 1,
-            "name": "bidir-test-moving",
-            "bounds": {"min": [0, 0], "max": [100, 100]},
-            "start": [5, 50],
-            "goal": [95, 50],
-            "vehicle": {"radius": 0.5, "cruise_speed": 10.0},
-            "obstacles": [
-                {"circle": {"center": [50, 77], "radius": 12, "velocity": [0, -6]}},
-                {"circle": {"center": [75, 15], "radius": 6}},
             ],
         }
     )
