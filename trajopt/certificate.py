@@ -157,10 +157,11 @@ and acceleration of a geometric object (see
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -168,6 +169,7 @@ from trajopt.core.curve import BSplineCurve, PiecewiseBezier, bernstein
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.core.trajectory import SampledTrajectory
+from trajopt.core.verdict import Violation
 from trajopt.world.obstacles import Sphere
 from trajopt.world.reference import signed_distance
 
@@ -175,7 +177,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from trajopt.world.obstacles import Obstacle
     from trajopt.world.scene import Scene
 
-__all__ = ["MAX_REFINE", "MAX_SAMPLES", "Certificate", "certify", "combine", "default_spacing"]
+__all__ = [
+    "MAX_REFINE",
+    "MAX_SAMPLES",
+    "Certificate",
+    "Violation",
+    "certify",
+    "combine",
+    "default_spacing",
+]
 
 #: Default cap on the number of sampling intervals.
 MAX_SAMPLES = 200_000
@@ -209,10 +219,15 @@ class Certificate:
     ``spec/result.md``; the rest are extras (also written by :meth:`to_dict`).
     See the module docstring for the definition of every figure.
 
+    The verdict is ``violation_details``, one
+    :class:`~trajopt.core.verdict.Violation` per broken limit; ``ok`` and
+    ``violations`` (its messages) follow from it, and the constructor refuses
+    a certificate where they disagree.
+
     Attributes
     ----------
     ok : bool
-        True only when every limit of the scene holds (``violations`` empty).
+        True only when every limit of the scene holds (``violation_details`` empty).
     min_clearance : float
         Minimum over the samples of signed distance minus vehicle radius (m);
         ``inf`` without obstacles.
@@ -225,7 +240,13 @@ class Certificate:
     max_speed, max_accel : float or None
         Trajectories only (m/s, m/s^2).
     violations : list of str
-        One short line per broken limit, e.g. ``"min_clearance 180.2 < margin 200"``.
+        One short line per broken limit, e.g. ``"min_clearance 180.2 < margin 200"``:
+        the messages of ``violation_details``, in the same order.
+    violation_details : tuple of Violation
+        The verdict as values: limit (of the stable vocabulary
+        :data:`trajopt.core.verdict.LIMITS`), value, bound, where, and whether
+        the violation is established (``certified``) or the limit merely could
+        not be certified.
     clearance_lower_bound : float
         Certified lower bound of the clearance over the whole object (m); the
         clearance verdict is ``clearance_lower_bound >= margin - tol_clearance``.
@@ -271,6 +292,7 @@ class Certificate:
     max_speed: float | None
     max_accel: float | None
     violations: list[str]
+    violation_details: tuple[Violation, ...]
     clearance_lower_bound: float
     spacing: float
     n_samples: int
@@ -286,10 +308,94 @@ class Certificate:
     worst: dict[str, dict[str, Any]]
     limits: dict[str, Any]
 
+    def __post_init__(self) -> None:
+        details = tuple(self.violation_details)
+        if not all(isinstance(v, Violation) for v in details):
+            raise InvalidParameterError("Certificate.violation_details: must be Violation objects")
+        object.__setattr__(self, "violation_details", details)
+        if list(self.violations) != [v.message for v in details]:
+            raise InvalidParameterError(
+                "Certificate.violations: must be the messages of violation_details, got "
+                f"{list(self.violations)!r}"
+            )
+        if bool(self.ok) == bool(details):
+            raise InvalidParameterError(
+                f"Certificate.ok: must be {not details} with {len(details)} violation(s), "
+                f"got {self.ok!r}"
+            )
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Certificate:
+        """Inverse of :meth:`to_dict` (a certificate as ``trajopt plan`` writes it).
+
+        Raises
+        ------
+        InvalidParameterError
+            If a field is missing, a violation is malformed, or ``ok`` and
+            ``violations`` disagree with ``violation_details``.
+        """
+        names = [f.name for f in dataclasses.fields(cls)]
+        missing = [n for n in names if n not in d]
+        if missing:
+            raise InvalidParameterError(f"certificate.{missing[0]}: required key is missing")
+        values = {n: d[n] for n in names}
+        values["violations"] = list(d["violations"])
+        values["violation_details"] = tuple(Violation.from_dict(v) for v in d["violation_details"])
+        values["worst"] = {k: dict(v) for k, v in d["worst"].items()}
+        values["limits"] = dict(d["limits"])
+        return cls(**values)
+
+    def with_violations(self, extra: Sequence[Violation]) -> Certificate:
+        """A copy with ``extra`` violations appended (and ``ok`` false if there are any)."""
+        details = (*self.violation_details, *extra)
+        return dataclasses.replace(
+            self,
+            ok=not details,
+            violations=[v.message for v in details],
+            violation_details=details,
+        )
+
+    def verdicts(self) -> dict[str, str]:
+        """The verdict on every limit the scene sets, in table order.
+
+        Returns
+        -------
+        dict
+            ``{limit: verdict}`` over the vocabulary of
+            :data:`trajopt.core.verdict.LIMITS`; verdict ``"ok"`` (certified to
+            hold for every point), ``"violated"`` (a point breaks it),
+            ``"not certified"`` (no point breaks it but it could not be
+            certified) or ``"not checked"`` (the object has no such figure:
+            speed of a geometric path under :func:`certify`).  Limits the scene
+            leaves ``null`` are absent.
+        """
+        out: dict[str, str] = {}
+        for v in self.violation_details:
+            if out.get(v.limit) != "violated":
+                out[v.limit] = v.verdict
+        rows: dict[str, list[bool | None]] = {}
+        for row in _checks(self):
+            if row.ok is not None or row.limit_text != "-":
+                rows.setdefault(row.limit, []).append(row.ok)
+        ordered: dict[str, str] = {}
+        for limit, oks in rows.items():
+            if limit in out:
+                ordered[limit] = out.pop(limit)
+            elif all(ok is True for ok in oks):
+                ordered[limit] = "ok"
+            elif any(ok is False for ok in oks):  # pragma: no cover - a failed row has a violation
+                ordered[limit] = "violated"
+            else:
+                ordered[limit] = "not checked"
+        ordered.update(out)
+        return ordered
+
     def to_dict(self) -> dict[str, Any]:
         """The ``certificate`` object of ``spec/result.md`` plus the extras.
 
-        Non-finite floats stay Python floats (``inf``); :func:`trajopt.results.write_result`
+        ``violation_details`` is written as a list of
+        :meth:`~trajopt.core.verdict.Violation.to_dict` objects.  Non-finite
+        floats stay Python floats (``inf``); :func:`trajopt.results.write_result`
         encodes them for JSON.
         """
         return {
@@ -301,6 +407,7 @@ class Certificate:
             "max_speed": self.max_speed,
             "max_accel": self.max_accel,
             "violations": list(self.violations),
+            "violation_details": [v.to_dict() for v in self.violation_details],
             "clearance_lower_bound": self.clearance_lower_bound,
             "spacing": self.spacing,
             "n_samples": self.n_samples,
@@ -318,14 +425,32 @@ class Certificate:
         }
 
     def summary_rows(self) -> list[tuple[str, str, str, str]]:
-        """Rows ``(figure, value, limit, verdict)`` for a table; verdict ``ok``, ``VIOLATED`` or ``-``.
+        """Rows ``(figure, value, limit, verdict)`` for a table.
 
-        ``-`` marks a figure the scene sets no limit for (or that does not
-        apply to the object).
+        The verdict is ``ok``, ``VIOLATED`` (a point breaks the limit),
+        ``NOT CERTIFIED`` (the limit could not be certified: see
+        :attr:`Violation.certified`) or ``-`` (the scene sets no limit for the
+        figure, or the object has no such figure and no violation names it).
         """
+        by_limit: dict[str, list[Violation]] = {}
+        for v in self.violation_details:
+            by_limit.setdefault(v.limit, []).append(v)
         rows = []
-        for figure, value, limit, ok, _ in _checks(self):
-            rows.append((figure, value, limit, "-" if ok is None else ("ok" if ok else "VIOLATED")))
+        seen: set[str] = set()
+        for row in _checks(self):
+            if row.ok is True:
+                verdict = "ok"
+            elif row.ok is False:
+                named = row.violation is not None and not row.violation.certified
+                verdict = "NOT CERTIFIED" if named else "VIOLATED"
+            elif row.limit in by_limit and row.limit not in seen:
+                # e.g. a speed limit with no trajectory to check it against (check_result)
+                certified = any(v.certified for v in by_limit[row.limit])
+                verdict = "VIOLATED" if certified else "NOT CERTIFIED"
+            else:
+                verdict = "-"
+            seen.add(row.limit)
+            rows.append((row.figure, row.value, row.limit_text, verdict))
         rows.append(("samples", f"{self.n_samples} (spacing {_fmt(self.spacing)} m)", "", "-"))
         rows.append(("refinements", str(self.n_refined), "", "-"))
         return rows
@@ -339,57 +464,83 @@ def _fmt(x: float | None) -> str:
     return f"{x:.6g}"
 
 
-def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool | None, str]]:
-    """``(figure, value text, limit text, ok or None, violation message)`` for every figure."""
+class _Check(NamedTuple):
+    """One row of the verdict: a figure judged against one limit of the vocabulary."""
+
+    figure: str  #: row name (a field of the certificate, or ``timing``)
+    limit: str  #: the limit it judges (:data:`trajopt.core.verdict.LIMITS`)
+    value: str  #: the figure, as text
+    limit_text: str  #: the limit, as text; ``"-"`` when the scene sets none
+    ok: bool | None  #: ``None``: not judged (no limit, or no such figure for this object)
+    violation: Violation | None  #: set when ``ok`` is False (``None``: reported by another row)
+
+
+def _checks(c: Certificate | dict[str, Any]) -> list[_Check]:
+    """Every figure judged against its limit, with the :class:`Violation` of each failed one."""
     f = c if isinstance(c, dict) else c.__dict__
     lim = f["limits"]
-    out: list[tuple[str, str, str, bool | None, str]] = []
+    worst = f["worst"]
+    out: list[_Check] = []
 
     def at_most(name: str, value: float | None, limit: float | None, label: str) -> None:
         if value is None:
             # Not computable from this object (speed of a geometric path): the
             # limit is shown; whether it counts is decided by the caller
             # (``results.check_result`` adds a violation when no trajectory exists).
-            out.append((name, "-", "-" if limit is None else f"<= {_fmt(limit)}", None, ""))
+            text = "-" if limit is None else f"<= {_fmt(limit)}"
+            out.append(_Check(name, name, "-", text, None, None))
             return
         if limit is None:
-            out.append((name, _fmt(value), "-", None, ""))
+            out.append(_Check(name, name, _fmt(value), "-", None, None))
             return
         ok = bool(value <= limit * (1.0 + LIMIT_RTOL))
-        out.append(
-            (
-                name,
-                _fmt(value),
-                f"<= {_fmt(limit)}",
-                ok,
-                f"{name} {_fmt(value)} > {label} {_fmt(limit)}",
-            )
-        )
+        msg = f"{name} {_fmt(value)} > {label} {_fmt(limit)}"
+        bad = None if ok else Violation(name, value, limit, worst.get(name), True, msg)
+        out.append(_Check(name, name, _fmt(value), f"<= {_fmt(limit)}", ok, bad))
 
     margin, tol = lim["margin"], lim["tol_clearance"]
     mc, lb = f["min_clearance"], f["clearance_lower_bound"]
     found = bool(mc >= margin - tol)
     out.append(
-        (
+        _Check(
             "min_clearance",
+            "clearance",
             _fmt(mc),
             f">= {_fmt(margin)} (margin)",
             found,
-            f"min_clearance {_fmt(mc)} < margin {_fmt(margin)}",
+            None
+            if found
+            else Violation(
+                "clearance",
+                mc,
+                margin,
+                worst.get("min_clearance"),
+                True,
+                f"min_clearance {_fmt(mc)} < margin {_fmt(margin)}",
+            ),
         )
     )
-    # the verdict: the certified bound; its own message only when no point already breaks it
+    # the verdict: the certified bound; its own violation only when no point already breaks it
+    certified = bool(lb >= margin - tol)
     out.append(
-        (
+        _Check(
             "clearance_lower_bound",
+            "clearance",
             _fmt(lb),
             f">= {_fmt(margin)} - {_fmt(tol)}",
-            bool(lb >= margin - tol),
-            ""
-            if not found
-            else f"clearance: could not be certified: lower bound {_fmt(lb)} < margin "
-            f"{_fmt(margin)} - {_fmt(tol)} after {f['n_refined']} refinements "
-            f"(cap {lim['max_refine']})",
+            certified,
+            None
+            if certified or not found
+            else Violation(
+                "clearance",
+                lb,
+                margin,
+                None,
+                False,
+                f"clearance: could not be certified: lower bound {_fmt(lb)} < margin "
+                f"{_fmt(margin)} - {_fmt(tol)} after {f['n_refined']} refinements "
+                f"(cap {lim['max_refine']})",
+            ),
         )
     )
     at_most("max_pitch_deg", f["max_pitch_deg"], lim["max_pitch_deg"], "max_pitch_deg")
@@ -398,61 +549,56 @@ def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool |
     at_most("max_speed", f["max_speed"], lim["max_speed"], "max_speed")
     at_most("max_accel", f["max_accel"], lim["max_accel"], "max_accel")
     bm, bl, tol_b = f["bounds_margin"], f["bounds_lower_bound"], lim["tol_bounds"]
-    where = f["worst"].get("bounds", {}).get("point")
-    out.append(
-        (
-            "bounds_margin",
-            _with_bound(bm, bl),
-            ">= 0",
-            bool(bl >= -tol_b),
-            f"bounds: outside the workspace by {_fmt(-bm)} at {_fmt_point(where)}"
-            if bm < -tol_b
-            else f"bounds: could not be certified: lower bound {_fmt(bl)} < -{_fmt(tol_b)} "
-            f"(cap {lim['max_refine']})",
+    where = worst.get("bounds")
+    ok = bool(bl >= -tol_b)
+    if ok:
+        bad = None
+    elif bm < -tol_b:
+        point = None if where is None else where.get("point")
+        msg = f"bounds: outside the workspace by {_fmt(-bm)} at {_fmt_point(point)}"
+        bad = Violation("bounds", bm, 0.0, where, True, msg)
+    else:
+        msg = (
+            f"bounds: could not be certified: lower bound {_fmt(bl)} < -{_fmt(tol_b)} "
+            f"(cap {lim['max_refine']})"
         )
-    )
+        bad = Violation("bounds", bl, 0.0, None, False, msg)
+    out.append(_Check("bounds_margin", "bounds", _with_bound(bm, bl), ">= 0", ok, bad))
     am, al = f["altitude_margin"], f["altitude_lower_bound"]
     if am is None or al is None:
-        out.append(("altitude_margin", "-", "-", None, ""))
+        out.append(_Check("altitude_margin", "altitude", "-", "-", None, None))
     else:
         band = lim["altitude"]
-        z = f["worst"].get("altitude", {}).get("point", [math.nan])[-1]
-        out.append(
-            (
-                "altitude_margin",
-                _with_bound(am, al),
-                "> 0",
-                bool(al > 0.0),
-                f"altitude: z {_fmt(z)} not in ({_fmt(band[0])}, {_fmt(band[1])})"
-                if am <= 0.0
-                else f"altitude: could not be certified: lower bound {_fmt(al)} <= 0 "
-                f"(cap {lim['max_refine']})",
+        where = worst.get("altitude")
+        ok = bool(al > 0.0)
+        if ok:
+            bad = None
+        elif am <= 0.0:
+            z = (where or {}).get("point", [math.nan])[-1]
+            msg = f"altitude: z {_fmt(z)} not in ({_fmt(band[0])}, {_fmt(band[1])})"
+            bad = Violation("altitude", am, 0.0, where, True, msg)
+        else:
+            msg = (
+                f"altitude: could not be certified: lower bound {_fmt(al)} <= 0 "
+                f"(cap {lim['max_refine']})"
             )
-        )
+            bad = Violation("altitude", al, 0.0, None, False, msg)
+        out.append(_Check("altitude_margin", "altitude", _with_bound(am, al), "> 0", ok, bad))
     tol_e = lim["tol_endpoint"]
     for end in ("start", "goal"):
         e = f[f"{end}_error"]
-        out.append(
-            (
-                f"{end}_error",
-                _fmt(e),
-                f"<= {_fmt(tol_e)}",
-                bool(e <= tol_e),
-                f"{end}: {_fmt(e)} m from the scene {end}",
-            )
-        )
+        ok = bool(e <= tol_e)
+        msg = f"{end}: {_fmt(e)} m from the scene {end}"
+        bad = None if ok else Violation(end, e, tol_e, None, True, msg)
+        out.append(_Check(f"{end}_error", end, _fmt(e), f"<= {_fmt(tol_e)}", ok, bad))
     if lim["moving_obstacles"]:
         timed = f["timing"] != "untimed"
-        out.append(
-            (
-                "timing",
-                f["timing"],
-                "timed",
-                timed,
-                f"timing: {lim['moving_obstacles']} moving obstacle(s) and no vehicle.cruise_speed "
-                "to time a path: clearance at t = 0 only",
-            )
+        msg = (
+            f"timing: {lim['moving_obstacles']} moving obstacle(s) and no vehicle.cruise_speed "
+            "to time a path: clearance at t = 0 only"
         )
+        bad = None if timed else Violation("timing", None, None, None, False, msg)
+        out.append(_Check("timing", "timing", f["timing"], "timed", timed, bad))
     return out
 
 
@@ -466,10 +612,17 @@ def _fmt_point(p: Sequence[float] | None) -> str:
     return "?" if p is None else "[" + ", ".join(_fmt(float(x)) for x in p) + "]"
 
 
-def _finish(fields: dict[str, Any]) -> Certificate:
+def _finish(figures: dict[str, Any]) -> Certificate:
     """Judge measured figures against their limits and build the certificate."""
-    violations = [msg for _, _, _, ok, msg in _checks(fields) if ok is False and msg]
-    return Certificate(ok=not violations, violations=violations, **fields)
+    details = tuple(
+        row.violation for row in _checks(figures) if row.ok is False and row.violation is not None
+    )
+    return Certificate(
+        ok=not details,
+        violations=[v.message for v in details],
+        violation_details=details,
+        **figures,
+    )
 
 
 def _max_opt(a: float | None, b: float | None) -> float | None:

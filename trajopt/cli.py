@@ -2,7 +2,15 @@
 
 Every bad input ends with one line on stderr naming the field, its value and
 the rule, and exit code 2, without a traceback (``--debug`` shows it).
-Planning failures exit 1; success exits 0.
+
+Exit codes of ``plan`` and ``demo`` follow the run's ``status``
+(:func:`_run_exit_code`): 0 for ``ok`` and ``approximate`` (a collision-free
+path that breaks only flyability limits), 1 for ``timeout``, ``infeasible``
+and ``solver_error`` (no path, or a path whose certificate breaks a safety
+limit), 2 for ``invalid_input``.  ``check`` exits 0 only when every limit
+holds, else 1.  Every command prints what the certificate says: the limits
+certified to hold, then one line per violated or uncertified limit
+(:meth:`trajopt.core.verdict.Violation.describe`).
 """
 
 from __future__ import annotations
@@ -74,25 +82,80 @@ def check_cmd(
     from trajopt.results import check_result, read_result
 
     sc = _load_scene_arg(scene)
+    # recomputed from the file's geometry: the certificate stored in the file is not read
     cert = check_result(sc, read_result(result))
     _print_certificate(cert)
     raise typer.Exit(0 if cert.ok else 1)
 
 
+def _run_exit_code(status: str) -> int:
+    """Exit code of a run (``plan``, ``demo``) from the result's worst-stage ``status``.
+
+    0 for ``ok`` and ``approximate``; 2 for ``invalid_input``; 1 otherwise
+    (``timeout``, ``infeasible``, ``solver_error``).
+    """
+    if status in ("ok", "approximate"):
+        return 0
+    return 2 if status == "invalid_input" else 1
+
+
 def _print_certificate(cert: Any) -> None:
+    """The certificate's table, then its verdict (:func:`_print_verdict`)."""
     from rich.table import Table
 
-    table = Table(title=f"certificate: {'OK' if cert.ok else 'VIOLATED'}")
+    if cert.ok:
+        title = "OK"
+    elif any(v.certified for v in cert.violation_details):
+        title = "VIOLATED"
+    else:
+        title = "NOT CERTIFIED"
+    table = Table(title=f"certificate: {title}")
     for col in ("figure", "value", "limit", "verdict"):
         table.add_column(col)
     for figure, value, limit, verdict in cert.summary_rows():
-        if verdict == "-" and any(v.startswith(f"{figure}:") for v in cert.violations):
-            verdict = "VIOLATED"  # e.g. a speed limit with no trajectory to check it against
         table.add_row(str(figure), str(value), str(limit), verdict)
     con = _console()
     con.print(table)
-    for v in cert.violations:
-        con.print(f"[red]violation:[/red] {v}")
+    _print_verdict(con, cert)
+
+
+def _print_verdict(con: Any, cert: Any) -> None:
+    """What the certificate says, from its structured verdict.
+
+    One line ``certified: <limits>`` naming every limit of the scene that is
+    certified to hold for every point, one line per violation
+    (``violated <limit>: ...`` or ``not certified <limit>: ...``), and
+    ``not checked: <limits>`` for limits the object has no figure for.
+    """
+    from rich.markup import escape
+
+    verdicts = cert.verdicts()
+    held = [k for k, v in verdicts.items() if v == "ok"]
+    con.print(f"[green]certified:[/green] {', '.join(held) if held else 'no limit'}")
+    for v in cert.violation_details:
+        style = "red" if v.certified else "yellow"
+        con.print(f"[{style}]{v.verdict} {v.limit}:[/{style}] {escape(v.detail())}")
+    unchecked = [k for k, v in verdicts.items() if v == "not checked"]
+    if unchecked:
+        con.print(f"not checked: {', '.join(unchecked)}")
+
+
+def _print_run_verdict(con: Any, result: dict[str, Any]) -> Any:
+    """Print the verdict of a run's certificate (or why there is none); return the certificate."""
+    from rich.markup import escape
+
+    from trajopt.certificate import Certificate
+
+    for name, st in result["stages"].items():
+        if st.get("status", "ok") != "ok" and name != "certify":
+            message = st.get("message")
+            con.print(f"{name}: {st['status']}" + (f": {escape(message)}" if message else ""))
+    if result["certificate"] is None:
+        con.print("no certificate: the run stopped before the certify stage")
+        return None
+    cert = Certificate.from_dict(result["certificate"])
+    _print_verdict(con, cert)
+    return cert
 
 
 @app.command("plan")
@@ -126,8 +189,8 @@ def plan_cmd(
         f"{st.get('nodes', 0)} nodes, plan length {st.get('length')}, "
         f"pruned {result['stages'].get('prune', {}).get('length')} m -> {out}"
     )
-    # 0 when a path was planned (the file's status says whether it is certified), 1 otherwise.
-    raise typer.Exit(0 if st["status"] == "ok" else 1)
+    _print_run_verdict(con, result)
+    raise typer.Exit(_run_exit_code(result["status"]))
 
 
 def _parse_params(items: list[str]) -> dict[str, Any]:
@@ -185,19 +248,44 @@ def demo_cmd(
     (out / "scene.json").write_text(json.dumps(sc.to_dict(), indent=1))
     for name, st in result["stages"].items():
         con.print(f"  {name:7s} " + ", ".join(f"{k}={v}" for k, v in st.items()))
-    from trajopt.results import check_result
+    from trajopt.certificate import Certificate
 
-    cert = check_result(sc, result)
-    _print_certificate(cert)
+    cert = None if result["certificate"] is None else Certificate.from_dict(result["certificate"])
+    if cert is not None:
+        _print_certificate(cert)
     con.print(f"status {result['status']}; wrote {out / 'result.json'} and {out / 'scene.json'}")
-    if not cert.ok:
-        con.print(
-            "the pruned polyline is collision-free but not flyable as it is: its corners break the "
-            "turn-radius limit and it has no speed profile yet (smoothing and retiming stages to come)"
+    con.print(_demo_conclusion(cert, result))
+    if cert is not None:
+        con.print(f"check it with: trajopt check {out / 'scene.json'} {out / 'result.json'}")
+    raise typer.Exit(_run_exit_code(result["status"]))
+
+
+def _demo_conclusion(cert: Any, result: dict[str, Any]) -> str:
+    """One sentence on what the demo's certificate says (never more than it certifies)."""
+    from rich.markup import escape
+
+    from trajopt.core.verdict import FLYABILITY
+
+    if cert is None:
+        failed = [
+            f"{k} {v['status']}" for k, v in result["stages"].items() if v.get("status") != "ok"
+        ]
+        return f"no path to certify ({', '.join(failed) or result['status']})"
+    if cert.ok:
+        return "the path is certified: every limit of the scene holds at every point"
+    verdicts = cert.verdicts()
+    broken = [f"{k} {v}" for k, v in verdicts.items() if v in ("violated", "not certified")]
+    unsafe = [b for b in broken if b.split()[0] not in FLYABILITY]
+    if unsafe:
+        return escape(
+            f"the path is NOT certified safe: {', '.join(unsafe)} "
+            f"(status {result['status']}: a fault of the planner or the pruner)"
         )
-    con.print(f"check it with: trajopt check {out / 'scene.json'} {out / 'result.json'}")
-    # The demo succeeds when every stage ran; planning failures exit 1.
-    raise typer.Exit(0 if result["stages"]["plan"]["status"] == "ok" else 1)
+    return escape(
+        f"the path is certified collision-free with the margin (clearance >= "
+        f"{cert.clearance_lower_bound:.6g} m, margin {cert.limits['margin']:g} m), but not "
+        f"flyable as it is: {', '.join(broken)} (smoothing and retiming stages to come)"
+    )
 
 
 @app.command("bench")

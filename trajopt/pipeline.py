@@ -10,12 +10,14 @@ geometry.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from trajopt.core.errors import BackendUnavailableError, TrajoptError
+from trajopt.core.errors import BackendUnavailableError, InvalidParameterError, TrajoptError
 from trajopt.core.status import Status
+from trajopt.core.verdict import FLYABILITY, Violation, limits_of
 
 if TYPE_CHECKING:  # pragma: no cover
     from trajopt.world.scene import Scene
@@ -49,7 +51,9 @@ def run_pipeline(
         The result object of ``spec/result.md``.  The file's ``status`` is the
         worst stage's status; the certificate is computed by
         :func:`trajopt.certify` on the final geometry, and a result whose
-        certificate fails is never reported ``ok``.
+        certificate fails is never reported ``ok``.  The ``certify`` stage's
+        status is :func:`certificate_status` of the certificate's
+        ``violation_details``; the stage also lists the ``violated`` limits.
 
     Raises
     ------
@@ -138,9 +142,10 @@ def run_pipeline(
     cert = check_result(scene, result)
     result["certificate"] = cert.to_dict()
     result["stages"]["certify"] = {
-        "status": certificate_status(cert.violations).value,
+        "status": certificate_status(cert.violation_details).value,
         "time_s": round(time.perf_counter() - t0, 6),
-        "violations": len(cert.violations),
+        "violations": len(cert.violation_details),
+        "violated": limits_of(cert.violation_details),
     }
     result["status"] = Status.worst(
         *(st["status"] for st in result["stages"].values() if "status" in st)
@@ -148,21 +153,40 @@ def run_pipeline(
     return result
 
 
-#: Limits a collision-free polyline may break until a smoother and a retiming
-#: stage exist: breaking only these makes a result ``approximate``.
-FLYABILITY = ("max_pitch_deg", "max_turn_deg", "max_curvature", "max_speed", "max_accel")
+def certificate_status(violations: Sequence[Violation]) -> Status:
+    """Status of the certify stage from the certificate's structured violations.
 
+    Decided by :attr:`Violation.limit` alone (never by the text):
 
-def certificate_status(violations: list[str]) -> Status:
-    """Status of the certify stage from the certificate's violations.
+    - ``ok`` without violations;
+    - ``approximate`` when every violated limit is a flyability limit
+      (:data:`~trajopt.core.verdict.FLYABILITY`: pitch, turn, curvature,
+      speed, acceleration), violated or merely not certified -- a
+      collision-free path a smoother and a retiming stage are to make flyable;
+    - ``solver_error`` as soon as any other limit (clearance, bounds,
+      altitude band, start, goal, timing) is violated or not certified, which
+      a correct planner and pruner never produce: the result is then wrong,
+      not merely rough.
 
-    ``ok`` without violations; ``approximate`` when only flyability limits
-    (:data:`FLYABILITY`) are broken; ``solver_error`` when clearance, bounds,
-    altitude band, endpoints or timing are broken, which a correct planner and
-    pruner never produce: the result is then wrong, not merely rough.
+    Parameters
+    ----------
+    violations : sequence of Violation
+        ``Certificate.violation_details``.
+
+    Raises
+    ------
+    InvalidParameterError
+        If an item is not a :class:`~trajopt.core.verdict.Violation` (for
+        instance one of the message strings of ``Certificate.violations``).
     """
+    for v in violations:
+        if not isinstance(v, Violation):
+            raise InvalidParameterError(
+                "certificate_status: expects Violation objects (Certificate.violation_details), "
+                f"got {type(v).__name__}"
+            )
     if not violations:
         return Status.OK
-    if all(v.startswith(FLYABILITY) for v in violations):
+    if all(v.limit in FLYABILITY for v in violations):
         return Status.APPROXIMATE
     return Status.SOLVER_ERROR

@@ -33,7 +33,13 @@ points of one dimension (2 or 3), the same for all (an empty list stands for
 (:func:`~trajopt.core.curve.curve_from_dict`); ``trajectory`` a valid
 :class:`~trajopt.core.trajectory.SampledTrajectory`; ``certificate`` with
 ``ok`` (bool), the six figures (number, null or an encoded non-finite) and
-``violations`` (list of strings).
+``violations`` (list of strings); its optional ``violation_details`` (always
+written, absent in files of older versions) is a list of one object per
+entry of ``violations``, in the same order, each with ``limit`` (one of
+:data:`trajopt.core.verdict.LIMITS`), ``value`` and ``bound`` (number, null
+or an encoded non-finite), ``where`` (object or null), ``certified`` (bool)
+and optionally ``message`` (equal to the matching ``violations`` entry); with
+it, ``ok`` is true exactly when the list is empty.
 With ``status: "ok"``: ``raw_waypoints``, ``waypoints`` and ``samples`` are
 non-empty, ``certificate`` is present and ``certificate.ok`` is true (a
 curve is never written uncertified under ``ok``).  ``curve`` and
@@ -59,6 +65,7 @@ from trajopt.core.curve import BSplineCurve, PiecewiseBezier, curve_from_dict
 from trajopt.core.errors import ResultFileError, format_value
 from trajopt.core.status import Status
 from trajopt.core.trajectory import SampledTrajectory
+from trajopt.core.verdict import LIMITS, Violation
 
 if TYPE_CHECKING:  # pragma: no cover
     from trajopt.world.scene import Scene
@@ -107,9 +114,15 @@ CERTIFICATE_KEYS = (
     "max_accel",
     "violations",
 )
+#: Optional key of ``certificate``: the verdict as values (``Violation.to_dict`` objects).
+VIOLATION_DETAILS = "violation_details"
+#: Keys every object of ``certificate.violation_details`` has (``message`` is optional).
+VIOLATION_KEYS = ("limit", "value", "bound", "where", "certified")
 _POINT_KEYS = ("raw_waypoints", "waypoints", "samples")
 _NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
 _STRING_STAGE_KEYS = ("status", "backend_status")
+#: Strings of ``certificate`` that are never decoded as non-finite numbers.
+_STRING_CERTIFICATE_KEYS = ("violations", "limit", "message", "label", "kind", "timing")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -163,6 +176,8 @@ def _decode_nonfinite(obj: dict[str, Any], skip: tuple[str, ...] = ()) -> dict[s
             out[k] = _NONFINITE[v]
         elif isinstance(v, dict):
             out[k] = _decode_nonfinite(v, skip)
+        elif isinstance(v, list):  # lists of objects (violation_details); other items as they are
+            out[k] = [_decode_nonfinite(x, skip) if isinstance(x, dict) else x for x in v]
         else:
             out[k] = v
     return out
@@ -279,6 +294,18 @@ def _validate(r: Any) -> None:
                 r["certificate"]["ok"],
                 show=True,
             )
+    cert = r["certificate"]
+    if cert is not None and VIOLATION_DETAILS in cert:
+        details = cert[VIOLATION_DETAILS]
+        if cert["ok"] is not (not details):
+            rule = "must be false when" if details else "must be true when"
+            empty = "is not empty" if details else "is empty"
+            raise _Fail(
+                "certificate.ok",
+                f"{rule} certificate.{VIOLATION_DETAILS} {empty}",
+                cert["ok"],
+                show=True,
+            )
 
 
 def _certificate(c: Any) -> None:
@@ -298,6 +325,43 @@ def _certificate(c: Any) -> None:
     v = c["violations"]
     if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
         raise _Fail("certificate.violations", "must be a list of strings", v, show=True)
+    if VIOLATION_DETAILS in c:
+        _violation_details(c[VIOLATION_DETAILS], v)
+
+
+def _violation_details(details: Any, messages: list[str]) -> None:
+    key = f"certificate.{VIOLATION_DETAILS}"
+    if not isinstance(details, list):
+        raise _Fail(key, "must be a list of objects", details, show=True)
+    if len(details) != len(messages):
+        raise _Fail(
+            key,
+            f"must have one object per entry of certificate.violations ({len(messages)})",
+            len(details),
+            show=True,
+        )
+    for i, d in enumerate(details):
+        at = f"{key}[{i}]"
+        if not isinstance(d, dict):
+            raise _Fail(at, "must be an object", d, show=True)
+        for name in VIOLATION_KEYS:
+            if name not in d:
+                raise _Fail(f"{at}.{name}", "required key is missing")
+        if d["limit"] not in LIMITS:
+            raise _Fail(f"{at}.limit", f"must be one of {list(LIMITS)}", d["limit"], show=True)
+        for name in ("value", "bound"):
+            if d[name] is not None and not _is_number(d[name], nonfinite=True):
+                raise _Fail(
+                    f"{at}.{name}", 'must be a number, null, "inf" or "-inf"', d[name], show=True
+                )
+        if d["where"] is not None and not isinstance(d["where"], dict):
+            raise _Fail(f"{at}.where", "must be an object or null", d["where"], show=True)
+        if not isinstance(d["certified"], bool):
+            raise _Fail(f"{at}.certified", "must be true or false", d["certified"], show=True)
+        if "message" in d and d["message"] != messages[i]:
+            raise _Fail(
+                f"{at}.message", f"must equal certificate.violations[{i}]", d["message"], show=True
+            )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -400,7 +464,7 @@ def read_result(path: str | os.PathLike[str]) -> dict[str, Any]:
     except ResultFileError as exc:
         raise ResultFileError(f"{target}: {exc}") from None
     if data["certificate"] is not None:
-        data["certificate"] = _decode_nonfinite(data["certificate"], ("violations",))
+        data["certificate"] = _decode_nonfinite(data["certificate"], _STRING_CERTIFICATE_KEYS)
     data["stages"] = {
         k: _decode_nonfinite(v, _STRING_STAGE_KEYS) for k, v in data["stages"].items()
     }
@@ -450,8 +514,9 @@ def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
     :func:`trajopt.certificate.combine` (so speed and acceleration are checked,
     and with moving obstacles the clearance is the trajectory's).  A speed or
     acceleration limit of the scene that no trajectory in the result can be
-    checked against is a violation.  ``trajopt check`` exits 0 only when the
-    returned certificate is ``ok``.
+    checked against is a violation (``certified`` false: the limit is not
+    certified).  ``trajopt check`` exits 0 only when the returned certificate
+    is ``ok``.  The certificate stored in ``result`` is never read.
 
     Raises
     ------
@@ -470,8 +535,17 @@ def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
         cert = combine(cert, certify(traj, scene))
     if cert.max_speed is None:
         missing = [k for k in ("max_speed", "max_accel") if getattr(scene.vehicle, k) is not None]
-        if missing:
-            extra = [f"{k}: no trajectory in the result to check it against" for k in missing]
-            fields = {k: v for k, v in cert.__dict__.items() if k not in ("ok", "violations")}
-            cert = Certificate(ok=False, violations=[*cert.violations, *extra], **fields)
+        cert = cert.with_violations(
+            [
+                Violation(
+                    limit=k,
+                    value=None,
+                    bound=float(getattr(scene.vehicle, k)),
+                    where=None,
+                    certified=False,  # the limit may hold: it cannot be checked
+                    message=f"{k}: no trajectory in the result to check it against",
+                )
+                for k in missing
+            ]
+        )
     return cert
