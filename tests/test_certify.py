@@ -888,3 +888,205 @@ def test_certificate_output() -> None:
     assert verdicts["max_speed"] == "-"
     with pytest.raises(AttributeError):
         c.ok = True  # type: ignore[misc]
+
+
+# ---------------------------------------------------------------------------------------------
+# Structured verdicts
+# ---------------------------------------------------------------------------------------------
+def _verdict_cases() -> dict[str, tuple[Any, Any, dict[str, Any], list[tuple[str, bool]]]]:
+    """``name: (object, scene, certify kwargs, [(limit, certified), ...])``."""
+    sphere = {"sphere": {"center": [500, 500, 100], "radius": 50, "label": "radar-1"}}
+    ball = {"sphere": {"center": [500, 340, 100], "radius": 20, "velocity": [0, 4, 0]}}
+    ends = {"start": [100, 500, 100], "goal": [900, 500, 100]}
+    line_ = np.array([ends["start"], ends["goal"]], float)
+    climb = np.array([[500, 500, 100], [800, 500, 100 + 300 * math.tan(math.radians(20))]])
+    corner = np.array([[300, 300, 250], [500, 500, 250], [700, 300, 250]], float)
+    # a straight line written as one cubic piece (so the curve refinement certifies it), passing
+    # the ball at margin + h / 4: the samples are clear of the margin, the first bounds are not
+    margin, h = 20.0, 2.0
+    d = 50.0 + 1.0 + margin + h / 4
+    cubic = BSplineCurve(line([100, 500 - d, 100], [900, 500 - d, 100], 4), degree=3)
+    return {
+        "clearance": (
+            line_,
+            make_scene(**ends, margin=20, obstacles=[sphere]),
+            {},
+            [("clearance", True)],
+        ),
+        "clearance not certified": (
+            cubic,
+            make_scene(
+                start=[100, 500 - d, 100],
+                goal=[900, 500 - d, 100],
+                margin=margin,
+                vehicle={"radius": 1.0},
+                obstacles=[sphere],
+            ),
+            {"max_refine": 0},
+            [("clearance", False)],
+        ),
+        "bounds": (
+            np.array([[10, 10, 100], [1010, 500, 100], [990, 990, 100]], float),
+            make_scene(),
+            {},
+            [("bounds", True)],
+        ),
+        "altitude": (
+            np.array([[10, 10, 100], [500, 500, 40], [990, 990, 100]], float),
+            make_scene(altitude=[50, 400]),
+            {},
+            [("altitude", True)],
+        ),
+        "endpoints": (
+            np.array([[980, 990, 100], [10, 10, 100]], float),
+            make_scene(),
+            {},
+            [("start", True), ("goal", True)],
+        ),
+        "timing": (line_, make_scene(**ends, obstacles=[ball]), {}, [("timing", False)]),
+        "pitch": (
+            climb,
+            make_scene(
+                start=climb[0].tolist(), goal=climb[1].tolist(), vehicle={"max_pitch_deg": 15}
+            ),
+            {},
+            [("max_pitch_deg", True)],
+        ),
+        "turn and curvature": (
+            corner,
+            make_scene(
+                start=corner[0].tolist(),
+                goal=corner[-1].tolist(),
+                vehicle={"max_turn_deg": 45, "min_turn_radius": 10},
+            ),
+            {},
+            [("max_turn_deg", True), ("max_curvature", True)],
+        ),
+    }
+
+
+@pytest.mark.parametrize("name", list(_verdict_cases()))
+def test_every_violation_is_a_value_of_the_vocabulary(name: str) -> None:
+    from trajopt.core.verdict import LIMITS, Violation
+
+    obj, scene, kw, expected = _verdict_cases()[name]
+    c = certify(obj, scene, **kw)
+    details = c.violation_details
+    assert [(v.limit, v.certified) for v in details] == expected, c.violations
+    assert all(isinstance(v, Violation) and v.limit in LIMITS for v in details)
+    assert [v.message for v in details] == c.violations and c.ok is (not details)
+    verdicts = c.verdicts()
+    for v in details:
+        assert verdicts[v.limit] == v.verdict
+    assert all(verdicts[k] in ("ok", "not checked") for k in verdicts if k not in dict(expected))
+    v = details[0]
+    lim = c.limits
+    if v.limit == "clearance" and v.certified:  # a point breaks it: the figure, where it is
+        assert v.value == c.min_clearance < lim["margin"] == v.bound
+        assert v.where == c.worst["min_clearance"] and v.where["label"] == "radar-1"
+    elif v.limit == "clearance":  # no point breaks it: the bound that failed, and the table says so
+        assert c.min_clearance >= lim["margin"] and v.value == c.clearance_lower_bound < v.bound
+        rows = {r[0]: r[3] for r in c.summary_rows()}
+        assert rows["min_clearance"] == "ok" and rows["clearance_lower_bound"] == "NOT CERTIFIED"
+        assert certify(obj, scene).ok  # with refinements allowed it certifies
+    elif v.limit == "bounds":
+        assert v.value == c.bounds_margin == pytest.approx(-10.0) and v.bound == 0.0
+        assert v.where is not None and v.where["point"] == pytest.approx([1010, 500, 100])
+    elif v.limit == "altitude":
+        assert v.value == c.altitude_margin == pytest.approx(-10.0) and v.bound == 0.0
+    elif v.limit == "start":
+        assert [w.value for w in details] == [c.start_error, c.goal_error]
+        assert all(w.bound == lim["tol_endpoint"] for w in details)
+    elif v.limit == "timing":
+        assert v.value is None and v.bound is None and c.timing == "untimed"
+    elif v.limit == "max_pitch_deg":
+        assert v.value == c.max_pitch_deg == pytest.approx(20.0) and v.bound == 15.0
+        assert v.where == c.worst["max_pitch_deg"]
+    else:
+        assert v.value == c.max_turn_deg == pytest.approx(90.0) and v.bound == 45.0
+        assert details[1].value == math.inf and details[1].bound == pytest.approx(0.1)
+        assert details[1].where is not None and details[1].where.get("corner") is True
+    assert v.describe().startswith(f"{v.verdict} {v.limit}: ")
+    assert Certificate.from_dict(c.to_dict()) == c
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(point, min_size=2, max_size=5), st.sampled_from([0.0, 20.0]))
+def test_violated_limits_follow_the_documented_rule(pts: list, margin: float) -> None:
+    """The limits named by ``violation_details`` are exactly those whose figure breaks the rule."""
+    scene = make_scene(
+        margin=margin,
+        altitude=[30, 470],
+        vehicle={"max_pitch_deg": 25, "max_turn_deg": 60, "min_turn_radius": 50},
+        obstacles=[{"sphere": {"center": [500, 500, 250], "radius": 120}}],
+    )
+    c = certify(np.array(pts), scene)
+    lim, rtol = c.limits, 1e-9
+    expect = set()
+    if min(c.min_clearance, c.clearance_lower_bound) < margin - lim["tol_clearance"]:
+        expect.add("clearance")
+    if c.bounds_lower_bound < -lim["tol_bounds"]:
+        expect.add("bounds")
+    if c.altitude_lower_bound is not None and c.altitude_lower_bound <= 0.0:
+        expect.add("altitude")
+    for end in ("start", "goal"):
+        if getattr(c, f"{end}_error") > lim["tol_endpoint"]:
+            expect.add(end)
+    for name in ("max_pitch_deg", "max_turn_deg", "max_curvature"):
+        if getattr(c, name) > lim[name] * (1 + rtol):
+            expect.add(name)
+    assert {v.limit for v in c.violation_details} == expect
+    assert len(c.violation_details) == len(expect)  # one violation per limit
+    assert [v.message for v in c.violation_details] == c.violations
+    assert c.ok is (not expect)
+    for v in c.violation_details:
+        assert v.certified == (
+            v.limit != "clearance" or c.min_clearance < margin - lim["tol_clearance"]
+        )
+
+
+def test_certificate_refuses_an_inconsistent_verdict() -> None:
+    import dataclasses
+
+    from trajopt.core.verdict import Violation
+
+    pts = np.array([[10, 10, 100], [1010, 500, 100], [990, 990, 100]], float)
+    c = certify(pts, make_scene())
+    assert not c.ok
+    with pytest.raises(InvalidParameterError, match=r"Certificate\.ok"):
+        dataclasses.replace(c, ok=True)
+    with pytest.raises(InvalidParameterError, match=r"Certificate\.violations"):
+        dataclasses.replace(c, violations=[])
+    with pytest.raises(InvalidParameterError, match=r"Certificate\.violation_details"):
+        dataclasses.replace(c, violation_details=("bounds: outside",))
+    with pytest.raises(
+        InvalidParameterError, match=r"Violation.limit: must be one of .*'clearence'"
+    ):
+        Violation("clearence", 0.0, 1.0, None, True, "x")
+    with pytest.raises(InvalidParameterError, match=r"Violation\.certified"):
+        Violation("clearance", 0.0, 1.0, None, 1, "x")  # type: ignore[arg-type]
+    extra = Violation("max_speed", None, 12.0, None, False, "max_speed: no trajectory")
+    more = c.with_violations([extra])
+    assert more.violation_details[-1] == extra and more.violations[-1] == extra.message
+    assert c.with_violations([]) == c
+    ok = certify(np.array([[10, 10, 100], [990, 990, 100]], float), make_scene())
+    assert ok.ok and not ok.with_violations([extra]).ok
+    with pytest.raises(InvalidParameterError, match=r"certificate\.limits: required key"):
+        Certificate.from_dict({k: v for k, v in ok.to_dict().items() if k != "limits"})
+
+
+def test_combine_keeps_the_structured_verdict() -> None:
+    ball = {"sphere": {"center": [500, 340, 100], "radius": 20, "velocity": [0, 4, 0]}}
+    path = np.array([[100, 500, 100], [900, 500, 100]], float)
+    kw: dict[str, Any] = {"start": [100, 500, 100], "goal": [900, 500, 100], "obstacles": [ball]}
+    scene = make_scene(**kw, vehicle={"cruise_speed": 8, "max_speed": 8})  # passes behind it
+    t = np.linspace(0, 80, 81)
+    pos = path[0] + (t / 80)[:, None] * (path[1] - path[0])
+    tr = SampledTrajectory(t, pos, np.tile([10.0, 0, 0], (81, 1)), np.zeros((81, 3)))
+    fast, traj = certify(path, scene), certify(tr, scene)
+    assert fast.ok
+    joined = combine(fast, traj)
+    assert [v.limit for v in joined.violation_details] == ["clearance", "max_speed"]
+    assert joined.violation_details[0].where == joined.worst["min_clearance"]
+    assert joined.violation_details[1].value == pytest.approx(10.0)
+    assert joined.verdicts()["clearance"] == "violated"

@@ -163,3 +163,163 @@ def test_a_post_planning_fault_still_yields_a_result_with_its_status(
     assert "not collision-free" in result["stages"]["prune"]["message"]
     assert result["curve"] is None and result["certificate"] is None
     validate_result(to_jsonable(result))  # a valid result file, never an uncertified curve
+
+
+# ---------------------------------------------------------------------------------------------
+# What the certificate says, and the exit codes that follow from it
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture
+def crossing(monkeypatch: pytest.MonkeyPatch) -> list[list[float]]:
+    """A faulty planner (and a pruner that trusts it): the straight line through the demo's tower."""
+    import numpy as np
+
+    import sampling
+    from sampling.api import PlanResult
+    from trajopt.core.path import Path as TPath
+    from trajopt.core.status import Status
+    from trajopt.scenes import load_builtin
+
+    scene = load_builtin("demo")
+    line = np.array([scene.start, scene.goal], float)
+
+    def plan(scene: object, planner: str = "sat-rrt", seed: int = 0, **_: object) -> PlanResult:
+        return PlanResult(Status.OK, TPath(line), planner, seed, {}, iterations=1, nodes=2)
+
+    monkeypatch.setattr(sampling, "plan", plan)
+    monkeypatch.setattr(sampling, "prune", lambda raw, *a, **k: np.asarray(raw, float))
+    monkeypatch.setenv("COLUMNS", "200")  # rich: no wrapped lines in the captured output
+    return line.tolist()
+
+
+def _main(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
+    from trajopt.cli import main
+
+    rc = main(list(args))
+    return rc, capsys.readouterr().out
+
+
+def test_plan_and_demo_name_the_violated_limit_and_a_solver_error_exits_1(
+    tmp_path: Path, crossing: list[list[float]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "r.json"
+    rc, text = _main(capsys, "plan", "demo", "--out", str(out))
+    data = json.loads(out.read_text())
+    assert (
+        data["status"] == "solver_error" and data["stages"]["certify"]["status"] == "solver_error"
+    )
+    assert data["stages"]["certify"]["violated"][0] == "clearance"
+    assert rc == 1, text
+    assert "violated clearance: min_clearance -" in text and "(obstacle 1 'tower')" in text
+    certified = next(ln for ln in text.splitlines() if ln.startswith("certified:"))
+    assert "clearance" not in certified and "bounds" in certified
+    rc, text = _main(capsys, "demo", "--out-dir", str(tmp_path / "demo"))
+    assert rc == 1, text
+    assert "violated clearance:" in text and "collision-free" not in text
+    assert "NOT certified safe: clearance violated" in text
+    rc, text = _main(capsys, "check", "demo", str(tmp_path / "demo" / "result.json"))
+    assert rc == 1 and "violated clearance:" in text
+
+
+def test_a_prune_fault_exits_1_with_its_reason(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sampling
+    from trajopt.core.errors import InvalidParameterError
+
+    def broken_prune(*args: object, **kwargs: object) -> None:
+        raise InvalidParameterError("prune.path: segment 0 -> 1 is not collision-free")
+
+    monkeypatch.setattr(sampling, "prune", broken_prune)
+    out = tmp_path / "r.json"
+    rc, text = _main(capsys, "plan", "demo", "--planner", "rrt-connect", "--out", str(out))
+    assert json.loads(out.read_text())["status"] == "solver_error"
+    assert rc == 1, text
+    assert "prune: solver_error: prune.path: segment 0 -> 1 is not collision-free" in text
+
+
+def test_check_recomputes_and_names_the_violated_limit(tmp_path: Path) -> None:
+    """A hand-written result whose polyline crosses the tower, with a stored verdict claiming ok."""
+    from trajopt.scenes import load_builtin
+
+    scene = load_builtin("demo")
+    line = [list(map(float, scene.start)), list(map(float, scene.goal))]
+    figures = dict.fromkeys(
+        (
+            "min_clearance",
+            "max_pitch_deg",
+            "max_turn_deg",
+            "max_curvature",
+            "max_speed",
+            "max_accel",
+        ),
+        0.0,
+    )
+    result = {
+        "version": 1,
+        "scene": "demo",
+        "planner": "by-hand",
+        "smoother": None,
+        "seed": None,
+        "status": "ok",
+        "stages": {},
+        "raw_waypoints": line,
+        "waypoints": line,
+        "curve": None,
+        "samples": line,
+        "trajectory": None,
+        "certificate": {"ok": True, **figures, "violations": [], "violation_details": []},
+    }
+    path = tmp_path / "by-hand.json"
+    path.write_text(json.dumps(result))
+    r = _run("check", "demo", str(path))
+    assert r.returncode == 1, r.stdout + r.stderr
+    lines = r.stdout.splitlines()
+    assert any(ln.startswith("violated clearance: min_clearance -") for ln in lines), r.stdout
+    certified = next(ln for ln in lines if ln.startswith("certified:"))
+    assert "clearance" not in certified and "collision-free" not in r.stdout
+
+
+def test_certificate_status_comes_from_the_violated_limits() -> None:
+    from trajopt.core.errors import InvalidParameterError
+    from trajopt.core.status import Status
+    from trajopt.core.verdict import FLYABILITY, LIMITS, Violation
+    from trajopt.pipeline import certificate_status
+
+    def v(limit: str, certified: bool = True) -> Violation:
+        return Violation(limit, 1.0, 0.0, None, certified, f"{limit}: message")
+
+    assert certificate_status([]) == Status.OK
+    flyability = [v(k, certified=i % 2 == 0) for i, k in enumerate(FLYABILITY)]
+    assert certificate_status(flyability) == Status.APPROXIMATE
+    for limit in LIMITS:
+        if limit in FLYABILITY:
+            continue
+        for certified in (True, False):
+            assert certificate_status([*flyability, v(limit, certified)]) == Status.SOLVER_ERROR
+            assert certificate_status([v(limit, certified)]) == Status.SOLVER_ERROR
+    # the verdict is the limit, not the wording of the message
+    assert certificate_status(
+        [Violation("clearance", 1.0, 0.0, None, True, "max_turn_deg 1 > 0")]
+    ) == (Status.SOLVER_ERROR)
+    assert certificate_status([Violation("max_turn_deg", 1.0, 0.0, None, True, "clearance")]) == (
+        Status.APPROXIMATE
+    )
+    with pytest.raises(InvalidParameterError, match="expects Violation objects"):
+        certificate_status(["max_turn_deg 83 > max_turn_deg 60"])  # type: ignore[list-item]
+
+
+def test_demo_says_what_its_certificate_says(tmp_path: Path) -> None:
+    from trajopt.core.verdict import FLYABILITY
+
+    r = _run("demo", "--out-dir", str(tmp_path / "out"))
+    data = json.loads((tmp_path / "out" / "result.json").read_text())
+    cert = data["certificate"]
+    assert r.returncode == (0 if data["status"] in ("ok", "approximate") else 1), r.stdout
+    flat = " ".join(r.stdout.split())  # rich may wrap long lines
+    for d in cert["violation_details"]:
+        verdict = "violated" if d["certified"] else "not certified"
+        assert f"{verdict} {d['limit']}:" in flat
+    details = cert["violation_details"]
+    rough = bool(details) and all(d["limit"] in FLYABILITY for d in details)
+    assert ("certified collision-free" in flat) == rough  # never claimed when clearance fails
+    assert ("NOT certified safe" in flat) == (bool(details) and not rough)

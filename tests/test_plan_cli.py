@@ -139,7 +139,11 @@ def test_plan_writes_a_spec_result_and_check_agrees(
     plan = data["stages"]["plan"]
     assert plan["status"] == "ok", (plan, r.stdout)
     assert plan["nodes"] >= 2 and plan["length"] > 0
-    assert r.returncode == 0, (r.stdout, r.stderr)  # a path was planned
+    # 0 for ok / approximate (a path was planned, only flyability limits may break), else 1
+    assert r.returncode == (0 if data["status"] in ("ok", "approximate") else 1), (
+        r.stdout,
+        r.stderr,
+    )
     assert data["samples"], "samples must not be empty"
     assert data["raw_waypoints"] and data["waypoints"]
     dim = 2 if "2d" in scene else 3
@@ -150,6 +154,19 @@ def test_plan_writes_a_spec_result_and_check_agrees(
     cert = data["certificate"]
     assert isinstance(cert["ok"], bool)
     assert (data["status"] == "ok") == cert["ok"], (data["status"], cert["violations"])
+    # the certify stage's status follows from the structured verdict, which plan prints
+    from trajopt.core.verdict import Violation
+    from trajopt.pipeline import certificate_status
+    from trajopt.results import read_result
+
+    stored = read_result(run["file"])["certificate"]["violation_details"]  # non-finite decoded
+    details = [Violation.from_dict(d) for d in stored]
+    assert [d.message for d in details] == cert["violations"]
+    assert data["stages"]["certify"]["status"] == certificate_status(details)
+    assert data["stages"]["certify"]["violated"] == list(dict.fromkeys(d.limit for d in details))
+    flat = " ".join(r.stdout.split())  # rich may wrap long lines
+    for d in details:
+        assert f"{d.verdict} {d.limit}:" in flat, (d, r.stdout)
     c = run["check"]
     assert c is not None
     assert "Traceback" not in c.stderr, c.stderr

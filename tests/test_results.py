@@ -380,3 +380,142 @@ def test_atomic_write_text(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     with pytest.raises(Boom):
         results.atomic_write_text(target, "| b |\n")
     assert target.read_text() == "| a |\n" and sorted(os.listdir(tmp_path)) == ["table.md"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Structured violations (certificate.violation_details)
+# ---------------------------------------------------------------------------------------------
+def violated_result(scene: Any) -> dict[str, Any]:
+    """A complete result whose certificate breaks max_speed (a trajectory at 15 m/s, limit 12)."""
+    res = straight_result(scene, speed=15.0)
+    assert res["status"] == "approximate" and res["certificate"].violation_details
+    return res
+
+
+def test_structured_violations_round_trip(tmp_path: Path, scene: Any) -> None:
+    from trajopt.certificate import Certificate
+    from trajopt.core.verdict import Violation
+
+    res = violated_result(scene)
+    cert = res["certificate"]
+    path = tmp_path / "r.json"
+    write_result(path, res)
+    raw = json.loads(path.read_text())["certificate"]
+    assert raw["violations"] == cert.violations  # the strings stay, for existing readers
+    assert [d["limit"] for d in raw["violation_details"]] == ["max_speed"]
+    back = read_result(path)
+    details = [Violation.from_dict(d) for d in back["certificate"]["violation_details"]]
+    assert tuple(details) == cert.violation_details
+    assert Certificate.from_dict(back["certificate"]) == cert
+    write_result(tmp_path / "again.json", back)
+    assert (tmp_path / "again.json").read_text() == path.read_text()
+    # non-finite values (a corner's curvature) are encoded and decoded like every figure
+    corner = np.array([scene.start, [500, 300, 100], scene.goal], float)
+    poly = certify(corner, scene)
+    curv = [v for v in poly.violation_details if v.limit == "max_curvature"]
+    assert curv and curv[0].value == math.inf
+    res = {**res, "status": "approximate", "curve": None, "trajectory": None, "certificate": poly}
+    write_result(path, res)
+    assert '"value": "inf"' in path.read_text()
+    assert Certificate.from_dict(read_result(path)["certificate"]) == poly
+
+
+def test_files_without_violation_details_still_read(tmp_path: Path, scene: Any) -> None:
+    data = results.to_jsonable(violated_result(scene))
+    del data["certificate"]["violation_details"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    assert read_result(path)["certificate"]["violations"] == ["max_speed 15 > max_speed 12"]
+
+
+def _detail_mutations() -> list[tuple[str, Any, str]]:
+    key = "certificate.violation_details"
+
+    def at(i: int, name: str, value: Any) -> Any:
+        def f(r: dict[str, Any]) -> None:
+            r["certificate"]["violation_details"][i][name] = value
+
+        return f
+
+    def cert(name: str, value: Any) -> Any:
+        return lambda r: r["certificate"].__setitem__(name, value)
+
+    return [
+        ("not a list", cert("violation_details", {"limit": "max_speed"}), f"{key}: must be a list"),
+        (
+            "item not an object",
+            cert("violation_details", ["max_speed"]),
+            f"{key}[0]: must be an object",
+        ),
+        (
+            "one per violation",
+            cert("violation_details", []),
+            f"{key}: must have one object per entry of certificate.violations (1), got 0",
+        ),
+        (
+            "missing limit",
+            lambda r: r["certificate"]["violation_details"][0].pop("limit"),
+            f"{key}[0].limit: required key is missing",
+        ),
+        (
+            "missing certified",
+            lambda r: r["certificate"]["violation_details"][0].pop("certified"),
+            f"{key}[0].certified: required key is missing",
+        ),
+        ("unknown limit", at(0, "limit", "speeding"), f"{key}[0].limit: must be one of"),
+        ("bad value", at(0, "value", "fast"), f"{key}[0].value: must be a number"),
+        ("bool bound", at(0, "bound", True), f"{key}[0].bound: must be a number"),
+        ("bad where", at(0, "where", [1, 2, 3]), f"{key}[0].where: must be an object or null"),
+        ("bad certified", at(0, "certified", "yes"), f"{key}[0].certified: must be true or false"),
+        (
+            "other message",
+            at(0, "message", "all fine"),
+            f"{key}[0].message: must equal certificate.violations[0]",
+        ),
+        (
+            "ok with violations",
+            cert("ok", True),
+            f"certificate.ok: must be false when {key} is not empty",
+        ),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("name", "mutate", "message"), _detail_mutations(), ids=[m[0] for m in _detail_mutations()]
+)
+def test_malformed_violation_details_raise_one_line_errors(
+    tmp_path: Path, scene: Any, name: str, mutate: Any, message: str
+) -> None:
+    good = results.to_jsonable(violated_result(scene))
+    results.validate_result(good)
+    bad = copy.deepcopy(good)
+    mutate(bad)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(bad))
+    with pytest.raises(ResultFileError) as err:
+        read_result(path)
+    text = str(err.value)
+    assert "\n" not in text
+    assert text.startswith(f"{path}: ") and message in text, text
+    with pytest.raises(ResultFileError):
+        results.validate_result(bad)
+
+
+def test_check_result_reports_unchecked_speed_as_not_certified(scene: Any) -> None:
+    res = results.to_jsonable(straight_result(scene))
+    cert = check_result(scene, {**res, "trajectory": None})
+    assert [(v.limit, v.certified, v.value, v.bound) for v in cert.violation_details] == [
+        ("max_speed", False, None, 12.0),
+        ("max_accel", False, None, 3.0),
+    ]
+    assert cert.verdicts()["max_speed"] == "not certified"
+    rows = {r[0]: r[3] for r in cert.summary_rows()}
+    assert rows["max_speed"] == rows["max_accel"] == "NOT CERTIFIED"
+    # the stored verdict is never read: a certificate claiming ok changes nothing
+    blocked = scene_from_dict(
+        {**SCENE, "obstacles": [{"sphere": {"center": [500, 500, 100], "radius": 50}}]}
+    )
+    assert res["certificate"]["ok"] is True
+    cert = check_result(blocked, res)
+    assert [v.limit for v in cert.violation_details] == ["clearance"]
+    assert cert.violation_details[0].certified and cert.violation_details[0].value < 20
