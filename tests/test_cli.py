@@ -198,24 +198,29 @@ def _main(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
     return rc, capsys.readouterr().out
 
 
-def test_plan_and_demo_name_the_violated_limit_and_a_solver_error_exits_1(
+def test_plan_names_the_violated_limit_and_a_solver_error_exits_1(
     tmp_path: Path, crossing: list[list[float]], capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "r.json"
     rc, text = _main(capsys, "plan", "demo", "--out", str(out))
+    assert rc == 1, text
+    assert "violated clearance: min_clearance -" in text and "(obstacle 1 'tower')" in text
+    certified = next(ln for ln in text.splitlines() if ln.startswith("certified:"))
+    assert "clearance" not in certified and "bounds" in certified
     data = json.loads(out.read_text())
     assert (
         data["status"] == "solver_error" and data["stages"]["certify"]["status"] == "solver_error"
     )
     assert data["stages"]["certify"]["violated"][0] == "clearance"
-    assert rc == 1, text
-    assert "violated clearance: min_clearance -" in text and "(obstacle 1 'tower')" in text
-    certified = next(ln for ln in text.splitlines() if ln.startswith("certified:"))
-    assert "clearance" not in certified and "bounds" in certified
+
+
+def test_demo_names_the_violated_limit_and_never_claims_collision_free(
+    tmp_path: Path, crossing: list[list[float]], capsys: pytest.CaptureFixture[str]
+) -> None:
     rc, text = _main(capsys, "demo", "--out-dir", str(tmp_path / "demo"))
+    assert "collision-free" not in text
+    assert "violated clearance:" in text and "NOT certified safe: clearance violated" in text
     assert rc == 1, text
-    assert "violated clearance:" in text and "collision-free" not in text
-    assert "NOT certified safe: clearance violated" in text
     rc, text = _main(capsys, "check", "demo", str(tmp_path / "demo" / "result.json"))
     assert rc == 1 and "violated clearance:" in text
 
