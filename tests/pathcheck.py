@@ -45,8 +45,9 @@ def certify_path(scene: Scene, w: np.ndarray) -> None:
     from trajopt.certificate import certify
 
     cert = certify(w, scene)
-    geometric = ("min_clearance", "bounds", "altitude", "start", "goal", "timing")
-    bad = [v for v in cert.violations if v.startswith(geometric)]
+    from trajopt.core.verdict import SAFETY  # clearance, bounds, altitude, start, goal, timing
+
+    bad = [v.message for v in cert.violation_details if v.limit in SAFETY]
     assert not bad, bad
 
 
