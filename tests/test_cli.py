@@ -328,3 +328,41 @@ def test_demo_says_what_its_certificate_says(tmp_path: Path) -> None:
     rough = bool(details) and all(d["limit"] in FLYABILITY for d in details)
     assert ("certified collision-free" in flat) == rough  # never claimed when clearance fails
     assert ("NOT certified safe" in flat) == (bool(details) and not rough)
+
+
+def test_a_demo_whose_planner_fails_exits_1_and_says_there_is_nothing_to_certify(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sampling
+    from sampling.api import PlanResult
+    from trajopt.core.status import Status
+
+    def plan(scene: object, planner: str = "sat-rrt", seed: int = 0, **_: object) -> PlanResult:
+        return PlanResult(Status.TIMEOUT, None, planner, seed, {}, iterations=5, nodes=3)
+
+    monkeypatch.setattr(sampling, "plan", plan)
+    rc, text = _main(capsys, "demo", "--out-dir", str(tmp_path / "demo"))
+    assert rc == 1, text  # a failed run, not bad input
+    assert "no path to certify (plan timeout)" in text and "collision-free" not in text
+    assert json.loads((tmp_path / "demo" / "result.json").read_text())["status"] == "timeout"
+
+
+def test_certificate_from_a_file_without_messages_in_its_details(tmp_path: Path) -> None:
+    from trajopt.certificate import Certificate, certify
+    from trajopt.results import read_result, write_result
+    from trajopt.scenes import load_builtin
+
+    scene = load_builtin("demo")
+    line = [list(map(float, scene.start)), list(map(float, scene.goal))]
+    cert = certify(line, scene)
+    d = cert.to_dict()
+    d["violation_details"] = [
+        {k: v for k, v in x.items() if k != "message"} for x in d["violation_details"]
+    ]
+    res = {
+        "version": 1, "scene": "demo", "planner": "p", "smoother": None, "seed": None,
+        "status": "solver_error", "stages": {}, "raw_waypoints": line, "waypoints": line,
+        "curve": None, "samples": line, "trajectory": None, "certificate": d,
+    }  # fmt: skip
+    write_result(tmp_path / "r.json", res)
+    assert Certificate.from_dict(read_result(tmp_path / "r.json")["certificate"]) == cert

@@ -339,8 +339,12 @@ class Certificate:
         if missing:
             raise InvalidParameterError(f"certificate.{missing[0]}: required key is missing")
         values = {n: d[n] for n in names}
-        values["violations"] = list(d["violations"])
-        values["violation_details"] = tuple(Violation.from_dict(v) for v in d["violation_details"])
+        values["violations"] = messages = list(d["violations"])
+        raw = list(d["violation_details"])
+        if len(raw) == len(messages):  # a file may leave the messages to ``violations``
+            pairs = zip(raw, messages, strict=True)
+            raw = [v if "message" in v else {**v, "message": m} for v, m in pairs]
+        values["violation_details"] = tuple(Violation.from_dict(v) for v in raw)
         values["worst"] = {k: dict(v) for k, v in d["worst"].items()}
         values["limits"] = dict(d["limits"])
         return cls(**values)

@@ -140,8 +140,8 @@ def _print_verdict(con: Any, cert: Any) -> None:
         con.print(f"not checked: {', '.join(unchecked)}")
 
 
-def _print_run_verdict(con: Any, result: dict[str, Any]) -> Any:
-    """Print the verdict of a run's certificate (or why there is none); return the certificate."""
+def _print_run_verdict(con: Any, result: dict[str, Any]) -> None:
+    """Print the failed stages of a run, then its certificate's verdict (or that there is none)."""
     from rich.markup import escape
 
     from trajopt.certificate import Certificate
@@ -152,10 +152,8 @@ def _print_run_verdict(con: Any, result: dict[str, Any]) -> Any:
             con.print(f"{name}: {st['status']}" + (f": {escape(message)}" if message else ""))
     if result["certificate"] is None:
         con.print("no certificate: the run stopped before the certify stage")
-        return None
-    cert = Certificate.from_dict(result["certificate"])
-    _print_verdict(con, cert)
-    return cert
+        return
+    _print_verdict(con, Certificate.from_dict(result["certificate"]))
 
 
 @app.command("plan")
@@ -267,24 +265,23 @@ def _demo_conclusion(cert: Any, result: dict[str, Any]) -> str:
     from trajopt.core.verdict import FLYABILITY
 
     if cert is None:
-        failed = [
-            f"{k} {v['status']}" for k, v in result["stages"].items() if v.get("status") != "ok"
-        ]
+        stages = result["stages"].items()
+        failed = [f"{k} {v['status']}" for k, v in stages if v.get("status", "ok") != "ok"]
         return f"no path to certify ({', '.join(failed) or result['status']})"
     if cert.ok:
         return "the path is certified: every limit of the scene holds at every point"
-    verdicts = cert.verdicts()
-    broken = [f"{k} {v}" for k, v in verdicts.items() if v in ("violated", "not certified")]
-    unsafe = [b for b in broken if b.split()[0] not in FLYABILITY]
+    broken = {k: v for k, v in cert.verdicts().items() if v in ("violated", "not certified")}
+    unsafe = [f"{k} {v}" for k, v in broken.items() if k not in FLYABILITY]
     if unsafe:
         return escape(
             f"the path is NOT certified safe: {', '.join(unsafe)} "
             f"(status {result['status']}: a fault of the planner or the pruner)"
         )
+    rough = ", ".join(f"{k} {v}" for k, v in broken.items())
     return escape(
         f"the path is certified collision-free with the margin (clearance >= "
         f"{cert.clearance_lower_bound:.6g} m, margin {cert.limits['margin']:g} m), but not "
-        f"flyable as it is: {', '.join(broken)} (smoothing and retiming stages to come)"
+        f"flyable as it is: {rough} (smoothing and retiming stages to come)"
     )
 
 
