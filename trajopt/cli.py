@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import typer
 
-from trajopt.core.errors import TrajoptError
+from trajopt.core.errors import SceneError, TrajoptError
 
 app = typer.Typer(
     name="trajopt",
@@ -131,7 +131,8 @@ def plan_cmd(
 
 
 def _parse_params(items: list[str]) -> dict[str, Any]:
-    import yaml
+    """``NAME=VALUE`` items; values read as YAML like scene files (YAML 1.2 core schema)."""
+    from trajopt.world.scene import parse_yaml
 
     params: dict[str, Any] = {}
     for item in items:
@@ -139,9 +140,10 @@ def _parse_params(items: list[str]) -> dict[str, Any]:
         if not sep or not k.strip() or not v.strip():
             raise TrajoptError(f"--param: must be NAME=VALUE with both parts, got {item!r}")
         try:
-            params[k.strip()] = yaml.safe_load(v)
-        except yaml.YAMLError:
-            raise TrajoptError(f"--param {k.strip()}: value is not valid YAML, got {v!r}") from None
+            params[k.strip()] = parse_yaml(v)
+        except SceneError as exc:
+            rule = exc.rule if exc.rule.startswith("leading zeros") else "value is not valid YAML"
+            raise TrajoptError(f"--param {k.strip()}: {rule}, got {v!r}") from None
     return params
 
 
@@ -266,6 +268,15 @@ def main(argv: list[str] | None = None) -> int:
             raise
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"trajopt: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except RecursionError:
+        # a last guard: the readers refuse deep documents themselves (trajopt.core.nesting)
+        if _STATE["debug"]:
+            raise
+        print(
+            "trajopt: input nested too deeply to process (maximum recursion depth exceeded)",
+            file=sys.stderr,
+        )
         return 2
     except (KeyboardInterrupt, typer.Abort):
         print("trajopt: interrupted", file=sys.stderr)

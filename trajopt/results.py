@@ -57,6 +57,7 @@ import numpy as np
 from trajopt.certificate import Certificate, certify, combine
 from trajopt.core.curve import BSplineCurve, PiecewiseBezier, curve_from_dict
 from trajopt.core.errors import ResultFileError, format_value
+from trajopt.core.nesting import depth_rule, json_depth_violation
 from trajopt.core.status import Status
 from trajopt.core.trajectory import SampledTrajectory
 
@@ -380,7 +381,9 @@ def read_result(path: str | os.PathLike[str]) -> dict[str, Any]:
     ------
     ResultFileError
         One line ``"<path>: <key path>: <rule>"`` for unreadable text,
-        invalid JSON or a broken rule.
+        invalid JSON, JSON nested deeper than
+        :data:`~trajopt.core.nesting.MAX_NESTING_DEPTH` levels (checked
+        before parsing) or a broken rule.
     """
     target = FilePath(path)
     try:
@@ -389,8 +392,13 @@ def read_result(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ResultFileError(f"{target}: cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ResultFileError(f"{target}: not UTF-8 text") from None
+    deep = json_depth_violation(text)
+    if deep is not None:
+        raise ResultFileError(f"{target}: {depth_rule(f' at line {deep[0]}, column {deep[1]}')}")
     try:
         data = json.loads(text)
+    except RecursionError:  # pragma: no cover - the scan above refuses such text first
+        raise ResultFileError(f"{target}: {depth_rule()}") from None
     except json.JSONDecodeError as exc:
         raise ResultFileError(
             f"{target}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"

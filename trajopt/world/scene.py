@@ -56,10 +56,20 @@ Defaults and choices where ``spec/scene.md`` is silent
   item.  The nominal formation must respect itself: the leader (offset 0)
   and every follower are at least ``separation`` apart, or distinct when
   no separation is given.
-* YAML: a number with an exponent (``1e10``, ``1.0e10``) is read as a float,
-  as YAML 1.2 and JSON do -- PyYAML's YAML 1.1 rules would read both as
-  strings (they want a dot and a signed exponent, ``1.0e+10``); a duplicate
-  key is an error in YAML and JSON (the second value would silently win).
+* YAML is read with the YAML 1.2 core schema (:func:`parse_yaml`), as JSON
+  and YAML 1.2 readers read it, not with PyYAML's YAML 1.1 rules, which
+  re-value plain scalars silently (``1:40`` is 100, ``0b101`` 5, ``1_000``
+  1000, ``yes``/``on`` true; ``1e10`` a string).  Those forms are strings
+  here, so where a number is expected they are refused naming the key and
+  the value as written.  A plain integer with a leading zero (``010``: octal
+  8 in YAML 1.1, decimal 10 in YAML 1.2) is refused wherever it appears.
+  A duplicate key is an error in YAML and JSON (the second value would
+  silently win).
+* Nesting: at most :data:`~trajopt.core.nesting.MAX_NESTING_DEPTH` (64)
+  levels of lists and mappings, checked before the parsers recurse (JSON:
+  a scan of the text; YAML: while composing, plus the values when aliases
+  are used), so a deep file is one line naming the file and the position,
+  not a ``RecursionError``.
 """
 
 from __future__ import annotations
@@ -76,6 +86,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from trajopt.core.errors import SceneError
+from trajopt.core.nesting import MAX_NESTING_DEPTH, depth_rule, json_depth_violation, value_depth
 from trajopt.world.obstacles import (
     KINDS_2D,
     KINDS_3D,
@@ -95,6 +106,7 @@ __all__ = [
     "Scene",
     "Vehicle",
     "load_scene",
+    "parse_yaml",
     "scene_from_dict",
 ]
 
@@ -862,15 +874,151 @@ def scene_from_dict(d: Mapping[str, Any], source: str | None = None) -> Scene:
         raise
 
 
-class _YamlLoader(yaml.SafeLoader):
-    """Safe loader that reads ``1e10`` as a float and rejects duplicate keys."""
+class _Yaml12Resolver(yaml.resolver.BaseResolver):
+    """Implicit tags of the YAML 1.2 core schema (YAML 1.2.2, section 10.3.2).
+
+    PyYAML implements YAML 1.1, which re-values plain scalars a YAML 1.2 (or
+    JSON) reader keeps: ``010`` is octal 8, ``1:40`` sexagesimal 100,
+    ``0b101`` binary 5, ``1_000`` 1000, ``yes``/``no``/``on``/``off``
+    booleans, ``2001-12-14`` a date.  Here a plain scalar is a bool only as
+    ``true``/``false`` (three spellings each), an integer only as decimal
+    digits, ``0o`` octal or ``0x`` hexadecimal, a float only as a decimal with
+    an optional exponent or one of ``.inf``, ``-.inf``, ``.nan`` (three
+    spellings each), null only as ``null``, ``~`` or nothing; everything else
+    is a string.  The merge key ``<<`` is kept (it re-values nothing).
+    """
 
 
-_YamlLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:\.[0-9_]+|[0-9][0-9_]*(?:\.[0-9_]*)?)[eE][-+]?[0-9]+$"),
-    list("-+.0123456789"),
-)
+for _tag, _pattern, _first in (
+    ("bool", r"true|True|TRUE|false|False|FALSE", "tTfF"),
+    ("int", r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+", "-+0123456789"),
+    (
+        "float",
+        r"[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)",
+        "-+.0123456789",
+    ),
+    ("null", r"~|null|Null|NULL|", ["~", "n", "N", ""]),
+    ("merge", r"<<", "<"),
+):
+    _Yaml12Resolver.add_implicit_resolver(
+        f"tag:yaml.org,2002:{_tag}", re.compile(rf"^(?:{_pattern})$"), list(_first)
+    )
+
+_INT12 = re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$")
+_FLOAT12 = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$")
+_SPECIAL12 = {
+    f"{sign}.{word}": value
+    for word in ("inf", "Inf", "INF")
+    for sign, value in (("", float("inf")), ("+", float("inf")), ("-", float("-inf")))
+} | {f".{word}": float("nan") for word in ("nan", "NaN", "NAN")}
+_BOOL12 = {"true": True, "True": True, "TRUE": True, "false": False, "False": False, "FALSE": False}
+#: A plain integer with a leading zero: octal in YAML 1.1, decimal in YAML 1.2.
+_LEADING_ZERO = re.compile(r"^[-+]?0[0-9]+$")
+
+
+class _AsWritten(str):
+    """A scalar shown in messages as written in the file (no quotes)."""
+
+    def __repr__(self) -> str:
+        return str(self)
+
+
+class _YamlInputError(yaml.YAMLError):
+    """A rule of the scene reader (not a YAML syntax error): path, rule, value, line."""
+
+    def __init__(self, path: Sequence[Any], rule: str, value: Any = _MISSING) -> None:
+        super().__init__(rule)
+        self.path, self.rule, self.value = list(path), rule, value
+
+
+class _YamlLoader(
+    yaml.reader.Reader,
+    yaml.scanner.Scanner,
+    yaml.parser.Parser,
+    yaml.composer.Composer,
+    yaml.constructor.SafeConstructor,
+    _Yaml12Resolver,
+):
+    """Safe YAML reader of scene files: YAML 1.2 core schema, duplicate keys and
+    ambiguous leading zeros refused, nesting limited to :data:`MAX_NESTING_DEPTH`.
+
+    The depth is counted while the document is composed (PyYAML's composer
+    recurses once per level), so a deep document is refused before Python's
+    recursion limit is near.  ``aliased`` tells whether an alias was used (an
+    alias can nest the values deeper than the text; :func:`_parse_yaml` then
+    checks the values too).
+    """
+
+    def __init__(self, stream: str) -> None:
+        yaml.reader.Reader.__init__(self, stream)
+        yaml.scanner.Scanner.__init__(self)
+        yaml.parser.Parser.__init__(self)
+        yaml.composer.Composer.__init__(self)
+        yaml.constructor.SafeConstructor.__init__(self)
+        _Yaml12Resolver.__init__(self)
+        self.key_path: list[Any] = []
+        self.aliased = False
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.events.AliasEvent):
+            self.aliased = True
+            return super().compose_node(parent, index)
+        event = self.peek_event()
+        if index is not None:  # a mapping value (index: its key node) or a sequence item
+            key = getattr(index, "value", index)
+            self.key_path.append(key if isinstance(key, (int, str)) else "?")
+        try:
+            if isinstance(event, yaml.events.ScalarEvent):
+                text = event.value
+                if event.implicit[0] and event.style is None and _LEADING_ZERO.match(text):
+                    sign = "-" if text.startswith("-") else ""
+                    rule = (
+                        "leading zeros are ambiguous (YAML 1.1 reads them as octal, "
+                        f"YAML 1.2 as decimal): write {sign}{int(text.lstrip('+-'), 10)}"
+                    )
+                    raise _YamlInputError(self.key_path, rule, _AsWritten(text))
+            elif len(self.key_path) >= MAX_NESTING_DEPTH:  # this list/mapping is one level more
+                mark = event.start_mark
+                where = f" at line {mark.line + 1}, column {mark.column + 1}"
+                raise _YamlInputError([], depth_rule(where))
+            return super().compose_node(parent, index)
+        finally:
+            if index is not None:
+                self.key_path.pop()
+
+
+def _construct_int(loader: yaml.constructor.SafeConstructor, node: yaml.ScalarNode) -> int:
+    text = str(loader.construct_scalar(node))
+    if not _INT12.match(text):
+        raise yaml.constructor.ConstructorError(
+            None, None, f"not a YAML 1.2 integer: {text!r}", node.start_mark
+        )
+    if text.startswith(("0o", "0x")):
+        return int(text[2:], 8 if text[1] == "o" else 16)
+    return int(text, 10)
+
+
+def _construct_float(loader: yaml.constructor.SafeConstructor, node: yaml.ScalarNode) -> float:
+    text = str(loader.construct_scalar(node))
+    if text in _SPECIAL12:
+        return _SPECIAL12[text]
+    if _FLOAT12.match(text):
+        return float(text)
+    if _INT12.match(text):
+        return float(_construct_int(loader, node))
+    raise yaml.constructor.ConstructorError(
+        None, None, f"not a YAML 1.2 float: {text!r}", node.start_mark
+    )
+
+
+def _construct_bool(loader: yaml.constructor.SafeConstructor, node: yaml.ScalarNode) -> bool:
+    text = str(loader.construct_scalar(node))
+    if text not in _BOOL12:
+        raise yaml.constructor.ConstructorError(
+            None, None, f"not a YAML 1.2 boolean: {text!r}", node.start_mark
+        )
+    return _BOOL12[text]
 
 
 def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
@@ -887,21 +1035,54 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bo
             raise yaml.constructor.ConstructorError(
                 None, None, f"duplicate key {key!r}", key_node.start_mark
             )
-    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+    return yaml.constructor.SafeConstructor.construct_mapping(loader, node, deep=deep)
 
 
+_YamlLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_YamlLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
+_YamlLoader.add_constructor("tag:yaml.org,2002:bool", _construct_bool)
 _YamlLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
-def _parse_yaml(text: str, source: str) -> Any:
+def parse_yaml(text: str) -> Any:
+    """Parse YAML ``text`` as scene files are read.
+
+    YAML 1.2 core schema (see :class:`_Yaml12Resolver`), duplicate keys and
+    plain integers with a leading zero refused, at most
+    :data:`~trajopt.core.nesting.MAX_NESTING_DEPTH` levels of lists and
+    mappings.
+
+    Raises
+    ------
+    SceneError
+        One line without the file name: the key path, the rule and the value
+        as written, or ``YAML syntax error at line N: ...``.
+    """
+    loader = _YamlLoader(text)
     try:
-        return yaml.load(text, Loader=_YamlLoader)
+        data = loader.get_single_data()
+        if loader.aliased and value_depth(data) > MAX_NESTING_DEPTH:
+            raise _YamlInputError([], depth_rule(" through aliases"))
+        return data
+    except _YamlInputError as exc:
+        raise SceneError(_loc(exc.path), exc.rule, exc.value) from None
+    except RecursionError:  # a last guard: e.g. a long chain of merge keys
+        raise SceneError("", depth_rule()) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
         problem = " ".join(str(problem).split())
-        raise SceneError("", f"YAML syntax error{where}: {problem}", source=source) from None
+        raise SceneError("", f"YAML syntax error{where}: {problem}") from None
+    finally:
+        loader.dispose()
+
+
+def _parse_yaml(text: str, source: str) -> Any:
+    try:
+        return parse_yaml(text)
+    except SceneError as exc:
+        raise SceneError(exc.path, exc.rule, exc.value, source) from None
 
 
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -914,8 +1095,14 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 
 def _parse_json(text: str, source: str) -> Any:
+    deep = json_depth_violation(text)
+    if deep is not None:
+        where = f" at line {deep[0]}, column {deep[1]}"
+        raise SceneError("", depth_rule(where), source=source)
     try:
         return json.loads(text, object_pairs_hook=_no_duplicates)
+    except RecursionError:  # pragma: no cover - the scan above refuses such text first
+        raise SceneError("", depth_rule(), source=source) from None
     except json.JSONDecodeError as exc:
         raise SceneError(
             "", f"JSON syntax error at line {exc.lineno}: {exc.msg}", source=source
