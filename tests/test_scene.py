@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import subprocess
 import sys
@@ -22,6 +23,7 @@ from trajopt.world.scene import (
     FormationGains,
     Scene,
     Vehicle,
+    boundary_tolerance,
     load_scene,
     scene_from_dict,
 )
@@ -256,16 +258,76 @@ def test_goal_inside_moving_obstacle_at_t0_is_allowed() -> None:
     assert s.obstacles[0].moving
 
 
-def test_start_touching_inflated_obstacle_is_allowed() -> None:
-    vehicle = {"vehicle": {"radius": 1.5}, "margin": 0.5}
-    s = scene_from_dict(
-        _with_obstacle({"sphere": {"center": [10, 10, 22], "radius": 10}}, **vehicle)
+def _surface_point(kind: str, s: float) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """An obstacle of size ~ ``20 s`` centred at ``50 s``, a point of its surface whose nearest
+    surface point it is along the outward unit normal ``n`` (a face centre, or any point of a
+    sphere), so that ``x + h n`` has signed distance ``h`` for ``|h|`` small."""
+    c3, c2 = np.array([50.0, 50.0, 50.0]) * s, np.array([50.0, 50.0]) * s
+    yaw = np.radians(30.0)
+    rot2 = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    ex3, ex2 = np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.0])
+    if kind in ("sphere", "circle"):
+        c = c3 if kind == "sphere" else c2
+        n = np.ones(c.size) / np.sqrt(c.size)
+        return {kind: {"center": c.tolist(), "radius": 10 * s}}, c + 10 * s * n, n
+    if kind == "cylinder":
+        ob = {"cylinder": {"center": c2.tolist(), "radius": 10 * s, "z": [40 * s, 60 * s]}}
+        return ob, c3 + 10 * s * ex3, ex3
+    if kind == "box":
+        ob = {"box": {"center": c3.tolist(), "size": [20 * s] * 3, "rpy_deg": [0, 0, 30]}}
+        n = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        return ob, c3 + 10 * s * n, n
+    if kind == "rectangle":
+        ob = {"rectangle": {"center": c2.tolist(), "size": [20 * s] * 2, "angle_deg": 30}}
+        n = rot2 @ ex2
+        return ob, c2 + 10 * s * n, n
+    corners = np.array(
+        list(itertools.product([-1.0, 1.0], repeat=3 if kind == "polyhedron" else 2))
     )
-    assert s.inflation == 2.0  # signed distance of the start is exactly 2
-    with pytest.raises(ValueError, match=r"^start: inside obstacles\[0\] \(sphere\)"):
-        scene_from_dict(
-            _with_obstacle({"sphere": {"center": [10, 10, 21.9], "radius": 10}}, **vehicle)
-        )
+    c = c3 if kind == "polyhedron" else c2
+    ob = {kind: {"vertices": (c + 10 * s * corners).tolist()}}
+    n = ex3 if kind == "polyhedron" else ex2
+    return ob, c + 10 * s * n, n
+
+
+@pytest.mark.parametrize("scale", [1e-2, 1.0, 1e3, 1e6])
+@pytest.mark.parametrize(
+    "kind", ["sphere", "cylinder", "box", "polyhedron", "circle", "rectangle", "polygon"]
+)
+def test_start_on_the_inflated_surface_at_tolerance_plus_minus_a_clear_step(
+    kind: str, scale: float
+) -> None:
+    """Boundary semantics of the loader: inside means ``d < r - tau`` (``boundary_tolerance``).
+
+    ``tau`` is 1e-9 of the coordinates, rounding 1e-16 of them: steps of ``tau / 2`` are clear.
+    """
+    ob, x, n = _surface_point(kind, scale)
+    d = x.size
+    r = 0.75 * scale  # vehicle radius 0.5 s + margin 0.25 s
+    hi = [100 * scale] * d
+
+    def doc(h: float) -> dict[str, Any]:
+        return {
+            "version": 1,
+            "name": "boundary",
+            "bounds": {"min": [0.0] * d, "max": hi},
+            "start": (x + (r + h) * n).tolist(),
+            "goal": [5.0 * scale] * d,
+            "margin": 0.25 * scale,
+            "vehicle": {"radius": 0.5 * scale},
+            "obstacles": [ob],
+        }
+
+    probe = scene_from_dict(doc(0.0))  # touching exactly: allowed
+    tau = boundary_tolerance(r, probe.start, probe.obstacles[0])
+    lo, hi_box = probe.obstacles[0].aabb()
+    magnitude = max(1.0, r, *np.abs(probe.start), *np.abs(lo), *np.abs(hi_box))
+    assert tau == 1e-9 * magnitude  # the documented formula (docs/scene-format.md)
+    for h in (-0.5 * tau, tau, 10 * tau):  # touching within tau, or outside: allowed
+        scene_from_dict(doc(h))
+    for h in (-2.0 * tau, -10 * tau, -0.5 * r):  # inside by more than tau: refused
+        with pytest.raises(ValueError, match=r"^start: inside obstacles\[0\]"):
+            scene_from_dict(doc(h))
 
 
 def test_static_obstacle_with_zero_velocity_blocks_the_goal() -> None:

@@ -397,7 +397,8 @@ CASES = [
         "goal-in-static-obstacle",
     ),
     (
-        e2((("obstacles", 2, "polygon", "vertices"), [[90, 90], [100, 90], [100, 100]])),
+        # the goal (99, 99) is 1 m inside the edges x = 100 and y = 100, 5.7 m inside x + y = 190
+        e2((("obstacles", 2, "polygon", "vertices"), [[90, 100], [100, 90], [100, 100]])),
         "goal: inside obstacles[2] (polygon) inflated by vehicle.radius + margin = 0.0, got [99, 99]",
         "goal-in-polygon-2d",
     ),
@@ -470,6 +471,16 @@ def test_malformed_scene_message(doc: Any, message: str) -> None:
         assert text.startswith(message)
     else:
         assert text == message
+
+
+def test_goal_exactly_on_a_polygon_edge_touches_it() -> None:
+    """The issue's case: (99, 99) on the edge y = x of (90,90) (100,90) (100,100), inflation 0.
+
+    The hull equation gives +-3e-15 there depending on the CPU; with the stated tolerance
+    (``boundary_tolerance``) a point on the surface touches it, which is allowed, on any CPU.
+    """
+    doc = e2((("obstacles", 2, "polygon", "vertices"), [[90, 90], [100, 90], [100, 100]]))
+    assert scene_from_dict(doc).goal.tolist() == [99.0, 99.0]
 
 
 def test_bases_are_valid() -> None:

@@ -44,8 +44,11 @@ Defaults and choices where ``spec/scene.md`` is silent
   band need not lie inside ``bounds``.
 * A start or goal is "inside" an obstacle inflated by
   ``r = vehicle.radius + margin`` when its signed distance to the obstacle
-  (:func:`trajopt.world.reference.min_signed_distance`) is ``< r``; touching
-  is allowed, as for the collision checker.  The start is checked against
+  (:func:`trajopt.world.reference.min_signed_distance`) is ``< r - tau``,
+  with the explicit tolerance ``tau`` of :func:`boundary_tolerance`
+  (``1e-9`` of the coordinate magnitude, the inflation and 1 m); within
+  ``tau`` of the inflated surface a point touches it, which is allowed, as
+  for the collision checker.  The start is checked against
   every obstacle at ``t = 0``.  The goal is checked against the *static*
   obstacles only: when the vehicle arrives there depends on the path and its
   timing, unknown at load time, so a moving obstacle that covers the goal at
@@ -100,11 +103,13 @@ from trajopt.world.obstacles import (
 from trajopt.world.reference import min_signed_distance
 
 __all__ = [
+    "BOUNDARY_RTOL",
     "Follower",
     "Formation",
     "FormationGains",
     "Scene",
     "Vehicle",
+    "boundary_tolerance",
     "load_scene",
     "parse_yaml",
     "scene_from_dict",
@@ -610,6 +615,53 @@ def _from_validation_error(exc: ValidationError, raw: Any) -> SceneError:
     return SceneError(_loc(loc), msg[:1].lower() + msg[1:], value)  # pragma: no cover
 
 
+#: Relative tolerance of the start/goal rule (see :func:`boundary_tolerance`).
+BOUNDARY_RTOL = 1e-9
+
+
+def boundary_tolerance(inflation: float, point: np.ndarray, obstacle: Obstacle) -> float:
+    r"""Tolerance (m) of the loader's rule "start and goal not inside an inflated obstacle".
+
+    A point is *inside* an obstacle inflated by ``r = vehicle.radius + margin``
+    when its signed distance ``d`` to the obstacle (at t = 0) is
+
+    .. math:: d < r - \tau, \qquad
+              \tau = \mathrm{BOUNDARY\_RTOL} \cdot
+              \max(1\,\mathrm{m},\ r,\ \lVert p \rVert_\infty,\ \lVert b \rVert_\infty)
+
+    where ``b`` are the corners of the obstacle's bounding box: a point up to
+    ``tau`` inside the inflated surface counts as touching it, which is
+    allowed.  The rounding error of a computed distance is a few ulps of the
+    coordinates involved (about ``1e-16`` of them); ``tau`` is ``1e-9`` of
+    them, so whether a point touches never depends on the CPU or on the order
+    of floating-point operations, and it stays far below any physical size
+    (1 nm for coordinates of 1 m, 0.02 mm at 20 km).
+
+    Parameters
+    ----------
+    inflation : float
+        ``r`` (m), >= 0.
+    point : numpy.ndarray, shape (d,)
+        The start or the goal (m).
+    obstacle : Obstacle
+        The obstacle nearest to ``point``.
+
+    Returns
+    -------
+    float
+        ``tau`` (m), > 0.
+    """
+    lo, hi = obstacle.aabb(0.0)
+    scale = max(
+        1.0,
+        float(inflation),
+        float(np.max(np.abs(point))),
+        float(np.max(np.abs(lo))),
+        float(np.max(np.abs(hi))),
+    )
+    return BOUNDARY_RTOL * scale
+
+
 # --------------------------------------------------------------------------- #
 # Cross-key rules and conversion
 # --------------------------------------------------------------------------- #
@@ -820,8 +872,8 @@ class _Builder:
         obstacles = [scene.obstacles[i] for i in indices]
         dist, nearest = min_signed_distance(obstacles, getattr(scene, key)[None, :], 0.0)
         r = scene.inflation
-        if dist[0] < r:
-            i = indices[int(nearest[0])]
+        i = indices[int(nearest[0])]
+        if dist[0] < r - boundary_tolerance(r, getattr(scene, key), scene.obstacles[i]):
             ob = scene.obstacles[i]
             what = ob.kind + (f" {ob.label!r}" if ob.label is not None else "")
             rule = f"inside obstacles[{i}] ({what}) inflated by vehicle.radius + margin = {r!r}"
