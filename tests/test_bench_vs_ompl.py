@@ -341,3 +341,42 @@ def test_quick_suite(tmp_path):
 
     text = vs_ompl.run(quick=True, records=tmp_path / "q.jsonl")
     assert "trajopt bench vs-ompl (quick)" in text
+
+
+@pytest.mark.parametrize("broken", ["paper000-env1", "paper001-3d-simple", "paper001-3d-corridor"])
+def test_suite_fails_instead_of_measuring_a_stand_in(tmp_path, monkeypatch, capsys, broken):
+    """A built-in scene that fails to load ends the suite with one line naming it (exit 2),
+    before anything runs: no generated stand-in is measured in its place."""
+    import trajopt.scenes
+    from trajopt.bench import vs_ompl
+    from trajopt.cli import main
+    from trajopt.core.errors import SceneError, TrajoptError
+
+    real = trajopt.scenes.load_builtin
+
+    def load(name):
+        if name == broken:
+            raise SceneError("obstacles[3].box.size[0]", "must be > 0", -1, f"{name}.yaml")
+        return real(name)
+
+    def no_runs(*args, **kwargs):  # pragma: no cover - must not be reached
+        raise AssertionError("a run was measured")
+
+    monkeypatch.setattr(trajopt.scenes, "load_builtin", load)
+    monkeypatch.setattr(vs_ompl, "ours_record", no_runs)
+    monkeypatch.setattr(vs_ompl, "ompl_record", no_runs)
+    for stand_in in ("threat_field", "box_clutter", "corridor"):
+        monkeypatch.setattr(vs_ompl, stand_in, no_runs)
+    path = tmp_path / "r.jsonl"
+    with pytest.raises(TrajoptError) as info:
+        vs_ompl.run(records=path, settings=vs_ompl.Settings(seeds=1))
+    assert str(info.value) == (
+        f"bench vs-ompl: built-in scene {broken!r} failed to load, nothing measured: "
+        f"{broken}.yaml: obstacles[3].box.size[0]: must be > 0, got -1"
+    )
+    assert not path.exists() or not _lines(path)
+    capsys.readouterr()
+    monkeypatch.chdir(tmp_path)  # the default records file would go to ./trajopt-out
+    assert main(["bench", "vs-ompl", "--quick"]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert err == [f"trajopt: {info.value}"]

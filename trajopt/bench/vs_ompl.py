@@ -11,9 +11,10 @@ kilometre-radius zones, 200 m margin), ``paper001-3d-simple`` (20 m cube,
 boxes and polyhedra, R = 0.3 m) and ``paper001-3d-corridor`` (a wall with
 one 1.5 m hole).  OMPL's geometric planners have no time axis, so where a
 scene has moving obstacles both sides run on its static part (the movers
-removed; the table says how many).  Where a built-in scene is missing, a
-generated stand-in (:func:`threat_field`, :func:`box_clutter`,
-:func:`corridor`) is used and the table says so.
+removed; the table says how many).  A built-in scene that fails to load
+ends the suite with an error naming it, before anything is measured: the
+generated scenes (:func:`threat_field`, :func:`box_clutter`,
+:func:`corridor`) are never substituted for a built-in one.
 
 Figures
 -------
@@ -94,7 +95,7 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path as FsPath
@@ -104,6 +105,7 @@ import numpy as np
 
 from trajopt.bench.ompl_peer import INSTALL_HINT, exact_check, ompl_available, ompl_plan
 from trajopt.bench.records import RunLog, default_path
+from trajopt.core.errors import TrajoptError
 
 if TYPE_CHECKING:  # pragma: no cover
     from sampling.api import Problem
@@ -323,14 +325,24 @@ def static_part(scene: Scene) -> tuple[Scene, int]:
     return _scene(d), movers
 
 
-def _builtin(name: str, fallback: Callable[[], Scene]) -> tuple[Scene, str]:
-    """The built-in scene ``name`` (its static part), or ``fallback()`` labelled as generated."""
-    try:
-        from trajopt.scenes import load_builtin
+def _builtin(name: str) -> tuple[Scene, str]:
+    """The built-in scene ``name`` (its static part) and its label for the table.
 
+    Raises
+    ------
+    TrajoptError
+        When the scene cannot be loaded: the suite measures the built-in scenes
+        and never substitutes another scene for one of them.
+    """
+    from trajopt.scenes import load_builtin
+
+    try:
         scene, label = load_builtin(name), name
-    except (ImportError, LookupError, ValueError, OSError):
-        return fallback(), f"{name} (missing: generated stand-in)"
+    except (LookupError, ValueError, OSError) as exc:
+        raise TrajoptError(
+            f"bench vs-ompl: built-in scene {name!r} failed to load, nothing measured: "
+            + " ".join(str(exc).split())
+        ) from None
     scene, movers = static_part(scene)
     if movers:
         label += f" (static part: {movers} movers removed)"
@@ -1035,9 +1047,9 @@ def run(
 
     rows: list[Row] = []
     ompl_recs: list[dict[str, Any]] = []
-    threat = Bench(*_builtin("paper000-env1", threat_field))
-    cube = Bench(*_builtin("paper001-3d-simple", box_clutter))
-    corr = Bench(*_builtin("paper001-3d-corridor", corridor))
+    threat = Bench(*_builtin("paper000-env1"))
+    cube = Bench(*_builtin("paper001-3d-simple"))
+    corr = Bench(*_builtin("paper001-3d-corridor"))
     for bench in (threat, cube):
         r, o = _time_rows(runner, bench, st, have_ompl)
         rows += r
