@@ -12,7 +12,8 @@ from trajopt.scenes import load_builtin
 
 def main() -> None:
     scene = load_builtin("paper000-env1")
-    result = sampling.plan(scene, planner="sat-rrt", seed=0, budget=2.0)
+    # max_iterations ends the run at the same point on every machine; the budget (s) is a cap
+    result = sampling.plan(scene, planner="sat-rrt", seed=0, budget=30.0, max_iterations=20_000)
     print(f"status {result.status}, {result.nodes} nodes, {result.time_s * 1e3:.1f} ms")
     if result.path is None:
         return

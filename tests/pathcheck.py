@@ -1,11 +1,36 @@
-"""Shared by the planner tests: independent path checks (not the planners' own checker) and scenes."""
+"""Shared by the planner tests: independent path checks (not the planners' own checker), scenes,
+and :func:`plan_fixed`, the machine-independent way the tests run a planner."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
 from trajopt.world.reference import min_signed_distance
 from trajopt.world.scene import Scene, scene_from_dict
+
+#: Wall-time cap (s) of every planner run in the tests: a guard against a hang, never what ends a
+#: run on a working machine.  Runs end on their iteration (or node) limit instead, so the same seed
+#: gives the same outcome, path and statistics on any machine: no test measures success under a
+#: wall-time budget or asserts a wall-clock bound (timings belong to ``trajopt bench``).
+HANG_CAP_S = 120.0
+#: Iteration limit of the planner statistics (success rates, determinism, certificates): 3x the
+#: most any seed of the suite needs (measured with an unlimited budget: 6,419 iterations for
+#: sat-rrt on paper001-3d-corridor, seed 14; every other case needs at most 3,623).
+MAX_ITERATIONS = 20_000
+
+
+def plan_fixed(scene: Scene, planner: str, seed: int = 0, **params: Any) -> Any:
+    """``sampling.plan`` ended by ``max_iterations`` (default :data:`MAX_ITERATIONS`), not by time.
+
+    ``stop`` and every planner parameter pass through; ``budget`` is the hang cap
+    :data:`HANG_CAP_S`.  With ``stop="budget"`` the run improves until ``max_iterations``.
+    """
+    from sampling.api import plan
+
+    params.setdefault("max_iterations", MAX_ITERATIONS)
+    return plan(scene, planner, seed=seed, budget=HANG_CAP_S, **params)
 
 
 def path_times(w: np.ndarray, speed: float | None) -> np.ndarray:

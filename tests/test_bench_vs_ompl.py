@@ -1,11 +1,15 @@
-"""The OMPL peer, the resumable run records and the ``vs-ompl`` suite."""
+"""The OMPL peer, the resumable run records and the ``vs-ompl`` suite.
+
+OMPL is installed by ``make test`` (the ``bench`` extra): its tests fail, never skip, without it.
+OMPL runs end at their first solution or on an iteration limit (``max_iterations``); the wall
+budget is only a cap against hangs, and no test asserts a wall-clock figure.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -13,6 +17,9 @@ import pytest
 from trajopt.bench import records as rec_mod
 from trajopt.bench.records import RunLog, json_safe
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
+
+#: Wall-time cap (s) of one OMPL solve in these tests: a guard against hangs, never reached.
+HANG_CAP_S = 60.0
 
 
 def _tiny_scene():
@@ -45,11 +52,10 @@ def tiny():
 
 
 def test_ompl_plan_rrtconnect_smoke(tiny):
-    pytest.importorskip("ompl")
     from trajopt.bench.ompl_peer import exact_check, ompl_plan
 
     scene, problem = tiny
-    out = ompl_plan(scene, "RRTConnect", seed=0, budget=2.0, problem=problem)
+    out = ompl_plan(scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem)
     assert out["status"] == "ok"
     path = out["path"]
     assert path.shape[1] == 3 and len(path) >= 2
@@ -57,7 +63,7 @@ def test_ompl_plan_rrtconnect_smoke(tiny):
     np.testing.assert_allclose(path[-1], scene.goal)
     straight = float(np.linalg.norm(scene.goal - scene.start))
     assert out["length"] >= straight - 1e-9
-    assert out["time_to_first_s"] is not None and 0 < out["time_to_first_s"] <= 2.5
+    assert out["time_to_first_s"] is not None and out["time_to_first_s"] > 0
     assert out["nodes"] >= 2 and out["validity_calls"] > 0
     assert out["step_m"] == pytest.approx(scene.inflation)
     assert out["exact_valid"] == (exact_check(problem.checker, path) == 0)
@@ -65,27 +71,30 @@ def test_ompl_plan_rrtconnect_smoke(tiny):
     rho = scene.inflation
     assert out["min_clearance_m"] >= -(rho - math.sqrt(rho**2 - rho**2 / 4)) - 1e-9
     # the same seed gives the same path
-    again = ompl_plan(scene, "RRTConnect", seed=0, budget=2.0, problem=problem)
+    again = ompl_plan(scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem)
     np.testing.assert_allclose(again["path"], path)
     # the two callbacks are the same test: the same decisions, the same path
-    slow = ompl_plan(scene, "RRTConnect", seed=0, budget=2.0, problem=problem, callback="is_free")
+    slow = ompl_plan(
+        scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem, callback="is_free"
+    )
     np.testing.assert_allclose(slow["path"], path)
 
 
 def test_ompl_plan_optimal_first_and_budget(tiny):
-    pytest.importorskip("ompl")
     from trajopt.bench.ompl_peer import ompl_plan
 
     scene, problem = tiny
-    first = ompl_plan(scene, "RRTstar", seed=1, budget=2.0, stop="first", problem=problem)
+    first = ompl_plan(scene, "RRTstar", seed=1, budget=HANG_CAP_S, stop="first", problem=problem)
     assert first["status"] == "ok"
-    assert first["time_to_first_s"] is not None and first["time_to_first_s"] < 1.5
-    full = ompl_plan(
-        scene, "BITstar", seed=1, budget=0.2, stop="budget", simplify=True, problem=problem
-    )
+    assert first["time_to_first_s"] is not None and first["time_to_first_s"] > 0
+    # "budget" mode ended by the iteration limit: the same run on any machine (a solution
+    # appears after about 200 iterations here)
+    kw = {"stop": "budget", "simplify": True, "problem": problem, "max_iterations": 1000}
+    full = ompl_plan(scene, "BITstar", seed=1, budget=HANG_CAP_S, **kw)
     assert full["status"] == "ok"
     assert full["time_to_first_s"] is None  # not observable through the bindings
-    assert full["time_s"] >= 0.19
+    again = ompl_plan(scene, "BITstar", seed=1, budget=HANG_CAP_S, **kw)
+    assert again["nodes"] == full["nodes"] and again["length"] == full["length"]
     assert full["length"] <= full["length_raw"] + 1e-9
     assert full["simplify_time_s"] is not None
     rho = scene.inflation
@@ -93,7 +102,6 @@ def test_ompl_plan_optimal_first_and_budget(tiny):
 
 
 def test_ompl_plan_rejects_bad_input(tiny):
-    pytest.importorskip("ompl")
     from trajopt.bench.ompl_peer import ompl_plan
 
     scene, problem = tiny
@@ -103,6 +111,9 @@ def test_ompl_plan_rejects_bad_input(tiny):
         ompl_plan(scene, "RRTConnect", stop="never", problem=problem)
     with pytest.raises(InvalidParameterError, match="step"):
         ompl_plan(scene, "RRTConnect", step=0.0, problem=problem)
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(InvalidParameterError, match="max_iterations"):
+            ompl_plan(scene, "RRTConnect", problem=problem, max_iterations=bad)
     with pytest.raises(InvalidParameterError, match="callback"):
         ompl_plan(scene, "RRTConnect", callback="numpy", problem=problem)
     with pytest.raises(BackendUnavailableError, match="NoSuchPlanner"):
@@ -314,7 +325,6 @@ def test_tiny_suite_end_to_end(tmp_path):
         memory_nodes=3000,
     )
     path = tmp_path / "suite.jsonl"
-    t0 = time.perf_counter()
     text = vs_ompl.run(records=path, settings=st)
     assert "| scene | measure |" in text
     for word in (
@@ -328,8 +338,6 @@ def test_tiny_suite_end_to_end(tmp_path):
         assert word in text, word
     n = len(_lines(path))
     assert n > 10
-    if time.perf_counter() - t0 > 50:  # pragma: no cover - slow machine
-        pytest.skip("suite too slow here to check the resume timing")
     text2 = vs_ompl.run(records=path, settings=st)
     assert len(_lines(path)) == n  # everything recalled, nothing added
     assert "0 runs measured now" in text2

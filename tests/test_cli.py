@@ -83,7 +83,9 @@ def test_debug_shows_traceback(tmp_path: Path) -> None:
 
 def test_plan_then_check_round_trip(tmp_path: Path) -> None:
     out = tmp_path / "result.json"
-    r = _run("plan", "demo", "--planner", "rrt-connect", "--seed", "1", "--out", str(out))
+    # ended by the iteration limit, not the clock: the same outcome on any machine
+    opts = ["--seed", "1", "--budget", "120", "-p", "max_iterations=20000"]
+    r = _run("plan", "demo", "--planner", "rrt-connect", *opts, "--out", str(out))
     assert r.returncode in (0, 1), r.stderr
     data = json.loads(out.read_text())
     for key in (
@@ -157,7 +159,13 @@ def test_a_post_planning_fault_still_yields_a_result_with_its_status(
         raise InvalidParameterError("prune.path: segment 0 -> 1 is not collision-free")
 
     monkeypatch.setattr(sampling, "prune", broken_prune)
-    result = run_pipeline(load_builtin("demo"), planner="rrt-connect", seed=0, budget=2.0)
+    result = run_pipeline(
+        load_builtin("demo"),
+        planner="rrt-connect",
+        seed=0,
+        budget=120.0,  # a hang cap: the iteration limit ends the run, on any machine
+        params={"max_iterations": 20_000},
+    )
     assert result["status"] == "solver_error"
     assert result["stages"]["prune"]["status"] == "solver_error"
     assert "not collision-free" in result["stages"]["prune"]["message"]

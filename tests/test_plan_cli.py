@@ -94,7 +94,9 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], dict
 
     def plan(job: tuple[str, str]) -> subprocess.CompletedProcess[str]:
         p, s = job
-        opts = f"--planner {p} --seed 0 --budget 2 --stop first --smoother none".split()
+        # ended by the iteration limit (the budget is a hang cap): the same runs on any machine
+        opts = f"--planner {p} --seed 0 --budget 120 -p max_iterations=20000 --stop first"
+        opts = [*opts.split(), "--smoother", "none"]
         return _run("plan", s, *opts, "--out", str(out[job]), cwd=tmp)
 
     def check(job: tuple[str, str]) -> subprocess.CompletedProcess[str] | None:
@@ -161,7 +163,17 @@ def test_planning_failure_exits_1_and_writes_status(tmp_path: Path, planner: str
     scene = tmp_path / "enclosed.yaml"
     scene.write_text(ENCLOSED)
     out = tmp_path / "fail.json"
-    args = ["plan", str(scene), "--planner", planner, "--budget", "0.2", "--out", str(out)]
+    args = [
+        "plan",
+        str(scene),
+        "--planner",
+        planner,
+        "--budget",
+        "120",
+        "-p",
+        "max_iterations=2000",
+    ]
+    args += ["--out", str(out)]
     r = _run(*args, cwd=tmp_path)
     assert r.returncode == 1, (r.stdout, r.stderr)
     assert "Traceback" not in r.stderr, r.stderr

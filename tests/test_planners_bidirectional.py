@@ -7,17 +7,25 @@ independently (dense sampling with the numpy reference distances at the
 arrival times, bounds and altitude band), determinism, timeouts, moving
 obstacles in space-time (joined-path re-validation, DRRT repairs), the APF
 kernels against a numpy reference, and parameter validation.
+
+Every run ends on an iteration or node limit (:func:`pathcheck.plan_fixed`), never on
+wall time, so every assertion holds or fails the same way on any machine.
 """
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from pathcheck import certify_path, densify, path_times, scene_enclosed, scene_moving
+from pathcheck import (
+    certify_path,
+    densify,
+    path_times,
+    plan_fixed,
+    scene_enclosed,
+    scene_moving,
+)
 
 from sampling.api import Problem, plan
 from sampling.registry import get_planner
@@ -88,12 +96,10 @@ def scene_3d() -> Scene:
 
 
 def builtin(name: str) -> Scene:
+    """A built-in scene; the catalogue ships them, so a load error fails the test (no skip)."""
     from trajopt.scenes import load_builtin
 
-    try:
-        return load_builtin(name)
-    except SceneError as exc:  # pragma: no cover - the catalogue ships these
-        pytest.skip(f"built-in {name!r} unavailable: {exc}")
+    return load_builtin(name)
 
 
 # --------------------------------------------------------------------------- certificate
@@ -113,11 +119,11 @@ def check_ok(scene: Scene, res) -> None:
 
 @pytest.fixture(scope="module", autouse=True)
 def _warm() -> None:
-    """Compile (or load from cache) once so the budgets below see no JIT."""
+    """Compile (or load from cache) once, up front (no test depends on it: none is timed)."""
     for name in PLANNERS:
-        plan(scene_2d(), name, seed=0, budget=2.0)
-        plan(scene_moving(), name, seed=0, budget=2.0)
-    plan(scene_2d(), "sat-rrt", seed=0, budget=2.0, connect=True, combine="sum")
+        plan_fixed(scene_2d(), name, seed=0)
+        plan_fixed(scene_moving(), name, seed=0)
+    plan_fixed(scene_2d(), "sat-rrt", seed=0, connect=True, combine="sum")
 
 
 # --------------------------------------------------------------------------- success + certificate
@@ -129,11 +135,10 @@ def test_success_rate_and_certified(name: str, make) -> None:
     scene = make()
     ok = 0
     for seed in range(10):
-        res = plan(scene, name, seed=seed, budget=1.0)
+        res = plan_fixed(scene, name, seed=seed)
         if res.status == Status.OK:
             ok += 1
             check_ok(scene, res)
-            assert res.time_to_first_s <= 1.0 + 0.05
         else:
             assert res.status == Status.TIMEOUT and res.path is None
     assert ok >= 9, f"{name}: {ok}/10 successes"
@@ -148,7 +153,7 @@ def test_builtin_scenes(builtin_name: str, name: str) -> None:
     scene = builtin(builtin_name)
     ok = 0
     for seed in range(5):
-        res = plan(scene, name, seed=seed, budget=1.0)
+        res = plan_fixed(scene, name, seed=seed)
         if res.status == Status.OK:
             ok += 1
             check_ok(scene, res)
@@ -156,11 +161,12 @@ def test_builtin_scenes(builtin_name: str, name: str) -> None:
 
 
 def test_sat_rrt_solves_the_narrow_corridor() -> None:
-    """Paper 001's narrow corridor (1.5 m hole, R = 0.3 m, movers): >= 18/20 seeds within 1 s."""
+    """Paper 001's narrow corridor (1.5 m hole, R = 0.3 m, movers): >= 18/20 seeds within
+    20,000 iterations (the most any seed needs is 6,419)."""
     scene = builtin("paper001-3d-corridor")
     ok = 0
     for seed in range(20):
-        res = plan(scene, "sat-rrt", seed=seed, budget=1.0)
+        res = plan_fixed(scene, "sat-rrt", seed=seed)
         if res.status == Status.OK:
             ok += 1
             check_ok(scene, res)
@@ -181,7 +187,7 @@ def test_sat_rrt_variants_certified(params: dict) -> None:
     scene = scene_3d()
     ok = 0
     for seed in range(4):
-        res = plan(scene, "sat-rrt", seed=seed, budget=1.0, **params)
+        res = plan_fixed(scene, "sat-rrt", seed=seed, **params)
         if res.status == Status.OK:
             ok += 1
             check_ok(scene, res)
@@ -193,8 +199,8 @@ def test_sat_rrt_alpha_one_is_birrt() -> None:
     """With alpha = 1 every step is random: SAT-RRT reduces exactly to B-RRT."""
     scene = scene_2d()
     for seed in range(3):
-        a = plan(scene, "sat-rrt", seed=seed, budget=2.0, alpha=1.0)
-        b = plan(scene, "birrt", seed=seed, budget=2.0)
+        a = plan_fixed(scene, "sat-rrt", seed=seed, alpha=1.0)
+        b = plan_fixed(scene, "birrt", seed=seed)
         assert a.status == b.status == Status.OK
         assert np.array_equal(a.path.waypoints, b.path.waypoints)
         assert a.extra["apf_evaluations"] == 0
@@ -203,7 +209,7 @@ def test_sat_rrt_alpha_one_is_birrt() -> None:
 @pytest.mark.parametrize("name", PLANNERS)
 def test_edges_respect_step(name: str) -> None:
     scene = scene_3d()
-    res = plan(scene, name, seed=1, budget=1.0, step=1.0)
+    res = plan_fixed(scene, name, seed=1, step=1.0)
     assert res.status == Status.OK and res.extra["step"] == 1.0
     seg = np.linalg.norm(np.diff(res.path.waypoints, axis=0), axis=1)
     assert seg.max() <= 1.0 + 1e-9
@@ -220,7 +226,7 @@ def test_goal_within_one_step(name: str) -> None:
             "goal": [1.4, 1.4],
         }
     )
-    res = plan(scene, name, seed=0, budget=0.5)
+    res = plan_fixed(scene, name, seed=0)
     assert res.status == Status.OK
     np.testing.assert_allclose(res.path.waypoints, [[1, 1], [1.4, 1.4]])
 
@@ -232,9 +238,9 @@ def test_goal_within_one_step(name: str) -> None:
 @pytest.mark.parametrize("make", [scene_3d, scene_moving], ids=["3d", "moving"])
 def test_same_seed_same_path(name: str, make) -> None:
     scene = make()
-    a = plan(scene, name, seed=3, budget=2.0)
-    b = plan(scene, name, seed=3, budget=2.0)
-    c = plan(scene, name, seed=4, budget=2.0)
+    a = plan_fixed(scene, name, seed=3)
+    b = plan_fixed(scene, name, seed=3)
+    c = plan_fixed(scene, name, seed=4)
     assert a.status == b.status == Status.OK
     assert np.array_equal(a.path.waypoints, b.path.waypoints)
     assert a.iterations == b.iterations and a.nodes == b.nodes
@@ -248,25 +254,30 @@ def test_same_seed_same_path(name: str, make) -> None:
 
 @pytest.mark.parametrize("name", PLANNERS)
 def test_enclosed_goal_times_out(name: str) -> None:
-    scene = scene_enclosed()
-    budget = 0.3
-    t = time.perf_counter()
-    res = plan(scene, name, seed=1, budget=budget)
-    wall = time.perf_counter() - t
+    """No path exists: the iteration limit ends the run (exactly there, on any machine)."""
+    res = plan_fixed(scene_enclosed(), name, seed=1, max_iterations=2000)
     assert res.status == Status.TIMEOUT
     assert res.path is None and res.length is None and res.time_to_first_s is None
-    assert wall <= budget + 0.5, wall  # slack: checker build + one chunk on a shared machine
-    assert "no path" in res.message
-    assert res.iterations > 100
+    assert res.iterations == 2000
+    assert res.message == "no path: max_iterations reached"
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_wall_time_budget_ends_a_hopeless_run(name: str) -> None:
+    """The budget works: with no iteration limit a hopeless run ends on the budget (the default
+    node limit, 200,000, is far out of reach in 0.02 s).  Nothing about the time is asserted."""
+    res = plan(scene_enclosed(), name, seed=1, budget=0.02)
+    assert res.status == Status.TIMEOUT and res.path is None
+    assert res.message == "no path: time budget spent"
 
 
 @pytest.mark.parametrize("name", PLANNERS)
 def test_iteration_and_node_limits(name: str) -> None:
-    res = plan(scene_enclosed(), name, seed=0, budget=5.0, max_iterations=500)
+    res = plan_fixed(scene_enclosed(), name, seed=0, max_iterations=500)
     assert res.status == Status.TIMEOUT and res.iterations <= 500
     assert "max_iterations" in res.message
-    res = plan(scene_enclosed(), name, seed=0, budget=5.0, max_nodes=200)
-    assert res.status == Status.TIMEOUT and res.time_s < 5.0
+    res = plan_fixed(scene_enclosed(), name, seed=0, max_nodes=200)
+    assert res.status == Status.TIMEOUT
     assert "max_nodes" in res.message
 
 
@@ -290,7 +301,7 @@ def test_moving_obstacle_avoided_in_space_time(name: str) -> None:
     scene = scene_moving()
     ok = 0
     for seed in range(10):
-        res = plan(scene, name, seed=seed, budget=1.0)
+        res = plan_fixed(scene, name, seed=seed)
         if res.status == Status.OK:
             ok += 1
             check_ok(scene, res)
@@ -304,7 +315,7 @@ def test_joined_path_revalidated_in_space_time(name: str) -> None:
     scene = scene_moving()
     rejected = grafted = 0
     for seed in range(10):
-        res = plan(scene, name, seed=seed, budget=1.0)
+        res = plan_fixed(scene, name, seed=seed)
         assert res.status == Status.OK
         check_ok(scene, res)
         rejected += res.extra["st_rejections"]
@@ -317,7 +328,7 @@ def test_dynamic_rrt_reports_repairs() -> None:
     scene = scene_moving()
     repairs = trimmed = 0
     for seed in range(10):
-        res = plan(scene, "dynamic-rrt", seed=seed, budget=1.0)
+        res = plan_fixed(scene, "dynamic-rrt", seed=seed)
         assert res.status == Status.OK
         check_ok(scene, res)
         repairs += res.extra["repairs"]
@@ -326,7 +337,7 @@ def test_dynamic_rrt_reports_repairs() -> None:
         if res.extra["repairs"]:
             assert res.extra["t_hat_s"] > 9.0  # the estimate grew beyond the straight line
     assert repairs >= 1 and trimmed >= 1
-    static = plan(scene_2d(), "dynamic-rrt", seed=0, budget=1.0)
+    static = plan_fixed(scene_2d(), "dynamic-rrt", seed=0)
     assert static.extra["repairs"] == 0 and static.extra["recheck_edges"] == 0
 
 
@@ -356,7 +367,7 @@ def test_random_scenes_certified_or_timeout(circles, seed) -> None:
     except SceneError:
         return
     for name in PLANNERS:
-        res = plan(scene, name, seed=seed, budget=0.2)
+        res = plan_fixed(scene, name, seed=seed, max_iterations=2000)
         if res.status == Status.OK:
             certify_path(scene, res.path.waypoints)
         else:
@@ -544,7 +555,7 @@ def test_parameters_declared() -> None:
 def test_paper001_node_counts() -> None:
     """Paper 001 claims SAT-RRT grows fewer nodes than Goal-RRT and RRT-Connect.
 
-    Measured (median nodes over 20 seeds, 1 s; goal-rrt / rrt-connect /
+    Measured (median nodes over 20 seeds, 1 s budget; goal-rrt / rrt-connect /
     sat-rrt): 2d-simple 90 / 46 / 48, 2d-complex 271 / 118 / 168, 3d-simple
     272 / 46 / 48, 3d-corridor 1810 / 1174 / 523.  SAT-RRT grows fewer nodes
     than goal-rrt everywhere, but fewer than rrt-connect only in the corridor;
@@ -563,7 +574,7 @@ def test_paper001_node_counts() -> None:
         for name in ["goal-rrt", "rrt-connect", "sat-rrt"]:
             nodes = []
             for seed in range(20):
-                res = plan(scene, name, seed=seed, budget=1.0)
+                res = plan_fixed(scene, name, seed=seed)
                 if res.status == Status.OK:
                     nodes.append(res.nodes)
             med[name] = float(np.median(nodes)) if nodes else np.inf

@@ -4,15 +4,23 @@ Fixed seeds, success rate >= threshold, every returned path certified
 independently (dense sampling with the numpy reference distances, bounds and
 altitude band), determinism, timeouts, moving obstacles in space-time,
 monotone RRT* cost, parameter validation and the tree primitives.
+
+Every run ends on an iteration or node limit (:func:`pathcheck.plan_fixed`), never on
+wall time, so every assertion holds or fails the same way on any machine.
 """
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
-from pathcheck import certify_path, densify, path_times, scene_enclosed, scene_moving
+from pathcheck import (
+    certify_path,
+    densify,
+    path_times,
+    plan_fixed,
+    scene_enclosed,
+    scene_moving,
+)
 
 from sampling.api import plan
 from sampling.registry import get_planner
@@ -103,12 +111,12 @@ def scene_3d_cluttered(seed: int = 7, n: int = 40) -> Scene:
 
 @pytest.fixture(scope="module", autouse=True)
 def _warm() -> None:
-    """Compile (or load from cache) once so timing assertions see no JIT."""
+    """Compile (or load from cache) once, up front (no test depends on it: none is timed)."""
     for name in PLANNERS:
-        plan(scene_2d(), name, seed=0, budget=2.0)
-        plan(scene_3d(), name, seed=0, budget=2.0)
-    plan(scene_moving(), "rrt-star", seed=0, budget=2.0)
-    plan(scene_moving(), "improved-rrt-star", seed=0, budget=2.0)
+        plan_fixed(scene_2d(), name, seed=0)
+        plan_fixed(scene_3d(), name, seed=0)
+    plan_fixed(scene_moving(), "rrt-star", seed=0)
+    plan_fixed(scene_moving(), "improved-rrt-star", seed=0)
 
 
 # --------------------------------------------------------------------------- success + certificate
@@ -121,12 +129,12 @@ def test_success_rate_and_certified(name: str, make) -> None:
     seeds = range(10)
     ok = 0
     for seed in seeds:
-        res = plan(scene, name, seed=seed, budget=1.0)
+        res = plan_fixed(scene, name, seed=seed)
         if res.status == Status.OK:
             ok += 1
             certify_path(scene, res.path.waypoints)
             assert res.nodes >= 2 and res.iterations >= 1 and res.collision_checks >= 1
-            assert res.time_to_first_s is not None and res.time_to_first_s <= 1.0 + 0.05
+            assert res.time_to_first_s is not None and res.time_to_first_s >= 0.0
             assert len(res.cost_history) >= 1
         else:
             assert res.status == Status.TIMEOUT and res.path is None
@@ -138,7 +146,7 @@ def test_cluttered_3d(name: str) -> None:
     scene = scene_3d_cluttered()
     ok = 0
     for seed in range(5):
-        res = plan(scene, name, seed=seed, budget=1.0)
+        res = plan_fixed(scene, name, seed=seed)
         if res.status == Status.OK:
             ok += 1
             certify_path(scene, res.path.waypoints)
@@ -148,17 +156,12 @@ def test_cluttered_3d(name: str) -> None:
 @pytest.mark.parametrize("builtin", ["paper001-2d-simple", "paper000-env1"])
 @pytest.mark.parametrize("name", PLANNERS)
 def test_builtin_scenes(builtin: str, name: str) -> None:
-    scenes = pytest.importorskip("trajopt.scenes")
-    load = getattr(scenes, "load_builtin", None)
-    if load is None:
-        pytest.skip("trajopt.scenes.load_builtin not available")
-    try:
-        scene = load(builtin)
-    except Exception as exc:  # the built-in may not exist yet
-        pytest.skip(f"built-in {builtin!r} unavailable: {exc}")
+    from trajopt.scenes import load_builtin  # the catalogue ships these: a failure is a failure
+
+    scene = load_builtin(builtin)
     ok = 0
     for seed in range(5):
-        res = plan(scene, name, seed=seed, budget=2.0)
+        res = plan_fixed(scene, name, seed=seed)
         if res.status == Status.OK:
             ok += 1
             certify_path(scene, res.path.waypoints)
@@ -171,9 +174,9 @@ def test_builtin_scenes(builtin: str, name: str) -> None:
 @pytest.mark.parametrize("name", PLANNERS)
 def test_same_seed_same_path(name: str) -> None:
     scene = scene_3d()
-    a = plan(scene, name, seed=3, budget=2.0)
-    b = plan(scene, name, seed=3, budget=2.0)
-    c = plan(scene, name, seed=4, budget=2.0)
+    a = plan_fixed(scene, name, seed=3)
+    b = plan_fixed(scene, name, seed=3)
+    c = plan_fixed(scene, name, seed=4)
     assert a.status == b.status == Status.OK
     assert np.array_equal(a.path.waypoints, b.path.waypoints)
     assert a.iterations == b.iterations and a.nodes == b.nodes
@@ -183,8 +186,8 @@ def test_same_seed_same_path(name: str) -> None:
 
 def test_same_seed_same_path_budget_mode_with_iteration_limit() -> None:
     scene = scene_2d()
-    a = plan(scene, "rrt-star", seed=5, budget=5.0, stop="budget", max_iterations=3000)
-    b = plan(scene, "rrt-star", seed=5, budget=5.0, stop="budget", max_iterations=3000)
+    a = plan_fixed(scene, "rrt-star", seed=5, stop="budget", max_iterations=3000)
+    b = plan_fixed(scene, "rrt-star", seed=5, stop="budget", max_iterations=3000)
     assert a.iterations == b.iterations == 3000
     assert np.array_equal(a.path.waypoints, b.path.waypoints)
     np.testing.assert_array_equal(a.cost_history[:, 1], b.cost_history[:, 1])
@@ -195,22 +198,27 @@ def test_same_seed_same_path_budget_mode_with_iteration_limit() -> None:
 
 @pytest.mark.parametrize("name", PLANNERS)
 def test_enclosed_goal_times_out(name: str) -> None:
-    scene = scene_enclosed()
-    budget = 0.3
-    t = time.perf_counter()
-    res = plan(scene, name, seed=1, budget=budget)
-    wall = time.perf_counter() - t
+    """No path exists: the iteration limit ends the run (exactly there, on any machine)."""
+    res = plan_fixed(scene_enclosed(), name, seed=1, max_iterations=2000)
     assert res.status == Status.TIMEOUT
     assert res.path is None and res.length is None
-    assert wall <= budget + 0.5, wall  # slack: checker build + one chunk on a shared machine
-    assert "no path" in res.message
+    assert res.iterations == 2000
+    assert res.message == "no path: max_iterations reached"
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_wall_time_budget_ends_a_hopeless_run(name: str) -> None:
+    """The budget works: with no iteration limit a hopeless run ends on the budget (the default
+    node limit, 200,000, is far out of reach in 0.02 s).  Nothing about the time is asserted."""
+    res = plan(scene_enclosed(), name, seed=1, budget=0.02)
+    assert res.status == Status.TIMEOUT and res.path is None
+    assert res.message == "no path: time budget spent"
 
 
 def test_node_limit_ends_run() -> None:
-    res = plan(scene_enclosed(), "rrt", seed=0, budget=5.0, max_nodes=300)
+    res = plan_fixed(scene_enclosed(), "rrt", seed=0, max_nodes=300)
     assert res.status == Status.TIMEOUT and res.nodes <= 300
-    assert "max_nodes" in res.message
-    assert res.time_s < 5.0
+    assert res.message == "no path: max_nodes reached"
 
 
 # --------------------------------------------------------------------------- moving obstacles
@@ -230,7 +238,7 @@ def test_moving_obstacle_avoided_in_space_time(name: str) -> None:
     scene = scene_moving()
     ok = 0
     for seed in range(6):
-        res = plan(scene, name, seed=seed, budget=1.0, stop="first")
+        res = plan_fixed(scene, name, seed=seed, stop="first")
         if res.status == Status.OK:
             ok += 1
             certify_path(scene, res.path.waypoints)
@@ -240,10 +248,10 @@ def test_moving_obstacle_avoided_in_space_time(name: str) -> None:
 def test_moving_obstacle_rrt_star_budget_rewiring_stays_safe() -> None:
     scene = scene_moving()
     for seed in range(3):
-        res = plan(scene, "rrt-star", seed=seed, budget=0.4, stop="budget")
+        res = plan_fixed(scene, "rrt-star", seed=seed, stop="budget", max_iterations=3000)
         assert res.status == Status.OK
         certify_path(scene, res.path.waypoints)
-        res = plan(scene, "improved-rrt-star", seed=seed, budget=0.4, stop="budget")
+        res = plan_fixed(scene, "improved-rrt-star", seed=seed, stop="budget", max_iterations=3000)
         assert res.status == Status.OK
         certify_path(scene, res.path.waypoints)
 
@@ -255,14 +263,14 @@ def test_moving_obstacle_rrt_star_budget_rewiring_stays_safe() -> None:
 def test_rrt_star_cost_non_increasing(name: str) -> None:
     scene = scene_2d()
     for seed in range(3):
-        res = plan(scene, name, seed=seed, budget=0.5, stop="budget")
+        res = plan_fixed(scene, name, seed=seed, stop="budget", max_iterations=3000)
         assert res.status == Status.OK
         h = res.cost_history
         assert h.shape[0] >= 2
         assert np.all(np.diff(h[:, 1]) <= 1e-12), h
         assert np.all(np.diff(h[:, 0]) >= 0)
         assert h[-1, 1] < h[0, 1]
-        assert res.iterations > 1000
+        assert res.iterations == 3000
         # the tree cost of the final path equals the last recorded cost
         if name == "rrt-star":
             assert res.length == pytest.approx(h[-1, 1], rel=1e-9)
@@ -274,8 +282,11 @@ def test_rrt_star_cost_non_increasing(name: str) -> None:
 
 def test_rrt_star_beats_rrt_on_average() -> None:
     scene = scene_2d()
-    rrt = [plan(scene, "rrt", seed=s, budget=1.0).length for s in range(6)]
-    star = [plan(scene, "rrt-star", seed=s, budget=0.3, stop="budget").length for s in range(6)]
+    rrt = [plan_fixed(scene, "rrt", seed=s).length for s in range(6)]
+    star = [
+        plan_fixed(scene, "rrt-star", seed=s, stop="budget", max_iterations=3000).length
+        for s in range(6)
+    ]
     assert np.mean(star) < np.mean(rrt)
     straight = float(np.linalg.norm(scene.goal - scene.start))
     assert min(star) >= straight - 1e-9
@@ -286,9 +297,7 @@ def test_rrt_star_beats_rrt_on_average() -> None:
 def test_improved_variants(bias: str, prune_mode: str) -> None:
     scene = scene_3d()
     for seed in range(3):
-        res = plan(
-            scene, "improved-rrt-star", seed=seed, budget=1.0, bias=bias, prune_mode=prune_mode
-        )
+        res = plan_fixed(scene, "improved-rrt-star", seed=seed, bias=bias, prune_mode=prune_mode)
         assert res.status == Status.OK
         certify_path(scene, res.path.waypoints)
         assert res.length <= res.extra["unpruned_length"] + 1e-9
@@ -297,7 +306,7 @@ def test_improved_variants(bias: str, prune_mode: str) -> None:
 
 def test_improved_without_prune_returns_tree_path() -> None:
     scene = scene_2d()
-    res = plan(scene, "improved-rrt-star", seed=2, budget=1.0, prune=False)
+    res = plan_fixed(scene, "improved-rrt-star", seed=2, prune=False)
     assert res.status == Status.OK and "unpruned_length" not in res.extra
     assert res.length == pytest.approx(res.cost_history[-1, 1], rel=1e-9)
 
@@ -314,10 +323,10 @@ def test_goal_visible_from_start() -> None:
         }
     )
     for name in PLANNERS:  # |goal - start| = 0.57 m < step = 14.1 / 20 m
-        res = plan(scene, name, seed=0, budget=0.5)
+        res = plan_fixed(scene, name, seed=0)
         assert res.status == Status.OK and res.iterations == 0
         np.testing.assert_allclose(res.path.waypoints, [[1, 1], [1.4, 1.4]])
-    far = plan(scene, "improved-rrt-star", seed=0, budget=0.5, goal_tolerance=0.1, step=0.1)
+    far = plan_fixed(scene, "improved-rrt-star", seed=0, goal_tolerance=0.1, step=0.1)
     assert far.status == Status.OK and len(far.path) == 2  # pruned to the straight line
 
 
@@ -367,7 +376,7 @@ def test_parameters_declared() -> None:
 
 def test_explicit_step_is_used() -> None:
     scene = scene_2d()
-    res = plan(scene, "rrt", seed=0, budget=1.0, step=5.0)
+    res = plan_fixed(scene, "rrt", seed=0, step=5.0)
     assert res.status == Status.OK
     seg = np.linalg.norm(np.diff(res.path.waypoints, axis=0), axis=1)
     assert seg[:-1].max() <= 5.0 + 1e-9

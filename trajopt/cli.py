@@ -24,6 +24,10 @@ app = typer.Typer(
 )
 
 _STATE: dict[str, bool] = {"debug": False}
+#: ``trajopt demo``: the planner's iteration limit (what ends a run that finds no path: the same
+#: outcome on any machine) and its wall-time budget (s), only a cap against a hang.
+DEMO_MAX_ITERATIONS = 20_000
+DEMO_BUDGET_S = 60.0
 
 
 @app.callback()
@@ -180,8 +184,14 @@ def demo_cmd(
         raise TrajoptError(f"--out-dir: cannot create {out_dir!r}: {exc.strerror or exc}") from None
     con = _console()
     con.print(f"scene [bold]{sc.name}[/bold]: {len(sc.obstacles)} obstacles, {sc.dim}D")
-    result = run_pipeline(
-        sc, planner="sat-rrt", seed=seed, budget=2.0, stop="first", smoother="none"
+    result = run_pipeline(  # ended by the iteration limit: the same run on any machine
+        sc,
+        planner="sat-rrt",
+        seed=seed,
+        budget=DEMO_BUDGET_S,
+        stop="first",
+        smoother="none",
+        params={"max_iterations": DEMO_MAX_ITERATIONS},
     )
     write_result(out / "result.json", result)
     (out / "scene.json").write_text(json.dumps(sc.to_dict(), indent=1))

@@ -255,6 +255,7 @@ def ompl_plan(
     problem: Problem | None = None,
     step: float | None = None,
     callback: str = "kernel",
+    max_iterations: int | None = None,
 ) -> dict[str, Any]:
     """Plan with an OMPL geometric planner, our checker as validity callback.
 
@@ -286,6 +287,12 @@ def ompl_plan(
         from Python (default: the fastest per-state call a Python user has,
         ~2.5 us per validity call), or ``checker.is_free(p)`` (the same test
         through the validating batch API, ~8 us).
+    max_iterations : int, optional
+        Also end ``solve`` once OMPL has asked its termination condition this
+        many times (it asks once per planner iteration), so that a run ends
+        at the same point on any machine (the tests use it; the benchmark
+        uses the wall-time ``budget``, which then stays a cap).  ``None``
+        (default): the budget only.
 
     Returns
     -------
@@ -332,6 +339,14 @@ def ompl_plan(
         )
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidParameterError(f"seed: must be an integer >= 0, got {seed!r}")
+    if max_iterations is not None and (
+        not isinstance(max_iterations, (int, np.integer))
+        or isinstance(max_iterations, bool)
+        or max_iterations < 1
+    ):
+        raise InvalidParameterError(
+            f"max_iterations: must be an integer >= 1 or None, got {max_iterations!r}"
+        )
     if problem is None:
         from sampling.api import Problem
 
@@ -366,6 +381,7 @@ def ompl_plan(
             scene,
             step,
             callback,
+            max_iterations,
         )
     finally:
         ou.setLogLevel(previous_level)
@@ -419,6 +435,7 @@ def _solve(
     scene: Scene,
     step: float | None,
     callback: str,
+    max_iterations: int | None = None,
 ) -> dict[str, Any]:
     t_setup = time.perf_counter()
     space = ob.RealVectorStateSpace(d)
@@ -454,6 +471,14 @@ def _solve(
     ss.setup()
     pdef = ss.getProblemDefinition()
     timed = ob.timedPlannerTerminationCondition(budget)
+    if max_iterations is not None:
+        asked = [0]
+
+        def enough() -> bool:
+            asked[0] += 1
+            return asked[0] > max_iterations
+
+        timed = ob.plannerOrTerminationCondition(timed, ob.PlannerTerminationCondition(enough))
     ptc = (
         ob.plannerOrTerminationCondition(ob.exactSolnPlannerTerminationCondition(pdef), timed)
         if stop == "first" or not optimal
