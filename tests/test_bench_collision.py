@@ -22,7 +22,6 @@ FCL_ROW = "speed-up over python-fcl manager"
 SCALING_ROW = "per-query time 10,000 / 30 obstacles (same density)"
 MEMORY_ROW = "memory for 20,000 obstacles"
 THROUGHPUT_ROW = "point queries vs 30 boxes: trajopt"
-HAVE_FCL = importlib.util.find_spec("fcl") is not None
 
 
 def parse(text: str) -> tuple[list[str], dict[str, tuple[str, str, str]]]:
@@ -68,8 +67,11 @@ def test_numpy_ratio_row(report):
     assert verdict == ("met" if r >= 5 else "NOT met")
 
 
-@pytest.mark.skipif(not HAVE_FCL, reason="python-fcl missing (pip install 'trajopt-uav[bench]')")
 def test_fcl_ratio_row(report):
+    # python-fcl is installed by `make test` (the bench extra): missing, it is a failure, not a skip
+    assert importlib.util.find_spec("fcl") is not None, (
+        "python-fcl is not installed: pip install -e '.[bench]' (make test does)"
+    )
     value, target, verdict = report[1][FCL_ROW]
     r = _ratio(value)
     assert target == ">= 10x"
