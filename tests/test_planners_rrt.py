@@ -439,3 +439,36 @@ def test_tree_100k_nodes_memory() -> None:
     tree.reserve(100_000)
     assert tree.cap >= 100_000
     assert tree.nbytes() < 100e6
+
+
+# --------------------------------------------------------------------------- machine independence
+
+
+@pytest.fixture
+def slow_machine(monkeypatch):
+    """The planners' clock runs 100x fast: every run looks 100x slower, as on a slow machine."""
+    import time as time_mod
+
+    real = time_mod.perf_counter
+    origin = real()
+    monkeypatch.setattr(time_mod, "perf_counter", lambda: origin + 100.0 * (real() - origin))
+
+
+@pytest.mark.parametrize("name", ["rrt", "improved-rrt-star", "rrt-connect", "sat-rrt"])
+def test_plan_fixed_outcome_does_not_depend_on_machine_speed(name: str, request) -> None:
+    """What the tests assert comes from iteration limits: the same on a 100x slower machine
+    (where 1 s wall budgets would run out)."""
+    scene = scene_2d()
+    fast = [plan_fixed(scene, name, seed=s) for s in range(3)]
+    fast.append(plan_fixed(scene, "rrt-star", seed=0, stop="budget", max_iterations=1500))
+    request.getfixturevalue("slow_machine")
+    slow = [plan_fixed(scene, name, seed=s) for s in range(3)]
+    slow.append(plan_fixed(scene, "rrt-star", seed=0, stop="budget", max_iterations=1500))
+    for a, b in zip(fast, slow, strict=True):
+        assert a.status == b.status == Status.OK
+        assert np.array_equal(a.path.waypoints, b.path.waypoints)
+        assert (a.iterations, a.nodes, a.collision_checks) == (
+            b.iterations,
+            b.nodes,
+            b.collision_checks,
+        )
