@@ -21,7 +21,7 @@ from typing import Annotated, Any
 
 import typer
 
-from trajopt.core.errors import TrajoptError
+from trajopt.core.errors import SceneError, TrajoptError
 
 app = typer.Typer(
     name="trajopt",
@@ -32,6 +32,10 @@ app = typer.Typer(
 )
 
 _STATE: dict[str, bool] = {"debug": False}
+#: ``trajopt demo``: the planner's iteration limit (what ends a run that finds no path: the same
+#: outcome on any machine) and its wall-time budget (s), only a cap against a hang.
+DEMO_MAX_ITERATIONS = 20_000
+DEMO_BUDGET_S = 60.0
 
 
 @app.callback()
@@ -192,7 +196,8 @@ def plan_cmd(
 
 
 def _parse_params(items: list[str]) -> dict[str, Any]:
-    import yaml
+    """``NAME=VALUE`` items; values read as YAML like scene files (YAML 1.2 core schema)."""
+    from trajopt.world.scene import parse_yaml
 
     params: dict[str, Any] = {}
     for item in items:
@@ -200,9 +205,10 @@ def _parse_params(items: list[str]) -> dict[str, Any]:
         if not sep or not k.strip() or not v.strip():
             raise TrajoptError(f"--param: must be NAME=VALUE with both parts, got {item!r}")
         try:
-            params[k.strip()] = yaml.safe_load(v)
-        except yaml.YAMLError:
-            raise TrajoptError(f"--param {k.strip()}: value is not valid YAML, got {v!r}") from None
+            params[k.strip()] = parse_yaml(v)
+        except SceneError as exc:
+            rule = exc.rule if exc.rule.startswith("leading zeros") else "value is not valid YAML"
+            raise TrajoptError(f"--param {k.strip()}: {rule}, got {v!r}") from None
     return params
 
 
@@ -239,8 +245,14 @@ def demo_cmd(
         raise TrajoptError(f"--out-dir: cannot create {out_dir!r}: {exc.strerror or exc}") from None
     con = _console()
     con.print(f"scene [bold]{sc.name}[/bold]: {len(sc.obstacles)} obstacles, {sc.dim}D")
-    result = run_pipeline(
-        sc, planner="sat-rrt", seed=seed, budget=2.0, stop="first", smoother="none"
+    result = run_pipeline(  # ended by the iteration limit: the same run on any machine
+        sc,
+        planner="sat-rrt",
+        seed=seed,
+        budget=DEMO_BUDGET_S,
+        stop="first",
+        smoother="none",
+        params={"max_iterations": DEMO_MAX_ITERATIONS},
     )
     write_result(out / "result.json", result)
     (out / "scene.json").write_text(json.dumps(sc.to_dict(), indent=1))
@@ -351,6 +363,15 @@ def main(argv: list[str] | None = None) -> int:
             raise
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"trajopt: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except RecursionError:
+        # a last guard: the readers refuse deep documents themselves (trajopt.core.nesting)
+        if _STATE["debug"]:
+            raise
+        print(
+            "trajopt: input nested too deeply to process (maximum recursion depth exceeded)",
+            file=sys.stderr,
+        )
         return 2
     except (KeyboardInterrupt, typer.Abort):
         print("trajopt: interrupted", file=sys.stderr)
