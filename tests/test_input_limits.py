@@ -298,3 +298,54 @@ def test_cli_param_values_are_read_as_yaml12(tmp_path: Path, capsys) -> None:
     )
     assert rc == 2
     assert line.startswith("trajopt: --param max_iterations: leading zeros are ambiguous")
+
+
+# --------------------------------------------------------------------------- the two YAML readers
+
+_READER_CORPUS = [
+    "[true, False, TRUE, null, ~, Null, '', a, 'b c']",
+    "{x: 0x1f, y: 0o17, z: 1e3, w: .5, v: -.inf, u: .nan, t: 10., s: 010.5}",
+    "[1:40, 0b101, 1_000, yes, no, on, off, y, n, 2001-12-14, '010', \"07\"]",
+    "a: !!int 0x1f\nb: !!str 12\nc: !!float 3\n",
+    "base: &b {radius: 1}\nuse: {<<: *b, label: x}\n",  # aliases: the Python reader
+    "[010]",  # leading zero: refused
+    "{a: 1, a: 2}",  # duplicate key: refused
+    "a: [1, 2\n",  # syntax error
+    "!!bool yes",
+    "[" * MAX_NESTING_DEPTH + "]" * MAX_NESTING_DEPTH,
+    "[" * (MAX_NESTING_DEPTH + 1) + "]" * (MAX_NESTING_DEPTH + 1),
+    "obstacles:\n" + "".join("  " * i + "-\n" for i in range(200)),
+    "label: -07\n",
+] + [
+    (Path(__file__).parents[1] / "trajopt" / "scenes" / "data" / name).read_text()
+    for name in ("demo.yaml", "paper000-env1.yaml", "paper001-2d-complex.yaml")
+]
+
+
+def _outcome(reader, text: str):
+    try:
+        return ("ok", reader(text))
+    except SceneError as exc:
+        return ("error", str(exc))
+
+
+@pytest.mark.parametrize("text", _READER_CORPUS)
+def test_fast_and_python_yaml_readers_agree(text: str) -> None:
+    """libyaml's fast path accepts exactly what the Python reader accepts, with the same values."""
+    from trajopt.world import scene as scene_module
+
+    fast = scene_module._parse_yaml_fast(text)
+    python = _outcome(scene_module._parse_yaml_python, text)
+    if fast is scene_module._NOT_CLEAN:
+        # only documents with aliases may be left to the Python reader when it accepts them
+        assert python[0] == "error" or "*" in text
+    else:
+        assert python == ("ok", fast)
+    assert _outcome(parse_yaml, text) == python
+
+
+def test_fast_yaml_reader_reads_the_builtin_scenes() -> None:
+    from trajopt.world import scene as scene_module
+
+    for f in (Path(__file__).parents[1] / "trajopt" / "scenes" / "data").glob("*.yaml"):
+        assert scene_module._parse_yaml_fast(f.read_text()) is not scene_module._NOT_CLEAN, f

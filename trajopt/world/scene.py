@@ -941,7 +941,7 @@ class _Yaml12Resolver(yaml.resolver.BaseResolver):
     """
 
 
-for _tag, _pattern, _first in (
+_YAML12_IMPLICIT = (
     ("bool", r"true|True|TRUE|false|False|FALSE", "tTfF"),
     ("int", r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+", "-+0123456789"),
     (
@@ -952,10 +952,19 @@ for _tag, _pattern, _first in (
     ),
     ("null", r"~|null|Null|NULL|", ["~", "n", "N", ""]),
     ("merge", r"<<", "<"),
-):
+)
+for _tag, _pattern, _first in _YAML12_IMPLICIT:
     _Yaml12Resolver.add_implicit_resolver(
         f"tag:yaml.org,2002:{_tag}", re.compile(rf"^(?:{_pattern})$"), list(_first)
     )
+
+#: The implicit tags of :class:`_Yaml12Resolver` as one pattern (the fast reader's resolver).
+_PLAIN12 = re.compile(
+    "^(?:" + "|".join(f"(?P<{tag}>{pat})" for tag, pat, _ in _YAML12_IMPLICIT) + ")$"
+)
+_STR_TAG = yaml.resolver.BaseResolver.DEFAULT_SCALAR_TAG
+#: Plain scalars already resolved by the fast reader (keys, small numbers).
+_PLAIN_TAGS: dict[str, str] = {}
 
 _INT12 = re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$")
 _FLOAT12 = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$")
@@ -1096,6 +1105,95 @@ _YamlLoader.add_constructor("tag:yaml.org,2002:bool", _construct_bool)
 _YamlLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
+#: Tag the fast reader gives a plain scalar with a leading zero (refused by the rules).
+_LEADING_ZERO_TAG = "tag:trajopt,2026:leading-zero"
+
+
+class _LeadingZero(str):
+    """A plain scalar with a leading zero, marked by the fast reader for refusal."""
+
+
+if getattr(yaml, "__with_libyaml__", False):
+
+    class _Yaml12CResolver(_Yaml12Resolver):
+        """:class:`_Yaml12Resolver` that marks plain leading-zero scalars (fast reader)."""
+
+        def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
+            if kind is not yaml.ScalarNode or not implicit[0]:
+                return super().resolve(kind, value, implicit)
+            tag = _PLAIN_TAGS.get(value)
+            if tag is None:
+                if _LEADING_ZERO.match(value):
+                    return _LEADING_ZERO_TAG
+                m = _PLAIN12.match(value)
+                tag = f"tag:yaml.org,2002:{m.lastgroup}" if m else _STR_TAG
+                if len(_PLAIN_TAGS) < 4096:
+                    _PLAIN_TAGS[value] = tag
+            return tag
+
+    class _CYamlLoader(  # type: ignore[misc]
+        yaml.cyaml.CParser, yaml.constructor.SafeConstructor, _Yaml12CResolver
+    ):
+        """The fast reader: libyaml's parser and composer, the same resolver and constructors."""
+
+        def __init__(self, stream: str) -> None:
+            yaml.cyaml.CParser.__init__(self, stream)
+            yaml.constructor.SafeConstructor.__init__(self)
+            _Yaml12CResolver.__init__(self)
+
+    for _tag, _fn in _YamlLoader.yaml_constructors.items():
+        _CYamlLoader.add_constructor(_tag, _fn)
+    _CYamlLoader.add_constructor(
+        _LEADING_ZERO_TAG, lambda loader, node: _LeadingZero(loader.construct_scalar(node))
+    )
+else:  # pragma: no cover - PyYAML without libyaml
+    _CYamlLoader = None
+
+
+def _clean(value: Any, limit: int = MAX_NESTING_DEPTH) -> bool:
+    """True when the parsed ``value`` nests at most ``limit`` levels and holds no leading zero.
+
+    Iterative (no recursion); a document that contains itself (an alias loop)
+    is not clean.
+    """
+    stack: list[tuple[Any, int]] = [(value, 0)]
+    seen: set[int] = set()
+    while stack:
+        v, depth = stack.pop()
+        if isinstance(v, _LeadingZero):
+            return False
+        if isinstance(v, (list, dict)):
+            if depth >= limit or id(v) in seen:
+                return False
+            seen.add(id(v))
+            items = v if isinstance(v, list) else [*v.keys(), *v.values()]
+            stack.extend((x, depth + 1) for x in items if isinstance(x, (list, dict, str)))
+    return True
+
+
+def _parse_yaml_fast(text: str) -> Any:
+    """libyaml's reading of ``text`` when it is clean, else ``_NOT_CLEAN``.
+
+    Anything out of the ordinary -- a syntax error, a duplicate key, a leading
+    zero, too deep a nesting, an alias -- is left to the pure-Python reader,
+    which gives the one canonical message; so both readers accept exactly the
+    same documents with the same values (``tests/test_input_limits.py``).
+    """
+    if _CYamlLoader is None or "*" in text and "&" in text:
+        return _NOT_CLEAN
+    loader = _CYamlLoader(text)
+    try:
+        data = loader.get_single_data()
+    except (yaml.YAMLError, RecursionError, ValueError, TypeError):
+        return _NOT_CLEAN
+    finally:
+        loader.dispose()
+    return data if _clean(data) else _NOT_CLEAN
+
+
+_NOT_CLEAN = object()
+
+
 def parse_yaml(text: str) -> Any:
     """Parse YAML ``text`` as scene files are read.
 
@@ -1104,12 +1202,26 @@ def parse_yaml(text: str) -> Any:
     :data:`~trajopt.core.nesting.MAX_NESTING_DEPTH` levels of lists and
     mappings.
 
+    Two readers share the resolver and the constructors: libyaml's compiled
+    parser reads a clean document (about 4x faster than PyYAML's Python
+    parser: big scenes); anything it does not accept as clean is read again
+    by the pure-Python reader, whose composer tracks the key path and the
+    line, for the message.
+
     Raises
     ------
     SceneError
         One line without the file name: the key path, the rule and the value
         as written, or ``YAML syntax error at line N: ...``.
     """
+    data = _parse_yaml_fast(text)
+    if data is not _NOT_CLEAN:
+        return data
+    return _parse_yaml_python(text)
+
+
+def _parse_yaml_python(text: str) -> Any:
+    """The pure-Python reader of :func:`parse_yaml` (canonical messages)."""
     loader = _YamlLoader(text)
     try:
         data = loader.get_single_data()
