@@ -1179,7 +1179,7 @@ def _parse_yaml_fast(text: str) -> Any:
     which gives the one canonical message; so both readers accept exactly the
     same documents with the same values (``tests/test_input_limits.py``).
     """
-    if _CYamlLoader is None or "*" in text and "&" in text:
+    if _CYamlLoader is None or ("*" in text and "&" in text):
         return _NOT_CLEAN
     loader = _CYamlLoader(text)
     try:
