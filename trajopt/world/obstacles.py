@@ -22,6 +22,14 @@ from typing import Any, ClassVar, NamedTuple, cast
 
 import numpy as np
 
+# Re-exported: the hull construction lives in trajopt.world.hull.
+from trajopt.world.hull import MERGE_TOL_REL as MERGE_TOL_REL
+from trajopt.world.hull import MIN_RELATIVE_WIDTH as MIN_RELATIVE_WIDTH
+from trajopt.world.hull import FlatHullError as FlatHullError
+from trajopt.world.hull import HullFaces as HullFaces
+from trajopt.world.hull import HullSelfCheckError as HullSelfCheckError
+from trajopt.world.hull import convex_hull_faces as convex_hull_faces
+
 #: Kind codes of the packed form.
 BALL, CYLINDER, BOX, POLYTOPE = 0, 1, 2, 3
 
@@ -258,99 +266,24 @@ class Rectangle(Box):
         }
 
 
-@dataclass(frozen=True)
-class HullFaces:
-    """Faces of a convex hull.
+@dataclass(frozen=True, eq=False)
+class Polyhedron(Obstacle):
+    """Convex hull of ``vertices`` in 3D, shape (k, 3), k >= 4, full-dimensional.
 
-    Attributes
-    ----------
-    normals : numpy.ndarray, shape (F, d)
-        Unit outward normals; the hull is ``{x : normals @ x <= offsets}``.
-    offsets : numpy.ndarray, shape (F,)
-    loops : tuple of numpy.ndarray
-        For each face the indices into ``vertices`` of its boundary, ordered
-        counter-clockwise seen from outside (3D), or the two endpoints of the
-        edge (2D).
-    vertices : numpy.ndarray, shape (V, d)
-        The hull's extreme points.
-    """
-
-    normals: np.ndarray
-    offsets: np.ndarray
-    loops: tuple[np.ndarray, ...]
-    vertices: np.ndarray
-
-
-def convex_hull_faces(points: np.ndarray, tol: float = 1e-9) -> HullFaces:
-    """Convex hull of ``points`` with coplanar facets merged into polygons.
-
-    Parameters
-    ----------
-    points : numpy.ndarray, shape (k, d), d in {2, 3}
-    tol : float
-        Relative tolerance for merging coplanar facets.
+    ``points`` are kept as given; :attr:`hull` holds the merged, strictly
+    convex faces of :func:`~trajopt.world.hull.convex_hull_faces` (computed
+    once, self-checked).
 
     Raises
     ------
     ValueError
-        If the points do not span a full-dimensional hull (flat or degenerate).
+        Wrong shape or non-finite points.
+    FlatHullError
+        (a ``ValueError``) A flat hull, or one with ``minimum width /
+        diameter < MIN_RELATIVE_WIDTH`` (``1e-6``).
+    HullSelfCheckError
+        The faces failed their self-check.
     """
-    from scipy.spatial import ConvexHull, QhullError
-
-    pts = np.asarray(points, dtype=float)
-    k, d = pts.shape
-    if k < d + 1:
-        raise ValueError(f"needs at least {d + 1} vertices")
-    scale = float(np.max(np.ptp(pts, axis=0))) or 1.0
-    try:
-        hull = ConvexHull(pts)
-    except QhullError as exc:
-        raise ValueError("vertices are flat or degenerate (not affinely independent)") from exc
-    if hull.volume <= (tol * scale) ** 1 * scale ** (d - 1) * 1e-3:
-        raise ValueError("vertices are flat or degenerate (not affinely independent)")
-    used = np.unique(hull.vertices)
-    remap = {int(old): i for i, old in enumerate(used)}
-    verts = pts[used]
-    if d == 2:
-        order = [remap[int(i)] for i in hull.vertices]  # counter-clockwise in 2D
-        normals, offsets, loops = [], [], []
-        for j in range(len(order)):
-            a, b = verts[order[j]], verts[order[(j + 1) % len(order)]]
-            e = b - a
-            n = np.array([e[1], -e[0]]) / np.linalg.norm(e)
-            normals.append(n)
-            offsets.append(float(n @ a))
-            loops.append(np.array([order[j], order[(j + 1) % len(order)]]))
-        return HullFaces(np.array(normals), np.array(offsets), tuple(loops), verts)
-    # 3D: group triangles by plane, then order each face's vertices CCW about its normal.
-    groups: list[tuple[np.ndarray, float, set[int]]] = []
-    for simplex, eq in zip(hull.simplices, hull.equations, strict=True):
-        n, off = eq[:3], -eq[3]
-        for gn, goff, members in groups:
-            if float(gn @ n) > 1.0 - tol and abs(goff - off) <= tol * scale:
-                members.update(remap[int(i)] for i in simplex)
-                break
-        else:
-            groups.append((n / np.linalg.norm(n), float(off), {remap[int(i)] for i in simplex}))
-    normals, offsets, loops = [], [], []
-    for n, off, members in groups:
-        idx = np.array(sorted(members))
-        p = verts[idx]
-        c = p.mean(axis=0)
-        u = p[0] - c
-        u = u - n * (u @ n)
-        u /= np.linalg.norm(u)
-        w = np.cross(n, u)
-        ang = np.arctan2((p - c) @ w, (p - c) @ u)
-        normals.append(n)
-        offsets.append(off)
-        loops.append(idx[np.argsort(ang)])
-    return HullFaces(np.array(normals), np.array(offsets), tuple(loops), verts)
-
-
-@dataclass(frozen=True, eq=False)
-class Polyhedron(Obstacle):
-    """Convex hull of ``vertices`` in 3D, shape (k, 3), k >= 4, full-dimensional."""
 
     kind: ClassVar[str] = "polyhedron"
     dim: ClassVar[int] = 3
@@ -367,14 +300,16 @@ class Polyhedron(Obstacle):
 
     @property
     def hull(self) -> HullFaces:
-        """Faces of the hull (merged, oriented); computed once."""
+        """Faces of the hull (merged, strictly convex, oriented); computed once."""
         return self._hull  # type: ignore[attr-defined,no-any-return]
 
     def vertices(self) -> np.ndarray:
         return self.hull.vertices
 
     def aabb(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        v = self.hull.vertices + self.offset(t)
+        # all given points: those removed from the loops (within the merge
+        # tolerance of a face) still belong to the set
+        v = self.points + self.offset(t)
         return v.min(axis=0), v.max(axis=0)
 
     def _params(self) -> dict[str, Any]:

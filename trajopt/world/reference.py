@@ -25,22 +25,29 @@ Vertical capped cylinder
 Oriented box (box, rectangle)
     with local coordinates ``q = R^T (x - c)`` and ``e = |q| - h`` (``h`` the
     half extents): ``phi = min(max_i e_i, 0) + |max(e, 0)|``.
-Convex polytope ``{x : n_f . x <= b_f}`` (unit outward normals ``n_f``)
-    inside (``s = max_f (n_f . x - b_f) <= 0``): ``phi = s`` -- the
-    complement of an intersection of half-spaces is the union of their
-    complements, so the distance to it is the smallest plane distance;
-    outside: ``phi`` is the smallest distance to a face polygon, i.e. the
-    minimum over (a) the plane distance ``|n_f . x - b_f|`` of every face
-    whose plane projection of ``x`` falls inside the face polygon and
-    (b) the distance to every boundary edge segment.  Every candidate is the
-    distance to a point of the polytope, and the nearest point lies either
-    in the relative interior of a face (a) or on an edge (b), so the minimum
-    is exact.  In 2D the faces are the edges and (b) alone is used.
+Convex polytope (polyhedron, polygon): the convex hull ``H`` of the raw ``points``
+    This module does **not** read ``Polyhedron.hull`` (the merged faces the
+    kernels read): it runs its own ``scipy.spatial.ConvexHull`` on the raw
+    points (centred on their mean), once per obstacle (cached), and uses
+    qhull's triangulated facets as they are.  With the facet planes
+    ``a_t . y + c_t = 0`` (unit outward ``a_t``) and ``y = x - centre``:
+    inside (``s = max_t (a_t . y + c_t) <= 0``): ``phi = s`` (the complement
+    of an intersection of half-spaces is the union of their complements);
+    outside: ``phi = min_t dist(y, T_t)`` over qhull's triangles ``T_t``
+    (2D: its edge segments), the closed-form point-triangle distance: the
+    plane distance when the projection of ``y`` has non-negative barycentric
+    coordinates, else the nearest of the three edge segments.  The nearest
+    point of ``H`` to an outside point lies on its boundary, which the
+    triangles cover, so the minimum is exact.  Because the two routes share
+    nothing but the input points, a preprocessing error on one side (a
+    non-convex merged face, a lost vertex) shows up as a disagreement.
 """
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,7 +55,7 @@ from trajopt.world.obstacles import Box, Cylinder, Obstacle, Polyhedron, Sphere
 
 __all__ = ["min_signed_distance", "signed_distance"]
 
-#: Point-edge pairs evaluated at once (bounds the temporary memory).
+#: Point-facet pairs evaluated at once (bounds the temporary memory).
 _CHUNK = 1 << 18
 
 
@@ -70,46 +77,100 @@ def _times(t: float | np.ndarray | None, n: int) -> np.ndarray:
     return tt
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from each point to each segment, shape (n, E)."""
-    ab = b - a  # (E, d)
-    w = p[:, None, :] - a[None, :, :]  # (n, E, d)
-    len2 = np.einsum("ed,ed->e", ab, ab)
-    s = np.einsum("ned,ed->ne", w, ab) / np.where(len2 > 0.0, len2, 1.0)
+class _RefHull(NamedTuple):
+    """The reference's own hull of a polytope's raw points (see the module docstring)."""
+
+    centre: np.ndarray  # (d,)
+    normals: np.ndarray  # (T, d), unit outward
+    offsets: np.ndarray  # (T,): a_t . y + c_t, c_t = offsets
+    tri: np.ndarray  # (T, d, d): vertex rows of each facet (centred)
+
+
+#: Reference hulls by ``id`` of the obstacle; an entry is dropped when its
+#: obstacle is garbage collected (``weakref.finalize``), so ids are never reused stale.
+_HULLS: dict[int, _RefHull] = {}
+
+
+def _ref_hull(ob: Polyhedron) -> _RefHull:
+    key = id(ob)
+    h = _HULLS.get(key)
+    if h is not None:
+        return h
+    from scipy.spatial import ConvexHull
+
+    pts = np.asarray(ob.points, dtype=float)
+    centre = pts.mean(axis=0)
+    hull = ConvexHull(pts - centre)
+    eq = hull.equations
+    d = pts.shape[1]
+    scale = np.linalg.norm(eq[:, :d], axis=1)
+    h = _RefHull(
+        centre=centre,
+        normals=eq[:, :d] / scale[:, None],
+        offsets=eq[:, d] / scale,
+        tri=hull.points[hull.simplices],
+    )
+    _HULLS[key] = h
+    weakref.finalize(ob, _HULLS.pop, key, None)
+    return h
+
+
+def _seg_dist_pairs(y: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from each point ``y`` (n, d) to each segment ``a``-``b`` (T, d), shape (n, T)."""
+    ab = b - a
+    w = y[:, None, :] - a[None, :, :]
+    len2 = np.einsum("td,td->t", ab, ab)
+    s = np.einsum("ntd,td->nt", w, ab) / np.where(len2 > 0.0, len2, 1.0)
     s = np.clip(s, 0.0, 1.0)
     return np.linalg.norm(w - s[..., None] * ab[None, :, :], axis=2)
 
 
-def _polytope_outside(ob: Polyhedron, p: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Exact distance from points ``p`` (all outside) to the polytope.
+def _tri_dist(y: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Closed-form distance from each point ``y`` (n, 3) to each triangle ``tri`` (T, 3, 3), (n, T)."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    e0, e1 = b - a, c - a
+    nrm = np.cross(e0, e1)
+    nn = np.einsum("td,td->t", nrm, nrm)
+    d00 = np.einsum("td,td->t", e0, e0)
+    d01 = np.einsum("td,td->t", e0, e1)
+    d11 = np.einsum("td,td->t", e1, e1)
+    den = d00 * d11 - d01 * d01  # = |nrm|^2 (Lagrange)
+    w = y[:, None, :] - a[None, :, :]  # (n, T, 3)
+    d20 = np.einsum("ntd,td->nt", w, e0)
+    d21 = np.einsum("ntd,td->nt", w, e1)
+    ok = den > 0.0
+    inv = np.where(ok, 1.0 / np.where(ok, den, 1.0), 0.0)
+    v = (d11 * d20 - d01 * d21) * inv
+    u = (d00 * d21 - d01 * d20) * inv
+    inside = ok & (v >= 0.0) & (u >= 0.0) & (v + u <= 1.0)
+    plane = np.abs(np.einsum("ntd,td->nt", w, nrm)) / np.sqrt(np.where(nn > 0.0, nn, 1.0))
+    edge = np.minimum(
+        np.minimum(_seg_dist_pairs(y, a, b), _seg_dist_pairs(y, b, c)), _seg_dist_pairs(y, c, a)
+    )
+    return np.where(inside, np.minimum(plane, edge), edge)
 
-    ``s`` holds the plane distances ``n_f . p - b_f``, shape (n, F).
-    """
-    h = ob.hull
-    v = h.vertices
-    dim = p.shape[1]
-    best = np.full(p.shape[0], np.inf)
-    starts, ends = [], []
-    for f, loop in enumerate(h.loops):
-        if dim == 2:  # a face is one edge
-            starts.append(v[loop[:1]])
-            ends.append(v[loop[1:2]])
-            continue
-        a, b = v[loop], v[np.roll(loop, -1)]
-        starts.append(a)
-        ends.append(b)
-        nrm = h.normals[f]
-        proj = p - s[:, f, None] * nrm  # (n, 3), in the face plane
-        rel = proj[:, None, :] - a[None, :, :]  # (n, m, 3)
-        side = np.cross(b - a, rel) @ nrm  # (n, m): >= 0 on the inner side of each edge
-        inside = np.all(side >= 0.0, axis=1)
-        best = np.where(inside, np.minimum(best, np.abs(s[:, f])), best)
-    a_all, b_all = np.concatenate(starts), np.concatenate(ends)
-    chunk = max(1, _CHUNK // max(1, a_all.shape[0]))
-    for lo in range(0, p.shape[0], chunk):
-        seg = _segment_distance(p[lo : lo + chunk], a_all, b_all)
-        best[lo : lo + chunk] = np.minimum(best[lo : lo + chunk], seg.min(axis=1))
-    return best
+
+def _polytope_signed(ob: Polyhedron, q: np.ndarray) -> np.ndarray:
+    """Signed distance from points ``q`` to the hull of ``ob.points`` by the reference's own hull."""
+    h = _ref_hull(ob)
+    y = q - h.centre
+    out = (y @ h.normals.T + h.offsets).max(axis=1)
+    outside = np.flatnonzero(out > 0.0)
+    if outside.size:
+        yo = y[outside]
+        t = h.tri.shape[0]
+        chunk = max(1, _CHUNK // max(1, 3 * t))
+        best = np.empty(outside.size)
+        for lo in range(0, outside.size, chunk):
+            blk = yo[lo : lo + chunk]
+            if y.shape[1] == 2:
+                dist = _seg_dist_pairs(blk, h.tri[:, 0], h.tri[:, 1])
+            else:
+                dist = _tri_dist(blk, h.tri)
+            best[lo : lo + chunk] = dist.min(axis=1)
+        out = out.copy()
+        out[outside] = best
+    return out
 
 
 def _static_signed_distance(ob: Obstacle, q: np.ndarray) -> np.ndarray:
@@ -125,14 +186,7 @@ def _static_signed_distance(ob: Obstacle, q: np.ndarray) -> np.ndarray:
         e = np.abs(local) - ob.size / 2.0
         return np.minimum(e.max(axis=1), 0.0) + np.linalg.norm(np.maximum(e, 0.0), axis=1)
     if isinstance(ob, Polyhedron):  # also Polygon
-        h = ob.hull
-        s = q @ h.normals.T - h.offsets  # (n, F)
-        out = s.max(axis=1)
-        outside = out > 0.0
-        if np.any(outside):
-            out = out.copy()
-            out[outside] = _polytope_outside(ob, q[outside], s[outside])
-        return out
+        return _polytope_signed(ob, q)
     raise TypeError(f"unknown obstacle type {type(ob).__name__}")
 
 

@@ -1,0 +1,557 @@
+"""Robust faces of the convex hull of a point set: the polytope preprocessing of the kernels.
+
+:func:`convex_hull_faces` turns the vertex list of a polyhedron (3D) or a
+polygon (2D) into :class:`HullFaces` -- unit outward normals ``n_f``,
+offsets ``b_f`` (the polytope is ``{x : n_f . x <= b_f}``), and for each face
+a loop of indices into the hull's extreme points -- that the compiled
+kernels of :mod:`trajopt.world.kernels` read through
+:func:`trajopt.world.obstacles.pack_obstacles`.
+
+Construction (3D)
+-----------------
+1. The points are centred on their bounding-box centre ``c`` and handed to
+   qhull (``scipy.spatial.ConvexHull``; triangulated facets, their planes and
+   adjacency).  The hull diameter ``D`` (largest distance between two hull
+   vertices) and the magnitude ``M = max |x_i|`` of the coordinates fix the
+   distance tolerance
+
+   .. math:: \\tau = \\max(\\mathrm{tol} \\cdot D,\\; 8 \\varepsilon M),
+             \\qquad \\mathrm{tol} = 10^{-9}\\ (:data:`MERGE_TOL_REL`),
+
+   the second term being the rounding floor of coordinates of magnitude
+   ``M`` (``eps = 2**-52``).
+2. Flatness: the minimum width ``w`` of the hull (the smallest distance
+   between two parallel supporting planes) must be at least
+   ``max(MIN_RELATIVE_WIDTH * D, 1000 * tau)``, i.e. ``w / D >= 1e-6`` at the
+   default tolerance; otherwise :class:`FlatHullError` (a ``ValueError``).
+   ``w`` is bracketed by the facet-normal width ``w_f`` (an upper bound)
+   and ``4 V / (pi D^2)`` (a lower bound: a convex body of width ``w`` lies
+   in a slab of that width and its projection onto the slab's plane is a
+   set of diameter ``<= D``, whose area is at most ``pi D^2 / 4``); only when
+   the threshold falls between the two is ``w`` computed exactly, as the
+   minimum over the facet normals and the normals ``e_i x e_j`` of all pairs
+   of edges (the minimum width of a polytope is attained at one of them).
+3. Hull vertices closer than ``tau`` to an earlier one are dropped.
+4. Merging: facets are visited by decreasing area; each unassigned facet
+   seeds a face, and every unassigned facet whose three vertices lie within
+   ``tau / 2`` of the seed's plane (and whose normal points the same way)
+   joins it.  The face normal is the area-weighted mean of its facets'
+   normals (the seed's normal if that puts a member vertex more than ``tau``
+   off the plane).  A merge therefore never admits a vertex more than
+   ``tau`` from its face's plane, whatever the tilt angle, unlike a test on
+   ``1 - cos(angle)``.
+5. The face polygon is the 2D convex hull of the member vertices projected
+   onto the face plane, by a monotone chain that drops every vertex within
+   ``tau`` of the chord of its neighbours (collinear, interior or lifted by
+   less than ``tau``) and every vertex within ``tau`` of its predecessor;
+   faces with fewer than three corners (slivers) are dropped.  The loop is
+   thus strictly convex by construction, made of extreme points only, and
+   counter-clockwise seen from outside.
+6. Vertices that are a corner of no face (a point lifted less than ``tau``
+   above a face, say) are removed and steps 4-5 are repeated on the hull of
+   the remaining points until nothing changes.
+7. The offset of each face is the support value ``b_f = max_i n_f . x_i``
+   over **all** given points, so the polytope of the faces contains every
+   input point (the removed ones included): ``{x : n_f . x <= b_f}``
+   contains the exact hull and lies within about ``tau`` of it.
+
+2D: the same with qhull's counter-clockwise vertex cycle as the loop; a face
+is an edge.
+
+Self-check
+----------
+:func:`check_hull_faces` runs after every construction and raises
+:class:`HullSelfCheckError` (never an ``assert``) if a loop is not strictly
+convex or does not wind once, if a loop vertex lies more than ``tau`` inside
+its face's plane, or if an input point lies outside a face plane by more
+than rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "MERGE_TOL_REL",
+    "MIN_RELATIVE_WIDTH",
+    "FlatHullError",
+    "HullFaces",
+    "HullSelfCheckError",
+    "check_hull_faces",
+    "convex_hull_faces",
+]
+
+#: Relative distance tolerance of the facet merge: ``tau = MERGE_TOL_REL * D``
+#: (``D`` the hull diameter), floored at the rounding of the coordinates.
+MERGE_TOL_REL = 1e-9
+
+#: Smallest accepted ``minimum width / diameter`` of a hull (the flatness rule
+#: of ``spec/scene.md``): thinner hulls raise :class:`FlatHullError`.
+MIN_RELATIVE_WIDTH = 1e-6
+
+#: The width must also be this many merge tolerances (matters only where the
+#: rounding floor ``8 eps M`` exceeds ``MERGE_TOL_REL * D``).
+WIDTH_OVER_TOL = 1000.0
+
+#: Rounding floor of the merge tolerance, in units of ``eps * max |x|``.
+ULP_FACTOR = 8.0
+
+#: Above this many qhull edges the exact edge-pair width is not computed
+#: (the facet-normal width, an upper bound, decides instead).
+_MAX_EDGES_EXACT_WIDTH = 1000
+
+_EPS = float(np.finfo(float).eps)
+
+
+class FlatHullError(ValueError):
+    """The points span no hull, or one thinner than the flatness rule allows.
+
+    Attributes
+    ----------
+    width, diameter, threshold : float
+        Minimum width, diameter and the smallest accepted width, m (``nan``
+        when qhull found no full-dimensional hull at all).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        width: float = math.nan,
+        diameter: float = math.nan,
+        threshold: float = math.nan,
+    ) -> None:
+        super().__init__(message)
+        self.width = width
+        self.diameter = diameter
+        self.threshold = threshold
+
+
+class HullSelfCheckError(RuntimeError):
+    """The hull faces failed their self-check (a bug, or input beyond the method's reach)."""
+
+
+@dataclass(frozen=True, eq=False)
+class HullFaces:
+    """Faces of a convex hull.
+
+    Attributes
+    ----------
+    normals : numpy.ndarray, shape (F, d)
+        Unit outward normals; the hull is ``{x : normals @ x <= offsets}``.
+    offsets : numpy.ndarray, shape (F,)
+        Support values ``b_f = max_i n_f . x_i`` over all input points, m.
+    loops : tuple of numpy.ndarray
+        For each face the indices into ``vertices`` of its boundary, a
+        strictly convex polygon ordered counter-clockwise seen from outside
+        (3D), or the two endpoints of the edge (2D).
+    vertices : numpy.ndarray, shape (V, d)
+        The hull's extreme points (the corners of the loops), in input order.
+    tol : float
+        The distance tolerance ``tau`` of the construction, m: every loop
+        vertex lies within ``tau`` of its face's plane.
+    """
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    loops: tuple[np.ndarray, ...]
+    vertices: np.ndarray
+    tol: float = 0.0
+
+
+# --------------------------------------------------------------------------- #
+# helpers
+# --------------------------------------------------------------------------- #
+
+
+def _qhull(x: np.ndarray) -> Any:
+    from scipy.spatial import ConvexHull, QhullError
+
+    d = x.shape[1]
+    try:
+        return ConvexHull(x)
+    except (QhullError, ValueError) as exc:
+        raise FlatHullError(
+            f"flat or degenerate hull (needs {d + 1} affinely independent points)"
+        ) from exc
+
+
+def _diameter(p: np.ndarray) -> float:
+    """Largest distance between two rows of ``p`` (blockwise, O(m) memory per block)."""
+    best = 0.0
+    step = 512
+    for lo in range(0, p.shape[0], step):
+        blk = p[lo : lo + step]
+        d2 = ((blk[:, None, :] - p[None, :, :]) ** 2).sum(axis=2)
+        best = max(best, float(d2.max()))
+    return math.sqrt(best)
+
+
+def _dedupe(x: np.ndarray, idx: np.ndarray, tau: float) -> np.ndarray:
+    """``idx`` without the points closer than ``tau`` to an earlier kept one."""
+    p = x[idx]
+    m = p.shape[0]
+    if m <= 512:
+        d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=2)
+        close = np.triu(d2 <= tau * tau, 1)
+        pairs = np.argwhere(close)
+    else:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(p).query_pairs(tau, output_type="ndarray")
+        if pairs.size:
+            pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    if pairs.size == 0:
+        return idx
+    alive = np.ones(m, dtype=bool)
+    for i, j in pairs.tolist():  # sorted by i: i is decided before it can drop j
+        if alive[i]:
+            alive[j] = False
+    return idx[alive]
+
+
+def _cross2(ax: float, ay: float, bx: float, by: float) -> float:
+    return ax * by - ay * bx
+
+
+def _clean_cycle(q: list[tuple[float, float]], loop: list[int], tau: float) -> list[int]:
+    """Drop from a CCW cycle every vertex within ``tau`` of its predecessor or of its neighbours' chord.
+
+    What is left turns strictly left at every vertex, by more than ``tau``
+    measured as the distance of the vertex outside the chord of its neighbours.
+    """
+    loop = list(loop)
+    changed = True
+    while changed and len(loop) >= 3:
+        changed = False
+        m = len(loop)
+        for j in range(m):
+            a = q[loop[j - 1]]
+            b = q[loop[j]]
+            c = q[loop[(j + 1) % m]]
+            abx, aby = b[0] - a[0], b[1] - a[1]
+            acx, acy = c[0] - a[0], c[1] - a[1]
+            lac = math.hypot(acx, acy)
+            if math.hypot(abx, aby) <= tau or _cross2(abx, aby, acx, acy) <= tau * lac:
+                del loop[j]
+                changed = True
+                break
+    return loop
+
+
+def _chain(q: list[tuple[float, float]], tau: float) -> list[int]:
+    """Convex hull (CCW) of 2D points with a tolerance ``tau``: Andrew's monotone chain."""
+    order = sorted(range(len(q)), key=lambda i: (q[i][0], q[i][1]))
+
+    def half(seq: list[int]) -> list[int]:
+        out: list[int] = []
+        for i in seq:
+            px, py = q[i]
+            while len(out) >= 2:
+                ax, ay = q[out[-2]]
+                bx, by = q[out[-1]]
+                cr = _cross2(bx - ax, by - ay, px - ax, py - ay)
+                if cr <= tau * math.hypot(px - ax, py - ay):
+                    out.pop()
+                else:
+                    break
+            out.append(i)
+        return out
+
+    lower = half(order)
+    upper = half(order[::-1])
+    loop = lower[:-1] + upper[:-1]
+    seen: set[int] = set()
+    uniq = [i for i in loop if not (i in seen or seen.add(i))]  # type: ignore[func-returns-value]
+    return _clean_cycle(q, uniq, tau)
+
+
+def _plane_bases(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit ``u``, ``w`` (rows) with ``(u, w, n)`` right-handed orthonormal for each row of ``n``."""
+    k = np.argmin(np.abs(n), axis=1)
+    e = np.zeros_like(n)
+    e[np.arange(len(n)), k] = 1.0
+    u = np.cross(n, e)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(n, u)
+
+
+def _merge_3d(
+    x: np.ndarray, simplices: np.ndarray, equations: np.ndarray, tau: float
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Group qhull's triangles into faces: ``[(unit normal, loop of indices into x)]``."""
+    nrm = equations[:, :3] / np.linalg.norm(equations[:, :3], axis=1, keepdims=True)
+    off = -equations[:, 3]
+    a = x[simplices]  # (T, 3, 3)
+    area = np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+    verts, local = np.unique(simplices, return_inverse=True)
+    local = local.reshape(simplices.shape)
+    near = np.abs(off[:, None] - nrm @ x[verts].T) <= 0.5 * tau  # (T, V)
+    joins = near[:, local].all(axis=2) & (nrm @ nrm.T > 0.0)  # joins[s, t]: t may join seed s
+    n_t = len(simplices)
+    joins[np.arange(n_t), np.arange(n_t)] = True
+    group = np.full(n_t, -1, dtype=np.int64)
+    if int(joins.sum()) == n_t:  # nothing to merge: every triangle is a face
+        group[:] = np.arange(n_t)
+    else:
+        for s in np.argsort(-area, kind="stable").tolist():
+            if group[s] < 0:
+                group[joins[s] & (group < 0)] = s
+    seeds, gid = np.unique(group, return_inverse=True)
+    n_g = len(seeds)
+    # face normal: the area-weighted mean of its triangles' normals
+    nf = np.zeros((n_g, 3))
+    np.add.at(nf, gid, area[:, None] * nrm)
+    nf /= np.linalg.norm(nf, axis=1, keepdims=True)
+    # (face, vertex) pairs, sorted by face then vertex
+    key = np.unique(np.repeat(gid, 3) * len(x) + simplices.ravel())
+    pf, pv = key // len(x), key % len(x)
+    starts = np.flatnonzero(np.r_[True, pf[1:] != pf[:-1]])
+    h = np.einsum("ij,ij->i", x[pv], nf[pf])
+    spread = np.maximum.reduceat(h, starts) - np.minimum.reduceat(h, starts)
+    wide = spread > tau
+    if np.any(wide):  # the mean tilts too much: the seed's plane (all within tau / 2)
+        nf[wide] = nrm[seeds[wide]]
+    u, w = _plane_bases(nf)
+    rel = x[pv] - x[pv[starts]][pf]
+    qu = np.einsum("ij,ij->i", rel, u[pf]).tolist()
+    qw = np.einsum("ij,ij->i", rel, w[pf]).tolist()
+    bounds = [*starts.tolist(), len(pv)]
+    faces: list[tuple[np.ndarray, np.ndarray]] = []
+    for g in range(n_g):
+        lo, hi = bounds[g], bounds[g + 1]
+        q = list(zip(qu[lo:hi], qw[lo:hi], strict=True))
+        loop = _chain(q, tau)
+        if len(loop) >= 3:
+            faces.append((nf[g], pv[lo:hi][np.array(loop, dtype=np.int64)]))
+    return faces
+
+
+def _width_3d(
+    hull: Any, x: np.ndarray, verts: np.ndarray, diam: float, threshold: float
+) -> tuple[float, bool]:
+    """Minimum width of the hull, or an upper bound when that settles the flatness rule.
+
+    Returns ``(width, exact)``; ``width < threshold`` iff the rule is broken.
+    """
+    p = x[verts]
+    proj = p @ hull.equations[:, :3].T
+    wf = float((proj.max(axis=0) - proj.min(axis=0)).min())
+    if wf < threshold:
+        return wf, False
+    lower = 4.0 * float(hull.volume) / (math.pi * diam * diam)
+    if lower >= threshold:
+        return wf, False
+    s = hull.simplices
+    edges = np.unique(
+        np.sort(np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [2, 0]]]), axis=1), axis=0
+    )
+    if len(edges) > _MAX_EDGES_EXACT_WIDTH:
+        return wf, False
+    e = x[edges[:, 1]] - x[edges[:, 0]]
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    best = wf
+    for i in range(len(e) - 1):
+        c = np.cross(e[i], e[i + 1 :])
+        cn = np.linalg.norm(c, axis=1)
+        ok = cn > 1e-12
+        if not np.any(ok):
+            continue
+        c = c[ok] / cn[ok, None]
+        pr = p @ c.T
+        best = min(best, float((pr.max(axis=0) - pr.min(axis=0)).min()))
+    return best, True
+
+
+def _flat_error(d: int, width: float, diam: float, threshold: float) -> FlatHullError:
+    return FlatHullError(
+        f"flat or near-flat hull: minimum width {width:.3g} is {width / diam:.3g} of the "
+        f"diameter {diam:.6g} (must be >= {threshold / diam:.3g}; needs {d + 1} affinely "
+        "independent points spanning a solid)",
+        width,
+        diam,
+        threshold,
+    )
+
+
+# --------------------------------------------------------------------------- #
+# public
+# --------------------------------------------------------------------------- #
+
+
+def convex_hull_faces(
+    points: Any, tol: float = MERGE_TOL_REL, *, min_width: float = MIN_RELATIVE_WIDTH
+) -> HullFaces:
+    """Convex hull of ``points`` as strictly convex merged faces (see the module docstring).
+
+    Parameters
+    ----------
+    points : array_like, shape (k, d), d in {2, 3}
+        Finite points, m; duplicates, interior and near-coplanar points are
+        allowed (they are not loop corners).
+    tol : float, default :data:`MERGE_TOL_REL`
+        Relative merge tolerance: ``tau = max(tol * D, 8 eps max|x|)`` with
+        ``D`` the hull diameter.
+    min_width : float, default :data:`MIN_RELATIVE_WIDTH`
+        Smallest accepted ``minimum width / D``; the width must also be at
+        least ``1000 tau``.
+
+    Returns
+    -------
+    HullFaces
+        Checked by :func:`check_hull_faces`.
+
+    Raises
+    ------
+    ValueError
+        Wrong shape, fewer than ``d + 1`` points, or a non-finite coordinate.
+    FlatHullError
+        (a ``ValueError``) The hull is flat, degenerate or thinner than the
+        flatness rule.
+    HullSelfCheckError
+        The constructed faces failed the self-check.
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+        raise ValueError(f"points must have shape (k, 2) or (k, 3), got {pts.shape}")
+    k, d = pts.shape
+    if k < d + 1:
+        raise ValueError(f"needs at least {d + 1} vertices")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("vertices must be finite")
+    c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    x = pts - c
+    mag = float(np.abs(pts).max())
+    hull = _qhull(x)
+    verts = np.unique(hull.simplices)
+    diam = _diameter(x[verts])
+    tau = max(float(tol) * diam, ULP_FACTOR * _EPS * mag)
+    threshold = max(float(min_width) * diam, WIDTH_OVER_TOL * tau)
+    if d == 2:
+        proj = x[verts] @ hull.equations[:, :2].T
+        width = float((proj.max(axis=0) - proj.min(axis=0)).min())
+    else:
+        width, _ = _width_3d(hull, x, verts, diam, threshold)
+    if not width >= threshold:
+        raise _flat_error(d, width, diam, threshold)
+
+    if d == 2:
+        cyc = _dedupe(x, np.asarray(hull.vertices, dtype=np.int64), tau)  # CCW
+        q = [(float(a), float(b)) for a, b in x[cyc]]
+        loop2 = cyc[np.array(_clean_cycle(q, list(range(len(cyc))), tau), dtype=np.int64)]
+        if len(loop2) < 3:  # pragma: no cover - excluded by the width rule
+            raise _flat_error(d, width, diam, threshold)
+        ends = np.roll(loop2, -1)
+        e = x[ends] - x[loop2]
+        normals = np.stack([e[:, 1], -e[:, 0]], axis=1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        raw_loops = [np.array([a, b], dtype=np.int64) for a, b in zip(loop2, ends, strict=True)]
+    else:
+        keep = _dedupe(x, verts, tau)
+        simplices, equations = hull.simplices, hull.equations
+        if len(keep) < len(verts):
+            h2 = _qhull(x[keep])
+            simplices, equations = keep[h2.simplices], h2.equations
+        for _ in range(16):
+            faces = _merge_3d(x, simplices, equations, tau)
+            used = np.unique(np.concatenate([lp for _, lp in faces])) if faces else keep[:0]
+            if len(used) == len(keep) or len(used) < 4:
+                break
+            keep = used
+            h2 = _qhull(x[keep])
+            simplices, equations = keep[h2.simplices], h2.equations
+        normals = np.array([n for n, _ in faces], dtype=float).reshape(-1, 3)
+        raw_loops = [lp for _, lp in faces]
+    used = np.unique(np.concatenate(raw_loops))
+    loops = tuple(np.searchsorted(used, lp).astype(np.int64) for lp in raw_loops)
+    offsets = (pts @ normals.T).max(axis=0)
+    faces_out = HullFaces(normals, offsets, loops, pts[used].copy(), tau)
+    check_hull_faces(faces_out, pts)
+    return faces_out
+
+
+def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:
+    """Self-check of :class:`HullFaces`; raises :class:`HullSelfCheckError` on the first failure.
+
+    Checks, with ``tau = h.tol`` and the rounding slack ``s = 64 eps max|x|``:
+
+    * every normal is finite and of unit length;
+    * 3D: every loop has at least 3 corners, turns strictly left at each one
+      seen from outside, ``n . ((v1 - v0) x (v2 - v1)) > 0``, and its turning
+      angles add up to ``2 pi`` (it winds once: a simple convex polygon);
+      2D: every edge turns left into the next one;
+    * every loop corner lies on or below its face's plane by at most
+      ``tau + s``: ``-s <= b_f - n_f . v <= tau + s``;
+    * every input point lies inside every face's half-space up to ``s``.
+
+    Parameters
+    ----------
+    h : HullFaces
+    points : numpy.ndarray, shape (k, d), optional
+        The input points (default: ``h.vertices``).
+
+    Raises
+    ------
+    HullSelfCheckError
+        Naming the face and the broken property.
+    """
+    v = np.asarray(h.vertices, dtype=float)
+    pts = v if points is None else np.asarray(points, dtype=float)
+    d = v.shape[1]
+    nrm = np.asarray(h.normals, dtype=float).reshape(-1, d)
+    off = np.asarray(h.offsets, dtype=float)
+    mag = float(np.abs(pts).max()) if pts.size else 0.0
+    slack = 64.0 * _EPS * max(mag, 1e-300)
+    tau = float(h.tol)
+    if len(h.loops) != len(nrm) or off.shape != (len(nrm),) or len(nrm) < d + 1:
+        raise HullSelfCheckError(f"inconsistent faces: {len(nrm)} normals, {len(h.loops)} loops")
+    if not (np.all(np.isfinite(nrm)) and np.all(np.isfinite(off))):
+        raise HullSelfCheckError("a face normal or offset is not finite")
+    if np.any(np.abs(np.linalg.norm(nrm, axis=1) - 1.0) > 1e-12):
+        raise HullSelfCheckError("a face normal is not of unit length")
+    loops = [np.asarray(lp, dtype=np.int64) for lp in h.loops]
+    lens = np.fromiter(map(len, loops), dtype=np.int64, count=len(loops))
+    if d == 3 and lens.min() < 3:
+        raise HullSelfCheckError(f"face {int(np.argmin(lens))}: loop has {int(lens.min())} corners")
+    if d == 2 and np.any(lens != 2):
+        raise HullSelfCheckError("a 2D face must be one edge")
+    cat = np.concatenate(loops)
+    face = np.repeat(np.arange(len(loops)), lens)
+    depth = off[face] - np.einsum("ij,ij->i", v[cat], nrm[face])
+    bad = (depth < -slack) | (depth > tau + slack)
+    if np.any(bad):
+        f = int(face[np.argmax(bad)])
+        raise HullSelfCheckError(
+            f"face {f}: a corner lies {float(depth[face == f].max()):.3g} below its plane "
+            f"(tolerance {tau:.3g})"
+        )
+    if d == 3:
+        ends = np.cumsum(lens)
+        starts = ends - lens
+        nxt = np.arange(1, cat.size + 1)
+        nxt[ends - 1] = starts
+        e = v[cat[nxt]] - v[cat]  # edge leaving each corner
+        e2 = e[nxt]  # the next edge
+        turn = np.einsum("ij,ij->i", np.cross(e, e2), nrm[face])
+        if not np.all(turn > 0.0):
+            f = int(face[np.argmin(turn > 0.0)])
+            raise HullSelfCheckError(f"face {f}: loop is not strictly convex")
+        ang = np.add.reduceat(np.arctan2(turn, np.einsum("ij,ij->i", e, e2)), starts)
+        if np.any(np.abs(ang - 2.0 * math.pi) > 1e-6):
+            f = int(np.argmax(np.abs(ang - 2.0 * math.pi)))
+            raise HullSelfCheckError(f"face {f}: loop does not wind once")
+    else:
+        succ = {int(lp[0]): int(lp[1]) for lp in loops}
+        if len(succ) != len(loops):
+            raise HullSelfCheckError("polygon edges do not form one cycle")
+        for lp in loops:
+            a, b = v[int(lp[0])], v[int(lp[1])]
+            c = v[succ.get(int(lp[1]), int(lp[0]))]
+            if _cross2(b[0] - a[0], b[1] - a[1], c[0] - b[0], c[1] - b[1]) <= 0.0:
+                raise HullSelfCheckError("polygon is not strictly convex counter-clockwise")
+    out = (pts @ nrm.T - off).max()
+    if out > slack:
+        raise HullSelfCheckError(f"an input point lies {float(out):.3g} outside a face plane")
