@@ -32,6 +32,11 @@ Defaults and choices where ``spec/scene.md`` is silent
   floats); booleans and numeric strings (``"5"``) are not.
 * Polyhedron and polygon ``vertices`` are kept as written (not reduced to
   the hull's extreme points), so they round-trip unchanged.
+* Flatness rule: a polyhedron or polygon whose hull has ``minimum width /
+  diameter < 1e-6`` (:data:`trajopt.world.hull.MIN_RELATIVE_WIDTH`; the
+  width must also be at least 1000 times the merge tolerance, which only
+  matters for hulls far from the origin) is refused with one line naming
+  ``obstacles[i].<kind>.vertices``, the width and the diameter.
 * ``name`` must be a non-empty string.  ``margin`` and ``vehicle.radius`` may
   be 0; every other radius, size, limit, gain and ``separation`` must be > 0.
 * Angle ranges: ``0 < vehicle.max_pitch_deg <= 90`` (a climb angle is at most
@@ -81,6 +86,8 @@ from trajopt.world.obstacles import (
     KINDS_3D,
     Box,
     Cylinder,
+    FlatHullError,
+    HullSelfCheckError,
     Obstacle,
     PackedObstacles,
     Rectangle,
@@ -765,6 +772,12 @@ class _Builder:
             raise self.fail(vl, f"must have at least {d + 1} vertices")
         try:
             return cls(points=pts, **common)  # type: ignore[call-arg]
+        except FlatHullError as exc:  # flat, or thinner than MIN_RELATIVE_WIDTH x diameter
+            raise self.fail(vl, str(exc), show=False) from None
+        except HullSelfCheckError as exc:
+            raise self.fail(
+                vl, f"hull preprocessing failed its self-check ({exc})", show=False
+            ) from None
         except ValueError:
             rule = f"flat or degenerate hull (needs {d + 1} affinely independent points)"
             raise self.fail(vl, rule, show=False) from None
