@@ -50,19 +50,18 @@ def _seg(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p - a - s[:, None] * w, axis=1)
 
 
-def _tri(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+def _tri(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Distance to triangle abc; ``h`` = distances to its plane (qhull's equation: exact for slivers too)."""
     n = np.cross(b - a, c - a)
     nn = float(n @ n)
     edges = np.minimum(np.minimum(_seg(p, a, b), _seg(p, b, c)), _seg(p, c, a))
     if nn == 0.0:
         return edges
-    h = (p - a) @ n / math.sqrt(nn)
-    x = p - h[:, None] * n / math.sqrt(nn) - a
-    # barycentric coordinates of the projection by sub-areas
-    wa = np.cross(b - a, x) @ n / nn  # weight of c
+    x = p - a
+    wc = np.cross(b - a, x) @ n / nn  # barycentric weight of c, by sub-areas
     wb = np.cross(x, c - a) @ n / nn  # weight of b
-    inside = (wa >= 0) & (wb >= 0) & (wa + wb <= 1)
-    return np.where(inside, np.abs(h), edges)
+    inside = (wc >= 0) & (wb >= 0) & (wc + wb <= 1)
+    return np.where(inside, np.minimum(np.abs(h), edges), edges)
 
 
 def true_sdf(raw: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -75,7 +74,11 @@ def true_sdf(raw: np.ndarray, p: np.ndarray) -> np.ndarray:
     if raw.shape[1] == 2:
         dist = np.min([_seg(q, v[s[0]], v[s[1]]) for s in hull.simplices], axis=0)
     else:
-        dist = np.min([_tri(q, *v[s]) for s in hull.simplices], axis=0)
+        eq = hull.equations
+        dist = np.min(
+            [_tri(q, *v[s], q @ e[:-1] + e[-1]) for s, e in zip(hull.simplices, eq, strict=True)],
+            axis=0,
+        )
     inside = (q @ hull.equations[:, :-1].T + hull.equations[:, -1]).max(axis=1) <= 0
     return np.where(inside, -dist, dist)
 

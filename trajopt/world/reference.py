@@ -33,12 +33,13 @@ Convex polytope (polyhedron, polygon): the convex hull ``H`` of the raw ``points
     ``a_t . y + c_t = 0`` (unit outward ``a_t``) and ``y = x - centre``:
     inside (``s = max_t (a_t . y + c_t) <= 0``): ``phi = s`` (the complement
     of an intersection of half-spaces is the union of their complements);
-    outside: ``phi = min_t dist(y, T_t)`` over qhull's triangles ``T_t``
-    (2D: its edge segments), the closed-form point-triangle distance: the
-    plane distance when the projection of ``y`` has non-negative barycentric
-    coordinates, else the nearest of the three edge segments.  The nearest
-    point of ``H`` to an outside point lies on its boundary, which the
-    triangles cover, so the minimum is exact.  Because the two routes share
+    outside: ``phi = max(min_t dist(y, T_t), s)`` over qhull's triangles
+    ``T_t`` (2D: its edge segments), the closed-form point-triangle distance:
+    the facet-plane distance (qhull's hyperplane) when the projection of
+    ``y`` has non-negative barycentric coordinates, else the nearest of the
+    three edge segments.  The nearest point of ``H`` to an outside point lies
+    on its boundary, which the triangles cover, so the minimum is exact; ``s``
+    (a lower bound of the distance) only guards sliver triangles.  Because the two routes share
     nothing but the input points, a preprocessing error on one side (a
     non-convex merged face, a lost vertex) shows up as a disagreement.
 """
@@ -125,29 +126,33 @@ def _seg_dist_pairs(y: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(w - s[..., None] * ab[None, :, :], axis=2)
 
 
-def _tri_dist(y: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """Closed-form distance from each point ``y`` (n, 3) to each triangle ``tri`` (T, 3, 3), (n, T)."""
+def _tri_dist(y: np.ndarray, tri: np.ndarray, plane: np.ndarray) -> np.ndarray:
+    """Closed-form distance from each point ``y`` (n, 3) to each triangle ``tri`` (T, 3, 3), (n, T).
+
+    ``plane`` (n, T) holds the signed distances of the points to the facet
+    planes (qhull's hyperplanes, accurate even for sliver triangles, whose
+    own cross product is not).  The projection of ``y`` is inside the
+    triangle when its barycentric coordinates, from the sub-areas
+    ``(e0 x w) . n / |n|^2`` and ``(w x e1) . n / |n|^2`` with ``n = e0 x e1``,
+    are non-negative; then the distance is ``|plane|``, else the nearest of
+    the three edges.  A misclassified projection (a sliver of width ``h``)
+    costs at most ``h``.
+    """
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
     e0, e1 = b - a, c - a
-    nrm = np.cross(e0, e1)
+    nrm = np.cross(e0, e1)  # (T, 3)
     nn = np.einsum("td,td->t", nrm, nrm)
-    d00 = np.einsum("td,td->t", e0, e0)
-    d01 = np.einsum("td,td->t", e0, e1)
-    d11 = np.einsum("td,td->t", e1, e1)
-    den = d00 * d11 - d01 * d01  # = |nrm|^2 (Lagrange)
+    ok = nn > 0.0
+    inv = np.where(ok, 1.0 / np.where(ok, nn, 1.0), 0.0)
     w = y[:, None, :] - a[None, :, :]  # (n, T, 3)
-    d20 = np.einsum("ntd,td->nt", w, e0)
-    d21 = np.einsum("ntd,td->nt", w, e1)
-    ok = den > 0.0
-    inv = np.where(ok, 1.0 / np.where(ok, den, 1.0), 0.0)
-    v = (d11 * d20 - d01 * d21) * inv
-    u = (d00 * d21 - d01 * d20) * inv
-    inside = ok & (v >= 0.0) & (u >= 0.0) & (v + u <= 1.0)
-    plane = np.abs(np.einsum("ntd,td->nt", w, nrm)) / np.sqrt(np.where(nn > 0.0, nn, 1.0))
+    # (e0 x w) . n = w . (n x e0);  (w x e1) . n = w . (e1 x n)
+    wc = np.einsum("ntd,td->nt", w, np.cross(nrm, e0)) * inv  # weight of c
+    wb = np.einsum("ntd,td->nt", w, np.cross(e1, nrm)) * inv  # weight of b
+    inside = ok & (wb >= 0.0) & (wc >= 0.0) & (wb + wc <= 1.0)
     edge = np.minimum(
         np.minimum(_seg_dist_pairs(y, a, b), _seg_dist_pairs(y, b, c)), _seg_dist_pairs(y, c, a)
     )
-    return np.where(inside, np.minimum(plane, edge), edge)
+    return np.where(inside, np.minimum(np.abs(plane), edge), edge)
 
 
 def _polytope_signed(ob: Polyhedron, q: np.ndarray) -> np.ndarray:
@@ -158,6 +163,7 @@ def _polytope_signed(ob: Polyhedron, q: np.ndarray) -> np.ndarray:
     outside = np.flatnonzero(out > 0.0)
     if outside.size:
         yo = y[outside]
+        lower = out[outside]  # every positive plane distance is a lower bound
         t = h.tri.shape[0]
         chunk = max(1, _CHUNK // max(1, 3 * t))
         best = np.empty(outside.size)
@@ -166,10 +172,10 @@ def _polytope_signed(ob: Polyhedron, q: np.ndarray) -> np.ndarray:
             if y.shape[1] == 2:
                 dist = _seg_dist_pairs(blk, h.tri[:, 0], h.tri[:, 1])
             else:
-                dist = _tri_dist(blk, h.tri)
+                dist = _tri_dist(blk, h.tri, blk @ h.normals.T + h.offsets)
             best[lo : lo + chunk] = dist.min(axis=1)
         out = out.copy()
-        out[outside] = best
+        out[outside] = np.maximum(best, lower)
     return out
 
 
