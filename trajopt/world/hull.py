@@ -179,6 +179,13 @@ def _qhull(x: np.ndarray) -> Any:
         ) from exc
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (m, 3) arrays (``np.cross`` costs more than the arithmetic here)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
 def _diameter(p: np.ndarray) -> float:
     """Largest distance between two rows of ``p`` (blockwise, O(m) memory per block)."""
     best = 0.0
@@ -274,9 +281,9 @@ def _plane_bases(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     k = np.argmin(np.abs(n), axis=1)
     e = np.zeros_like(n)
     e[np.arange(len(n)), k] = 1.0
-    u = np.cross(n, e)
+    u = _cross(n, e)
     u /= np.linalg.norm(u, axis=1, keepdims=True)
-    return u, np.cross(n, u)
+    return u, _cross(n, u)
 
 
 def _merge_3d(
@@ -286,7 +293,7 @@ def _merge_3d(
     nrm = equations[:, :3] / np.linalg.norm(equations[:, :3], axis=1, keepdims=True)
     off = -equations[:, 3]
     a = x[simplices]  # (T, 3, 3)
-    area = np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+    area = np.linalg.norm(_cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
     verts, local = np.unique(simplices, return_inverse=True)
     local = local.reshape(simplices.shape)
     near = np.abs(off[:, None] - nrm @ x[verts].T) <= 0.5 * tau  # (T, V)
@@ -303,8 +310,8 @@ def _merge_3d(
     seeds, gid = np.unique(group, return_inverse=True)
     n_g = len(seeds)
     # face normal: the area-weighted mean of its triangles' normals
-    nf = np.zeros((n_g, 3))
-    np.add.at(nf, gid, area[:, None] * nrm)
+    wn = area[:, None] * nrm
+    nf = np.stack([np.bincount(gid, wn[:, k], minlength=n_g) for k in range(3)], axis=1)
     nf /= np.linalg.norm(nf, axis=1, keepdims=True)
     # (face, vertex) pairs, sorted by face then vertex
     key = np.unique(np.repeat(gid, 3) * len(x) + simplices.ravel())
@@ -535,7 +542,7 @@ def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:
         nxt[ends - 1] = starts
         e = v[cat[nxt]] - v[cat]  # edge leaving each corner
         e2 = e[nxt]  # the next edge
-        turn = np.einsum("ij,ij->i", np.cross(e, e2), nrm[face])
+        turn = np.einsum("ij,ij->i", _cross(e, e2), nrm[face])
         if not np.all(turn > 0.0):
             f = int(face[np.argmin(turn > 0.0)])
             raise HullSelfCheckError(f"face {f}: loop is not strictly convex")
