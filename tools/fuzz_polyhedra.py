@@ -1,6 +1,6 @@
 """Fuzz the polytope preprocessing: the compiled checker and the reference against a from-scratch truth.
 
-Issue 6, section 1.  Three campaigns, all seeded (deterministic):
+Issue 6, section 1.  Four campaigns, all seeded (deterministic):
 
 ``cubes``
     Cubes of edge 20 m, each with its six face centres lifted outward by
@@ -12,6 +12,10 @@ Issue 6, section 1.  Three campaigns, all seeded (deterministic):
     with noisy duplicates of vertices, interior points and every facet
     centre lifted by ``+-10**U(-14, -6)`` x scale; ``R = 0.1 x scale``;
     probe points within ``-R/2 .. 2R`` of the surface and chords between them.
+``grids``
+    Rotated cubes whose faces carry a 2x2 .. 6x6 grid of points with noise
+    ``10**U(-17, -8)`` relative (many nearly coplanar facets), scale and
+    offset as in ``random``.
 ``plate``
     The issue's plate: 30 points at z = 0 and z = 1e-9 over a 10 m square,
     20,000 points within 0.3 m of it, ``R = 1``.
@@ -236,6 +240,36 @@ def random_polytopes(
     return out
 
 
+def _rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q * np.sign(np.diag(r))
+
+
+def grids(rng: np.random.Generator, n: int, npts: int, nseg: int) -> list[dict[str, Any]]:
+    """Rotated cubes whose faces are sampled on a grid (massively coplanar), with noise."""
+    out = []
+    for k in range(n):
+        g = np.linspace(0.0, 1.0, int(rng.integers(2, 7)))
+        gx, gy = np.meshgrid(g, g)
+        f = np.column_stack([gx.ravel(), gy.ravel()])
+        base = np.vstack([np.insert(f, ax, v, axis=1) for ax in range(3) for v in (0.0, 1.0)])
+        base = base + rng.normal(size=base.shape) * 10.0 ** rng.uniform(-17, -8)
+        scale = 10.0 ** rng.uniform(-3.0, 6.0)
+        offset = rng.normal(size=3) * 10.0 ** rng.uniform(0.0, 6.0) if rng.random() < 0.5 else 0.0
+        raw = offset + scale * (base - 0.5) @ _rotation(rng).T
+        radius = 0.1 * scale
+        truth = Truth(raw)
+        c = raw.mean(axis=0)
+        dirs = rng.normal(size=(npts + 2 * nseg, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        p = c + dirs * (rng.uniform(0.0, 1.0, len(dirs)) * scale)[:, None]
+        p = p + dirs * (rng.uniform(-0.5, 2.0, len(dirs)) * radius - truth(p))[:, None]
+        rec = run_case(raw, radius, p[:npts], p[npts : npts + nseg], p[npts + nseg :])
+        rec.update(case=f"grid{k}", scale=scale)
+        out.append(rec)
+    return out
+
+
 def plate(rng: np.random.Generator, npts: int) -> list[dict[str, Any]]:
     xy = rng.uniform(0.0, 10.0, (30, 2))
     raw = np.column_stack([xy, np.where(np.arange(30) % 2 == 0, 0.0, 1e-9)])
@@ -288,6 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cubes", type=int, default=15)
     ap.add_argument("--random", type=int, default=200)
+    ap.add_argument("--grids", type=int, default=50)
     ap.add_argument("--points", type=int, default=2000, help="probe points per polytope")
     ap.add_argument("--segments", type=int, default=300, help="segments per polytope")
     ap.add_argument("--seed", type=int, default=0)
@@ -300,6 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = {
         "cubes": cubes(rng, args.cubes, args.points, args.segments),
         "random": random_polytopes(rng, args.random, args.points // 4, args.segments // 3),
+        "grids": grids(rng, args.grids, args.points // 4, args.segments // 3),
         "plate": plate(rng, 20000),
     }
     sums = [summary(k, v) for k, v in runs.items()]

@@ -62,9 +62,9 @@ Self-check
 ----------
 :func:`check_hull_faces` runs after every construction and raises
 :class:`HullSelfCheckError` (never an ``assert``) if a loop is not strictly
-convex or does not wind once, if a loop vertex lies more than ``tau`` inside
-its face's plane, or if an input point lies outside a face plane by more
-than rounding.
+convex or does not wind once, if a loop vertex lies more than ``4 tau``
+inside its face's plane (:data:`DEPTH_OVER_TOL`), or if an input point lies
+outside a face plane by more than rounding.
 """
 
 from __future__ import annotations
@@ -96,6 +96,12 @@ MIN_RELATIVE_WIDTH = 1e-6
 #: The width must also be this many merge tolerances (matters only where the
 #: rounding floor ``8 eps M`` exceeds ``MERGE_TOL_REL * D``).
 WIDTH_OVER_TOL = 1000.0
+
+#: A loop corner may lie up to this many ``tau`` below its face's plane: ``tau``
+#: from the merge itself, and up to about ``1.5 tau`` more where the plane is
+#: raised to a point removed in steps 3 or 6 (within ``tau`` of a kept point,
+#: or of the chord of two kept corners); the self-check allows 4.
+DEPTH_OVER_TOL = 4.0
 
 #: Rounding floor of the merge tolerance, in units of ``eps * max |x|``.
 ULP_FACTOR = 8.0
@@ -151,8 +157,9 @@ class HullFaces:
     vertices : numpy.ndarray, shape (V, d)
         The hull's extreme points (the corners of the loops), in input order.
     tol : float
-        The distance tolerance ``tau`` of the construction, m: every loop
-        vertex lies within ``tau`` of its face's plane.
+        The distance tolerance ``tau`` of the construction, m: the merge puts
+        no loop vertex more than ``tau`` off its face's plane (the self-check
+        allows ``DEPTH_OVER_TOL * tau``, see there).
     """
 
     normals: np.ndarray
@@ -488,10 +495,11 @@ def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:
     * every normal is finite and of unit length;
     * 3D: every loop has at least 3 corners, turns strictly left at each one
       seen from outside, ``n . ((v1 - v0) x (v2 - v1)) > 0``, and its turning
-      angles add up to ``2 pi`` (it winds once: a simple convex polygon);
+      angles (edges projected on the face plane, as the kernels' inside test
+      sees them) add up to ``2 pi`` (it winds once: a simple convex polygon);
       2D: every edge turns left into the next one;
     * every loop corner lies on or below its face's plane by at most
-      ``tau + s``: ``-s <= b_f - n_f . v <= tau + s``;
+      ``4 tau + s``: ``-s <= b_f - n_f . v <= DEPTH_OVER_TOL tau + s``;
     * every input point lies inside every face's half-space up to ``s``.
 
     Parameters
@@ -528,12 +536,12 @@ def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:
     cat = np.concatenate(loops)
     face = np.repeat(np.arange(len(loops)), lens)
     depth = off[face] - np.einsum("ij,ij->i", v[cat], nrm[face])
-    bad = (depth < -slack) | (depth > tau + slack)
+    bad = (depth < -slack) | (depth > DEPTH_OVER_TOL * tau + slack)
     if np.any(bad):
         f = int(face[np.argmax(bad)])
         raise HullSelfCheckError(
             f"face {f}: a corner lies {float(depth[face == f].max()):.3g} below its plane "
-            f"(tolerance {tau:.3g})"
+            f"(tolerance {DEPTH_OVER_TOL:g} x {tau:.3g})"
         )
     if d == 3:
         ends = np.cumsum(lens)
@@ -541,6 +549,7 @@ def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:
         nxt = np.arange(1, cat.size + 1)
         nxt[ends - 1] = starts
         e = v[cat[nxt]] - v[cat]  # edge leaving each corner
+        e -= np.einsum("ij,ij->i", e, nrm[face])[:, None] * nrm[face]  # projected on the plane
         e2 = e[nxt]  # the next edge
         turn = np.einsum("ij,ij->i", _cross(e, e2), nrm[face])
         if not np.all(turn > 0.0):
