@@ -400,3 +400,42 @@ def test_random_noisy_polytopes_agree_with_independent_distance(
     assert not np.any(~sf & (dmin - step / 2 > radius + tol))
     for i in np.flatnonzero(~sf):
         assert cc.first_hit(a[i], b[i]) is not None
+
+
+def grid_cube(rng: np.random.Generator, m: int, noise: float) -> np.ndarray:
+    """A rotated unit cube whose faces carry an m x m grid of points, with relative noise."""
+    g = np.linspace(0.0, 1.0, m)
+    gx, gy = np.meshgrid(g, g)
+    f = np.column_stack([gx.ravel(), gy.ravel()])
+    base = np.vstack([np.insert(f, ax, v, axis=1) for ax in range(3) for v in (0.0, 1.0)])
+    base = base + rng.normal(size=base.shape) * noise
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    return (base - 0.5) @ (q * np.sign(np.diag(r))).T
+
+
+@PROPS
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    m=st.integers(2, 6),
+    log_noise=st.floats(-17.0, -8.0),
+    log_scale=st.sampled_from([-3.0, 0.0, 3.0]),
+    log_offset=st.sampled_from([None, 3.0, 6.0]),
+)
+def test_coplanar_grids_build_and_agree(
+    seed: int, m: int, log_noise: float, log_scale: float, log_offset: float | None
+) -> None:
+    """Faces sampled on grids (hundreds of nearly coplanar facets): no self-check failure, exact."""
+    rng = np.random.default_rng(seed)
+    scale = 10.0**log_scale
+    offset = 0.0 if log_offset is None else rng.normal(size=3) * 10.0**log_offset
+    raw = offset + scale * grid_cube(rng, m, 10.0**log_noise)
+    ob = Polyhedron(raw)
+    assert len(ob.hull.vertices) >= 8
+    radius = 0.1 * scale
+    p = probe_points(rng, raw, radius, 60)
+    want = true_sdf(raw, p)
+    tol = 4 * MERGE_TOL_REL * scale * math.sqrt(3) + 1e3 * np.finfo(float).eps * float(
+        np.abs(raw).max()
+    )
+    assert np.abs(checker(ob, radius).distance(p) - want).max() <= tol
+    assert np.abs(reference.signed_distance(ob, p) - want).max() <= tol
