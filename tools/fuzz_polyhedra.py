@@ -20,6 +20,11 @@ Issue 6, section 1.  Four campaigns, all seeded (deterministic):
     The issue's plate: 30 points at z = 0 and z = 1e-9 over a 10 m square,
     20,000 points within 0.3 m of it, ``R = 1``.
 
+``--city N`` (optional)
+    Plans N seeds (``--planner``, default ``rrt-connect``) through a 3 x 3
+    block of 20 x 20 x 40 m buildings whose face centres are lifted by
+    1e-12 x 20 m and counts the paths that enter a building.
+
 Truth: the hull of the *raw* points by this script's own qhull call and
 closed-form point-triangle (2D: point-segment) distances.  A point is
 *wrongly free* when the checker says free and the truth is ``< R - tol``; a
@@ -287,6 +292,59 @@ def plate(rng: np.random.Generator, npts: int) -> list[dict[str, Any]]:
     return [rec]
 
 
+def city(planner: str, seeds: int) -> dict[str, Any]:
+    """Plan through a 3 x 3 block of 20 m buildings whose face centres are lifted by 1e-12 x 20 m.
+
+    Every path is checked against the truth: a segment collides when one of
+    201 samples along it is nearer than ``R - tol`` to a building.
+    """
+    from sampling import plan
+    from trajopt.world.scene import scene_from_dict
+
+    radius, edge, gap = 1.0, 20.0, 6.0
+    obstacles, raws = [], []
+    for i in range(3):
+        for j in range(3):
+            origin = np.array([30.0 + i * (edge + gap), 30.0 + j * (edge + gap), 0.0])
+            size = np.array([edge, edge, 2 * edge])
+            normal = np.sign(CENTRES - 0.5)
+            raw = origin + np.vstack([CUBE, CENTRES + normal * 1e-12]) * size
+            raws.append(raw)
+            obstacles.append({"polyhedron": {"vertices": raw.tolist()}})
+    doc = {
+        "version": 1,
+        "name": "lifted-city",
+        "bounds": {"min": [0, 0, 0], "max": [140, 140, 30]},
+        "start": [10, 10, 10],
+        "goal": [130, 130, 10],
+        "vehicle": {"radius": radius},
+        "obstacles": obstacles,
+    }
+    scene = scene_from_dict(doc)
+    truths = [Truth(r) for r in raws]
+    s = np.linspace(0.0, 1.0, 201)
+    colliding, solved = 0, 0
+    worst = np.inf
+    for seed in range(seeds):
+        res = plan(scene, planner=planner, seed=seed, budget=5.0)
+        if res.path is None:
+            continue
+        solved += 1
+        w = res.path.waypoints
+        samp = (w[:-1, None, :] + s[None, :, None] * (w[1:] - w[:-1])[:, None, :]).reshape(-1, 3)
+        dmin = min(float(t(samp).min()) for t in truths)
+        worst = min(worst, dmin)
+        colliding += dmin < radius - 1e-6
+    return {
+        "planner": planner,
+        "seeds": seeds,
+        "solved": solved,
+        "colliding_paths": colliding,
+        "min_clearance_to_buildings": worst,
+        "radius": radius,
+    }
+
+
 def summary(name: str, recs: list[dict[str, Any]]) -> dict[str, Any]:
     ok = [r for r in recs if not r["refused"]]
 
@@ -326,6 +384,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--points", type=int, default=2000, help="probe points per polytope")
     ap.add_argument("--segments", type=int, default=300, help="segments per polytope")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--city",
+        type=int,
+        default=0,
+        help="also plan through a lifted-face city with this many seeds",
+    )
+    ap.add_argument("--planner", default="rrt-connect", help="planner of --city")
     ap.add_argument("--json", help="write every case and the summaries here")
     args = ap.parse_args(argv)
     import trajopt
@@ -353,9 +418,15 @@ def main(argv: list[str] | None = None) -> int:
     for r in runs["plate"]:
         if r["refused"]:
             print("plate refused:", r["reason"])
+    city_rec = None
+    if args.city:
+        city_rec = city(args.planner, args.city)
+        print("city:", json.dumps(city_rec))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"summary": sums, "cases": runs}, fh, indent=1, default=float)
+            json.dump(
+                {"summary": sums, "cases": runs, "city": city_rec}, fh, indent=1, default=float
+            )
     return 0
 
 
