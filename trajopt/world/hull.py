@@ -12,7 +12,7 @@ Construction (3D)
 1. The points are centred on their bounding-box centre ``c`` and handed to
    qhull (``scipy.spatial.ConvexHull``; triangulated facets, their planes and
    adjacency).  The hull diameter ``D`` (largest distance between two hull
-   vertices) and the magnitude ``M = max |x_i|`` of the coordinates fix the
+   vertices; exact up to 4,096 of them, see :func:`_diameter`) and the magnitude ``M = max |x_i|`` of the coordinates fix the
    distance tolerance
 
    .. math:: \\tau = \\max(\\mathrm{tol} \\cdot D,\\; 8 \\varepsilon M),
@@ -25,9 +25,10 @@ Construction (3D)
    ``max(MIN_RELATIVE_WIDTH * D, 1000 * tau)``, i.e. ``w / D >= 1e-6`` at the
    default tolerance; otherwise :class:`FlatHullError` (a ``ValueError``).
    ``w`` is bracketed by the facet-normal width ``w_f`` (an upper bound)
-   and ``4 V / (pi D^2)`` (a lower bound: a convex body of width ``w`` lies
-   in a slab of that width and its projection onto the slab's plane is a
-   set of diameter ``<= D``, whose area is at most ``pi D^2 / 4``); only when
+   and ``4 V / (pi L^2)`` (a lower bound, ``L >= D`` the bounding-box
+   diagonal: a convex body of width ``w`` lies in a slab of that width and
+   its projection onto the slab's plane is a set of diameter ``<= D``, whose
+   area is at most ``pi D^2 / 4``); only when
    the threshold falls between the two is ``w`` computed exactly, as the
    minimum over the facet normals and the normals ``e_i x e_j`` of all pairs
    of edges (the minimum width of a polytope is attained at one of them).
@@ -193,15 +194,43 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
-def _diameter(p: np.ndarray) -> float:
-    """Largest distance between two rows of ``p`` (blockwise, O(m) memory per block)."""
+def _pairwise_max(p: np.ndarray) -> float:
     best = 0.0
-    step = 512
+    step = max(1, (1 << 21) // max(1, p.shape[0]))
     for lo in range(0, p.shape[0], step):
         blk = p[lo : lo + step]
         d2 = ((blk[:, None, :] - p[None, :, :]) ** 2).sum(axis=2)
         best = max(best, float(d2.max()))
     return math.sqrt(best)
+
+
+def _diameter(p: np.ndarray) -> float:
+    """Largest distance between two rows of ``p``.
+
+    Exact up to :data:`_DIAMETER_EXACT_MAX` rows; above, the exact diameter of
+    the extreme points along 256 directions spread over the sphere (the
+    endpoints of the diameter are extreme along it, so this is within a
+    fraction of a percent below the true value).
+    """
+    if p.shape[0] <= _DIAMETER_EXACT_MAX:
+        return _pairwise_max(p)
+    d = p.shape[1]
+    k = np.arange(256) + 0.5
+    if d == 2:
+        a = np.pi * k / 256
+        u = np.stack([np.cos(a), np.sin(a)], axis=1)
+    else:  # Fibonacci sphere
+        z = 1.0 - 2.0 * k / 256
+        r = np.sqrt(1.0 - z * z)
+        a = np.pi * (3.0 - math.sqrt(5.0)) * k
+        u = np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
+    pr = p @ u.T
+    idx = np.union1d(pr.argmax(axis=0), pr.argmin(axis=0))
+    return _pairwise_max(p[idx])
+
+
+#: Hull vertices up to which the diameter is computed exactly (all pairs).
+_DIAMETER_EXACT_MAX = 4096
 
 
 def _dedupe(x: np.ndarray, idx: np.ndarray, tau: float) -> np.ndarray:
@@ -293,14 +322,15 @@ def _plane_bases(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, _cross(n, u)
 
 
-def _merge_3d(
-    x: np.ndarray, simplices: np.ndarray, equations: np.ndarray, tau: float
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Group qhull's triangles into faces: ``[(unit normal, loop of indices into x)]``."""
-    nrm = equations[:, :3] / np.linalg.norm(equations[:, :3], axis=1, keepdims=True)
-    off = -equations[:, 3]
-    a = x[simplices]  # (T, 3, 3)
-    area = np.linalg.norm(_cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+def _group_dense(
+    x: np.ndarray,
+    simplices: np.ndarray,
+    nrm: np.ndarray,
+    off: np.ndarray,
+    order: list[int],
+    tau: float,
+) -> np.ndarray:
+    """Seed grouping with the (T, V) vertex-plane table: fast for small hulls."""
     verts, local = np.unique(simplices, return_inverse=True)
     local = local.reshape(simplices.shape)
     near = np.abs(off[:, None] - nrm @ x[verts].T) <= 0.5 * tau  # (T, V)
@@ -310,10 +340,62 @@ def _merge_3d(
     group = np.full(n_t, -1, dtype=np.int64)
     if int(joins.sum()) == n_t:  # nothing to merge: every triangle is a face
         group[:] = np.arange(n_t)
+        return group
+    for s in order:
+        if group[s] < 0:
+            group[joins[s] & (group < 0)] = s
+    return group
+
+
+def _group_adjacent(
+    x: np.ndarray,
+    simplices: np.ndarray,
+    neighbors: np.ndarray,
+    nrm: np.ndarray,
+    off: np.ndarray,
+    order: list[int],
+    tau: float,
+) -> np.ndarray:
+    """Seed grouping grown over qhull's facet adjacency: O(T) memory for large hulls."""
+    group = np.full(len(simplices), -1, dtype=np.int64)
+    for s in order:
+        if group[s] >= 0:
+            continue
+        group[s] = s
+        frontier = np.array([s])
+        while frontier.size:
+            cand = np.unique(neighbors[frontier].ravel())
+            cand = cand[group[cand] < 0]
+            if not cand.size:
+                break
+            dev = np.abs(x[simplices[cand]] @ nrm[s] - off[s]).max(axis=1)
+            frontier = cand[(dev <= 0.5 * tau) & (nrm[cand] @ nrm[s] > 0.0)]
+            group[frontier] = s
+    return group
+
+
+#: Above this many triangles the merge grows faces over the adjacency instead
+#: of tabulating every vertex against every plane.
+_DENSE_MAX_FACETS = 1024
+
+
+def _merge_3d(
+    x: np.ndarray,
+    simplices: np.ndarray,
+    equations: np.ndarray,
+    neighbors: np.ndarray,
+    tau: float,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Group qhull's triangles into faces: ``[(unit normal, loop of indices into x)]``."""
+    nrm = equations[:, :3] / np.linalg.norm(equations[:, :3], axis=1, keepdims=True)
+    off = -equations[:, 3]
+    a = x[simplices]  # (T, 3, 3)
+    area = np.linalg.norm(_cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+    order = np.argsort(-area, kind="stable").tolist()
+    if len(simplices) <= _DENSE_MAX_FACETS:
+        group = _group_dense(x, simplices, nrm, off, order, tau)
     else:
-        for s in np.argsort(-area, kind="stable").tolist():
-            if group[s] < 0:
-                group[joins[s] & (group < 0)] = s
+        group = _group_adjacent(x, simplices, neighbors, nrm, off, order, tau)
     seeds, gid = np.unique(group, return_inverse=True)
     n_g = len(seeds)
     # face normal: the area-weighted mean of its triangles' normals
@@ -352,12 +434,18 @@ def _width_3d(
     Returns ``(width, exact)``; ``width < threshold`` iff the rule is broken.
     """
     p = x[verts]
-    proj = p @ hull.equations[:, :3].T
-    wf = float((proj.max(axis=0) - proj.min(axis=0)).min())
-    if wf < threshold:
-        return wf, False
-    lower = 4.0 * float(hull.volume) / (math.pi * diam * diam)
-    if lower >= threshold:
+    # lower bound first (cheap); the bounding-box diagonal bounds the diameter from above
+    box = float(np.linalg.norm(np.ptp(p, axis=0)))
+    lower = 4.0 * float(hull.volume) / (math.pi * box * box)
+    nrm = hull.equations[:, :3]
+    step = max(1, (1 << 22) // max(1, len(p)))
+    wf = math.inf
+    for lo in range(0, len(nrm), step):
+        proj = p @ nrm[lo : lo + step].T
+        wf = min(wf, float((proj.max(axis=0) - proj.min(axis=0)).min()))
+        if lower >= threshold:  # accepted whatever wf is: one block gives a value to report
+            return wf, False
+    if wf < threshold or lower >= threshold:
         return wf, False
     s = hull.simplices
     edges = np.unique(
@@ -465,25 +553,32 @@ def convex_hull_faces(
         raw_loops = [np.array([a, b], dtype=np.int64) for a, b in zip(loop2, ends, strict=True)]
     else:
         keep = _dedupe(x, verts, tau)
-        simplices, equations = hull.simplices, hull.equations
+        simplices, equations, neighbors = hull.simplices, hull.equations, hull.neighbors
         if len(keep) < len(verts):
             h2 = _qhull(x[keep])
-            simplices, equations = keep[h2.simplices], h2.equations
+            simplices, equations, neighbors = keep[h2.simplices], h2.equations, h2.neighbors
         for _ in range(16):
-            faces = _merge_3d(x, simplices, equations, tau)
-            used = np.unique(np.concatenate([lp for _, lp in faces])) if faces else keep[:0]
-            if len(used) == len(keep) or len(used) < 4:
+            faces = _merge_3d(x, simplices, equations, neighbors, tau)
+            if len(faces) < 4:
+                raise HullSelfCheckError(f"only {len(faces)} faces left after merging")
+            used = np.unique(np.concatenate([lp for _, lp in faces]))
+            if len(used) == len(keep):
                 break
             keep = used
             h2 = _qhull(x[keep])
-            simplices, equations = keep[h2.simplices], h2.equations
+            simplices, equations, neighbors = keep[h2.simplices], h2.equations, h2.neighbors
         normals = np.array([n for n, _ in faces], dtype=float).reshape(-1, 3)
         raw_loops = [lp for _, lp in faces]
     used = np.unique(np.concatenate(raw_loops))
     loops = tuple(np.searchsorted(used, lp).astype(np.int64) for lp in raw_loops)
-    offsets = (pts @ normals.T).max(axis=0)
+    # the support values over all points: attained at qhull's vertices or coplanar points
+    cand = pts[np.union1d(verts, np.asarray(hull.coplanar, dtype=np.int64).reshape(-1, 3)[:, 0])]
+    step = max(1, (1 << 22) // len(cand))
+    offsets = np.concatenate(
+        [(cand @ normals[lo : lo + step].T).max(axis=0) for lo in range(0, len(normals), step)]
+    )
     faces_out = HullFaces(normals, offsets, loops, pts[used].copy(), tau)
-    check_hull_faces(faces_out, pts)
+    check_hull_faces(faces_out, cand)
     return faces_out
 
 
@@ -568,6 +663,10 @@ def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:
             c = v[succ.get(int(lp[1]), int(lp[0]))]
             if _cross2(b[0] - a[0], b[1] - a[1], c[0] - b[0], c[1] - b[1]) <= 0.0:
                 raise HullSelfCheckError("polygon is not strictly convex counter-clockwise")
-    out = (pts @ nrm.T - off).max()
+    step = max(1, (1 << 22) // max(1, len(pts)))
+    out = max(
+        float((pts @ nrm[lo : lo + step].T - off[lo : lo + step]).max())
+        for lo in range(0, len(nrm), step)
+    )
     if out > slack:
         raise HullSelfCheckError(f"an input point lies {float(out):.3g} outside a face plane")
