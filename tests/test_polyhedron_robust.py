@@ -439,3 +439,25 @@ def test_coplanar_grids_build_and_agree(
     )
     assert np.abs(checker(ob, radius).distance(p) - want).max() <= tol
     assert np.abs(reference.signed_distance(ob, p) - want).max() <= tol
+
+
+@pytest.mark.parametrize("dense_max", [0, 10**6])
+def test_large_hull_merge_paths_agree(monkeypatch: pytest.MonkeyPatch, dense_max: int) -> None:
+    """The adjacency-grown merge (large hulls) and the tabulated one give the same faces."""
+    import trajopt.world.hull as hull_mod
+
+    rng = np.random.default_rng(3)
+    raw = 50.0 * grid_cube(rng, 5, 1e-13) + 1e3
+    ref = convex_hull_faces(raw)
+    monkeypatch.setattr(hull_mod, "_DENSE_MAX_FACETS", dense_max)
+    got = convex_hull_faces(raw)
+    assert len(got.loops) == len(ref.loops) == 6
+    np.testing.assert_array_equal(got.vertices, ref.vertices)
+    key = lambda h: sorted(tuple(np.round(n, 9)) for n in h.normals)  # noqa: E731
+    assert key(got) == key(ref)
+    # a round hull well above the dense limit builds and is exact
+    p = rng.normal(size=(800, 3))
+    p = 10.0 * p / np.linalg.norm(p, axis=1, keepdims=True)
+    ob = Polyhedron(p)
+    q = probe_points(rng, p, 1.0, 40)
+    assert np.abs(checker(ob, 1.0).distance(q) - true_sdf(p, q)).max() <= 1e-9
