@@ -93,6 +93,7 @@ _HULLS: dict[int, _RefHull] = {}
 
 
 def _ref_hull(ob: Polyhedron) -> _RefHull:
+    """The reference's own qhull of ``ob.points``, computed once per obstacle object."""
     key = id(ob)
     h = _HULLS.get(key)
     if h is not None:
@@ -111,8 +112,11 @@ def _ref_hull(ob: Polyhedron) -> _RefHull:
         offsets=eq[:, d] / scale,
         tri=hull.points[hull.simplices],
     )
+    try:
+        weakref.finalize(ob, _HULLS.pop, key, None)
+    except TypeError:  # not weakly referenceable (a subclass with __slots__): no cache
+        return h
     _HULLS[key] = h
-    weakref.finalize(ob, _HULLS.pop, key, None)
     return h
 
 
