@@ -397,7 +397,7 @@ CASES = [
         "goal-in-static-obstacle",
     ),
     (
-        e2((("obstacles", 2, "polygon", "vertices"), [[90, 90], [100, 90], [100, 100], [90, 100]])),
+        e2((("obstacles", 2, "polygon", "vertices"), [[90, 90], [100, 90], [100, 100]])),
         "goal: inside obstacles[2] (polygon) inflated by vehicle.radius + margin = 0.0, got [99, 99]",
         "goal-in-polygon-2d",
     ),
