@@ -44,6 +44,18 @@ def _kernels() -> ModuleType:
     return importlib.import_module("trajopt.world.kernels")
 
 
+def _writable(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous, writable float64 array (a copy only when needed).
+
+    numba compiles one specialisation per argument type, and read-only or
+    non-contiguous arrays are other types: normalising here keeps every
+    kernel at one specialisation whatever the caller passes.
+    """
+    if a.flags.c_contiguous and a.flags.writeable and a.dtype == np.float64:
+        return a
+    return np.array(a, dtype=np.float64, order="C")
+
+
 @dataclass(frozen=True)
 class Hit:
     """First collision along a segment.
@@ -265,7 +277,7 @@ class CollisionChecker:
             )
         if not np.all(np.isfinite(a)):
             raise InvalidParameterError(f"{name}: must be finite")
-        return np.ascontiguousarray(a), single
+        return _writable(a), single
 
     @staticmethod
     def _times(t: Any, n: int, name: str) -> np.ndarray:
@@ -280,7 +292,7 @@ class CollisionChecker:
             )
         if not np.all(np.isfinite(a)):
             raise InvalidParameterError(f"{name}: must be finite")
-        return np.ascontiguousarray(a)
+        return _writable(a)
 
     def _segments(
         self, a: Any, b: Any, t0: Any, t1: Any

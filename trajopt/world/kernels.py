@@ -75,11 +75,38 @@ b - v t1`` is again a straight segment, so the same test is exact in
 space-time.  Balls use the closed form (point-segment distance).
 ``first_hit`` bisects the single crossing of ``phi = R`` on ``[0, s_in]``.
 
-Implementation note: helpers that allocate nothing are compiled with
-``_nrt=False`` (no reference counting).  With reference counting every access
-to an array of the ``data`` tuple inside a called function costs an atomic
+Implementation notes
+--------------------
+Nothing here allocates, and everything is compiled with ``_nrt=False`` (no
+reference counting).  With reference counting every access to an array of
+the ``data`` tuple inside a called function costs an atomic
 increment/decrement pair, which made each narrow-phase call about ten times
 slower than the arithmetic it performs.
+
+Compile time (a first run compiles everything a command needs; numba's cache
+makes later runs load it instead) is governed by three rules:
+
+* Few compiled functions (``_kernel``): numba emits and optimises the
+  machine code of every function a compiled function calls *again* inside
+  it, so each dispatcher boundary costs the compile time of everything below
+  it.  The compiled kernels are :func:`_sdf`, :func:`_point_free`,
+  :func:`_candidate`, :func:`_segment_core`, :func:`_near`,
+  :func:`_nearest` and the batch entry points; every other helper
+  (``_inline``) is inlined into its caller at numba IR level and compiles as
+  part of it -- which costs compile time per call site, so a helper of some
+  size has one call site (e.g. :func:`_point_free` tests its candidates in
+  one loop).
+* One specialisation per function: numba compiles a function again for
+  every distinct tuple of argument types, and read-only arrays,
+  non-contiguous arrays and literal constants are distinct types.  The
+  ``data`` arrays are always read-only C arrays, every other array argument
+  a writable C array (the checker normalises its inputs).
+* Compile-time options ``first`` and ``brute`` are passed as ``None`` (off)
+  or ``True``: numba removes the branches of an option that is ``None``
+  before typing them (``if first is not None:`` with a ``None`` argument is
+  dead code to numba), so the planners' kernels do not compile the
+  ``first_hit`` refinement or the brute-force loops that only
+  :func:`first_hit_batch` and the tests use.
 """
 
 from __future__ import annotations
@@ -158,6 +185,14 @@ _MAX_ITEMS_PER_OBSTACLE = 32.0
 _PAD_REL = 1e-9
 
 
+#: A compiled kernel: its own machine code (cached), linked into its callers.
+_kernel = njit(cache=True, _nrt=False)
+#: A helper inlined into its callers at numba IR level: no compilation of its
+#: own (compiling a kernel re-optimises and re-emits the code of every kernel it
+#: calls, so each dispatcher boundary costs compile time).
+_inline = njit(cache=True, _nrt=False, inline="always")
+
+
 @intrinsic
 def _scratch(typingctx, n):
     """A float64 array of length ``n <= 3`` in the caller's stack frame.
@@ -188,7 +223,7 @@ def _scratch(typingctx, n):
 # ---------------------------------------------------------------------------
 # Narrow phase: signed distance of one obstacle.
 # ---------------------------------------------------------------------------
-@njit(cache=True, _nrt=False)
+@_inline
 def _seg_dist2(q, ea, eb, e):
     """Squared distance from ``q`` to segment ``e`` and its parameter."""
     d = q.shape[0]
@@ -212,7 +247,7 @@ def _seg_dist2(q, ea, eb, e):
     return dd, s
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def _sdf(data, i, q, g):
     """Signed distance from ``q`` (obstacle frame at t = 0) to obstacle ``i``.
 
@@ -380,7 +415,7 @@ def _sdf(data, i, q, g):
     return dist
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _poly_val(data, i, x0, x1, x2, d):
     """Polytope signed distance at ``(x0, x1[, x2])`` without gradient (no allocation)."""
     fn = data[D_FACE_N]
@@ -464,7 +499,7 @@ def _poly_val(data, i, x0, x1, x2, d):
     return math.sqrt(best2)
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _sdf_val(data, i, p, t):
     """Signed distance (no gradient) from ``p`` at time ``t`` to obstacle ``i``."""
     kind = data[D_KIND][i]
@@ -511,7 +546,7 @@ def _sdf_val(data, i, p, t):
     return _poly_val(data, i, x0, x1, x2, d)
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _box_lb(data, i, q):
     """Lower bound of obstacle ``i``'s signed distance at ``q``.
 
@@ -533,7 +568,7 @@ def _box_lb(data, i, q):
     return -np.inf
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _in_ibox(data, i, p, t):
     """True when ``p - v t`` lies in the inflated bounding box of obstacle ``i``."""
     lo = data[D_ILO]
@@ -549,7 +584,7 @@ def _in_ibox(data, i, p, t):
 # ---------------------------------------------------------------------------
 # Grid helpers.
 # ---------------------------------------------------------------------------
-@njit(cache=True, _nrt=False)
+@_inline
 def _cidx(x, lo, inv, n):
     """Cell index of coordinate ``x``: ``floor((x - lo) / h)`` clamped to ``[0, n)``.
 
@@ -567,7 +602,7 @@ def _cidx(x, lo, inv, n):
     return ci
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _inside_bounds(data, p):
     bmin = data[D_BMIN]
     bmax = data[D_BMAX]
@@ -582,7 +617,7 @@ def _inside_bounds(data, p):
     return True
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _box_cells(data, p, r):
     """Cell ranges of the query box ``[p - r, p + r]``.
 
@@ -619,48 +654,57 @@ def _box_cells(data, p, r):
 # ---------------------------------------------------------------------------
 # Point queries.
 # ---------------------------------------------------------------------------
-@njit(cache=True, _nrt=False)
+@_kernel
 def _point_free(data, p, t, brute):
+    """Point query; ``brute`` ``None`` (the grid) or ``True`` (every obstacle, tests).
+
+    The candidates -- the moving obstacles (at time ``t``), then the static
+    ones (at 0): all of them, or the list of the grid cell containing ``p``
+    (none when ``p`` is outside the grid box) -- are tested in one loop, so the
+    obstacle test is compiled once.
+    """
     if not _inside_bounds(data, p):
         return False
     R = data[D_SCAL][0]
     mov = data[D_MOVING]
-    for jj in range(mov.shape[0]):
-        j = mov[jj]
-        if _in_ibox(data, j, p, t) and _sdf_val(data, j, p, t) < R:
-            return False
-    st = data[D_STATIC]
-    if st.shape[0] == 0:
-        return True
-    if brute:
-        for jj in range(st.shape[0]):
-            j = st[jj]
-            if _in_ibox(data, j, p, 0.0) and _sdf_val(data, j, p, 0.0) < R:
-                return False
-        return True
-    d = p.shape[0]
-    glo = data[D_GLO]
-    ghi = data[D_GHI]
-    gs = data[D_GSHAPE]
-    inv = data[D_SCAL][2]
-    lin = 0
-    for k in range(3):
-        ck = 0
-        if k < d:
-            if p[k] < glo[k] or p[k] > ghi[k]:
-                return True
-            ck = _cidx(p[k], glo[k], inv, gs[k])
-        lin = lin * gs[k] + ck
-    ptr = data[D_CELL_PTR]
-    items = data[D_CELL_ITEMS]
-    for it in range(ptr[lin], ptr[lin + 1]):
-        j = items[it]
-        if _in_ibox(data, j, p, 0.0) and _sdf_val(data, j, p, 0.0) < R:
+    nm = mov.shape[0]
+    src = data[D_STATIC]
+    s0 = 0
+    s1 = src.shape[0]
+    if brute is None and s1 > 0:
+        d = p.shape[0]
+        glo = data[D_GLO]
+        ghi = data[D_GHI]
+        gs = data[D_GSHAPE]
+        inv = data[D_SCAL][2]
+        lin = 0
+        outside = False
+        for k in range(3):
+            ck = 0
+            if k < d:
+                if p[k] < glo[k] or p[k] > ghi[k]:
+                    outside = True
+                ck = _cidx(p[k], glo[k], inv, gs[k])
+            lin = lin * gs[k] + ck
+        src = data[D_CELL_ITEMS]
+        s1 = 0
+        if not outside:
+            ptr = data[D_CELL_PTR]
+            s0 = ptr[lin]
+            s1 = ptr[lin + 1]
+    for c in range(nm + s1 - s0):
+        if c < nm:
+            j = mov[c]
+            tj = t
+        else:
+            j = src[s0 + c - nm]
+            tj = 0.0
+        if _in_ibox(data, j, p, tj) and _sdf_val(data, j, p, tj) < R:
             return False
     return True
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def point_free_nb(data, p, t):
     """True when a sphere of radius ``R`` centred at ``p`` at time ``t`` is free.
 
@@ -676,10 +720,10 @@ def point_free_nb(data, p, t):
     t : float
         Time, s (0.0 for static scenes).
     """
-    return _point_free(data, p, t, False)
+    return _point_free(data, p, t, None)
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def _nearest(data, p, t, gout, q, g, brute):
     """Nearest signed distance; its gradient into ``gout``; ``q``, ``g`` scratch (d,)."""
     d = p.shape[0]
@@ -702,7 +746,7 @@ def _nearest(data, p, t, gout, q, g, brute):
     st = data[D_STATIC]
     if st.shape[0] == 0:
         return best
-    if brute:
+    if brute is not None:
         for jj in range(st.shape[0]):
             j = st[jj]
             if _box_lb(data, j, p) >= best:
@@ -779,7 +823,7 @@ def _nearest(data, p, t, gout, q, g, brute):
         r = best if best < np.inf else 2.0 * r
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def distance_nb(data, p, t, grad_out):
     """Exact signed distance from ``p`` at time ``t`` to the nearest obstacle.
 
@@ -798,10 +842,10 @@ def distance_nb(data, p, t, grad_out):
         distance.
     """
     d = p.shape[0]
-    return _nearest(data, p, t, grad_out, _scratch(d), _scratch(d), False)
+    return _nearest(data, p, t, grad_out, _scratch(d), _scratch(d), None)
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _near_add(data, j, q, r, g, n, idx_out, dist_out, grad_out):
     """Append obstacle ``j`` when its signed distance at ``q`` is ``< r``."""
     if _box_lb(data, j, q) >= r:
@@ -816,7 +860,7 @@ def _near_add(data, j, q, r, g, n, idx_out, dist_out, grad_out):
     return n
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def _near(data, p, t, r, idx_out, dist_out, grad_out, q, g, brute):
     d = p.shape[0]
     cap = idx_out.shape[0]
@@ -833,7 +877,7 @@ def _near(data, p, t, r, idx_out, dist_out, grad_out, q, g, brute):
     st = data[D_STATIC]
     if st.shape[0] == 0:
         return n
-    if brute:
+    if brute is not None:
         for jj in range(st.shape[0]):
             if n >= cap:
                 return n
@@ -864,7 +908,7 @@ def _near(data, p, t, r, idx_out, dist_out, grad_out, q, g, brute):
     return n
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def obstacles_near_nb(data, p, t, r, idx_out, dist_out, grad_out):
     """Obstacles whose signed distance from ``p`` at time ``t`` is ``< r``.
 
@@ -889,13 +933,13 @@ def obstacles_near_nb(data, p, t, r, idx_out, dist_out, grad_out):
         Number of entries written (``<= k``).
     """
     d = p.shape[0]
-    return _near(data, p, t, r, idx_out, dist_out, grad_out, _scratch(d), _scratch(d), False)
+    return _near(data, p, t, r, idx_out, dist_out, grad_out, _scratch(d), _scratch(d), None)
 
 
 # ---------------------------------------------------------------------------
 # Segment queries.
 # ---------------------------------------------------------------------------
-@njit(cache=True, _nrt=False)
+@_inline
 def _phi(data, i, a0, dv, s, q, g):
     """Signed distance and directional slope at ``x(s) = a0 + s dv``."""
     d = a0.shape[0]
@@ -908,7 +952,7 @@ def _phi(data, i, a0, dv, s, q, g):
     return f, m
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _seg_test(data, i, a0, dv, smax, R, q, g):
     """Does ``phi(s) = sdf_i(a0 + s dv)`` drop below ``R`` on ``[0, smax]``?
 
@@ -978,7 +1022,7 @@ def _seg_test(data, i, a0, dv, smax, R, q, g):
     return UNSURE, lo
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _entry(data, i, a0, dv, s_in, R, q, g):
     """Bisect the single crossing of ``phi = R`` on ``[0, s_in]`` (phi(s_in) < R).
 
@@ -1003,7 +1047,7 @@ def _entry(data, i, a0, dv, s_in, R, q, g):
     return hi
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _seg_bbox_meets(data, i, a0, dv, smax):
     """Does the bounding box of ``a0 + [0, smax] dv`` meet ``i``'s inflated box?"""
     lo = data[D_ILO]
@@ -1018,7 +1062,7 @@ def _seg_bbox_meets(data, i, a0, dv, smax):
     return True
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def _candidate(data, j, a0, dv, smax, R, q, g, first):
     """Segment test of one obstacle; returns ``(collides, s)``.
 
@@ -1029,12 +1073,12 @@ def _candidate(data, j, a0, dv, smax, R, q, g, first):
     st, s = _seg_test(data, j, a0, dv, smax, R, q, g)
     if st == FREE:
         return False, 0.0
-    if first and st == HIT:
+    if first is not None and st == HIT:
         s = _entry(data, j, a0, dv, s, R, q, g)
     return True, s
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _bounds_exit(data, a, b):
     """First ``s`` in [0, 1] where ``a + s (b - a)`` violates bounds/altitude, else inf."""
     if not _inside_bounds(data, a):
@@ -1061,7 +1105,7 @@ def _bounds_exit(data, a, b):
     return s_out
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _piece_cells(data, a, dv, s1, s2):
     """Cell ranges of the bounding box of the piece ``a + [s1, s2] dv``."""
     d = a.shape[0]
@@ -1085,7 +1129,7 @@ def _piece_cells(data, a, dv, s1, s2):
     return lo0, hi0, lo1, hi1, lo2, hi2
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
     """Swept-sphere test of ``a -> b`` with times ``t0 -> t1``.
 
@@ -1100,7 +1144,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
     best_i = NO_HIT
     sb = _bounds_exit(data, a, b)
     if sb <= 1.0:
-        if not first or sb <= 0.0:
+        if first is None or sb <= 0.0:
             return sb, BOUNDS_HIT
         best_s = sb
         best_i = BOUNDS_HIT
@@ -1115,7 +1159,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
             dv[k] = (b[k] - a[k]) - vel[j, k] * dt
         hit, s = _candidate(data, j, a0, dv, smax, R, q, g, first)
         if hit:
-            if not first:
+            if first is None:
                 return s, j
             if s < best_s or (s == best_s and best_i == BOUNDS_HIT):
                 best_s = s
@@ -1129,12 +1173,12 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
     for k in range(d):
         a0[k] = a[k]
         dv[k] = b[k] - a[k]
-    if brute:
+    if brute is not None:
         for jj in range(st.shape[0]):
             j = st[jj]
             hit, s = _candidate(data, j, a0, dv, smax, R, q, g, first)
             if hit:
-                if not first:
+                if first is None:
                     return s, j
                 if s < best_s or (s == best_s and best_i == BOUNDS_HIT):
                     best_s = s
@@ -1231,7 +1275,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
                             continue  # already met in the previous piece
                         hit, s = _candidate(data, j, a0, dv, smax, R, q, g, first)
                         if hit:
-                            if not first:
+                            if first is None:
                                 return s, j
                             if s < best_s or (s == best_s and best_i == BOUNDS_HIT):
                                 best_s = s
@@ -1245,7 +1289,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
     return best_s, best_i
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def segment_free_nb(data, a, b, t0, t1):
     """Exact swept-sphere test of the segment ``a -> b``.
 
@@ -1266,12 +1310,12 @@ def segment_free_nb(data, a, b, t0, t1):
     """
     d = a.shape[0]
     _s, idx = _segment_core(
-        data, a, b, t0, t1, False, False, _scratch(d), _scratch(d), _scratch(d), _scratch(d)
+        data, a, b, t0, t1, None, None, _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     )
     return idx == NO_HIT
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def first_hit_nb(data, a, b, t0, t1):
     """Smallest ``s`` in [0, 1] where the swept sphere collides.
 
@@ -1287,135 +1331,247 @@ def first_hit_nb(data, a, b, t0, t1):
     """
     d = a.shape[0]
     return _segment_core(
-        data, a, b, t0, t1, True, False, _scratch(d), _scratch(d), _scratch(d), _scratch(d)
+        data, a, b, t0, t1, True, None, _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     )
 
 
 # ---------------------------------------------------------------------------
-# Batch kernels (the Python API).  ``brute=True`` skips the grid (tests).
+# Batch kernels (the Python API).  Each query has a grid entry and a brute-force
+# entry (tests): the cores take ``brute`` as a compile-time constant, so the
+# grid entries share their specialisation with the planners' loops.  The
+# entries allocate nothing (outputs come from Python), so no entry needs the
+# reference-counting runtime.
 # ---------------------------------------------------------------------------
-@njit(cache=True)
-def is_free_batch(data, P, T, brute):
-    """``point_free`` for each row of ``P`` (n, d) at times ``T`` (n,)."""
-    n = P.shape[0]
-    out = np.empty(n, np.bool_)
-    for i in range(n):
-        out[i] = _point_free(data, P[i], T[i], brute)
-    return out
+@_kernel
+def _is_free_grid(data, P, T, out):
+    for i in range(P.shape[0]):
+        out[i] = _point_free(data, P[i], T[i], None)
 
 
-@njit(cache=True)
-def distance_batch(data, P, T, G, brute):
-    """Nearest signed distance for each row of ``P``; gradients into ``G`` (n, d)."""
-    n = P.shape[0]
+@_kernel
+def _is_free_brute(data, P, T, out):
+    for i in range(P.shape[0]):
+        out[i] = _point_free(data, P[i], T[i], True)
+
+
+@_kernel
+def _distance_grid(data, P, T, G, out):
     d = P.shape[1]
-    out = np.empty(n)
-    q = np.empty(d)
-    g = np.empty(d)
-    for i in range(n):
-        out[i] = _nearest(data, P[i], T[i], G[i], q, g, brute)
-    return out
+    q = _scratch(d)
+    g = _scratch(d)
+    for i in range(P.shape[0]):
+        out[i] = _nearest(data, P[i], T[i], G[i], q, g, None)
 
 
-@njit(cache=True)
-def segment_free_batch(data, A, B, T0, T1, brute):
-    """``segment_free`` for each pair of rows of ``A``, ``B`` (n, d)."""
-    n = A.shape[0]
-    out = np.empty(n, np.bool_)
-    w = np.empty((4, A.shape[1]))
-    for i in range(n):
-        _s, idx = _segment_core(
-            data, A[i], B[i], T0[i], T1[i], False, brute, w[0], w[1], w[2], w[3]
-        )
+@_kernel
+def _distance_brute(data, P, T, G, out):
+    d = P.shape[1]
+    q = _scratch(d)
+    g = _scratch(d)
+    for i in range(P.shape[0]):
+        out[i] = _nearest(data, P[i], T[i], G[i], q, g, True)
+
+
+@_kernel
+def _segment_free_grid(data, A, B, T0, T1, out):
+    d = A.shape[1]
+    q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
+    for i in range(A.shape[0]):
+        _s, idx = _segment_core(data, A[i], B[i], T0[i], T1[i], None, None, q, g, a0, dv)
         out[i] = idx == NO_HIT
+
+
+@_kernel
+def _segment_free_brute(data, A, B, T0, T1, out):
+    d = A.shape[1]
+    q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
+    for i in range(A.shape[0]):
+        _s, idx = _segment_core(data, A[i], B[i], T0[i], T1[i], None, True, q, g, a0, dv)
+        out[i] = idx == NO_HIT
+
+
+@_kernel
+def _first_hit_grid(data, A, B, T0, T1, S, I):
+    d = A.shape[1]
+    q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
+    for i in range(A.shape[0]):
+        S[i], I[i] = _segment_core(data, A[i], B[i], T0[i], T1[i], True, None, q, g, a0, dv)
+
+
+@_kernel
+def _first_hit_brute(data, A, B, T0, T1, S, I):
+    d = A.shape[1]
+    q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
+    for i in range(A.shape[0]):
+        S[i], I[i] = _segment_core(data, A[i], B[i], T0[i], T1[i], True, True, q, g, a0, dv)
+
+
+@_kernel
+def _near_grid(data, p, t, r, idx, dist, grad):
+    d = p.shape[0]
+    return _near(data, p, t, r, idx, dist, grad, _scratch(d), _scratch(d), None)
+
+
+@_kernel
+def _near_brute(data, p, t, r, idx, dist, grad):
+    d = p.shape[0]
+    return _near(data, p, t, r, idx, dist, grad, _scratch(d), _scratch(d), True)
+
+
+@_kernel
+def _obstacle_sdf(data, i, P, T, G, out):
+    d = P.shape[1]
+    q = _scratch(d)
+    vel = data[D_VEL]
+    for r in range(P.shape[0]):
+        for k in range(d):
+            q[k] = P[r, k] - vel[i, k] * T[r]
+        out[r] = _sdf(data, i, q, G[r])
+
+
+def is_free_batch(data: tuple[Any, ...], P: np.ndarray, T: np.ndarray, brute: bool) -> np.ndarray:
+    """``point_free`` for each row of ``P`` (n, d) at times ``T`` (n,); bool (n,).
+
+    ``P``, ``T``: C-contiguous, writable float64 (the checker passes them so:
+    other layouts or read-only arrays would compile extra specialisations).
+    ``brute=True`` skips the grid (tests).
+    """
+    out = np.empty(P.shape[0], np.bool_)
+    (_is_free_brute if brute else _is_free_grid)(data, P, T, out)
     return out
 
 
-@njit(cache=True)
-def first_hit_batch(data, A, B, T0, T1, brute):
+def distance_batch(
+    data: tuple[Any, ...], P: np.ndarray, T: np.ndarray, G: np.ndarray, brute: bool
+) -> np.ndarray:
+    """Nearest signed distance for each row of ``P``; gradients into ``G`` (n, d)."""
+    out = np.empty(P.shape[0])
+    (_distance_brute if brute else _distance_grid)(data, P, T, G, out)
+    return out
+
+
+def segment_free_batch(
+    data: tuple[Any, ...], A: np.ndarray, B: np.ndarray, T0: np.ndarray, T1: np.ndarray, brute: bool
+) -> np.ndarray:
+    """``segment_free`` for each pair of rows of ``A``, ``B`` (n, d); bool (n,)."""
+    out = np.empty(A.shape[0], np.bool_)
+    (_segment_free_brute if brute else _segment_free_grid)(data, A, B, T0, T1, out)
+    return out
+
+
+def first_hit_batch(
+    data: tuple[Any, ...], A: np.ndarray, B: np.ndarray, T0: np.ndarray, T1: np.ndarray, brute: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """``first_hit`` for each pair of rows; returns ``(s (n,), idx (n,))``."""
     n = A.shape[0]
     S = np.empty(n)
     I = np.empty(n, np.int64)
-    w = np.empty((4, A.shape[1]))
-    for i in range(n):
-        s, j = _segment_core(data, A[i], B[i], T0[i], T1[i], True, brute, w[0], w[1], w[2], w[3])
-        S[i] = s
-        I[i] = j
+    (_first_hit_brute if brute else _first_hit_grid)(data, A, B, T0, T1, S, I)
     return S, I
 
 
-@njit(cache=True)
-def obstacles_near_batch(data, p, t, r, cap, brute):
+def obstacles_near_batch(
+    data: tuple[Any, ...], p: np.ndarray, t: float, r: float, cap: int, brute: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``obstacles_near`` for one point with room for ``cap`` entries."""
-    d = p.shape[0]
     idx = np.empty(cap, np.int64)
     dist = np.empty(cap)
-    grad = np.empty((cap, d))
-    n = _near(data, p, t, r, idx, dist, grad, np.empty(d), np.empty(d), brute)
+    grad = np.empty((cap, p.shape[0]))
+    n = int((_near_brute if brute else _near_grid)(data, p, float(t), float(r), idx, dist, grad))
     return idx[:n].copy(), dist[:n].copy(), grad[:n].copy()
 
 
-@njit(cache=True)
-def obstacle_sdf_batch(data, i, P, T, G):
+def obstacle_sdf_batch(
+    data: tuple[Any, ...], i: int, P: np.ndarray, T: np.ndarray, G: np.ndarray
+) -> np.ndarray:
     """Signed distance of each row of ``P`` at times ``T`` to obstacle ``i``."""
-    n = P.shape[0]
-    d = P.shape[1]
-    out = np.empty(n)
-    q = np.empty(d)
-    vel = data[D_VEL]
-    for r in range(n):
-        for k in range(d):
-            q[k] = P[r, k] - vel[i, k] * T[r]
-        out[r] = _sdf(data, i, q, G[r])
+    out = np.empty(P.shape[0])
+    _obstacle_sdf(data, int(i), P, T, G, out)
     return out
 
 
+#: The compiled entry points called from Python (one specialisation each; see
+#: ``tests/test_specialisations.py``).
+ENTRY_POINTS = (
+    "_is_free_grid",
+    "_is_free_brute",
+    "_distance_grid",
+    "_distance_brute",
+    "_segment_free_grid",
+    "_segment_free_brute",
+    "_first_hit_grid",
+    "_first_hit_brute",
+    "_near_grid",
+    "_near_brute",
+    "_obstacle_sdf",
+)
+
+
 # ---------------------------------------------------------------------------
-# Building the data tuple.
+# Building the data tuple (numpy: nothing here is compiled).
 # ---------------------------------------------------------------------------
-@njit(cache=True, _nrt=False)
-def _grid_count(ilo, ihi, st, glo, inv, gs):
+def _cell_range(x: np.ndarray, lo: np.ndarray, inv: float, n: np.ndarray) -> np.ndarray:
+    """:func:`_cidx` of every entry: ``floor((x - lo) * inv)`` clamped to ``[0, n)``.
+
+    The same floating-point operations as the compiled :func:`_cidx` (a
+    subtraction and a multiplication, then a clamp), so the cells agree bit
+    for bit with what the queries compute.
+    """
+    u = (x - lo) * inv
+    return np.clip(np.floor(u), 0.0, (n - 1).astype(float)).astype(np.int64)
+
+
+def _obstacle_cells(
+    ilo: np.ndarray, ihi: np.ndarray, st: np.ndarray, glo: np.ndarray, inv: float, gs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest cell (ns, 3) of each static obstacle's inflated box (axes >= d: 0)."""
     d = ilo.shape[1]
-    total = 0
-    for jj in range(st.shape[0]):
-        j = st[jj]
-        m = 1
-        for k in range(d):
-            m *= _cidx(ihi[j, k], glo[k], inv, gs[k]) - _cidx(ilo[j, k], glo[k], inv, gs[k]) + 1
-        total += m
-    return total
+    cl = np.zeros((st.size, 3), np.int64)
+    ch = np.zeros((st.size, 3), np.int64)
+    cl[:, :d] = _cell_range(ilo[st], glo[:d], inv, gs[:d])
+    ch[:, :d] = _cell_range(ihi[st], glo[:d], inv, gs[:d])
+    return cl, ch
 
 
-@njit(cache=True)
-def _grid_fill(ilo, ihi, st, glo, inv, gs):
+def _grid_count(
+    ilo: np.ndarray, ihi: np.ndarray, st: np.ndarray, glo: np.ndarray, inv: float, gs: np.ndarray
+) -> int:
+    """Number of (cell, obstacle) entries the grid would hold."""
+    cl, ch = _obstacle_cells(ilo, ihi, st, glo, inv, gs)
+    return int(np.prod(ch - cl + 1, axis=1).sum())
+
+
+def _grid_fill(
+    ilo: np.ndarray, ihi: np.ndarray, st: np.ndarray, glo: np.ndarray, inv: float, gs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """CSR cell lists of the static obstacles: ``(ptr, items, ocl, och)``.
+
+    Each cell lists the obstacles whose inflated box overlaps it, in
+    increasing obstacle index; ``ocl``/``och`` (n, 3) are the lowest and
+    highest cell of each static obstacle (zero rows for moving ones).
+    """
     n = ilo.shape[0]
-    d = ilo.shape[1]
     ocl = np.zeros((n, 3), np.int64)
     och = np.zeros((n, 3), np.int64)
-    ncell = gs[0] * gs[1] * gs[2]
+    cl, ch = _obstacle_cells(ilo, ihi, st, glo, inv, gs)
+    ocl[st] = cl
+    och[st] = ch
+    ncell = int(gs[0] * gs[1] * gs[2])
+    ext = ch - cl + 1
+    m = np.prod(ext, axis=1)
+    total = int(m.sum())
+    owner = np.repeat(np.arange(st.size), m)
+    local = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(m) - m, m)
+    e1 = ext[owner, 1]
+    e2 = ext[owner, 2]
+    c2 = cl[owner, 2] + local % e2
+    rest = local // e2
+    c1 = cl[owner, 1] + rest % e1
+    c0 = cl[owner, 0] + rest // e1
+    cell = (c0 * gs[1] + c1) * gs[2] + c2
     ptr = np.zeros(ncell + 1, np.int64)
-    for jj in range(st.shape[0]):
-        j = st[jj]
-        for k in range(d):
-            ocl[j, k] = _cidx(ilo[j, k], glo[k], inv, gs[k])
-            och[j, k] = _cidx(ihi[j, k], glo[k], inv, gs[k])
-        for c0 in range(ocl[j, 0], och[j, 0] + 1):
-            for c1 in range(ocl[j, 1], och[j, 1] + 1):
-                for c2 in range(ocl[j, 2], och[j, 2] + 1):
-                    ptr[(c0 * gs[1] + c1) * gs[2] + c2 + 1] += 1
-    for c in range(ncell):
-        ptr[c + 1] += ptr[c]
-    items = np.empty(ptr[ncell], np.int64)
-    cur = ptr[:-1].copy()
-    for jj in range(st.shape[0]):
-        j = st[jj]
-        for c0 in range(ocl[j, 0], och[j, 0] + 1):
-            for c1 in range(ocl[j, 1], och[j, 1] + 1):
-                for c2 in range(ocl[j, 2], och[j, 2] + 1):
-                    lin = (c0 * gs[1] + c1) * gs[2] + c2
-                    items[cur[lin]] = j
-                    cur[lin] += 1
+    np.cumsum(np.bincount(cell, minlength=ncell), out=ptr[1:])
+    items = st[owner[np.argsort(cell, kind="stable")]].astype(np.int64)
     return ptr, items, ocl, och
 
 
