@@ -8,7 +8,10 @@ registered by name (``sampling.planners()``) and run through
 from __future__ import annotations
 
 import importlib
-from typing import Any
+
+TYPE_CHECKING = False  # (``typing`` is not imported at run time: see trajopt/__init__.py)
+if TYPE_CHECKING:  # pragma: no cover
+    from typing import Any
 
 _EXPORTS = {
     "plan": "sampling.api",

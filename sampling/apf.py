@@ -1,7 +1,7 @@
 """Compiled artificial-potential-field (APF) kernels of SAT-RRT (paper 001, §2.1-2.2).
 
 Everything here is ``numba.njit(cache=True)`` and is called from the compiled
-growth loop (:func:`sampling.bidirectional.sat_extend`); nothing is meant to
+growth loop (:func:`sampling.bidirectional.extend_active`); nothing is meant to
 be called per point from Python.
 
 Force (paper 001, §2.1)
@@ -66,9 +66,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from sampling.tree import stack_vec
+from sampling.tree import _inline, stack_vec
 from trajopt.world.kernels import _segment_core as _kernel_segment_core
 from trajopt.world.kernels import obstacles_near_nb
 
@@ -76,7 +75,7 @@ from trajopt.world.kernels import obstacles_near_nb
 D_FLOOR = 1e-3
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def blocking_obstacle_nb(data: tuple, a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> int:
     """The swept-sphere test of ``a -> b`` that also names what blocks it.
 
@@ -93,12 +92,12 @@ def blocking_obstacle_nb(data: tuple, a: np.ndarray, b: np.ndarray, t0: float, t
     """
     d = a.shape[0]
     _s, idx = _kernel_segment_core(
-        data, a, b, t0, t1, False, False, stack_vec(d), stack_vec(d), stack_vec(d), stack_vec(d)
+        data, a, b, t0, t1, None, None, stack_vec(d), stack_vec(d), stack_vec(d), stack_vec(d)
     )
     return idx
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def amp_value_nb(amp: np.ndarray, amp_iter: np.ndarray, i: int, gamma: float, it: int) -> float:
     """Current amplification multiplier of obstacle ``i`` (>= 1).
 
@@ -123,7 +122,7 @@ def amp_value_nb(amp: np.ndarray, amp_iter: np.ndarray, i: int, gamma: float, it
     return 1.0 + (m - 1.0) * gamma**k
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def amplify_nb(
     amp: np.ndarray, amp_iter: np.ndarray, i: int, lam: float, cap: float, gamma: float, it: int
 ) -> None:
@@ -133,7 +132,7 @@ def amplify_nb(
     amp_iter[i] = it
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def apf_direction_nb(
     data: tuple,
     p: np.ndarray,

@@ -17,7 +17,7 @@ The trees swap roles every iteration: ``T_a`` is ``T_s`` on odd iterations
    narrowed in z to the altitude band).
 2. EXTEND ``T_a``: ``x_near = nearest(T_a, q)``,
    ``x_new = x_near + min(1, step/|q - x_near|)(q - x_near)`` (``sat-rrt``:
-   mostly the APF step instead, :func:`sat_extend` and
+   mostly the APF step instead, :func:`extend_active` and
    :mod:`sampling.sat_rrt`); ``x_new`` joins ``T_a`` when the state and the
    edge are free (below).
 3. ``T_b`` is extended towards ``a``, the newest node of ``T_a``:
@@ -93,10 +93,10 @@ from sampling.rrt import default_step
 from sampling.tree import (
     META_CAP,
     META_N,
-    PYTHON_CALLED,
     ChunkClock,
     Tree,
     TreeArrays,
+    _inline,
     add_node,
     dist,
     nearest,
@@ -105,7 +105,6 @@ from sampling.tree import (
     rng_state,
     stack_vec,
     steer,
-    warm_tree_primitives,
     write_path,
 )
 from trajopt.core.status import Status
@@ -150,7 +149,7 @@ _NO_APF = {
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def node_time(is_goal: bool, cost: float, speed: float, t_hat: float) -> float:
     """Time stamp of a node: ``cost / speed`` in ``T_s``; ``max(0, T_hat - cost / speed)`` in ``T_g``.
 
@@ -165,7 +164,7 @@ def node_time(is_goal: bool, cost: float, speed: float, t_hat: float) -> float:
     return cost / speed
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def extend_edge(
     data: Any,
     tr: TreeArrays,
@@ -194,7 +193,7 @@ def extend_edge(
     return add_node(tr, x, i, c, t, True)
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def join_trees(
     data: Any,
     ts: TreeArrays,
@@ -260,7 +259,7 @@ def join_trees(
     return 0
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def random_extend(
     data: Any,
     tr: TreeArrays,
@@ -279,8 +278,8 @@ def random_extend(
     return extend_edge(data, tr, is_goal, i, x, speed, t_hat, cnt)
 
 
-@njit(cache=True, _nrt=False)
-def sat_extend(
+@_inline
+def extend_active(
     data: Any,
     ts: TreeArrays,
     ta: TreeArrays,
@@ -303,14 +302,18 @@ def sat_extend(
     x: np.ndarray,
     fdir: np.ndarray,
 ) -> int:
-    """SAT-RRT's extension of ``T_a`` (see :mod:`sampling.sat_rrt`); new node index or -1.
+    """The extension of ``T_a`` (step 2); new node index or -1.
 
-    ``combine="mixture"``: the random step (towards ``q`` from ``inear``) with
-    probability ``alpha`` (``coin < alpha``), else the APF step
-    ``p_current + delta F/|F|``; ``combine="sum"``: always the step along
-    ``alpha d_random + (1 - alpha) F/|F|``.  A blocked APF step amplifies the
-    obstacle that blocks it (:func:`sampling.apf.blocking_obstacle_nb`, the
-    same single test) and, with ``fallback``, is replaced by the random step.
+    ``birrt`` and ``rrt-connect``: RRT's EXTEND towards ``q`` from ``inear``
+    (:func:`random_extend`).  ``sat-rrt`` (see :mod:`sampling.sat_rrt`):
+    ``combine="mixture"``: that random step with probability ``alpha``
+    (``coin < alpha``), else the APF step ``p_current + delta F/|F|``;
+    ``combine="sum"``: always the step along ``alpha d_random + (1 - alpha)
+    F/|F|``.  A blocked APF step amplifies the obstacle that blocks it
+    (:func:`sampling.apf.blocking_obstacle_nb`, the same single test) and,
+    with ``fallback``, is replaced by the random step; so is an APF step
+    without a force (e.g. at the attractor).  (One call site of the random
+    step, so that it is compiled once.)
     """
     d = q.shape[0]
     step = prm[P_STEP]
@@ -318,67 +321,69 @@ def sat_extend(
     t_hat = prm[P_THAT]
     alpha = prm[P_ALPHA]
     mixture = iprm[I_COMBINE] == COMBINE_MIXTURE
-    if mixture and coin < alpha:
-        return random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
-    ic = inear
-    if iprm[I_FROM_NEWEST] != 0:
-        ic = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
-    pc = ta.pos[ic]
-    target = goal
-    if a_goal:
-        target = ts.pos[cnt[C_NEW_S]] if iprm[I_ATTRACT_NEWEST] != 0 else start
-    cnt[C_APF] += 1
-    apf_direction_nb(
-        data,
-        pc,
-        ta.time[ic],
-        target,
-        prm[P_D0],
-        prm[P_KS],
-        prm[P_KD],
-        prm[P_RHO],
-        amp,
-        amp_iter,
-        prm[P_GAMMA],
-        cnt[C_ITER],
-        ibuf,
-        dbuf,
-        gbuf,
-        fdir,
-    )
-    if not mixture:  # the paper's vector sum
-        nr = dist(q, pc)
-        for j in range(d):
-            dr = (q[j] - pc[j]) / nr if nr > 0.0 else 0.0
-            fdir[j] = alpha * dr + (1.0 - alpha) * fdir[j]
-    nd = 0.0
-    for j in range(d):
-        nd += fdir[j] * fdir[j]
-    nd = math.sqrt(nd)
+    do_random = iprm[I_MODE] != MODE_SAT or (mixture and coin < alpha)
     anew = -1
-    if nd > 1e-12:
+    if not do_random:
+        ic = inear
+        if iprm[I_FROM_NEWEST] != 0:
+            ic = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
+        pc = ta.pos[ic]
+        target = goal
+        if a_goal:
+            target = ts.pos[cnt[C_NEW_S]] if iprm[I_ATTRACT_NEWEST] != 0 else start
+        cnt[C_APF] += 1
+        apf_direction_nb(
+            data,
+            pc,
+            ta.time[ic],
+            target,
+            prm[P_D0],
+            prm[P_KS],
+            prm[P_KD],
+            prm[P_RHO],
+            amp,
+            amp_iter,
+            prm[P_GAMMA],
+            cnt[C_ITER],
+            ibuf,
+            dbuf,
+            gbuf,
+            fdir,
+        )
+        if not mixture:  # the paper's vector sum
+            nr = dist(q, pc)
+            for j in range(d):
+                dr = (q[j] - pc[j]) / nr if nr > 0.0 else 0.0
+                fdir[j] = alpha * dr + (1.0 - alpha) * fdir[j]
+        nd = 0.0
         for j in range(d):
-            x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
-        lx = dist(pc, x)
-        if lx > 0.0:
-            c = ta.cost[ic] + lx
-            tx = node_time(a_goal, c, speed, t_hat)
-            cnt[C_CHECKS] += 1
-            j = blocking_obstacle_nb(data, pc, x, ta.time[ic], tx)
-            if j == NO_HIT:
-                anew = add_node(ta, x, ic, c, tx, True)
-            elif j >= 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
-                amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
-                cnt[C_AMP] += 1
-    else:  # no force (e.g. at the attractor): no guided direction, take the random step
-        return random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
-    if anew < 0 and iprm[I_FALLBACK] != 0:
-        cnt[C_FALLBACK] += 1
+            nd += fdir[j] * fdir[j]
+        nd = math.sqrt(nd)
+        if nd > 1e-12:
+            for j in range(d):
+                x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
+            lx = dist(pc, x)
+            if lx > 0.0:
+                c = ta.cost[ic] + lx
+                tx = node_time(a_goal, c, speed, t_hat)
+                cnt[C_CHECKS] += 1
+                j = blocking_obstacle_nb(data, pc, x, ta.time[ic], tx)
+                if j == NO_HIT:
+                    anew = add_node(ta, x, ic, c, tx, True)
+                elif j >= 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
+                    amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
+                    cnt[C_AMP] += 1
+            if anew < 0 and iprm[I_FALLBACK] != 0:
+                cnt[C_FALLBACK] += 1
+                do_random = True
+        else:  # no force (e.g. at the attractor): no guided direction, take the random step
+            do_random = True
+    if do_random:
         anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
     return anew
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def write_joined(
     ts: TreeArrays, tg: TreeArrays, s: int, g: int, out: np.ndarray
 ) -> tuple[int, float]:
@@ -404,7 +409,7 @@ def write_joined(
     return k, length
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _found(
     ts: TreeArrays, tg: TreeArrays, cnt: np.ndarray, prm: np.ndarray, out: np.ndarray
 ) -> None:
@@ -454,23 +459,37 @@ def bidir_chunk(
     step = prm[P_STEP]
     speed = prm[P_SPEED]
     t_hat = prm[P_THAT]
-    mode = iprm[I_MODE]
     connect = iprm[I_CONNECT] != 0
     max_chain = iprm[I_MAX_CHAIN]
     need = 2 * max_chain + 4
     q = stack_vec(d)
     x = stack_vec(d)
     fdir = stack_vec(d)
+    # a join of ``T_s`` node ``js`` and ``T_g`` node ``jg`` to try before the next
+    # iteration (-1: none); one call site of the join and of the path writer,
+    # so that each is compiled once
+    js = -1
+    jg = -1
     if ts.meta[META_N] == 0:  # the roots
-        add_node(ts, start, -1, 0.0, 0.0, True)
-        add_node(tg, goal, -1, 0.0, t_hat, True)
+        no_parent = ts.meta[META_N] - 1  # -1 (a variable: no literal specialisation)
+        add_node(ts, start, no_parent, 0.0, 0.0, True)
+        add_node(tg, goal, no_parent, 0.0, t_hat, True)
         if dist(start, goal) <= step:  # the roots see each other
-            if join_trees(data, ts, tg, 0, 0, speed, max_chain, cnt) == 1:
-                _found(ts, tg, cnt, prm, path)
-                return 0, FOUND
-    for it in range(k_iter):
+            js = 0
+            jg = 0
+    used = 0
+    found = False
+    while True:
+        if js >= 0:
+            found = join_trees(data, ts, tg, js, jg, speed, max_chain, cnt) == 1
+            js = -1
+            if found:
+                break
+        if used >= k_iter:
+            break
         if ts.meta[META_CAP] - ts.meta[META_N] < need or tg.meta[META_CAP] - tg.meta[META_N] < need:
-            return it, NEED_ROOM
+            return used, NEED_ROOM
+        used += 1
         cnt[C_ITER] += 1
         a_goal = cnt[C_SWAP] == 1
         cnt[C_SWAP] = 1 - cnt[C_SWAP]
@@ -481,32 +500,29 @@ def bidir_chunk(
         coin = rand_uniform(rs)  # drawn in every mode: the same stream for every planner
         # --- 2. extend T_a
         inear = nearest(ta, q)
-        if mode == MODE_SAT:
-            anew = sat_extend(
-                data,
-                ts,
-                ta,
-                a_goal,
-                inear,
-                q,
-                coin,
-                lo,
-                hi,
-                start,
-                goal,
-                prm,
-                iprm,
-                cnt,
-                amp,
-                amp_iter,
-                ibuf,
-                dbuf,
-                gbuf,
-                x,
-                fdir,
-            )
-        else:
-            anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
+        anew = extend_active(
+            data,
+            ts,
+            ta,
+            a_goal,
+            inear,
+            q,
+            coin,
+            lo,
+            hi,
+            start,
+            goal,
+            prm,
+            iprm,
+            cnt,
+            amp,
+            amp_iter,
+            ibuf,
+            dbuf,
+            gbuf,
+            x,
+            fdir,
+        )
         if anew >= 0:
             if a_goal:
                 cnt[C_NEW_G] = anew
@@ -521,12 +537,8 @@ def bidir_chunk(
         steps = max_chain if connect else 1
         while True:
             if dist(tb.pos[b], tgt) <= step:
-                s = b if a_goal else an
-                g = an if a_goal else b
-                r = join_trees(data, ts, tg, s, g, speed, max_chain, cnt)
-                if r == 1:
-                    _found(ts, tg, cnt, prm, path)
-                    return it + 1, FOUND
+                js = b if a_goal else an
+                jg = an if a_goal else b
                 break
             if steps == 0:
                 break
@@ -540,6 +552,9 @@ def bidir_chunk(
                 cnt[C_NEW_G] = nb
             b = nb
             steps -= 1
+    if found:
+        _found(ts, tg, cnt, prm, path)
+        return used, FOUND
     return k_iter, RUNNING
 
 
@@ -601,7 +616,7 @@ def run_bidirectional(
         ``T_g`` for inspection.
     """
     clock = ChunkClock(budget)  # the solve starts here: everything below is charged
-    cold = needs_warmup(bidir_chunk, *PYTHON_CALLED)
+    cold = needs_warmup(bidir_chunk)
     if cold:  # first call in this process: compilation or cache load is not charged
         clock.pause()
     d = problem.dim
@@ -684,7 +699,6 @@ def run_bidirectional(
     message = "time budget spent"
     started = cold
     if cold:
-        warm_tree_primitives(d)
         found = chunk(0)[1] == FOUND  # the roots (and their join when within one step)
         clock.resume()
     while not found:

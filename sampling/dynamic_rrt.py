@@ -63,10 +63,10 @@ from sampling.rrt import default_step
 from sampling.tree import (
     META_CAP,
     META_N,
-    PYTHON_CALLED,
     ChunkClock,
     Tree,
     TreeArrays,
+    _inline,
     dist,
     nearest,
     needs_warmup,
@@ -75,7 +75,7 @@ from sampling.tree import (
     rng_state,
     stack_vec,
     steer,
-    warm_tree_primitives,
+    write_path,
 )
 from trajopt.core.status import Status
 from trajopt.world.kernels import segment_free_nb
@@ -84,12 +84,14 @@ __all__ = ["plan_dynamic_rrt", "trim_invalid"]
 
 # int64 loop state (``cnt``); C_CHECKS (1) is shared with sampling.bidirectional
 D_ITER, D_FOUND, D_REPAIRS, D_TRIMMED, D_RECHECK, D_LIVE = 0, 2, 3, 4, 5, 6
-_N_CNT = 7
+# the start-root segment was tried (0: not yet); rows of the path written on FOUND
+D_INIT, D_PATH = 7, 8
+_N_CNT = 9
 
 RUNNING, FOUND, NEED_ROOM = 0, 1, 2
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def trim_invalid(tr: TreeArrays, data: Any, speed: float, t_hat: float, cnt: np.ndarray) -> int:
     """Re-stamp every live node for ``t_hat`` and trim invalid edges with their subtrees.
 
@@ -126,7 +128,7 @@ def trim_invalid(tr: TreeArrays, data: Any, speed: float, t_hat: float, cnt: np.
     return trimmed
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _validate(
     tr: TreeArrays, data: Any, start: np.ndarray, i: int, speed: float, cnt: np.ndarray
 ) -> bool:
@@ -146,6 +148,24 @@ def _validate(
     return True
 
 
+@_inline
+def _write_found(
+    tr: TreeArrays, start: np.ndarray, i: int, out: np.ndarray, cnt: np.ndarray
+) -> None:
+    """Write ``start, pos[i], parent(i), ..., goal`` to ``out`` (``start`` once if it is ``pos[i]``)."""
+    k = 0
+    same = True
+    for c in range(start.shape[0]):
+        if start[c] != tr.pos[i, c]:
+            same = False
+    if not same:
+        for c in range(start.shape[0]):
+            out[0, c] = start[c]
+        k = 1
+    k += write_path(tr, i, out[k:], True)
+    cnt[D_PATH] = k
+
+
 @njit(cache=True, _nrt=False)
 def drrt_chunk(
     tr: TreeArrays,
@@ -160,8 +180,15 @@ def drrt_chunk(
     bias: float,
     t_hat: np.ndarray,
     cnt: np.ndarray,
+    path: np.ndarray,
 ) -> tuple[int, int]:
     """Run up to ``k_iter`` iterations; return ``(used, status)``.
+
+    The first call with ``k_iter >= 0`` first tries the straight segment from
+    the start to the root (the goal) when it is at most one step long;
+    ``k_iter < 0`` does nothing (it compiles or loads the function).  On
+    ``FOUND`` the path ``start, ..., goal`` is written to ``path`` (room for
+    every node plus one) and its number of rows to ``cnt[D_PATH]``.
 
     Every iteration draws from the xoshiro256** state ``rs`` the bias coin,
     then the ``d`` coordinates unless the sample is the start.
@@ -173,6 +200,16 @@ def drrt_chunk(
     q = stack_vec(d)
     x = stack_vec(d)
     finite = math.isfinite(speed)
+    if cnt[D_INIT] == 0 and k_iter >= 0:
+        cnt[D_INIT] = 1
+        # the goal may be in reach of the start already
+        lj = dist(start, tr.pos[0])
+        if lj <= step:
+            cnt[C_CHECKS] += 1
+            if segment_free_nb(data, start, tr.pos[0], 0.0, lj / speed if finite else 0.0):
+                cnt[D_FOUND] = 0
+                _write_found(tr, start, 0, path, cnt)
+                return 0, FOUND
     for it in range(k_iter):
         if tr.meta[META_CAP] - tr.meta[META_N] < 2:
             return it, NEED_ROOM
@@ -199,6 +236,7 @@ def drrt_chunk(
             continue
         if _validate(tr, data, start, inew, speed, cnt):
             cnt[D_FOUND] = inew
+            _write_found(tr, start, inew, path, cnt)
             return it + 1, FOUND
         # repair (DRRT): re-estimate the flight time, invalidate, trim, regrow
         cnt[D_REPAIRS] += 1
@@ -249,7 +287,7 @@ def plan_dynamic_rrt(
         Waypoints ``start, ..., goal`` (shape (k, d), m) or ``timeout``.
     """
     clock = ChunkClock(budget)  # the solve starts here: everything below is charged
-    cold = needs_warmup(drrt_chunk, *PYTHON_CALLED)
+    cold = needs_warmup(drrt_chunk)
     if cold:  # first call in this process: compilation or cache load is not charged
         clock.pause()
     d = problem.dim
@@ -271,24 +309,24 @@ def plan_dynamic_rrt(
     cnt[D_LIVE] = 1
     rs = rng_state(rng)
     bias = float(params["bias"])
+    path = np.empty((tree.cap + 1, d))
 
     def chunk(k: int) -> tuple[int, int]:
-        return drrt_chunk(tree.arrays, data, rs, k, lo, hi, start, step, speed, bias, t_hat, cnt)
+        return drrt_chunk(
+            tree.arrays, data, rs, k, lo, hi, start, step, speed, bias, t_hat, cnt, path
+        )
 
     if cold:
-        warm_tree_primitives(d)
-        chunk(0)
+        chunk(-1)  # compiles (or loads) the loop, runs nothing
         clock.resume()
     found = -1
     t_first: float | None = None
     message = "time budget spent"
-    # the goal may be in reach of the start already
+    # the goal may be in reach of the start already (the loop's first call tries it)
     lj = float(np.linalg.norm(goal - start))
-    if lj <= step:
-        cnt[C_CHECKS] += 1
-        if segment_free_nb(data, start, goal, 0.0, lj / speed if finite else 0.0):
-            found = 0
-            t_first = clock.now()
+    if lj <= step and chunk(0)[1] == FOUND:
+        found = 0
+        t_first = clock.now()
     while found < 0:
         if clock.expired():
             break
@@ -301,6 +339,8 @@ def plan_dynamic_rrt(
         if tree.reserve(min(k, 4096) + 2) < 2:
             message = "max_nodes reached"
             break
+        if path.shape[0] < tree.cap + 1:
+            path = np.empty((tree.cap + 1, d))
         used, status = chunk(k)
         clock.record(used)
         if status == FOUND:
@@ -316,10 +356,7 @@ def plan_dynamic_rrt(
     waypoints = None
     history: list[tuple[float, float]] = []
     if found >= 0:
-        branch = tree.path_to(found)[::-1]  # found, ..., goal
-        waypoints = np.concatenate([start[None, :], branch])
-        if np.array_equal(waypoints[0], waypoints[1]):
-            waypoints = waypoints[1:]
+        waypoints = path[: int(cnt[D_PATH])].copy()  # start, found, ..., goal
         # time to the first solution: the path is extracted, as OMPL's solve returns it
         t_first = clock.now()
         length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())

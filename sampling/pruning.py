@@ -40,30 +40,41 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from sampling.tree import _inline
 from trajopt.core.errors import InvalidParameterError
 from trajopt.world.kernels import point_free_nb, segment_free_nb
 
 __all__ = ["prune"]
 
 
-@njit(cache=True)
+@_inline
 def _t(t0: float, length: float, speed: float) -> float:
     return t0 + length / speed if math.isfinite(speed) else t0
 
 
-@njit(cache=True)
+@_inline
+def _seg(w: np.ndarray, i: int, j: int) -> float:
+    """``|w_j - w_i|`` (m)."""
+    s = 0.0
+    for k in range(w.shape[1]):
+        e = w[j, k] - w[i, k]
+        s += e * e
+    return math.sqrt(s)
+
+
+@_inline
 def _first_bad(data: Any, w: np.ndarray, t0: float, speed: float) -> int:
     """-1 if ``w`` is free at its own times, else ``2 i`` (waypoint i) or ``2 i + 1`` (segment i)."""
     n = w.shape[0]
     length = 0.0
     for i in range(n):
         if i > 0:
-            length += np.sqrt(np.sum((w[i] - w[i - 1]) ** 2))
+            length += _seg(w, i - 1, i)
         if not point_free_nb(data, w[i], _t(t0, length, speed)):
             return 2 * i
     length = 0.0
     for i in range(n - 1):
-        seg = np.sqrt(np.sum((w[i + 1] - w[i]) ** 2))
+        seg = _seg(w, i, i + 1)
         if not segment_free_nb(
             data, w[i], w[i + 1], _t(t0, length, speed), _t(t0, length + seg, speed)
         ):
@@ -72,13 +83,13 @@ def _first_bad(data: Any, w: np.ndarray, t0: float, speed: float) -> int:
     return -1
 
 
-@njit(cache=True)
+@_inline
 def _suffix_free(
     data: Any, w: np.ndarray, j: int, tj_len: float, t0: float, speed: float, counter: np.ndarray
 ) -> bool:
     length = tj_len
     for k in range(j, w.shape[0] - 1):
-        seg = np.sqrt(np.sum((w[k + 1] - w[k]) ** 2))
+        seg = _seg(w, k, k + 1)
         counter[0] += 1
         if not segment_free_nb(
             data, w[k], w[k + 1], _t(t0, length, speed), _t(t0, length + seg, speed)
@@ -88,7 +99,7 @@ def _suffix_free(
     return True
 
 
-@njit(cache=True)
+@_inline
 def _ok(
     data: Any,
     w: np.ndarray,
@@ -100,7 +111,7 @@ def _ok(
     moving: bool,
     counter: np.ndarray,
 ) -> bool:
-    seg = np.sqrt(np.sum((w[j] - w[i]) ** 2))
+    seg = _seg(w, i, j)
     counter[0] += 1
     if not segment_free_nb(data, w[i], w[j], _t(t0, li, speed), _t(t0, li + seg, speed)):
         return False
@@ -109,18 +120,30 @@ def _ok(
     return True
 
 
-@njit(cache=True)
-def _prune_nb(
+@njit(cache=True, _nrt=False)
+def _prune_into(
     data: Any,
     w: np.ndarray,
     t0: float,
     speed: float,
     moving: bool,
     furthest: bool,
+    check: bool,
     counter: np.ndarray,
-) -> np.ndarray:
+    keep: np.ndarray,
+) -> int:
+    """The pruning loop (the module's one compiled entry point).
+
+    With ``check``, first verifies that ``w`` is free at its own times and
+    returns ``-1 - code`` (``code`` as in :func:`_first_bad`) when it is not.
+    Otherwise writes the indices of the kept waypoints to ``keep`` (room for
+    ``n``) and returns how many.
+    """
+    if check:
+        bad = _first_bad(data, w, t0, speed)
+        if bad >= 0:
+            return -1 - bad
     n = w.shape[0]
-    keep = np.empty(n, np.int64)
     keep[0] = 0
     m = 1
     i = 0
@@ -138,10 +161,25 @@ def _prune_nb(
                     nxt = j
                 else:
                     break
-        li += np.sqrt(np.sum((w[nxt] - w[i]) ** 2))
+        li += _seg(w, i, nxt)
         keep[m] = nxt
         m += 1
         i = nxt
+    return m
+
+
+def _prune_nb(
+    data: Any,
+    w: np.ndarray,
+    t0: float,
+    speed: float,
+    moving: bool,
+    furthest: bool,
+    counter: np.ndarray,
+) -> np.ndarray:
+    """Indices of the waypoints kept by the greedy pruning of a free path ``w``."""
+    keep = np.empty(w.shape[0], np.int64)
+    m = _prune_into(data, w, float(t0), float(speed), moving, furthest, False, counter, keep)
     return keep[:m].copy()
 
 
@@ -192,7 +230,9 @@ def prune(
             f"prune.mode: must be one of ['furthest', 'paper'], got {mode!r}"
         )
     w = getattr(path_or_waypoints, "waypoints", path_or_waypoints)
-    w = np.ascontiguousarray(np.asarray(w, dtype=float))
+    # a C-contiguous, writable float64 copy: the kernels' one specialisation
+    # (a read-only Path.waypoints view would compile another)
+    w = np.array(w, dtype=float, order="C")
     dim = int(checker.packed.dim) if hasattr(checker.packed, "dim") else w.shape[-1]
     if w.ndim != 2 or w.shape[0] < 1 or w.shape[1] != dim:
         raise InvalidParameterError(f"prune.path: must have shape (n, {dim}), got {w.shape}")
@@ -209,15 +249,18 @@ def prune(
         raise InvalidParameterError(f"prune.speed: must be > 0, got {speed!r}")
     if not math.isfinite(float(t0)):
         raise InvalidParameterError(f"prune.t0: must be finite, got {t0!r}")
-    bad = int(_first_bad(checker.data, w, float(t0), speed))
-    if bad >= 0:
+    moving = bool(np.any(checker.packed.moving)) and math.isfinite(speed)
+    counter = np.zeros(1, np.int64)
+    keep = np.empty(w.shape[0], np.int64)
+    m = int(
+        _prune_into(
+            checker.data, w, float(t0), speed, moving, mode == "furthest", True, counter, keep
+        )
+    )
+    if m < 0:
+        bad = -1 - m
         what = f"waypoint {bad // 2}" if bad % 2 == 0 else f"segment {bad // 2} -> {bad // 2 + 1}"
         raise InvalidParameterError(
             f"prune.path: {what} is not collision-free; only a free path can be pruned"
         )
-    if w.shape[0] <= 2:
-        return w.copy()
-    moving = bool(np.any(checker.packed.moving)) and math.isfinite(speed)
-    counter = np.zeros(1, np.int64)
-    keep = _prune_nb(checker.data, w, float(t0), speed, moving, mode == "furthest", counter)
-    return w[keep].copy()
+    return w[keep[:m]].copy()

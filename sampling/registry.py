@@ -9,6 +9,7 @@ ones.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -149,12 +150,21 @@ def register_planner(
 def get_planner(name: str) -> PlannerSpec:
     """Return the planner registered as ``name``.
 
+    A built-in planner's module is imported on first use, and only that
+    module (:data:`BUILTIN_PLANNERS`): a run compiles and loads only what its
+    planner needs.
+
     Raises
     ------
     BackendUnavailableError
         With the list of registered planners when ``name`` is unknown.
     """
-    _load_builtin()
+    if name not in _PLANNERS:
+        module = BUILTIN_PLANNERS.get(name)
+        if module is not None:
+            importlib.import_module(module)
+        else:
+            _load_builtin()  # all of them, for the list in the message
     try:
         return _PLANNERS[name]
     except KeyError:
@@ -164,22 +174,24 @@ def get_planner(name: str) -> PlannerSpec:
 
 
 def planners() -> dict[str, PlannerSpec]:
-    """All registered planners by name."""
+    """All registered planners by name (imports every built-in planner module)."""
     _load_builtin()
     return dict(sorted(_PLANNERS.items()))
 
 
 def _load_builtin() -> None:
-    import importlib
-
-    for mod in _BUILTIN_MODULES:
+    for mod in dict.fromkeys(BUILTIN_PLANNERS.values()):
         importlib.import_module(mod)
 
 
-#: Modules whose import registers the built-in planners.
-_BUILTIN_MODULES: list[str] = [
-    "sampling.rrt",
-    "sampling.bidirectional",
-    "sampling.sat_rrt",
-    "sampling.dynamic_rrt",
-]
+#: Built-in planner name -> the module whose import registers it.
+BUILTIN_PLANNERS: dict[str, str] = {
+    "rrt": "sampling.rrt",
+    "goal-rrt": "sampling.rrt",
+    "rrt-star": "sampling.rrt",
+    "improved-rrt-star": "sampling.rrt",
+    "birrt": "sampling.bidirectional",
+    "rrt-connect": "sampling.bidirectional",
+    "sat-rrt": "sampling.sat_rrt",
+    "dynamic-rrt": "sampling.dynamic_rrt",
+}

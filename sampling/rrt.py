@@ -114,10 +114,10 @@ from sampling.api import PlannerOutput, Problem
 from sampling.registry import Param, register_planner
 from sampling.tree import (
     META_NGRID,
-    PYTHON_CALLED,
     ChunkClock,
     Tree,
     TreeArrays,
+    _inline,
     add_node,
     dist,
     near,
@@ -129,7 +129,7 @@ from sampling.tree import (
     set_parent,
     stack_vec,
     steer,
-    warm_tree_primitives,
+    write_path,
 )
 from trajopt.core.status import Status
 from trajopt.world.kernels import point_free_nb, segment_free_nb
@@ -148,7 +148,9 @@ _S_ITER, _S_GOAL, _S_CHECKS, _S_NHIST, _S_REWIRES = 0, 1, 2, 3, 4
 # the node nearest to the goal (-1: not known yet), the node whose step towards
 # the goal is known to end in an obstacle (-1: none)
 _S_GNEAR, _S_GBLOCK = 5, 6
-_N_STATE = 7
+# the root-goal edge was tried (0: not yet); rows of the path written on return
+_S_INIT, _S_PATH = 7, 8
+_N_STATE = 9
 # indices of the float64 loop state
 _F_BEST, _F_GDIST2 = 0, 1  # best cost; squared distance of node _S_GNEAR to the goal
 
@@ -183,7 +185,7 @@ def gamma_rrt_star(lo: np.ndarray, hi: np.ndarray, factor: float = 1.1) -> float
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@_inline
 def _dist2(a: np.ndarray, b: np.ndarray) -> float:
     s = 0.0
     for i in range(a.shape[0]):
@@ -192,12 +194,12 @@ def _dist2(a: np.ndarray, b: np.ndarray) -> float:
     return s
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _tof(c: float, speed: float) -> float:
     return c / speed if math.isfinite(speed) else 0.0
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _better(c: float, best: float) -> bool:
     """``c`` improves on ``best`` by more than a relative 1e-9 (any finite c beats inf)."""
     if not math.isfinite(best):
@@ -205,7 +207,7 @@ def _better(c: float, best: float) -> bool:
     return c < best - 1e-9 * (1.0 + best)
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _subtree_free(
     tr: TreeArrays,
     data: Any,
@@ -271,8 +273,16 @@ def _grow_chunk(
     stack: np.ndarray,
     hist_it: np.ndarray,
     hist_cost: np.ndarray,
+    path: np.ndarray,
 ) -> tuple[int, bool]:
     """Run up to ``k_iter`` iterations; return ``(used, solved_and_stop)``.
+
+    The first call with ``k_iter >= 0`` first tries the straight edge from the
+    root to the goal when they are within ``goal_tol`` (the goal joins the
+    tree as the root's child when it is free); ``k_iter < 0`` does nothing
+    (it compiles or loads the function).  Whenever the goal is in the tree on
+    return, its path root .. goal is written to ``path`` (room for every node)
+    and its number of rows to ``state[_S_PATH]``.
 
     Preconditions: room for ``k_iter`` nodes, plus the goal node while it is
     not in the tree; ``hist_it`` / ``hist_cost`` hold ``k_iter + 1`` entries.
@@ -286,6 +296,16 @@ def _grow_chunk(
     xnew = stack_vec(d)
     n_hist = 0
     eps = 1e-9
+    if state[_S_INIT] == 0 and k_iter >= 0:
+        state[_S_INIT] = 1
+        # the start may already see the goal
+        d0 = dist(tr.pos[0], goal)
+        if d0 <= goal_tol:
+            t_g = _tof(d0, speed)
+            state[_S_CHECKS] += 1
+            if segment_free_nb(data, tr.pos[0], goal, 0.0, t_g):
+                state[_S_GOAL] = add_node(tr, goal, 0, d0, t_g, False)
+                fstate[_F_BEST] = d0
     for it in range(k_iter):
         k = state[_S_ITER]
         state[_S_ITER] = k + 1
@@ -441,9 +461,12 @@ def _grow_chunk(
                         n_hist += 1
         if stop_first and state[_S_GOAL] >= 0:
             state[_S_NHIST] = n_hist
+            state[_S_PATH] = write_path(tr, state[_S_GOAL], path, False)
             return it + 1, True
     state[_S_NHIST] = n_hist
-    return k_iter, False
+    if state[_S_GOAL] >= 0:
+        state[_S_PATH] = write_path(tr, state[_S_GOAL], path, False)
+    return max(k_iter, 0), False
 
 
 # ----------------------------------------------------------------------------
@@ -497,7 +520,7 @@ def run_single_tree(
         The output (unpruned path) and the tree, for inspection.
     """
     clock = ChunkClock(budget)  # the solve starts here: everything below is charged
-    cold = needs_warmup(_grow_chunk, *PYTHON_CALLED)
+    cold = needs_warmup(_grow_chunk)
     if cold:  # first call in this process: compilation or cache load is not charged
         clock.pause()
     d = problem.dim
@@ -524,6 +547,7 @@ def run_single_tree(
     cbuf = np.empty(tree.cap)
     hist_it = np.empty(1, np.int64)
     hist_cost = np.empty(1)
+    path = np.empty((tree.cap, d))
 
     def chunk(k: int) -> tuple[int, bool]:
         return _grow_chunk(
@@ -552,11 +576,11 @@ def run_single_tree(
             tree.work2,
             hist_it,
             hist_cost,
+            path,
         )
 
     if cold:
-        warm_tree_primitives(d)
-        chunk(0)
+        chunk(-1)  # compiles (or loads) the loop, runs nothing
         clock.resume()
     extra: dict[str, Any] = {"step": step_v, "goal_tolerance": tol}
     if star:
@@ -564,15 +588,12 @@ def run_single_tree(
     history: list[tuple[float, float]] = []
     t_first: float | None = None
     message = ""
-    # the start may already see the goal
+    # the start may already see the goal (the loop's first call tries that edge)
     d0 = float(np.linalg.norm(goal - start))
     if d0 <= tol:
-        t_g = d0 / speed if np.isfinite(speed) else 0.0
-        state[_S_CHECKS] += 1
-        if problem.checker.segment_free(start, goal, 0.0, t_g):
-            tree.reserve(1)
-            state[_S_GOAL] = add_node(tree.arrays, goal, 0, d0, t_g, False)
-            fstate[_F_BEST] = d0
+        tree.reserve(1)
+        chunk(0)
+        if state[_S_GOAL] >= 0:
             t_first = clock.now()
             history.append((t_first, d0))
     while state[_S_GOAL] < 0 or stop == "budget":
@@ -593,6 +614,7 @@ def run_single_tree(
             break
         if cbuf.shape[0] < tree.cap:
             cbuf = np.empty(tree.cap)
+            path = np.empty((tree.cap, d))
         if hist_it.shape[0] < k + 1:
             hist_it = np.empty(k + 1, np.int64)
             hist_cost = np.empty(k + 1)
@@ -611,7 +633,7 @@ def run_single_tree(
     gidx = int(state[_S_GOAL])
     waypoints = None
     if gidx >= 0:
-        waypoints = tree.path_to(gidx)
+        waypoints = path[: int(state[_S_PATH])].copy()  # written by the last chunk
         if stop_first:
             # time to the first solution: the path is extracted, as OMPL's solve returns it
             t_first = clock.now()

@@ -24,13 +24,22 @@ allocates, grows and packs.  Planners follow one pattern:
 
    Compiled code never allocates nodes beyond ``cap``: before every chunk the
    planner calls :meth:`Tree.reserve` with the most nodes the chunk can add;
-   it doubles the capacity (and rebuilds the grid for the new size) when
-   needed.
+   it doubles the capacity (and rebuilds the grid for the new size, in
+   numpy: :func:`index_grid`) when needed.
 
-2. **Primitives** (compiled, take ``tr: TreeArrays``): :func:`add_node`,
+2. **Primitives** (take ``tr: TreeArrays``): :func:`add_node`,
    :func:`nearest`, :func:`near`, :func:`steer`, :func:`set_parent`,
-   :func:`propagate`, :func:`subtree_size`, :func:`path_to`, :func:`dist`,
-   :func:`rand_uniform`.
+   :func:`propagate`, :func:`subtree_size`, :func:`write_path`,
+   :func:`dist`, :func:`rand_uniform`.  Each planner has **one compiled entry
+   point**, its chunk, which also adds the roots and writes the solution
+   path; Python calls no other compiled code during a solve (so a run
+   compiles, or loads from numba's cache, one function per planner).
+   :func:`nearest`, :func:`dist`, :func:`steer` and :func:`rand_uniform`
+   are compiled functions of their own (shared by every planner); the other
+   primitives are inlined into their callers at numba IR level
+   (``inline="always"``: a separately compiled function has its callees'
+   code emitted again inside it, which costs compile time), see
+   :mod:`trajopt.world.kernels`.
 
 3. **Nearest neighbour** — a uniform bucket grid over the sampling box,
    maintained incrementally (O(1) insertion).  The grid has about ``cap / 2``
@@ -50,7 +59,8 @@ allocates, grows and packs.  Planners follow one pattern:
    capped by the remaining budget.  All state lives in arrays between chunks.
    The clock starts when the planner function starts (tree allocation, path
    extraction and every chunk are charged); :meth:`ChunkClock.paused`
-   excludes the one-off JIT compilation / cache load (:func:`needs_warmup`).
+   excludes the one-off JIT compilation / cache load (:func:`needs_warmup`:
+   a first chunk call with nothing to do, before the clock resumes).
 
 5. **Randomness** — the compiled loops draw their uniforms themselves from a
    xoshiro256** generator (:func:`rand_uniform`) whose 256-bit state is a
@@ -71,12 +81,15 @@ allocates, grows and packs.  Planners follow one pattern:
 Example (the skeleton of a planner)::
 
     clock = ChunkClock(budget)               # the solve starts here
-    if needs_warmup(my_compiled_chunk):
-        with clock.paused():                 # JIT / cache load, not charged
-            warm_up()
+    cold = needs_warmup(my_compiled_chunk)
+    if cold:
+        clock.pause()                        # JIT / cache load, not charged
     tree = Tree(dim, lo, hi)
     tree.add_root(start)
     rs = rng_state(rng)
+    if cold:
+        my_compiled_chunk(tree.arrays, rs, -1, ...)   # compiles, runs nothing
+        clock.resume()
     while not clock.expired():
         k = clock.next_chunk()
         tree.reserve(k + 1)
@@ -163,16 +176,24 @@ def stack_vec(typingctx: Any, n: Any) -> Any:
     return arrty(types.intp), codegen
 
 
+#: A compiled kernel: its own (cached) machine code, linked into its callers.
+_kernel = njit(cache=True, _nrt=False)
+#: A primitive inlined into its callers at numba IR level (no compilation of its
+#: own; a compiled caller re-emits the code of every kernel it calls, so each
+#: dispatcher boundary costs compile time).  Called from Python, it compiles
+#: like any ``njit`` function.
+_inline = njit(cache=True, _nrt=False, inline="always")
+
 _U7, _U9, _U5 = np.uint64(7), np.uint64(9), np.uint64(5)
 _U11, _U17, _U45, _U64 = np.uint64(11), np.uint64(17), np.uint64(45), np.uint64(64)
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@_inline
 def _rotl(x: np.uint64, k: np.uint64) -> np.uint64:
     return (x << k) | (x >> (_U64 - k))
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def rand_u64(s: np.ndarray) -> np.uint64:
     """Next 64-bit output of xoshiro256** (Blackman & Vigna 2018); advances ``s``.
 
@@ -200,7 +221,7 @@ def rand_u64(s: np.ndarray) -> np.uint64:
     return r
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def rand_uniform(s: np.ndarray) -> float:
     """A uniform double in [0, 1) (53 random bits); advances the state ``s``."""
     return float(rand_u64(s) >> _U11) * (1.0 / 9007199254740992.0)
@@ -223,7 +244,7 @@ def rng_state(rng: np.random.Generator) -> np.ndarray:
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@_kernel
 def dist(a: np.ndarray, b: np.ndarray) -> float:
     """Euclidean distance ``|a - b|`` (m) of two (d,) vectors."""
     s = 0.0
@@ -233,7 +254,7 @@ def dist(a: np.ndarray, b: np.ndarray) -> float:
     return math.sqrt(s)
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def steer(a: np.ndarray, b: np.ndarray, step: float, out: np.ndarray) -> float:
     """Move from ``a`` towards ``b`` by at most ``step``.
 
@@ -263,7 +284,7 @@ def steer(a: np.ndarray, b: np.ndarray, step: float, out: np.ndarray) -> float:
     return step
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@_inline
 def _cell_of(tr: TreeArrays, p: np.ndarray) -> int:
     c = 0
     for i in range(p.shape[0]):
@@ -276,7 +297,7 @@ def _cell_of(tr: TreeArrays, p: np.ndarray) -> int:
     return c
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _grid_insert(tr: TreeArrays, i: int) -> None:
     c = _cell_of(tr, tr.pos[i])
     tr.cell_next[i] = tr.grid_head[c]
@@ -285,7 +306,7 @@ def _grid_insert(tr: TreeArrays, i: int) -> None:
     tr.meta[META_NGRID] += 1
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def rebuild_grid(tr: TreeArrays) -> None:
     """Re-index every node flagged ``in_grid`` (after the grid was resized)."""
     for c in range(tr.grid_head.shape[0]):
@@ -297,7 +318,7 @@ def rebuild_grid(tr: TreeArrays) -> None:
             _grid_insert(tr, i)
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def add_node(
     tr: TreeArrays, p: np.ndarray, parent: int, cost: float, t: float, index: bool = True
 ) -> int:
@@ -343,7 +364,7 @@ def add_node(
     return i
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def set_parent(tr: TreeArrays, i: int, new_parent: int) -> None:
     """Re-attach node ``i`` under ``new_parent`` (child lists updated).
 
@@ -371,7 +392,7 @@ def set_parent(tr: TreeArrays, i: int, new_parent: int) -> None:
         tr.first_child[new_parent] = i
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def propagate(tr: TreeArrays, i: int, speed: float, stack: np.ndarray) -> int:
     """Recompute cost and time of every descendant of ``i`` from its own.
 
@@ -410,7 +431,7 @@ def propagate(tr: TreeArrays, i: int, speed: float, stack: np.ndarray) -> int:
     return count
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def subtree_size(tr: TreeArrays, i: int, limit: int, stack: np.ndarray) -> int:
     """Number of descendants of ``i`` (excluding ``i``), counting up to ``limit``."""
     top = 0
@@ -432,7 +453,7 @@ def subtree_size(tr: TreeArrays, i: int, limit: int, stack: np.ndarray) -> int:
     return count
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def _linear_nearest(tr: TreeArrays, q: np.ndarray) -> int:
     best = -1
     bd = np.inf
@@ -454,7 +475,7 @@ def _linear_nearest(tr: TreeArrays, q: np.ndarray) -> int:
     return best
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@_inline
 def _scan_cell(tr: TreeArrays, c: int, q: np.ndarray, best: int, bd: float) -> tuple[int, float]:
     d = q.shape[0]
     i = tr.grid_head[c]
@@ -470,86 +491,90 @@ def _scan_cell(tr: TreeArrays, c: int, q: np.ndarray, best: int, bd: float) -> t
     return best, bd
 
 
-@njit(cache=True, _nrt=False)
+@_kernel
 def nearest(tr: TreeArrays, q: np.ndarray) -> int:
     """Index of the grid-indexed node nearest to ``q`` (exact), ``-1`` if none.
 
     Shell search over the bucket grid with an exact stopping rule, falling
     back to a linear scan for small trees (at most :data:`LINEAR_NEAREST`
-    indexed nodes) and once more cells than nodes would be visited.
+    indexed nodes) and once more cells than nodes would be visited.  (Each
+    of the two scans has one call site, so that it is compiled once.)
     """
     ng = tr.meta[META_NGRID]
     if ng == 0:
         return -1
     d = q.shape[0]
-    if ng <= LINEAR_NEAREST:
-        return _linear_nearest(tr, q)
-    # query cell and grid shape, per axis (axis 2 is a single cell in 2D)
-    c0 = min(max(math.floor((q[0] - tr.glo[0]) * tr.ginv[0]), 0), tr.gres[0] - 1)
-    c1 = min(max(math.floor((q[1] - tr.glo[1]) * tr.ginv[1]), 0), tr.gres[1] - 1)
-    c2 = 0
-    r0 = tr.gres[0]
-    r1 = tr.gres[1]
-    r2 = 1
-    st0 = tr.gstride[0]
-    st1 = tr.gstride[1]
-    st2 = 0
-    if d == 3:
-        c2 = min(max(math.floor((q[2] - tr.glo[2]) * tr.ginv[2]), 0), tr.gres[2] - 1)
-        r2 = tr.gres[2]
-        st2 = tr.gstride[2]
     best = -1
     bd = np.inf
     visited = 0
-    maxshell = max(c0, r0 - 1 - c0, c1, r1 - 1 - c1, c2, r2 - 1 - c2)
-    for k in range(maxshell + 1):
-        lo0, hi0 = c0 - k, c0 + k
-        lo1, hi1 = c1 - k, c1 + k
-        lo2, hi2 = c2 - k, c2 + k
-        if d == 2:
-            lo2 = 0
-            hi2 = 0
-        # enumerate the cells of Chebyshev distance exactly k, clipped to the grid
-        for a in range(max(lo0, 0), min(hi0, r0 - 1) + 1):
-            face_a = a == lo0 or a == hi0
-            for b in range(max(lo1, 0), min(hi1, r1 - 1) + 1):
-                face_b = face_a or b == lo1 or b == hi1
-                if d == 2:
+    linear = ng <= LINEAR_NEAREST
+    if not linear:
+        # query cell and grid shape, per axis (axis 2 is a single cell in 2D)
+        c0 = min(max(math.floor((q[0] - tr.glo[0]) * tr.ginv[0]), 0), tr.gres[0] - 1)
+        c1 = min(max(math.floor((q[1] - tr.glo[1]) * tr.ginv[1]), 0), tr.gres[1] - 1)
+        c2 = 0
+        r0 = tr.gres[0]
+        r1 = tr.gres[1]
+        r2 = 1
+        st0 = tr.gstride[0]
+        st1 = tr.gstride[1]
+        st2 = 0
+        if d == 3:
+            c2 = min(max(math.floor((q[2] - tr.glo[2]) * tr.ginv[2]), 0), tr.gres[2] - 1)
+            r2 = tr.gres[2]
+            st2 = tr.gstride[2]
+        maxshell = max(c0, r0 - 1 - c0, c1, r1 - 1 - c1, c2, r2 - 1 - c2)
+        for k in range(maxshell + 1):
+            lo0, hi0 = c0 - k, c0 + k
+            lo1, hi1 = c1 - k, c1 + k
+            lo2, hi2 = c2 - k, c2 + k
+            if d == 2:
+                lo2 = 0
+                hi2 = 0
+            # the cells of Chebyshev distance exactly k, clipped to the grid: on
+            # a face of the shell in axis 0 or 1 the whole column in axis 2,
+            # else (3D) its two ends lo2 and hi2 (k >= 1 there)
+            for a in range(max(lo0, 0), min(hi0, r0 - 1) + 1):
+                face_a = a == lo0 or a == hi0
+                for b in range(max(lo1, 0), min(hi1, r1 - 1) + 1):
+                    face_b = face_a or b == lo1 or b == hi1
                     if face_b:
-                        best, bd = _scan_cell(tr, a * st0 + b * st1, q, best, bd)
-                        visited += 1
-                    continue
-                if face_b:
-                    for c in range(max(lo2, 0), min(hi2, r2 - 1) + 1):
+                        cf = max(lo2, 0)
+                        cl = min(hi2, r2 - 1)
+                        cstep = 1
+                    elif d == 2:
+                        continue
+                    else:
+                        cf = lo2
+                        cl = hi2
+                        cstep = hi2 - lo2
+                    for c in range(cf, cl + 1, cstep):
+                        if c < 0 or c > r2 - 1:
+                            continue
                         best, bd = _scan_cell(tr, a * st0 + b * st1 + c * st2, q, best, bd)
                         visited += 1
-                else:
-                    if lo2 >= 0:
-                        best, bd = _scan_cell(tr, a * st0 + b * st1 + lo2 * st2, q, best, bd)
-                        visited += 1
-                    if hi2 <= r2 - 1 and hi2 != lo2:
-                        best, bd = _scan_cell(tr, a * st0 + b * st1 + hi2 * st2, q, best, bd)
-                        visited += 1
-        # distance from q to the unvisited region (cells beyond shell k)
-        bound = np.inf
-        for i in range(d):
-            ci = c0 if i == 0 else (c1 if i == 1 else c2)
-            ri = r0 if i == 0 else (r1 if i == 1 else r2)
-            cs = 1.0 / tr.ginv[i]
-            if ci - k > 0:
-                bound = min(bound, q[i] - (tr.glo[i] + (ci - k) * cs))
-            if ci + k < ri - 1:
-                bound = min(bound, tr.glo[i] + (ci + k + 1) * cs - q[i])
-        if best >= 0 and bd <= bound * bound:
-            break
-        if visited > ng:
-            tr.meta[META_VISITED] += visited
-            return _linear_nearest(tr, q)
-    tr.meta[META_VISITED] += visited
+            # distance from q to the unvisited region (cells beyond shell k)
+            bound = np.inf
+            for i in range(d):
+                ci = c0 if i == 0 else (c1 if i == 1 else c2)
+                ri = r0 if i == 0 else (r1 if i == 1 else r2)
+                cs = 1.0 / tr.ginv[i]
+                if ci - k > 0:
+                    bound = min(bound, q[i] - (tr.glo[i] + (ci - k) * cs))
+                if ci + k < ri - 1:
+                    bound = min(bound, tr.glo[i] + (ci + k + 1) * cs - q[i])
+            if best >= 0 and bd <= bound * bound:
+                break
+            if visited > ng:
+                linear = True
+                break
+        tr.meta[META_VISITED] += visited
+    if linear:
+        return _linear_nearest(tr, q)
     return best
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def near(tr: TreeArrays, q: np.ndarray, r: float, out: np.ndarray) -> int:
     """Grid-indexed nodes within distance ``r`` of ``q`` (``|p - q| <= r``).
 
@@ -614,7 +639,7 @@ def near(tr: TreeArrays, q: np.ndarray, r: float, out: np.ndarray) -> int:
     return m
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def path_length(tr: TreeArrays, i: int) -> int:
     """Number of nodes on the path from the root to node ``i``."""
     k = 0
@@ -625,7 +650,7 @@ def path_length(tr: TreeArrays, i: int) -> int:
     return k
 
 
-@njit(cache=True, _nrt=False)
+@_inline
 def write_path(tr: TreeArrays, i: int, out: np.ndarray, reverse: bool) -> int:
     """Write the positions root .. ``i`` into ``out`` (``i`` .. root when ``reverse``).
 
@@ -640,33 +665,6 @@ def write_path(tr: TreeArrays, i: int, out: np.ndarray, reverse: bool) -> int:
             out[row, c] = tr.pos[j, c]
         j = tr.parent[j]
     return k
-
-
-@njit(cache=True)
-def path_to(tr: TreeArrays, i: int) -> np.ndarray:
-    """Positions from the root to node ``i``, shape (k, d)."""
-    out = np.empty((path_length(tr, i), tr.pos.shape[1]))
-    write_path(tr, i, out, False)
-    return out
-
-
-@njit(cache=True, _nrt=False)
-def _copy_into(src: TreeArrays, dst: TreeArrays) -> None:
-    n = src.meta[META_N]
-    d = src.pos.shape[1]
-    for i in range(n):
-        for k in range(d):
-            dst.pos[i, k] = src.pos[i, k]
-        dst.parent[i] = src.parent[i]
-        dst.cost[i] = src.cost[i]
-        dst.time[i] = src.time[i]
-        dst.first_child[i] = src.first_child[i]
-        dst.next_sibling[i] = src.next_sibling[i]
-        dst.in_grid[i] = src.in_grid[i]
-        dst.cell_next[i] = -1
-    dst.meta[META_N] = n
-    dst.meta[META_VISITED] = src.meta[META_VISITED]
-    rebuild_grid(dst)
 
 
 # ----------------------------------------------------------------------------
@@ -796,17 +794,35 @@ class Tree:
         return self.cap - self.n
 
     def add_root(self, p: np.ndarray, t: float = 0.0) -> int:
-        """Add a root node (parent ``-1``, cost 0) and return its index."""
+        """Add a root node (parent ``-1``, cost 0, indexed) and return its index.
+
+        Plain numpy (what :func:`add_node` does), so a planner's set-up calls
+        no compiled code besides its loop.
+        """
         self.reserve(1)
-        return int(
-            add_node(self.arrays, np.ascontiguousarray(p, dtype=float), -1, 0.0, float(t), True)
-        )
+        a = self.arrays
+        i = int(a.meta[META_N])
+        a.pos[i] = p
+        a.parent[i] = -1
+        a.cost[i] = 0.0
+        a.time[i] = float(t)
+        a.first_child[i] = -1
+        a.next_sibling[i] = -1
+        a.in_grid[i] = True
+        c = int(_cells(a, a.pos[i : i + 1])[0])
+        a.cell_next[i] = a.grid_head[c]
+        a.grid_head[c] = i
+        a.meta[META_N] = i + 1
+        a.meta[META_NGRID] += 1
+        return i
 
     def reserve(self, extra: int) -> int:
         """Make room for ``extra`` more nodes, doubling the capacity as needed.
 
         Returns the room available afterwards, which is less than ``extra``
-        only when ``max_nodes`` caps the growth.
+        only when ``max_nodes`` caps the growth.  Growth copies the nodes into
+        new arrays and re-indexes the grid of the new size (numpy,
+        :func:`index_grid`).
         """
         meta = self.arrays.meta
         n = int(meta[META_N])
@@ -817,8 +833,13 @@ class Tree:
                 cap *= 2
             if self.max_nodes is not None:
                 cap = min(cap, self.max_nodes)
+            old = self.arrays
             new = _allocate(self.dim, cap, self.lo, self.hi)
-            _copy_into(self.arrays, new)
+            for name in ("pos", "parent", "cost", "time", "first_child", "next_sibling", "in_grid"):
+                getattr(new, name)[:n] = getattr(old, name)[:n]
+            new.meta[META_N] = n
+            new.meta[META_VISITED] = old.meta[META_VISITED]
+            index_grid(new)
             self.arrays = new
             self.work = np.empty(cap, np.int64)
             self.work2 = np.empty(cap, np.int64)
@@ -833,6 +854,56 @@ class Tree:
         return int(sum(a.nbytes for a in self.arrays) + self.work.nbytes + self.work2.nbytes)
 
 
+def _cells(tr: TreeArrays, p: np.ndarray) -> np.ndarray:
+    """:func:`_cell_of` of each row of ``p`` (k, d): the same floating-point operations."""
+    d = p.shape[1]
+    k = np.floor((p - tr.glo) * tr.ginv)
+    k = np.clip(k, 0.0, (tr.gres[:d] - 1).astype(float)).astype(np.int64)
+    return np.asarray(k @ tr.gstride[:d], dtype=np.int64)
+
+
+def index_grid(tr: TreeArrays) -> None:
+    """Rebuild the nearest-neighbour grid of every node flagged ``in_grid`` (numpy).
+
+    The result is exactly :func:`rebuild_grid`'s (nodes inserted at the head
+    of their cell in increasing index order): each cell lists its nodes in
+    decreasing index, ``cell_next`` of a node is the next smaller indexed
+    node of its cell (``-1`` ends), so queries see the same order as after
+    incremental insertion.
+    """
+    n = int(tr.meta[META_N])
+    tr.grid_head.fill(-1)
+    tr.cell_next[:n] = -1
+    idx = np.flatnonzero(tr.in_grid[:n])
+    tr.meta[META_NGRID] = idx.size
+    if idx.size == 0:
+        return
+    cell = _cells(tr, tr.pos[idx])
+    order = np.lexsort((idx, cell))  # by cell, then by index
+    sc = cell[order]
+    si = idx[order]
+    same = np.zeros(si.size, np.bool_)
+    same[1:] = sc[1:] == sc[:-1]
+    tr.cell_next[si[1:][same[1:]]] = si[:-1][same[1:]]
+    last = np.ones(si.size, np.bool_)
+    last[:-1] = sc[1:] != sc[:-1]
+    tr.grid_head[sc[last]] = si[last]
+
+
+def path_to(tr: TreeArrays, i: int) -> np.ndarray:
+    """Positions from the root to node ``i``, shape (k, d) (m) (Python; for inspection).
+
+    The planners write their paths inside their compiled loops
+    (:func:`write_path`).
+    """
+    chain = []
+    j = int(i)
+    while j >= 0:
+        chain.append(j)
+        j = int(tr.parent[j])
+    return np.array(tr.pos[chain[::-1]], dtype=float)
+
+
 _WARM: set[Any] = set()
 
 
@@ -840,7 +911,9 @@ def needs_warmup(*dispatchers: Any) -> bool:
     """True when one of the numba ``dispatchers`` has not been compiled (or loaded) yet.
 
     Once all of them have been, the answer is remembered for this tuple of
-    dispatchers (the check runs at the start of every timed solve).
+    dispatchers (the check runs at the start of every timed solve).  Each
+    planner has one compiled entry point (its chunk), which writes its path
+    itself: no other compiled code is called from Python during a solve.
     """
     if dispatchers in _WARM:
         return False
@@ -849,19 +922,6 @@ def needs_warmup(*dispatchers: Any) -> bool:
             return True
     _WARM.add(dispatchers)
     return False
-
-
-#: The tree primitives that planners call from Python (warm them up with the chunk).
-PYTHON_CALLED = (add_node, write_path, path_to, _copy_into)
-
-
-def warm_tree_primitives(dim: int) -> None:
-    """Compile (or load from numba's cache) the primitives called from Python."""
-    t = Tree(dim, np.zeros(dim), np.ones(dim), cap=16)
-    t.add_root(np.zeros(dim))
-    t.reserve(t.cap + 1)  # growth: _copy_into
-    write_path(t.arrays, 0, np.empty((1, dim)), False)
-    t.path_to(0)
 
 
 class ChunkClock:
