@@ -7,7 +7,13 @@ Public names are re-exported lazily (PEP 562) so that ``import trajopt`` and
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+
+# ``typing`` costs more to import than the rest of ``import trajopt, sampling``
+# together: only type checkers (which treat the name ``TYPE_CHECKING`` as True)
+# see the typing imports.
+TYPE_CHECKING = False
+if TYPE_CHECKING:  # pragma: no cover
+    from typing import Any
 
 __version__ = "0.1.0"
 
