@@ -1,7 +1,7 @@
 """Compiled artificial-potential-field (APF) kernels of SAT-RRT (paper 001, §2.1-2.2).
 
 Everything here is ``numba.njit(cache=True)`` and is called from the compiled
-growth loop (:func:`sampling.bidirectional.extend_active`); nothing is meant to
+growth loop (:func:`sampling.bidirectional.apf_extend`); nothing is meant to
 be called per point from Python.
 
 Force (paper 001, §2.1)

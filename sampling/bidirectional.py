@@ -17,7 +17,7 @@ The trees swap roles every iteration: ``T_a`` is ``T_s`` on odd iterations
    narrowed in z to the altitude band).
 2. EXTEND ``T_a``: ``x_near = nearest(T_a, q)``,
    ``x_new = x_near + min(1, step/|q - x_near|)(q - x_near)`` (``sat-rrt``:
-   mostly the APF step instead, :func:`extend_active` and
+   mostly the APF step instead, :func:`apf_extend` and
    :mod:`sampling.sat_rrt`); ``x_new`` joins ``T_a`` when the state and the
    edge are free (below).
 3. ``T_b`` is extended towards ``a``, the newest node of ``T_a``:
@@ -278,15 +278,18 @@ def random_extend(
     return extend_edge(data, tr, is_goal, i, x, speed, t_hat, cnt)
 
 
+#: :func:`apf_extend`'s answer "take the random step instead".
+RANDOM_STEP = -2
+
+
 @_inline
-def extend_active(
+def apf_extend(
     data: Any,
     ts: TreeArrays,
     ta: TreeArrays,
     a_goal: bool,
     inear: int,
     q: np.ndarray,
-    coin: float,
     lo: np.ndarray,
     hi: np.ndarray,
     start: np.ndarray,
@@ -302,84 +305,74 @@ def extend_active(
     x: np.ndarray,
     fdir: np.ndarray,
 ) -> int:
-    """The extension of ``T_a`` (step 2); new node index or -1.
+    """SAT-RRT's APF step of ``T_a`` (see :mod:`sampling.sat_rrt`): new node index, -1 or :data:`RANDOM_STEP`.
 
-    ``birrt`` and ``rrt-connect``: RRT's EXTEND towards ``q`` from ``inear``
-    (:func:`random_extend`).  ``sat-rrt`` (see :mod:`sampling.sat_rrt`):
-    ``combine="mixture"``: that random step with probability ``alpha``
-    (``coin < alpha``), else the APF step ``p_current + delta F/|F|``;
-    ``combine="sum"``: always the step along ``alpha d_random + (1 - alpha)
-    F/|F|``.  A blocked APF step amplifies the obstacle that blocks it
+    The step ``p_current + delta F/|F|`` (``combine="mixture"``), or along
+    ``alpha d_random + (1 - alpha) F/|F|`` (``combine="sum"``; ``d_random``
+    towards ``q``).  A blocked step amplifies the obstacle that blocks it
     (:func:`sampling.apf.blocking_obstacle_nb`, the same single test) and,
-    with ``fallback``, is replaced by the random step; so is an APF step
-    without a force (e.g. at the attractor).  (One call site of the random
-    step, so that it is compiled once.)
+    with ``fallback``, answers :data:`RANDOM_STEP` (take the random step
+    instead); so does a point without a force (e.g. at the attractor).
     """
     d = q.shape[0]
     step = prm[P_STEP]
     speed = prm[P_SPEED]
     t_hat = prm[P_THAT]
     alpha = prm[P_ALPHA]
-    mixture = iprm[I_COMBINE] == COMBINE_MIXTURE
-    do_random = iprm[I_MODE] != MODE_SAT or (mixture and coin < alpha)
-    anew = -1
-    if not do_random:
-        ic = inear
-        if iprm[I_FROM_NEWEST] != 0:
-            ic = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
-        pc = ta.pos[ic]
-        target = goal
-        if a_goal:
-            target = ts.pos[cnt[C_NEW_S]] if iprm[I_ATTRACT_NEWEST] != 0 else start
-        cnt[C_APF] += 1
-        apf_direction_nb(
-            data,
-            pc,
-            ta.time[ic],
-            target,
-            prm[P_D0],
-            prm[P_KS],
-            prm[P_KD],
-            prm[P_RHO],
-            amp,
-            amp_iter,
-            prm[P_GAMMA],
-            cnt[C_ITER],
-            ibuf,
-            dbuf,
-            gbuf,
-            fdir,
-        )
-        if not mixture:  # the paper's vector sum
-            nr = dist(q, pc)
-            for j in range(d):
-                dr = (q[j] - pc[j]) / nr if nr > 0.0 else 0.0
-                fdir[j] = alpha * dr + (1.0 - alpha) * fdir[j]
-        nd = 0.0
+    ic = inear
+    if iprm[I_FROM_NEWEST] != 0:
+        ic = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
+    pc = ta.pos[ic]
+    target = goal
+    if a_goal:
+        target = ts.pos[cnt[C_NEW_S]] if iprm[I_ATTRACT_NEWEST] != 0 else start
+    cnt[C_APF] += 1
+    apf_direction_nb(
+        data,
+        pc,
+        ta.time[ic],
+        target,
+        prm[P_D0],
+        prm[P_KS],
+        prm[P_KD],
+        prm[P_RHO],
+        amp,
+        amp_iter,
+        prm[P_GAMMA],
+        cnt[C_ITER],
+        ibuf,
+        dbuf,
+        gbuf,
+        fdir,
+    )
+    if iprm[I_COMBINE] != COMBINE_MIXTURE:  # the paper's vector sum
+        nr = dist(q, pc)
         for j in range(d):
-            nd += fdir[j] * fdir[j]
-        nd = math.sqrt(nd)
-        if nd > 1e-12:
-            for j in range(d):
-                x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
-            lx = dist(pc, x)
-            if lx > 0.0:
-                c = ta.cost[ic] + lx
-                tx = node_time(a_goal, c, speed, t_hat)
-                cnt[C_CHECKS] += 1
-                j = blocking_obstacle_nb(data, pc, x, ta.time[ic], tx)
-                if j == NO_HIT:
-                    anew = add_node(ta, x, ic, c, tx, True)
-                elif j >= 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
-                    amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
-                    cnt[C_AMP] += 1
-            if anew < 0 and iprm[I_FALLBACK] != 0:
-                cnt[C_FALLBACK] += 1
-                do_random = True
-        else:  # no force (e.g. at the attractor): no guided direction, take the random step
-            do_random = True
-    if do_random:
-        anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
+            dr = (q[j] - pc[j]) / nr if nr > 0.0 else 0.0
+            fdir[j] = alpha * dr + (1.0 - alpha) * fdir[j]
+    nd = 0.0
+    for j in range(d):
+        nd += fdir[j] * fdir[j]
+    nd = math.sqrt(nd)
+    if not nd > 1e-12:  # no force (e.g. at the attractor): no guided direction
+        return RANDOM_STEP
+    anew = -1
+    for j in range(d):
+        x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
+    lx = dist(pc, x)
+    if lx > 0.0:
+        c = ta.cost[ic] + lx
+        tx = node_time(a_goal, c, speed, t_hat)
+        cnt[C_CHECKS] += 1
+        j = blocking_obstacle_nb(data, pc, x, ta.time[ic], tx)
+        if j == NO_HIT:
+            anew = add_node(ta, x, ic, c, tx, True)
+        elif j >= 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
+            amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
+            cnt[C_AMP] += 1
+    if anew < 0 and iprm[I_FALLBACK] != 0:
+        cnt[C_FALLBACK] += 1
+        return RANDOM_STEP
     return anew
 
 
@@ -461,6 +454,9 @@ def bidir_chunk(
     t_hat = prm[P_THAT]
     connect = iprm[I_CONNECT] != 0
     max_chain = iprm[I_MAX_CHAIN]
+    sat = iprm[I_MODE] == MODE_SAT
+    mixture = iprm[I_COMBINE] == COMBINE_MIXTURE
+    alpha = prm[P_ALPHA]
     need = 2 * max_chain + 4
     q = stack_vec(d)
     x = stack_vec(d)
@@ -471,9 +467,8 @@ def bidir_chunk(
     js = -1
     jg = -1
     if ts.meta[META_N] == 0:  # the roots
-        no_parent = ts.meta[META_N] - 1  # -1 (a variable: no literal specialisation)
-        add_node(ts, start, no_parent, 0.0, 0.0, True)
-        add_node(tg, goal, no_parent, 0.0, t_hat, True)
+        add_node(ts, start, np.int64(-1), 0.0, 0.0, True)  # (not a literal: see add_node)
+        add_node(tg, goal, np.int64(-1), 0.0, t_hat, True)
         if dist(start, goal) <= step:  # the roots see each other
             js = 0
             jg = 0
@@ -498,31 +493,37 @@ def bidir_chunk(
         for j in range(d):
             q[j] = lo[j] + rand_uniform(rs) * (hi[j] - lo[j])
         coin = rand_uniform(rs)  # drawn in every mode: the same stream for every planner
-        # --- 2. extend T_a
+        # --- 2. extend T_a: RRT's EXTEND towards q (birrt, rrt-connect, and
+        # sat-rrt's random step with probability alpha, combine="mixture") or
+        # sat-rrt's APF step, replaced by the random step when blocked
+        # (fallback) or without a force; one call site of each (compiled once)
         inear = nearest(ta, q)
-        anew = extend_active(
-            data,
-            ts,
-            ta,
-            a_goal,
-            inear,
-            q,
-            coin,
-            lo,
-            hi,
-            start,
-            goal,
-            prm,
-            iprm,
-            cnt,
-            amp,
-            amp_iter,
-            ibuf,
-            dbuf,
-            gbuf,
-            x,
-            fdir,
-        )
+        anew = RANDOM_STEP
+        if sat and not (mixture and coin < alpha):
+            anew = apf_extend(
+                data,
+                ts,
+                ta,
+                a_goal,
+                inear,
+                q,
+                lo,
+                hi,
+                start,
+                goal,
+                prm,
+                iprm,
+                cnt,
+                amp,
+                amp_iter,
+                ibuf,
+                dbuf,
+                gbuf,
+                x,
+                fdir,
+            )
+        if anew == RANDOM_STEP:
+            anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
         if anew >= 0:
             if a_goal:
                 cnt[C_NEW_G] = anew

@@ -42,7 +42,7 @@ from numba import njit
 
 from sampling.tree import _inline
 from trajopt.core.errors import InvalidParameterError
-from trajopt.world.kernels import point_free_nb, segment_free_nb
+from trajopt.world.kernels import segment_free_nb
 
 __all__ = ["prune"]
 
@@ -64,13 +64,20 @@ def _seg(w: np.ndarray, i: int, j: int) -> float:
 
 @_inline
 def _first_bad(data: Any, w: np.ndarray, t0: float, speed: float) -> int:
-    """-1 if ``w`` is free at its own times, else ``2 i`` (waypoint i) or ``2 i + 1`` (segment i)."""
+    """-1 if ``w`` is free at its own times, else ``2 i`` (waypoint i) or ``2 i + 1`` (segment i).
+
+    A waypoint is tested as the segment from it to itself: the swept-sphere
+    test of a zero-length segment is the point test (the bounds and altitude
+    band at the point, then ``phi(0) = sdf(p) >= R`` for each obstacle of
+    the point's grid cell), so the pruner compiles the segment kernel only.
+    """
     n = w.shape[0]
     length = 0.0
     for i in range(n):
         if i > 0:
             length += _seg(w, i - 1, i)
-        if not point_free_nb(data, w[i], _t(t0, length, speed)):
+        ti = _t(t0, length, speed)
+        if not segment_free_nb(data, w[i], w[i], ti, ti):
             return 2 * i
     length = 0.0
     for i in range(n - 1):
@@ -199,8 +206,8 @@ def prune(
         ``t_k = t0 + L_k / speed`` (``L_k`` the length up to waypoint ``k``).
         A :class:`trajopt.core.path.Path` is accepted (its ``waypoints``).
     checker : CollisionChecker
-        Its ``data`` is passed to the compiled kernels (``point_free_nb``,
-        ``segment_free_nb``); bounds and altitude band included.
+        Its ``data`` is passed to the compiled segment kernel
+        (``segment_free_nb``); bounds and altitude band included.
     t0 : float
         Time (s) at the first waypoint.
     speed : float, optional

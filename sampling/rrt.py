@@ -304,7 +304,7 @@ def _grow_chunk(
             t_g = _tof(d0, speed)
             state[_S_CHECKS] += 1
             if segment_free_nb(data, tr.pos[0], goal, 0.0, t_g):
-                state[_S_GOAL] = add_node(tr, goal, 0, d0, t_g, False)
+                state[_S_GOAL] = add_node(tr, goal, np.int64(0), d0, t_g, False)  # (see add_node)
                 fstate[_F_BEST] = d0
     for it in range(k_iter):
         k = state[_S_ITER]

@@ -5,7 +5,7 @@ Registered name: ``sat-rrt``.  It is the B-RRT loop of
 same space-time handling of moving obstacles, the same statistics) with the
 active tree's extension replaced by the APF-guided step of §2.1 and the
 collision-driven gain amplification of §2.2.  The force kernels are in
-:mod:`sampling.apf`; the loop is :func:`sampling.bidirectional.extend_active`.
+:mod:`sampling.apf`; the loop is :func:`sampling.bidirectional.apf_extend`.
 
 APF force (§2.1)
 ----------------

@@ -34,8 +34,8 @@ allocates, grows and packs.  Planners follow one pattern:
    point**, its chunk, which also adds the roots and writes the solution
    path; Python calls no other compiled code during a solve (so a run
    compiles, or loads from numba's cache, one function per planner).
-   :func:`nearest`, :func:`dist`, :func:`steer` and :func:`rand_uniform`
-   are compiled functions of their own (shared by every planner); the other
+   :func:`nearest`, :func:`append_node`, :func:`grid_insert`, :func:`dist`,
+   :func:`steer` and :func:`rand_uniform` are compiled functions of their own (shared by every planner); the other
    primitives are inlined into their callers at numba IR level
    (``inline="always"``: a separately compiled function has its callees'
    code emitted again inside it, which costs compile time), see
@@ -297,8 +297,9 @@ def _cell_of(tr: TreeArrays, p: np.ndarray) -> int:
     return c
 
 
-@_inline
-def _grid_insert(tr: TreeArrays, i: int) -> None:
+@_kernel
+def grid_insert(tr: TreeArrays, i: int) -> None:
+    """Insert node ``i`` at the head of its nearest-neighbour grid cell."""
     c = _cell_of(tr, tr.pos[i])
     tr.cell_next[i] = tr.grid_head[c]
     tr.grid_head[c] = i
@@ -315,35 +316,15 @@ def rebuild_grid(tr: TreeArrays) -> None:
     tr.meta[META_NGRID] = 0
     for i in range(n):
         if tr.in_grid[i]:
-            _grid_insert(tr, i)
+            grid_insert(tr, i)
 
 
-@_inline
-def add_node(
-    tr: TreeArrays, p: np.ndarray, parent: int, cost: float, t: float, index: bool = True
-) -> int:
-    """Append a node and return its index.
+@_kernel
+def append_node(tr: TreeArrays, p: np.ndarray, parent: int, cost: float, t: float) -> int:
+    """Append a node, not indexed in the grid, and return its index (see :func:`add_node`).
 
-    Parameters
-    ----------
-    tr : TreeArrays
-    p : ndarray, shape (d,)
-        Position (m).
-    parent : int
-        Parent index, ``-1`` for a root.
-    cost : float
-        Cost-to-come (m).
-    t : float
-        Arrival time (s).
-    index : bool
-        Insert into the nearest-neighbour grid.  ``False`` keeps the node out
-        of :func:`nearest` / :func:`near` (e.g. the goal node, which must stay
-        a leaf).
-
-    Notes
-    -----
-    Precondition: ``meta[META_N] < meta[META_CAP]`` (the caller reserved room);
-    violating it is an index error in compiled code, so reserve first.
+    ``parent`` must not be a literal constant at a compiled call site (one
+    specialisation: pass ``np.int64(-1)``, not ``-1``).
     """
     i = tr.meta[META_N]
     for k in range(p.shape[0]):
@@ -359,8 +340,40 @@ def add_node(
         tr.next_sibling[i] = tr.first_child[parent]
         tr.first_child[parent] = i
     tr.meta[META_N] = i + 1
+    return i
+
+
+@_inline
+def add_node(
+    tr: TreeArrays, p: np.ndarray, parent: int, cost: float, t: float, index: bool = True
+) -> int:
+    """Append a node and return its index.
+
+    Parameters
+    ----------
+    tr : TreeArrays
+    p : ndarray, shape (d,)
+        Position (m).
+    parent : int
+        Parent index, ``-1`` for a root (at a compiled call site ``np.int64(-1)``:
+        a literal constant would compile :func:`append_node` once more).
+    cost : float
+        Cost-to-come (m).
+    t : float
+        Arrival time (s).
+    index : bool
+        Insert into the nearest-neighbour grid.  ``False`` keeps the node out
+        of :func:`nearest` / :func:`near` (e.g. the goal node, which must stay
+        a leaf).
+
+    Notes
+    -----
+    Precondition: ``meta[META_N] < meta[META_CAP]`` (the caller reserved room);
+    violating it is an index error in compiled code, so reserve first.
+    """
+    i = append_node(tr, p, parent, cost, t)
     if index:
-        _grid_insert(tr, i)
+        grid_insert(tr, i)
     return i
 
 

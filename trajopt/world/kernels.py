@@ -247,15 +247,43 @@ def _seg_dist2(q, ea, eb, e):
     return dd, s
 
 
+#: Layout of :func:`_geom`'s tuple (the arrays :func:`_sdf` reads).
+G_KIND, G_CENTER, G_RADIUS, G_HALF, G_ROT, G_FACE_PTR = 0, 1, 2, 3, 4, 5
+G_FACE_N, G_FACE_O, G_EDGE_PTR, G_EDGE_A, G_EDGE_B = 6, 7, 8, 9, 10
+
+
+@_inline
+def _geom(data):
+    """The narrow-phase arrays of ``data`` (layout ``G_*``), the argument of :func:`_sdf`."""
+    return (
+        data[D_KIND],
+        data[D_CENTER],
+        data[D_RADIUS],
+        data[D_HALF],
+        data[D_ROT],
+        data[D_FACE_PTR],
+        data[D_FACE_N],
+        data[D_FACE_O],
+        data[D_EDGE_PTR],
+        data[D_EDGE_A],
+        data[D_EDGE_B],
+    )
+
+
 @_kernel
-def _sdf(data, i, q, g):
+def _sdf(geom, i, q, g):
     """Signed distance from ``q`` (obstacle frame at t = 0) to obstacle ``i``.
+
+    ``geom`` is :func:`_geom` of the ``data`` tuple: only the arrays the
+    narrow phase reads, so a call passes 91 machine words instead of 229
+    (this function is called, not inlined, by the segment and distance
+    kernels).
 
     Writes a unit subgradient into ``g`` (shape (d,)).
     """
-    kind = data[D_KIND][i]
+    kind = geom[G_KIND][i]
     d = q.shape[0]
-    c = data[D_CENTER]
+    c = geom[G_CENTER]
     if kind == BALL:
         ss = 0.0
         for k in range(d):
@@ -270,7 +298,7 @@ def _sdf(data, i, q, g):
             for k in range(d):
                 g[k] = 0.0
             g[0] = 1.0
-        return nrm - data[D_RADIUS][i]
+        return nrm - geom[G_RADIUS][i]
     if kind == CYLINDER:
         dx = q[0] - c[i, 0]
         dy = q[1] - c[i, 1]
@@ -283,8 +311,8 @@ def _sdf(data, i, q, g):
             ux = 1.0
             uy = 0.0
         sz = 1.0 if dz >= 0.0 else -1.0
-        er = rho - data[D_RADIUS][i]
-        ez = abs(dz) - data[D_HALF][i, 2]
+        er = rho - geom[G_RADIUS][i]
+        ez = abs(dz) - geom[G_HALF][i, 2]
         if er > 0.0 or ez > 0.0:
             pr = er if er > 0.0 else 0.0
             pz = ez if ez > 0.0 else 0.0
@@ -303,8 +331,8 @@ def _sdf(data, i, q, g):
         g[2] = sz
         return ez
     if kind == BOX:
-        rot = data[D_ROT]
-        half = data[D_HALF]
+        rot = geom[G_ROT]
+        half = geom[G_HALF]
         out2 = 0.0
         inmax = -np.inf
         kmax = 0
@@ -338,13 +366,13 @@ def _sdf(data, i, q, g):
             g[j] = rot[i, j, kmax] * smax
         return inmax
     # POLYTOPE
-    fn = data[D_FACE_N]
-    fo = data[D_FACE_O]
-    eptr = data[D_EDGE_PTR]
-    ea = data[D_EDGE_A]
-    eb = data[D_EDGE_B]
-    f0 = data[D_FACE_PTR][i]
-    f1 = data[D_FACE_PTR][i + 1]
+    fn = geom[G_FACE_N]
+    fo = geom[G_FACE_O]
+    eptr = geom[G_EDGE_PTR]
+    ea = geom[G_EDGE_A]
+    eb = geom[G_EDGE_B]
+    f0 = geom[G_FACE_PTR][i]
+    f1 = geom[G_FACE_PTR][i + 1]
     hmax = -np.inf
     fmax = f0
     for f in range(f0, f1):
@@ -738,7 +766,7 @@ def _nearest(data, p, t, gout, q, g, brute):
             q[k] = p[k] - vel[j, k] * t
         if _box_lb(data, j, q) >= best:
             continue
-        f = _sdf(data, j, q, g)
+        f = _sdf(_geom(data), j, q, g)
         if f < best:
             best = f
             for k in range(d):
@@ -751,7 +779,7 @@ def _nearest(data, p, t, gout, q, g, brute):
             j = st[jj]
             if _box_lb(data, j, p) >= best:
                 continue
-            f = _sdf(data, j, p, g)
+            f = _sdf(_geom(data), j, p, g)
             if f < best:
                 best = f
                 for k in range(d):
@@ -785,7 +813,7 @@ def _nearest(data, p, t, gout, q, g, brute):
             j = items[it]
             if _box_lb(data, j, p) >= best:
                 continue
-            f = _sdf(data, j, p, g)
+            f = _sdf(_geom(data), j, p, g)
             if f < best:
                 best = f
                 for k in range(d):
@@ -813,7 +841,7 @@ def _nearest(data, p, t, gout, q, g, brute):
                                 continue  # counted in its reference cell
                             if _box_lb(data, j, p) >= best:
                                 continue
-                            f = _sdf(data, j, p, g)
+                            f = _sdf(_geom(data), j, p, g)
                             if f < best:
                                 best = f
                                 for k in range(d):
@@ -850,7 +878,7 @@ def _near_add(data, j, q, r, g, n, idx_out, dist_out, grad_out):
     """Append obstacle ``j`` when its signed distance at ``q`` is ``< r``."""
     if _box_lb(data, j, q) >= r:
         return n
-    f = _sdf(data, j, q, g)
+    f = _sdf(_geom(data), j, q, g)
     if f < r:
         idx_out[n] = j
         dist_out[n] = f
@@ -945,7 +973,7 @@ def _phi(data, i, a0, dv, s, q, g):
     d = a0.shape[0]
     for k in range(d):
         q[k] = a0[k] + s * dv[k]
-    f = _sdf(data, i, q, g)
+    f = _sdf(_geom(data), i, q, g)
     m = 0.0
     for k in range(d):
         m += g[k] * dv[k]
@@ -1426,7 +1454,7 @@ def _obstacle_sdf(data, i, P, T, G, out):
     for r in range(P.shape[0]):
         for k in range(d):
             q[k] = P[r, k] - vel[i, k] * T[r]
-        out[r] = _sdf(data, i, q, G[r])
+        out[r] = _sdf(_geom(data), i, q, G[r])
 
 
 def is_free_batch(data: tuple[Any, ...], P: np.ndarray, T: np.ndarray, brute: bool) -> np.ndarray:
