@@ -1090,14 +1090,23 @@ def _seg_bbox_meets(data, i, a0, dv, smax):
     return True
 
 
-@_kernel
-def _candidate(data, j, a0, dv, smax, R, q, g, first):
-    """Segment test of one obstacle; returns ``(collides, s)``.
-
-    With ``first`` the ``s`` of a collision is refined to the entry point.
-    """
+@_inline
+def _candidate_if_near(data, j, a0, dv, smax, R, q, g, first):
+    """:func:`_candidate` when the boxes meet, else ``(False, 0.0)`` without a call."""
     if not _seg_bbox_meets(data, j, a0, dv, smax):
         return False, 0.0
+    return _candidate(data, j, a0, dv, smax, R, q, g, first)
+
+
+@_kernel
+def _candidate(data, j, a0, dv, smax, R, q, g, first):
+    """Segment test of one obstacle whose inflated box the segment's box meets.
+
+    Returns ``(collides, s)``; with ``first`` the ``s`` of a collision is
+    refined to the entry point.  The caller tests the boxes first
+    (:func:`_seg_bbox_meets`, inlined there): most candidates fail that test,
+    and this function is called, not inlined.
+    """
     st, s = _seg_test(data, j, a0, dv, smax, R, q, g)
     if st == FREE:
         return False, 0.0
@@ -1185,7 +1194,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
         for k in range(d):
             a0[k] = a[k] - vel[j, k] * t0
             dv[k] = (b[k] - a[k]) - vel[j, k] * dt
-        hit, s = _candidate(data, j, a0, dv, smax, R, q, g, first)
+        hit, s = _candidate_if_near(data, j, a0, dv, smax, R, q, g, first)
         if hit:
             if first is None:
                 return s, j
@@ -1204,7 +1213,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
     if brute is not None:
         for jj in range(st.shape[0]):
             j = st[jj]
-            hit, s = _candidate(data, j, a0, dv, smax, R, q, g, first)
+            hit, s = _candidate_if_near(data, j, a0, dv, smax, R, q, g, first)
             if hit:
                 if first is None:
                     return s, j
@@ -1301,7 +1310,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
                             and och[j, 2] >= p2lo
                         ):
                             continue  # already met in the previous piece
-                        hit, s = _candidate(data, j, a0, dv, smax, R, q, g, first)
+                        hit, s = _candidate_if_near(data, j, a0, dv, smax, R, q, g, first)
                         if hit:
                             if first is None:
                                 return s, j
