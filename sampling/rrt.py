@@ -296,6 +296,8 @@ def _grow_chunk(
     xnew = stack_vec(d)
     n_hist = 0
     eps = 1e-9
+    used = max(k_iter, 0)
+    done = False
     if state[_S_INIT] == 0 and k_iter >= 0:
         state[_S_INIT] = 1
         # the start may already see the goal
@@ -460,13 +462,13 @@ def _grow_chunk(
                         hist_cost[n_hist] = c
                         n_hist += 1
         if stop_first and state[_S_GOAL] >= 0:
-            state[_S_NHIST] = n_hist
-            state[_S_PATH] = write_path(tr, state[_S_GOAL], path, False)
-            return it + 1, True
+            used = it + 1
+            done = True
+            break
     state[_S_NHIST] = n_hist
-    if state[_S_GOAL] >= 0:
+    if state[_S_GOAL] >= 0:  # (one call site of the path writer)
         state[_S_PATH] = write_path(tr, state[_S_GOAL], path, False)
-    return max(k_iter, 0), False
+    return used, done
 
 
 # ----------------------------------------------------------------------------
