@@ -7,16 +7,15 @@ produces -- and interpolates between them.  Its dictionary form is the
 
     {"t": [...], "position": [[...], ...], "velocity": [[...], ...], "acceleration": [[...], ...]}
 
-Core type: imports only numpy and :mod:`trajopt.core.curve`.
+Core type: imports only numpy.
 """
 
 from __future__ import annotations
 
+import bisect
 from typing import Any
 
 import numpy as np
-
-from trajopt.core.curve import bernstein
 
 __all__ = ["SampledTrajectory"]
 
@@ -42,9 +41,19 @@ class SampledTrajectory:
 
     so ``p(t_i) = p_i`` and ``p'(t_i) = v_i``; the velocity (``order=1``) is
     the derivative of that interpolant (quadratic per interval) and the
-    acceleration (``order=2``) is the *linear* interpolant of the
+    acceleration (``order=2``) is the *linear* interpolant of the stored
     accelerations, not the second derivative of the Hermite cubic (which is
     discontinuous at the samples).
+
+    The stored accelerations are data: the motion is the Hermite cubic, and
+    :func:`trajopt.certify` judges speed, acceleration, curvature and pitch on
+    that cubic's own derivatives (``p''`` is linear on each interval), and
+    reports stored accelerations that disagree with it (``stored_accel``).
+
+    The control points of every interval and of its derivative are computed
+    once, at construction, so an evaluation is one binary search and a few
+    multiply-adds (one time: a pure-Python search and four vector
+    operations; a batch: vectorised ``searchsorted``).
 
     Parameters
     ----------
@@ -84,6 +93,13 @@ class SampledTrajectory:
         self._p = _readonly(arrays["position"])
         self._v = _readonly(arrays["velocity"])
         self._a = _readonly(arrays["acceleration"])
+        # Precomputed per interval (evaluation is a search plus a few multiply-adds):
+        # the Hermite cubic's Bezier control points and its derivative's, d/dt.
+        self._h = np.diff(self._t)
+        self._ctrl = self._hermite_control()
+        self._dctrl = 3.0 * np.diff(self._ctrl, axis=1) / self._h[:, None, None]
+        self._span = (float(self._t[0]), float(self._t[-1]))
+        self._tlist = self._t.tolist()
 
     # -- attributes -------------------------------------------------------------------------
     @property
@@ -124,22 +140,32 @@ class SampledTrajectory:
 
     # -- evaluation -------------------------------------------------------------------------
     def _times(self, t: Any) -> tuple[np.ndarray, bool]:
+        t0, t1 = self._span
+        slack = 1e-9 * max(t1 - t0, 1.0)
         arr = np.asarray(t, dtype=float)
         scalar = arr.ndim == 0
         arr = np.atleast_1d(arr)
         if arr.ndim != 1:
             raise ValueError(f"t must be a scalar or a 1-D array, got shape {arr.shape}")
-        t0, t1 = float(self._t[0]), float(self._t[-1])
-        slack = 1e-9 * max(t1 - t0, 1.0)
-        if not np.all(np.isfinite(arr)) or np.any(arr < t0 - slack) or np.any(arr > t1 + slack):
+        if arr.size and not (
+            np.isfinite(arr).all() and arr.min() >= t0 - slack and arr.max() <= t1 + slack
+        ):
             raise ValueError(f"t must lie in [{t0:.6g}, {t1:.6g}] s")
-        return np.clip(arr, t0, t1), scalar
+        return np.minimum(np.maximum(arr, t0), t1), scalar
 
-    def hermite_control(self) -> np.ndarray:
-        """Bezier control points of the Hermite cubic of every interval, shape (n - 1, 4, d)."""
+    def _hermite_control(self) -> np.ndarray:
         h = np.diff(self._t)[:, None]
         p, v = self._p, self._v
-        return np.stack([p[:-1], p[:-1] + h * v[:-1] / 3.0, p[1:] - h * v[1:] / 3.0, p[1:]], axis=1)
+        ctrl = np.stack([p[:-1], p[:-1] + h * v[:-1] / 3.0, p[1:] - h * v[1:] / 3.0, p[1:]], axis=1)
+        ctrl.setflags(write=False)
+        return ctrl
+
+    def hermite_control(self) -> np.ndarray:
+        """Bezier control points of the Hermite cubic of every interval, shape (n - 1, 4, d).
+
+        Computed once at construction; the array is read-only.
+        """
+        return self._ctrl
 
     def bezier_pieces(self) -> list[tuple[float, float, np.ndarray]]:
         """The position interpolant as ``(t_i, t_{i+1}, Bezier control points (4, d))`` triples."""
@@ -167,20 +193,49 @@ class SampledTrajectory:
         """
         if order not in (0, 1, 2):
             raise ValueError(f"order must be 0, 1 or 2, got {order}")
+        if isinstance(t, (float, int)) and not isinstance(t, bool):
+            return self._at(float(t), order)
         tt, scalar = self._times(t)
-        idx = np.clip(np.searchsorted(self._t, tt, side="right") - 1, 0, len(self) - 2)
-        h = self._t[idx + 1] - self._t[idx]
-        u = np.clip((tt - self._t[idx]) / h, 0.0, 1.0)
+        idx = np.searchsorted(self._t, tt, side="right") - 1
+        np.minimum(np.maximum(idx, 0, out=idx), len(self) - 2, out=idx)
+        u = (tt - self._t[idx]) / self._h[idx]
+        np.minimum(np.maximum(u, 0.0, out=u), 1.0, out=u)
+        v = 1.0 - u
         if order == 2:
-            out = (1.0 - u)[:, None] * self._a[idx] + u[:, None] * self._a[idx + 1]
+            out = v[:, None] * self._a[idx] + u[:, None] * self._a[idx + 1]
+        elif order == 1:
+            c = self._dctrl[idx]  # (m, 3, d): Bernstein form of the velocity
+            out = (v * v)[:, None] * c[:, 0] + (2.0 * u * v)[:, None] * c[:, 1]
+            out += (u * u)[:, None] * c[:, 2]
         else:
-            ctrl = self.hermite_control()[idx]  # (m, 4, d)
-            if order == 0:
-                out = np.einsum("mk,mkd->md", bernstein(3, u), ctrl)
-            else:
-                q = 3.0 * np.diff(ctrl, axis=1)  # (m, 3, d), d/du
-                out = np.einsum("mk,mkd->md", bernstein(2, u), q) / h[:, None]
+            c = self._ctrl[idx]  # (m, 4, d)
+            uv = u * v
+            out = (v * v * v)[:, None] * c[:, 0] + (3.0 * uv * v)[:, None] * c[:, 1]
+            out += (3.0 * uv * u)[:, None] * c[:, 2] + (u * u * u)[:, None] * c[:, 3]
         return out[0] if scalar else out
+
+    def _at(self, t: float, order: int) -> np.ndarray:
+        """One time: the same formulas as :meth:`__call__` without array overhead."""
+        t0, t1 = self._span
+        slack = 1e-9 * max(t1 - t0, 1.0)
+        if not t0 - slack <= t <= t1 + slack:  # also false for nan
+            raise ValueError(f"t must lie in [{t0:.6g}, {t1:.6g}] s")
+        t = min(max(t, t0), t1)
+        i = min(max(bisect.bisect_right(self._tlist, t) - 1, 0), len(self) - 2)
+        u = min(max((t - self._tlist[i]) / (self._tlist[i + 1] - self._tlist[i]), 0.0), 1.0)
+        v = 1.0 - u
+        if order == 2:
+            return v * self._a[i] + u * self._a[i + 1]
+        if order == 1:
+            c = self._dctrl[i]
+            return (v * v) * c[0] + (2.0 * u * v) * c[1] + (u * u) * c[2]
+        c = self._ctrl[i]
+        return (
+            (v * v * v) * c[0]
+            + (3.0 * u * v * v) * c[1]
+            + (3.0 * u * u * v) * c[2]
+            + (u * u * u) * c[3]
+        )
 
     def sample(self, dt: float) -> SampledTrajectory:
         """Resample at ``t_0, t_0 + dt, ...`` and always ``t_{n-1}``.
