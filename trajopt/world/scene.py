@@ -64,12 +64,15 @@ Defaults and choices where ``spec/scene.md`` is silent
 
 from __future__ import annotations
 
+import functools
+import gc
 import json
+import math
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar, cast
 
 import numpy as np
 import yaml
@@ -86,7 +89,7 @@ from trajopt.world.obstacles import (
     Rectangle,
     pack_obstacles,
 )
-from trajopt.world.reference import min_signed_distance
+from trajopt.world.reference_index import ReferenceIndex
 
 __all__ = [
     "Follower",
@@ -598,6 +601,12 @@ def _from_validation_error(exc: ValidationError, raw: Any) -> SceneError:
     return SceneError(_loc(loc), msg[:1].lower() + msg[1:], value)  # pragma: no cover
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+#: ``ulp(max |bound|)`` may be at most this fraction of ``vehicle.radius + margin``.
+BOUNDS_PRECISION = 1e-3
+
+
 # --------------------------------------------------------------------------- #
 # Cross-key rules and conversion
 # --------------------------------------------------------------------------- #
@@ -610,6 +619,7 @@ class _Builder:
         self.doc = doc
         self.raw = raw
         self.dim = 0
+        self._index: ReferenceIndex | None = None  # broad phase of the start/goal checks
 
     def fail(self, loc: Sequence[Any], rule: str, *, show: bool = True) -> SceneError:
         """An error at ``loc``, showing the value there as written (unless ``show`` is false)."""
@@ -639,6 +649,7 @@ class _Builder:
             if not lo[k] < hi[k]:
                 ref = _raw_at(self.raw, ("bounds", "max", k))
                 raise self.fail(("bounds", "min", k), f"must be < bounds.max[{k}] ({ref})")
+        self.bounds_precision(lo, hi)
         altitude = self.altitude()
         start = self.endpoint("start", doc.start, lo, hi, altitude)
         goal = self.endpoint("goal", doc.goal, lo, hi, altitude)
@@ -663,6 +674,44 @@ class _Builder:
         self.free("start", scene, list(range(len(obstacles))))  # every obstacle at t = 0
         self.free("goal", scene, [i for i, ob in enumerate(obstacles) if not ob.moving])
         return scene
+
+    def bounds_precision(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """The box must be representable: finite squared diagonal, precision left for the vehicle.
+
+        ``sum_k (max_k - min_k)^2`` must be finite (no overflow), and with
+        ``r = vehicle.radius + margin > 0`` the spacing of doubles at the
+        largest ``|bound|``, ``ulp(X)``, must be at most ``BOUNDS_PRECISION r``
+        (``1e-3``): at least a thousand representable steps across the
+        inflation radius at the edge of the workspace.
+        """
+        ext = hi - lo
+        with np.errstate(over="ignore"):
+            diag2 = float(np.dot(ext, ext))
+        if not math.isfinite(diag2):
+            raise self.fail(
+                ("bounds",), "extent overflows (sum of (max - min)^2 must be a finite double)"
+            )
+        x = float(max(np.abs(lo).max(), np.abs(hi).max()))
+        v = self.doc.vehicle
+        r = float(self.doc.margin or 0.0) + float((v.radius if v is not None else None) or 0.0)
+        ulp = float(np.spacing(x))
+        if r > 0.0 and ulp > BOUNDS_PRECISION * r:
+            raise self.fail(
+                ("bounds",),
+                f"coordinates up to {x:g} m leave a precision of {ulp:g} m, more than "
+                f"{BOUNDS_PRECISION:g} of vehicle.radius + margin = {r:g}",
+            )
+
+    def nearest_obstacle(
+        self, scene: Scene, indices: list[int], points: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``min_signed_distance(obstacles[indices], points, 0)`` through one shared broad phase."""
+        if self._index is None:
+            self._index = ReferenceIndex(scene.obstacles)
+        index = self._index
+        if len(indices) != len(scene.obstacles):
+            index = index.subset(np.asarray(indices, dtype=np.int64))
+        return index.nearest(points, 0.0)
 
     def altitude(self) -> tuple[float, float] | None:
         alt = self.doc.altitude
@@ -712,7 +761,8 @@ class _Builder:
     def obstacle(self, i: int, item: _ObstacleDoc) -> Obstacle:
         loc: tuple[Any, ...] = ("obstacles", i)
         kinds, other = (KINDS_3D, KINDS_2D) if self.dim == 3 else (KINDS_2D, KINDS_3D)
-        given = [k for k in _ObstacleDoc.model_fields if k in item.model_fields_set]
+        set_keys = item.model_fields_set
+        given = [k for k in _OBSTACLE_KEYS if k in set_keys]
         if len(given) != 1:
             keys = ", ".join(kinds)
             raise self.fail(loc, f"must have exactly one key, one of: {keys}")
@@ -805,8 +855,7 @@ class _Builder:
         """``scene.<key>`` must keep ``scene.inflation`` from ``obstacles[indices]`` at t = 0."""
         if not indices:
             return
-        obstacles = [scene.obstacles[i] for i in indices]
-        dist, nearest = min_signed_distance(obstacles, getattr(scene, key)[None, :], 0.0)
+        dist, nearest = self.nearest_obstacle(scene, indices, getattr(scene, key)[None, :])
         r = scene.inflation
         if dist[0] < r:
             i = indices[int(nearest[0])]
@@ -820,7 +869,30 @@ class _Builder:
 # Public entry points
 # --------------------------------------------------------------------------- #
 
+_OBSTACLE_KEYS = tuple(_ObstacleDoc.model_fields)
 
+
+def _gc_paused(fn: _F) -> _F:
+    """Run ``fn`` with the cyclic garbage collector paused (re-enabled after, if it was on).
+
+    Loading builds millions of small acyclic objects; the collector's repeated
+    passes over them cost a third of the time of a 200,000-obstacle file.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            if was_enabled:
+                gc.enable()
+
+    return cast(_F, wrapper)
+
+
+@_gc_paused
 def scene_from_dict(d: Mapping[str, Any], source: str | None = None) -> Scene:
     """Validate a ``spec/scene.md`` dictionary and build the :class:`Scene`.
 
@@ -924,6 +996,7 @@ def _parse_json(text: str, source: str) -> Any:
         raise SceneError("", f"JSON error: {exc}", source=source) from None
 
 
+@_gc_paused
 def load_scene(path: str | os.PathLike[str]) -> Scene:
     """Read and validate a scene file.
 
