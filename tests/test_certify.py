@@ -139,7 +139,7 @@ def test_collinear_and_repeated_waypoints_are_not_corners() -> None:
     st.floats(5.0, 200.0),
     st.floats(0.0, 150.0),
     st.floats(0, 2 * math.pi),
-    st.floats(0.0, 3.0),
+    st.one_of(st.just(0.0), st.floats(1e-3, 3.0)),  # (a 1e-54 m vehicle is refused: bounds)
     st.sampled_from([0.0, 5.0, 40.0]),
 )
 def test_grazing_a_sphere_matches_the_closed_form(
@@ -165,7 +165,7 @@ def test_grazing_a_sphere_matches_the_closed_form(
     expect_h = margin / 10 if margin else 1e-3 * math.sqrt(1000**2 + 1000**2 + 500**2)
     assert c.spacing <= expect_h * (1 + 1e-12)
     assert c.worst["min_clearance"]["label"] == "ball" and c.worst["min_clearance"]["obstacle"] == 0
-    assert c.ok == (c.min_clearance >= margin - 1e-9 * 1500)
+    assert c.ok == (c.min_clearance >= margin - c.limits["tol_clearance"])
     if not c.ok:
         assert c.violations == [f"min_clearance {c.min_clearance:.6g} < margin {margin:.6g}"]
 
@@ -542,7 +542,7 @@ def closest_on_curve(curve: Any, centre: np.ndarray) -> tuple[float, float]:
 @pytest.mark.parametrize("bend", [0.0, 1.0])
 def test_curve_grazing_between_samples_is_caught_by_the_refinement(bend: float) -> None:
     margin, radius, r = 40.0, 2.0, 20.0
-    tol = 1e-6 * SCALE
+    tol = 1e-4 * (margin + radius)  # the curve tolerance: tied to the inflation, not the world
     # a cubic, straight (bend 0) or curved, its closest approach in the middle of an interval
     ctrl = np.array([[200, 300, 250], [400, 400 + 200 * bend, 250], [600, 400 + 200 * bend, 250],
                      [800, 300, 250]], float)  # fmt: skip
@@ -555,7 +555,7 @@ def test_curve_grazing_between_samples_is_caught_by_the_refinement(bend: float) 
     if float(np.dot(away, curve(s_mid, 2))) > 0:  # the ball on the convex side
         away = -away
     results, scenes = {}, {}
-    for label, dip in (("tangent", 0.0), ("grazing", 5 * tol), ("clear", -1e-3)):
+    for label, dip in (("tangent", 0.0), ("grazing", 2 * tol), ("clear", -1e-3)):
         centre = p + away * (r + radius + margin - dip)
         d, _ = closest_on_curve(curve, centre)
         scene = make_scene(
@@ -743,9 +743,10 @@ def test_trajectory_speed_accel_curvature_against_analytic(r: float, v: float) -
         vehicle={"max_speed": v * 1.01, "max_accel": v * v / r * 1.01},
     )
     c = certify(tr, scene)
+    # the Hermite interpolant's own figures: within (w h)^2 / 12 = 5e-6 of the circle's
     assert c.max_speed == pytest.approx(v, rel=1e-5)
-    assert c.max_accel == pytest.approx(v * v / r, rel=1e-9)
-    assert c.max_curvature == pytest.approx(1 / r, rel=1e-9)
+    assert c.max_accel == pytest.approx(v * v / r, rel=1e-5)
+    assert c.max_curvature == pytest.approx(1 / r, rel=1e-5)
     assert c.ok, c.violations
     slow = make_scene(
         start=tr.position[0].tolist(),
@@ -799,7 +800,7 @@ def test_moving_obstacles_are_timed() -> None:
     assert (
         joined.limits["tol_clearance"]
         == traj.limits["tol_clearance"]
-        > fast.limits["tol_clearance"]
+        >= fast.limits["tol_clearance"]  # equal here: margin + radius = 0 leaves the ulps alone
     )
     assert joined.kind == "polyline+trajectory" and joined.max_speed == pytest.approx(10.0)
 

@@ -373,9 +373,11 @@ def scene_docs(draw: Any) -> dict[str, Any]:
     }
     if dim == 3 and draw(st.booleans()):
         d["altitude"] = [float(lo[2] - draw(_num(1e-3, 100))), float(hi[2] + draw(_num(1e-3, 100)))]
-    _maybe(d, "margin", draw, _num(0, 0.02 * size))
+    # 0, or a size the doubles resolve at the box (bounds precision rule: ulp <= 1e-3 r)
+    inflation = st.one_of(st.just(0.0), _num(1e-6 * size, 0.02 * size))
+    _maybe(d, "margin", draw, inflation)
     if draw(st.booleans()):
-        vehicle = {"radius": draw(_num(0, 0.02 * size))}
+        vehicle = {"radius": draw(inflation)}
         for k, top in (
             ("max_pitch_deg", 90),
             ("max_turn_deg", 180),

@@ -4,8 +4,10 @@
 returns a :class:`Certificate`.  It is deliberately a separate code path from
 the planners, the smoothers and the compiled collision checker: distances come
 only from the plain-numpy exact signed distances of
-:mod:`trajopt.world.reference`, and the geometry (samples, derivatives) is
-recomputed here from the object's own definition.
+:mod:`trajopt.world.reference`, pruned by a broad phase of its own
+(:mod:`trajopt.world.reference_index`: bounding balls in scipy k-d trees, no
+compiled kernel), and the geometry (samples, derivatives) is recomputed here
+from the object's own definition.
 
 Method
 ------
@@ -14,8 +16,9 @@ over its own parameter: a polyline as degree-1 pieces over arc length (m), a
 :class:`~trajopt.core.curve.BSplineCurve` or
 :class:`~trajopt.core.curve.PiecewiseBezier` as its polynomial pieces over
 ``s in [0, 1]``, a :class:`~trajopt.core.trajectory.SampledTrajectory` as its
-Hermite cubics over time (s).  Each piece of degree p is sampled uniformly in
-its local parameter with
+Hermite cubics over time (s), recomputed here from its samples
+(``P_1 = p_i + h v_i / 3``, ``P_2 = p_{i+1} - h v_{i+1} / 3``).  Each piece of
+degree p is sampled uniformly in its local parameter with
 
 .. math:: n_i = \\max\\Big(1, \\Big\\lceil \\frac{p \\max_k |P_{k+1} - P_k|}{h} \\Big\\rceil,
           \\Big\\lceil \\frac{v_{obs} \\Delta t_i}{h} \\Big\\rceil\\Big)
@@ -27,26 +30,28 @@ successive samples is at most ``h_k = p max_k |P_{k+1} - P_k| / n_i <= h``
 ``margin / 10`` of ``spec/result.md``).  The target spacing is
 
 - ``h = margin / 10`` when the scene has a margin, else ``h = 1e-3`` of the
-  diagonal of the bounds (or the ``spacing`` argument);
+  diagonal of the bounds (or the ``spacing`` argument) -- a cost, not a
+  tolerance: every limit is certified between the samples too;
 - raised, if needed, so that at most ``max_samples`` (200 000) intervals are
   used -- the ``spacing`` the certificate reports is the one achieved.
 
-The samples give every figure its value; clearance, bounds and altitude are
-then *certified* for every point of the object, not only at the samples:
+The samples give every figure a first value; every limit is then
+*certified* for every point of the object, not only at the samples:
 
 Clearance of straight pieces (polylines, degree-1 curves): exact
     Every obstacle kind is convex, so its signed distance ``phi`` is a convex
     function along a segment.  A moving obstacle seen from its own frame,
     ``q = x - velocity t``, with ``t`` linear along the segment (arc length
     / cruise speed), moves along a straight segment too, so the same holds.
-    Per (segment, obstacle) pair the minimum is found by a convex 1D
-    minimisation (:func:`_segment_minimum`): the closed form for balls
-    (sphere, circle); golden-section search for the other kinds, bracketed
-    by a lower bound from convexity (secant extensions) and the Lipschitz
-    constant ``|q'|``, stopped when that bound is within
-    ``SEGMENT_RTOL * scale`` (1e-10) of the pair's best value or of the best
-    value over all pairs; pairs whose bounding-ball distance is already
-    above the best value are not searched.  A path tangent to an inflated
+    The segments are cut into sub-segments about as long as twice the best
+    clearance so far plus the median obstacle size, and the broad phase pairs
+    each only with the obstacles whose bounding ball can come closer than the
+    best value (:func:`_segment_minimum`).  Per pair the minimum is found by
+    a convex 1D minimisation: the closed form for balls (sphere, circle);
+    golden-section search for the other kinds, bracketed by a lower bound
+    from convexity (secant extensions) and the Lipschitz constant ``|q'|``,
+    stopped within a tenth of ``tol_clearance`` of the pair's best value or
+    of the best value over all pairs.  A path tangent to an inflated
     obstacle (clearance exactly the margin, as the planners make them) is
     thus certified, and one dipping below it anywhere is not.
 Clearance of curved pieces: dense samples plus adaptive refinement
@@ -54,10 +59,23 @@ Clearance of curved pieces: dense samples plus adaptive refinement
     ``max(psi_l - sigma, psi_r - (H_k - sigma))`` for ``sigma in [0, H_k]``,
     ``H_k = h_k + v_obs tau_k`` the reach of the interval (arc bound plus
     obstacle motion during its time step ``tau_k``).  Every interval whose
-    bound is below ``margin + R - CURVE_CLEARANCE_RTOL * scale`` is halved
+    bound is below ``margin + R - tol_clearance`` is halved
     (:func:`_curve_minimum`), until a sample is below it (a true violation)
     or every bound is above it, or ``max_refine`` (200 000) new samples would
     be exceeded: then the clearance is *not certified*, a violation.
+    ``psi`` is exact wherever it is below a cap just above that target, and
+    the broad phase evaluates only the obstacles that can be below the cap.
+Pitch, curvature, speed: Bernstein bounds, then subdivision
+    (:mod:`trajopt.figure_bounds`) Each limit is a polynomial inequality on
+    a piece -- ``tan^2(gamma) |c'_xy|^2 - c'_z^2 >= 0``,
+    ``K^2 |c'|^6 - |c' x c''|^2 >= 0``, ``V^2 w^2 - |c'|^2 >= 0`` -- whose
+    Bernstein coefficients (products of the hodograph's control points) are
+    tested; pieces that fail are halved by de Casteljau until every piece
+    passes (certified), a point found breaks the limit (a violation), or
+    ``max_refine`` subdivisions would be exceeded (*not certified*, a
+    violation).  Without a limit the figure is certified within 0.1 %.
+    A trajectory's acceleration is its cubics' own ``p''``, linear per
+    piece, so its maximum is exact at the piece ends.
 Bounds and altitude band: convex hull, then subdivision
     The margin to the workspace box (or to the band) is concave and a curve
     piece lies in the hull of its control points, so the smallest margin of
@@ -73,21 +91,22 @@ Figures
     the points of the segment minimisation or of the refinement: the
     smallest clearance *found*, attained at ``worst["min_clearance"]``; ``phi``
     is the signed distance to the nearest obstacle surface and ``R`` the
-    vehicle radius; ``+inf`` without obstacles.  Exact (within
-    ``SEGMENT_RTOL * scale``) for straight pieces.
+    vehicle radius; ``+inf`` without obstacles.  Exact (within a tenth of
+    ``tol_clearance``) for straight pieces.
 ``clearance_lower_bound``
     The *certified* lower bound of the clearance over the whole object:
     the smallest bound of all (segment, obstacle) pairs, or of all final
     intervals of the refinement.  The clearance verdict uses it.  phi is
     1-Lipschitz in space and ``v_obs``-Lipschitz in time (``v_obs`` the
     fastest obstacle).  Distances come from the reference, evaluated only
-    where an obstacle's bounding box does not rule the point out (see
-    ``_nearest`` and ``_psi``).
+    where an obstacle's bounding ball (swept over the time window, if it
+    moves) does not rule the point out.
 ``max_pitch_deg`` (3D only, else ``None``)
-    Paper 001's ``tan(gamma) = |dz| / |d(x, y)|`` applied to the tangent:
-    the segment directions of a polyline, the exact ``c'(s)`` of a curve at
-    every sample (both one-sided tangents at a joint), the sampled velocities
-    of a trajectory.
+    Paper 001's ``tan(gamma) = |dz| / |d(x, y)|`` applied to the tangent
+    ``c'`` of every piece, for every parameter value (a polyline: its segment
+    directions; a trajectory: the Hermite velocity): the largest value found
+    (samples and subdivision points), certified against the limit as above
+    (``upper_bounds["max_pitch_deg"]``).
 ``max_turn_deg``
     Paper 001's ``cos(theta) = v_k . v_{k+1} / (|v_k| |v_{k+1}|)`` (computed as
     ``atan2(|v_k x v_{k+1}|, v_k . v_{k+1})``, accurate at small angles) between
@@ -98,18 +117,26 @@ Figures
     ``kappa h``, tending to 0 as ``h -> 0``) plus the full angle of any corner;
     for smooth curves the turning limit that matters is the curvature.
 ``max_curvature`` (1/m)
-    ``kappa = |c' x c''| / |c'|^3`` (2D: ``|x'y'' - y'x''| / |c'|^3``) from exact
-    derivatives at every sample of a curve, and from the sampled velocity and
-    acceleration of a trajectory.  At a joint where the one-sided tangent
-    directions differ by more than ``1e-9`` rad (a corner) the curvature is
-    unbounded and reported as ``inf``; every turn of a polyline is such a
-    corner, so a polyline with any turn has ``max_curvature = inf``.  Samples
-    where ``|c'| <= 1e-9 max |c'|`` (a stationary point of the
-    parameterisation, or a trajectory at rest) have no tangent and are skipped
-    for pitch and curvature; their neighbours stand for them.
+    ``kappa = |c' x c''| / |c'|^3`` (2D: ``|x'y'' - y'x''| / |c'|^3``) of every
+    piece for every parameter value, found and certified as the pitch.  At a
+    joint where the one-sided tangent directions differ by more than ``1e-9``
+    rad (a corner) the curvature is unbounded and reported as ``inf``; every
+    turn of a polyline is such a corner, so a polyline with any turn has
+    ``max_curvature = inf``.  Parts of the object where ``|c'| <= 1e-9 max
+    |c'|`` (a stationary point of the parameterisation, a trajectory at
+    rest) have no tangent and are skipped for pitch and curvature.  For a
+    trajectory, the Hermite pieces with an end at rest (stored speed ``<=
+    1e-9`` of the largest) are left out of the curvature: next to a rest
+    point the cubic's curvature grows like ``kappa h / t`` whatever the path
+    (an artefact of the interpolant; the heading change over it tends to 0);
+    corners at rest samples still count.
 ``max_speed``, ``max_accel`` (trajectories only, else ``None``)
-    ``max |v(t)|`` over the dense samples of the Hermite velocity and
-    ``max_i |a_i|`` over the samples (exact for the linear acceleration).
+    The Hermite interpolant's own: ``max |p'(t)|`` certified for every ``t``,
+    and ``max |p''(t)|``, exact (``p''`` is linear on each cubic piece).  The
+    stored velocities define the interpolant; the stored accelerations do
+    not, and are compared with it: ``stored_accel_error`` is the largest
+    distance from a stored ``a_i`` to the segment between the one-sided
+    ``p''(t_i-)`` and ``p''(t_i+)``.
 ``bounds_margin``, ``altitude_margin`` (and their ``*_lower_bound``)
     ``min min(x - lo, hi - x)`` over all axes (>= 0 inside the workspace box)
     and ``min min(z - H_min, H_max - z)`` (must be > 0: the band is open), for
@@ -129,29 +156,33 @@ timing at all: the clearance is then measured at ``t = 0`` only and the
 certificate is *not ok* (violation ``timing: ...``) -- certify a trajectory
 instead.  Static obstacles ignore time.
 
-Limits and tolerances (``scale`` = diagonal of the bounds)
-----------------------------------------------------------
+Limits and tolerances
+---------------------
 ``ok`` holds only when every limit of the scene holds, judged on the
-certified bounds:
+certified bounds.  No tolerance depends on the size of the workspace: with
+``r = margin + R`` and ``u = ULPS ulp(x_max)`` (64 ulps of the largest
+``|coordinate|`` of the object: its rounding), :func:`tolerances` gives
 
 - clearance: ``clearance_lower_bound >= margin - tol_clearance``, with
-  ``tol_clearance = CLEARANCE_RTOL * scale`` (1e-9) for straight pieces (the
-  minimisation itself stops within a tenth of it, so a path tangent to an
-  inflated obstacle passes) and ``CURVE_CLEARANCE_RTOL * scale`` (1e-6) for
-  curved pieces and trajectories (the refinement reaches it with intervals
-  of about ``2 tol_clearance``);
-- ``bounds_lower_bound >= -CLEARANCE_RTOL * scale``;
+  ``tol_clearance = 1e-9 r + u`` for straight pieces (the minimisation itself
+  stops within a tenth of it, so a path tangent to an inflated obstacle
+  passes) and ``1e-4 r + u`` for curved pieces and trajectories (the
+  refinement reaches it with intervals of about ``2 tol_clearance``);
+- ``bounds_lower_bound >= -u`` (``x_max`` including the bounds);
   ``altitude_lower_bound > 0`` (the band is open: no tolerance);
 - pitch, turn, curvature (``<= 1 / min_turn_radius``), speed, acceleration
-  ``<= limit (1 + 1e-9)``;
-- start and goal errors ``<= 1e-6 scale``; a timed clearance when obstacles
-  move.
+  ``<= limit (1 + 1e-9)``, on the certified ``upper_bounds``;
+- start and goal errors ``<= 1e-6 r + u``; a timed clearance when obstacles
+  move;
+- trajectories: ``stored_accel_error <= 1e-2 max_accel + 24 u / min(h)^2``
+  (the stored accelerations within 1 % of the interpolant's peak, plus
+  rounding).
 
-When a sample (or minimiser) itself breaks a limit the violation names it
-(``min_clearance 180.2 < margin 200``); when none does but the bound still
-fails after ``max_refine`` refinements, it says the limit ``could not be
-certified``.  A limit the scene leaves ``null`` is not checked, nor are speed
-and acceleration of a geometric object (see
+When a sample (or minimiser, or subdivision point) itself breaks a limit the
+violation names it (``min_clearance 180.2 < margin 200``); when none does but
+the bound still fails after ``max_refine`` refinements, it says the limit
+``could not be certified``.  A limit the scene leaves ``null`` is not
+checked, nor are speed and acceleration of a geometric object (see
 :func:`trajopt.results.check_result` for a result file).
 """
 
@@ -159,7 +190,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -168,14 +199,26 @@ from trajopt.core.curve import BSplineCurve, PiecewiseBezier, bernstein
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.core.trajectory import SampledTrajectory
+from trajopt.figure_bounds import FigureBound, max_curvature, max_pitch
+from trajopt.figure_bounds import max_accel as fb_max_accel
+from trajopt.figure_bounds import max_speed as fb_max_speed
 from trajopt.world.obstacles import Sphere
 from trajopt.world.reference import signed_distance
+from trajopt.world.reference_index import ReferenceIndex
 
 if TYPE_CHECKING:  # pragma: no cover
     from trajopt.world.obstacles import Obstacle
     from trajopt.world.scene import Scene
 
-__all__ = ["MAX_REFINE", "MAX_SAMPLES", "Certificate", "certify", "combine", "default_spacing"]
+__all__ = [
+    "MAX_REFINE",
+    "MAX_SAMPLES",
+    "Certificate",
+    "certify",
+    "combine",
+    "default_spacing",
+    "tolerances",
+]
 
 #: Default cap on the number of sampling intervals.
 MAX_SAMPLES = 200_000
@@ -183,17 +226,19 @@ MAX_SAMPLES = 200_000
 CORNER_RAD = 1e-9
 #: Default cap on the samples (or subdivisions) added by the adaptive refinement.
 MAX_REFINE = 200_000
-#: Tolerances, relative to the bounds diagonal (clearance, bounds) or the limit.
-#: Clearance of straight pieces (exact minimisation) and bounds, altitude excepted (open band).
+#: Tolerances (see :func:`tolerances`): relative to ``margin + vehicle.radius`` ...
+#: ... for the clearance of straight pieces (exact minimisation, stopped within a tenth of it),
 CLEARANCE_RTOL = 1e-9
-#: The exact segment minimisation stops within this (a tenth of ``CLEARANCE_RTOL``).
-SEGMENT_RTOL = 1e-10
-#: Clearance of curved pieces (dense sampling with adaptive refinement).
-CURVE_CLEARANCE_RTOL = 1e-6
+#: ... for the clearance of curved pieces and trajectories (sampling with adaptive refinement),
+CURVE_CLEARANCE_RTOL = 1e-4
+#: ... for the start and goal errors;
 ENDPOINT_RTOL = 1e-6
+#: plus, for every length compared, this many ulps of the largest |coordinate| involved.
+ULPS = 64
+#: Pitch, turn, curvature, speed and acceleration: relative to the limit.
 LIMIT_RTOL = 1e-9
-#: Points per call of the reference distance (bounds temporary memory).
-_CHUNK = 50_000
+#: Stored accelerations of a trajectory against its interpolant's: relative to its peak.
+STORED_ACCEL_RTOL = 1e-2
 
 Pieces = list[tuple[float, float, np.ndarray]]
 
@@ -261,6 +306,15 @@ class Certificate:
         and ``label``.
     limits : dict
         The scene limits and tolerances the figures were judged against.
+    upper_bounds : dict
+        Certified upper bound of ``max_pitch_deg``, ``max_curvature``,
+        ``max_speed`` and ``max_accel`` over every point of the object (each
+        key present when the figure is): the limit when it is certified to
+        hold, the largest value found times ``1 + 1e-3`` without a limit,
+        ``inf`` when the refinement did not conclude.
+    stored_accel_error : float or None
+        Trajectories: the largest distance (m/s^2) from a stored acceleration
+        to the Hermite interpolant's own at that sample (``None`` otherwise).
     """
 
     ok: bool
@@ -285,6 +339,8 @@ class Certificate:
     timing: str
     worst: dict[str, dict[str, Any]]
     limits: dict[str, Any]
+    upper_bounds: dict[str, float] = field(default_factory=dict)
+    stored_accel_error: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``certificate`` object of ``spec/result.md`` plus the extras.
@@ -315,6 +371,8 @@ class Certificate:
             "timing": self.timing,
             "worst": {k: dict(v) for k, v in self.worst.items()},
             "limits": dict(self.limits),
+            "upper_bounds": dict(self.upper_bounds),
+            "stored_accel_error": self.stored_accel_error,
         }
 
     def summary_rows(self) -> list[tuple[str, str, str, str]]:
@@ -397,6 +455,18 @@ def _checks(c: Certificate | dict[str, Any]) -> list[tuple[str, str, str, bool |
     at_most("max_curvature", f["max_curvature"], lim["max_curvature"], "1/min_turn_radius")
     at_most("max_speed", f["max_speed"], lim["max_speed"], "max_speed")
     at_most("max_accel", f["max_accel"], lim["max_accel"], "max_accel")
+    for name in ("max_pitch_deg", "max_curvature", "max_speed", "max_accel"):
+        value, limit, ub = f[name], lim[name], f.get("upper_bounds", {}).get(name)
+        if value is None or limit is None or ub is None or value > limit * (1.0 + LIMIT_RTOL):
+            continue  # no figure, no limit, or already a violation of its own
+        if ub > limit * (1.0 + LIMIT_RTOL) * (1.0 + 1e-12):  # a row only when the bound fails
+            msg = f"{name}: could not be certified <= {_fmt(limit)} (cap {lim['max_refine']})"
+            out.append((f"{name}_upper_bound", _fmt(ub), f"<= {_fmt(limit)}", False, msg))
+    err, tol_a = f.get("stored_accel_error"), lim.get("tol_stored_accel")
+    if err is not None and tol_a is not None:
+        t_a = f["worst"].get("stored_accel", {}).get("time")
+        msg = f"stored_accel: {_fmt(err)} m/s^2 from the interpolant's at t = {_fmt(t_a)}"
+        out.append(("stored_accel_error", _fmt(err), f"<= {_fmt(tol_a)}", err <= tol_a, msg))
     bm, bl, tol_b = f["bounds_margin"], f["bounds_lower_bound"], lim["tol_bounds"]
     where = f["worst"].get("bounds", {}).get("point")
     out.append(
@@ -559,6 +629,21 @@ def combine(geometry: Certificate, motion: Certificate) -> Certificate:
     fields["n_samples"] = a.n_samples + b.n_samples
     fields["n_refined"] = a.n_refined + b.n_refined
     fields["kind"] = f"{a.kind}+{b.kind}"
+    for key in ("tol_bounds", "tol_endpoint"):  # each side's own rounding allowance
+        limits[key] = max(a.limits[key], b.limits[key])
+    ub = {
+        k: max(a.upper_bounds.get(k, -math.inf), b.upper_bounds.get(k, -math.inf))
+        for k in {**a.upper_bounds, **b.upper_bounds}
+    }
+    fields["upper_bounds"] = ub
+    sides = [c for c in (a, b) if c.stored_accel_error is not None]
+    side = max(
+        sides, key=lambda c: c.stored_accel_error - c.limits["tol_stored_accel"], default=None
+    )
+    fields["stored_accel_error"] = None if side is None else side.stored_accel_error
+    limits["tol_stored_accel"] = None if side is None else side.limits["tol_stored_accel"]
+    if side is not None and "stored_accel" in side.worst:
+        worst["stored_accel"] = side.worst["stored_accel"]
     fields["worst"] = worst
     fields["limits"] = limits
     return _finish(fields)
@@ -567,10 +652,27 @@ def combine(geometry: Certificate, motion: Certificate) -> Certificate:
 # ---------------------------------------------------------------------------------------------
 # Sampling
 # ---------------------------------------------------------------------------------------------
-def _as_pieces(obj: Any, dim: int, eps: float) -> tuple[str, Pieces, np.ndarray | None]:
-    """``(kind, Bezier pieces, lone point)``; ``lone point`` only for a polyline of one point."""
+def _hermite_pieces(tr: SampledTrajectory) -> Pieces:
+    """The Hermite cubics of a trajectory, recomputed here from its samples (class docstring).
+
+    ``P_0 = p_i, P_1 = p_i + h v_i / 3, P_2 = p_{i+1} - h v_{i+1} / 3, P_3 = p_{i+1}``.
+    """
+    t, p, v = tr.t, tr.position, tr.velocity
+    h = np.diff(t)[:, None]
+    ctrl = np.stack([p[:-1], p[:-1] + h * v[:-1] / 3.0, p[1:] - h * v[1:] / 3.0, p[1:]], axis=1)
+    return [(float(t[i]), float(t[i + 1]), ctrl[i]) for i in range(len(t) - 1)]
+
+
+def _as_pieces(obj: Any, dim: int) -> tuple[str, Pieces, np.ndarray | None, float]:
+    """``(kind, Bezier pieces, lone point, xmax)``.
+
+    ``lone point`` only for a polyline of one point; ``xmax`` is the largest
+    ``|coordinate|`` of the object's points and control points (the local
+    coordinate magnitude the rounding tolerances are made of).  Polyline
+    segments no longer than ``ULPS`` ulps of ``xmax`` are dropped.
+    """
     if isinstance(obj, SampledTrajectory):
-        kind, pieces, d = "trajectory", obj.bezier_pieces(), obj.dim
+        kind, pieces, d = "trajectory", _hermite_pieces(obj), obj.dim
     elif isinstance(obj, (BSplineCurve, PiecewiseBezier)):
         if isinstance(obj, BSplineCurve) and obj.degree < 1:
             raise InvalidParameterError("certify: a degree-0 B-spline is not a continuous curve")
@@ -596,6 +698,7 @@ def _as_pieces(obj: Any, dim: int, eps: float) -> tuple[str, Pieces, np.ndarray 
         if not np.all(np.isfinite(w)):
             raise InvalidParameterError("certify: polyline points must be finite")
         kind, d = "polyline", w.shape[1]
+        eps = ULPS * float(np.spacing(float(np.abs(w).max())))
         seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
         arc = np.concatenate([[0.0], np.cumsum(seg)])
         pieces = [
@@ -604,10 +707,11 @@ def _as_pieces(obj: Any, dim: int, eps: float) -> tuple[str, Pieces, np.ndarray 
             if seg[i] > eps
         ]
         if d == dim and not pieces:
-            return kind, [], w[:1]
+            return kind, [], w[:1], float(np.abs(w).max())
     if d != dim:
         raise InvalidParameterError(f"certify: the object is {d}D but the scene is {dim}D")
-    return kind, pieces, None
+    xmax = max((float(np.abs(c).max()) for _, _, c in pieces), default=0.0)
+    return kind, pieces, None, xmax
 
 
 def _end_directions(ctrl: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -651,6 +755,8 @@ class _Dense:
     step: np.ndarray  # (N - 1,) arc-length bound of each interval
     all_param: np.ndarray  # (M,) every piece sample, joints twice
     all_points: np.ndarray
+    all_piece: np.ndarray  # (M,) piece of every sample
+    all_u: np.ndarray  # (M,) its local parameter
     d1: np.ndarray  # (M, d) derivative w.r.t. the parameter
     d2: np.ndarray
     spacing: float
@@ -706,6 +812,8 @@ def _sample(
         step,
         param,
         pts,
+        piece,
+        u,
         d1,
         d2,
         float(step.max()),
@@ -719,118 +827,37 @@ def _sample(
 
 
 def _nearest(
-    obstacles: Sequence[Obstacle], pts: np.ndarray, times: np.ndarray | None
+    obstacles: Sequence[Obstacle],
+    pts: np.ndarray,
+    times: np.ndarray | None,
+    index: ReferenceIndex | None = None,
 ) -> tuple[float, int, int]:
     """Smallest signed distance over all points and obstacles: ``(value, point, obstacle)``.
 
     Exact, by :func:`trajopt.world.reference.signed_distance`, evaluated only
-    where it could beat the best value so far: outside an obstacle's
-    axis-aligned box the distance to the box is a lower bound of the signed
-    distance (inside the box there is no bound and the point is always
-    evaluated).  Moving obstacles are handled in their own frame,
-    ``q = x - velocity t``.
+    where the broad phase of :class:`~trajopt.world.reference_index.ReferenceIndex`
+    (bounding balls, moving obstacles swept over their time window) cannot
+    rule an obstacle out.  Moving obstacles are handled in their own frame,
+    ``q = x - velocity t``; ``times=None`` means ``t = 0``.
     """
-    bounds = []
-    for ob in obstacles:
-        q = pts if times is None or ob.velocity is None else pts - times[:, None] * ob.velocity
-        lo, hi = ob.aabb(0.0)
-        gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-        lb = np.linalg.norm(gap, axis=1)
-        lb[~np.any(gap > 0.0, axis=1)] = -np.inf
-        bounds.append(lb)
-    best, best_point, best_ob = math.inf, 0, -1
-    for j in np.argsort([float(lb.min()) for lb in bounds], kind="stable"):
-        cand = np.flatnonzero(bounds[j] < best)
-        for a in range(0, cand.size, _CHUNK):
-            idx = cand[a : a + _CHUNK]
-            t: float | np.ndarray = 0.0 if times is None else times[idx]
-            values = signed_distance(obstacles[j], pts[idx], t)
-            k = int(np.argmin(values))
-            if values[k] < best:
-                best, best_point, best_ob = float(values[k]), int(idx[k]), int(j)
-    return best, best_point, best_ob
+    index = ReferenceIndex(obstacles) if index is None else index
+    return index.global_min(pts, times)
 
 
-def _frame(ob: Obstacle, pts: np.ndarray, times: np.ndarray | None) -> np.ndarray:
-    """Points in the obstacle's own frame, ``q = x - velocity t`` (static: ``x``)."""
-    if times is None or ob.velocity is None:
-        return pts
-    return pts - times[:, None] * ob.velocity
-
-
-def _aabb_bound(ob: Obstacle, q: np.ndarray) -> np.ndarray:
-    """Distance from ``q`` (obstacle frame) to the obstacle's box: a lower bound of phi.
-
-    ``-inf`` inside the box, where it bounds nothing.
-    """
-    lo, hi = ob.aabb(0.0)
-    gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-    lb = np.linalg.norm(gap, axis=1)
-    lb[~np.any(gap > 0.0, axis=1)] = -np.inf
-    return lb
-
-
-def _psi(
-    obstacles: Sequence[Obstacle], pts: np.ndarray, times: np.ndarray | None, cap: float
+def _ball_segment(
+    center: np.ndarray, radius: np.ndarray, qa: np.ndarray, qb: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-point lower bound ``psi(x) <= phi(x)`` of the signed distance, exact below ``cap``.
+    """Exact ``(min_u phi, argmin u)`` of balls over segments ``qa + u (qb - qa)``, closed form.
 
-    Obstacle ``j`` is evaluated exactly at a point only where its box bound
-    is below both ``cap`` and the point's best value so far; elsewhere the box
-    bound (``>= cap``) stands in for it.  Hence ``psi <= phi`` everywhere, and
-    ``psi = phi`` wherever ``psi < cap`` (the obstacle attaining it was
-    evaluated, every other one is either evaluated or bounded by ``>= cap``).
-
-    Returns
-    -------
-    values : numpy.ndarray, shape (n,)
-    obstacle : numpy.ndarray of int, shape (n,)
-        Index of the obstacle attaining ``values`` where it is exact, else -1.
-    """
-    n = pts.shape[0]
-    best = np.full(n, np.inf)
-    which = np.full(n, -1, dtype=np.int64)
-    for j, ob in enumerate(obstacles):
-        q = _frame(ob, pts, times)
-        lb = _aabb_bound(ob, q)
-        ev = lb < np.minimum(best, cap)
-        idx = np.flatnonzero(ev)
-        for a in range(0, idx.size, _CHUNK):
-            sub = idx[a : a + _CHUNK]
-            vals = signed_distance(ob, q[sub], 0.0)
-            better = vals < best[sub]
-            best[sub[better]] = vals[better]
-            which[sub[better]] = j
-        rest = ~ev & (lb < best)
-        best[rest] = lb[rest]
-        which[rest] = -1
-    return best, which
-
-
-def _ball_segment(ob: Sphere, qa: np.ndarray, qb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ``(min_u phi, argmin u)`` of a ball over segments ``qa + u (qb - qa)``, closed form.
-
-    ``phi = |x - c| - r`` is smallest at the point of the segment nearest to ``c``.
+    ``phi = |x - c| - r`` is smallest at the point of the segment nearest to
+    ``c``; one ball per row (``center`` (m, d), ``radius`` (m,)).
     """
     e = qb - qa
     len2 = np.einsum("ij,ij->i", e, e)
-    w = ob.center - qa
+    w = center - qa
     u = np.clip(np.einsum("ij,ij->i", w, e) / np.where(len2 > 0.0, len2, 1.0), 0.0, 1.0)
-    value = np.linalg.norm(qa + u[:, None] * e - ob.center, axis=1) - ob.radius
+    value = np.linalg.norm(qa + u[:, None] * e - center, axis=1) - radius
     return value, u
-
-
-def _bounding_ball_segment(ob: Obstacle, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
-    """Lower bound of phi over each segment: its distance to the ball around the obstacle's box.
-
-    For ``O`` inside the ball ``B(c, rho)``, ``phi_O(x) >= |x - c| - rho`` everywhere.
-    """
-    lo, hi = ob.aabb(0.0)
-    c, rho = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
-    e = qb - qa
-    len2 = np.einsum("ij,ij->i", e, e)
-    u = np.clip(np.einsum("ij,ij->i", c - qa, e) / np.where(len2 > 0.0, len2, 1.0), 0.0, 1.0)
-    return np.linalg.norm(qa + u[:, None] * e - c, axis=1) - rho
 
 
 def _bracket_lower_bound(
@@ -901,6 +928,7 @@ def _segment_minimum(
     tol: float,
     max_iter: int = 200,
     closed_form: bool = True,
+    index: ReferenceIndex | None = None,
 ) -> _Minimum:
     """Exact minimum of phi over straight segments ``x = xa + u (xb - xa)``, ``u in [0, 1]``.
 
@@ -908,67 +936,109 @@ def _segment_minimum(
     line; a moving obstacle seen from its own frame,
     ``q(u) = x(u) - velocity t(u)`` with ``t`` linear along the segment, runs
     along a straight segment too, so ``phi(q(u))`` is again convex, and
-    ``|q'| = |(xb - tb v) - (xa - ta v)|``-Lipschitz in ``u``.  Per (segment,
-    obstacle) pair this is a branch and bound over golden-section brackets:
+    ``|q'| = |(xb - tb v) - (xa - ta v)|``-Lipschitz in ``u``.
+
+    The segments are cut into sub-segments no longer than
+    ``2 (best + median bounding radius)``, and the broad phase
+    (:meth:`~trajopt.world.reference_index.ReferenceIndex.candidates`) pairs
+    each sub-segment only with the obstacles whose bounding-ball bound over
+    it (and its time span) is below the best value so far: every other pair
+    is at least that far.  Per remaining (sub-segment, obstacle) pair:
 
     - balls (sphere, circle): the closed form (nearest point to the centre);
-    - every other pair whose bounding-ball bound is below the best value so
-      far: golden-section search on ``[0, 1]`` with the lower bound of
+    - every other pair whose ball bound is below ``best - tol``:
+      golden-section search on ``[0, 1]`` with the lower bound of
       :func:`_bracket_lower_bound`; a pair stops when that bound is within
       ``tol`` of its own best value (converged) or of the best value over all
       pairs (it cannot hold the minimum), or after ``max_iter`` steps.
 
     The certified lower bound is the smallest bound of all pairs (those culled
-    by the bounding ball included), hence within ``tol`` of the best value.
+    included), hence within ``tol`` of the best value.
 
     Parameters
     ----------
-    xa, xb : (m, d) segment ends; ta, tb : (m,) their times, or None (static).
-    best : (value, point, param, time, obstacle) already attained (the samples).
+    xa, xb : (m, d) segment ends; ta, tb : (m,) their times, or None (``t = 0``).
+    best : (value, point, param, time, obstacle) already attained (the samples);
+        ``value = inf`` is allowed (the segment ends are then evaluated first).
     sa, sb : (m,) object parameter at the ends (for reporting).
     closed_form : bool
         False forces the golden-section search on balls too (tests).
+    index : ReferenceIndex, optional
+        The broad phase over ``obstacles`` (built here when not given).
     """
+    index = ReferenceIndex(obstacles) if index is None else index
     value, point, param, time, which = best
     point = np.asarray(point, dtype=float)
     lower = math.inf
     evals = 0
+    if not len(index) or xa.shape[0] == 0:
+        return _Minimum(value, min(lower, value), point, param, time, which, evals)
+    m = xa.shape[0]
+    if not math.isfinite(value):  # a finite threshold for the broad phase: the segment ends
+        ends = np.concatenate([xa, xb])
+        te = None if ta is None or tb is None else np.concatenate([ta, tb])
+        v, k, j = index.global_min(ends, te)
+        value, which, point = v, j, ends[k]
+        param = float((sa if k < m else sb)[k % m])
+        time = None if te is None else float(te[k])
+
+    # -- sub-segments and their candidate obstacles -----------------------------------------
+    seg_len = np.linalg.norm(xb - xa, axis=1)
+    piece_len = 2.0 * (max(value, 0.0) + float(np.median(index.radii)))
+    n_sub = np.ones(m, np.int64)
+    if piece_len > 0.0:
+        n_sub = np.clip(np.ceil(seg_len / piece_len), 1, 1 << 16).astype(np.int64)
+    parent = np.repeat(np.arange(m), n_sub)
+    first = np.repeat(np.cumsum(n_sub) - n_sub, n_sub)
+    k_in = np.arange(parent.size) - first
+    u0, u1 = k_in / n_sub[parent], (k_in + 1) / n_sub[parent]
+
+    def lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+        if a.ndim == 2:
+            return a[parent] + w[:, None] * (b[parent] - a[parent])
+        return a[parent] + w * (b[parent] - a[parent])
+
+    ya, yb = lerp(xa, xb, u0), lerp(xa, xb, u1)
+    ra, rb = lerp(sa, sb, u0), lerp(sa, sb, u1)
+    tya = tyb = None
+    if ta is not None and tb is not None:
+        tya, tyb = lerp(ta, tb, u0), lerp(ta, tb, u1)
+    reach = 0.5 * np.linalg.norm(yb - ya, axis=1) * (1.0 + 1e-12)
+    seg, ob_of, cheap = index.candidates(0.5 * (ya + yb), value, reach=reach, ta=tya, tb=tyb)
 
     def where(k: int, u: float) -> tuple[np.ndarray, float, float | None]:
-        p = xa[k] + u * (xb[k] - xa[k])
-        s = float(sa[k] + u * (sb[k] - sa[k]))
-        t = None if ta is None or tb is None else float(ta[k] + u * (tb[k] - ta[k]))
+        p = ya[k] + u * (yb[k] - ya[k])
+        s = float(ra[k] + u * (rb[k] - ra[k]))
+        t = None if tya is None or tyb is None else float(tya[k] + u * (tyb[k] - tya[k]))
         return p, s, t
 
-    pair_ob, pair_seg, pair_qa, pair_qb = [], [], [], []
-    generic = []
-    for j, ob in enumerate(obstacles):
-        qa, qb = _frame(ob, xa, ta), _frame(ob, xb, tb)
-        if closed_form and isinstance(ob, Sphere):
-            vals, u = _ball_segment(ob, qa, qb)
-            k = int(np.argmin(vals))
-            lower = min(lower, float(vals[k]))
-            if vals[k] < value:
-                value, which = float(vals[k]), j
-                point, param, time = where(k, float(u[k]))
-            continue
-        generic.append((j, qa, qb))
-    for j, qa, qb in generic:
-        cheap = _bounding_ball_segment(obstacles[j], qa, qb)
-        keep = cheap < value - tol
-        if not np.all(keep):
-            lower = min(lower, float(cheap[~keep].min()))
-        idx = np.flatnonzero(keep)
-        pair_ob.append(np.full(idx.size, j))
-        pair_seg.append(idx)
-        pair_qa.append(qa[idx])
-        pair_qb.append(qb[idx])
-    if not generic or not sum(len(s) for s in pair_seg):
+    vel = index.velocities[ob_of]
+    qa = ya[seg] if tya is None else ya[seg] - tya[seg, None] * vel
+    qb = yb[seg] if tyb is None else yb[seg] - tyb[seg, None] * vel
+    ball = np.array([isinstance(obstacles[j], Sphere) for j in range(len(obstacles))])
+    if closed_form and np.any(ball[ob_of]):
+        rows = np.flatnonzero(ball[ob_of])
+        uniq, inv = np.unique(ob_of[rows], return_inverse=True)
+        centers = np.array([obstacles[int(j)].center for j in uniq])[inv]
+        radii = np.array([obstacles[int(j)].radius for j in uniq])[inv]
+        vals, u = _ball_segment(centers, radii, qa[rows], qb[rows])
+        k = int(np.argmin(vals))
+        lower = min(lower, float(vals[k]))
+        if vals[k] < value:
+            value, which = float(vals[k]), int(ob_of[rows[k]])
+            point, param, time = where(int(seg[rows[k]]), float(u[k]))
+        generic = ~ball[ob_of]
+    else:
+        generic = np.ones(seg.size, bool)
+    keep = generic & (cheap < value - tol)
+    culled = generic & ~keep
+    if np.any(culled):
+        lower = min(lower, float(cheap[culled].min()))
+    if not np.any(keep):
         return _Minimum(value, min(lower, value), point, param, time, which, evals)
-    ob_of = np.concatenate(pair_ob)
-    seg = np.concatenate(pair_seg)
-    qa = np.concatenate(pair_qa)
-    e = np.concatenate(pair_qb) - qa
+    seg, ob_of = seg[keep], ob_of[keep]
+    qa = qa[keep]
+    e = qb[keep] - qa
     lip = np.linalg.norm(e, axis=1)
 
     def evaluate(u: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -982,13 +1052,13 @@ def _segment_minimum(
             out[lo:hi] = signed_distance(obstacles[int(obs[lo])], q, 0.0)
         return out
 
-    m = seg.size
-    rows = np.arange(m)
-    a, b = np.zeros(m), np.ones(m)
-    c, d = np.full(m, 1.0 - _GOLD), np.full(m, _GOLD)
-    f4 = evaluate(np.stack([a, c, d, b], axis=1).ravel(), np.repeat(rows, 4)).reshape(m, 4)
+    n = seg.size
+    rows = np.arange(n)
+    a, b = np.zeros(n), np.ones(n)
+    c, d = np.full(n, 1.0 - _GOLD), np.full(n, _GOLD)
+    f4 = evaluate(np.stack([a, c, d, b], axis=1).ravel(), np.repeat(rows, 4)).reshape(n, 4)
     fa, fc, fd, fb = f4[:, 0], f4[:, 1], f4[:, 2], f4[:, 3]
-    evals += 4 * m
+    evals += 4 * n
     for it in range(max_iter + 1):
         us = np.stack([a, c, d, b])
         fs = np.stack([fa, fc, fd, fb])
@@ -1038,7 +1108,7 @@ def _interval_lower_bound(left: np.ndarray, right: np.ndarray, reach: np.ndarray
 
 
 def _curve_minimum(
-    obstacles: Sequence[Obstacle],
+    index: ReferenceIndex,
     ctrl: np.ndarray,
     s0: np.ndarray,
     width: np.ndarray,
@@ -1077,12 +1147,12 @@ def _curve_minimum(
 
     hk = reach(ip, ul, ur, tl, tr)
     cap = target + 0.5 * float(hk.max()) * (1.0 + 1e-6)
-    psi, which = _psi(obstacles, pts, times, cap)
+    psi, which = index.capped(pts, times, cap)
     k = int(np.argmin(psi))
     if psi[k] < cap:
         value, ob = float(psi[k]), int(which[k])
     else:  # far from everything: the exact value all the same
-        value, k, ob = _nearest(obstacles, pts, times)
+        value, k, ob = index.global_min(pts, times)
     point = pts[k]
     param = float(s0[piece[k]] + u[k] * width[piece[k]])
     time = None if times is None else float(times[k])
@@ -1101,7 +1171,7 @@ def _curve_minimum(
         um = 0.5 * (ul + ur)
         xm = np.einsum("mk,mkd->md", bernstein(p, um), ctrl[ip])
         tm = None if tl is None else 0.5 * (tl + tr)
-        pm, wm = _psi(obstacles, xm, tm, cap)
+        pm, wm = index.capped(xm, tm, cap)
         evals += ip.size
         j = int(np.argmin(pm))
         if pm[j] < min(value, cap):
@@ -1205,29 +1275,29 @@ def _hull_bound(
 
 def _clearance(
     scene: Scene,
+    index: ReferenceIndex,
     dense: _Dense | None,
     pts: np.ndarray,
     param: np.ndarray,
     times: np.ndarray | None,
     v_obs: float,
-    scale: float,
+    tols: tuple[float, float],
     max_refine: int,
     worst: dict[str, dict[str, Any]],
 ) -> tuple[float, float, float, int]:
     """``(min_clearance, clearance_lower_bound, tol_clearance, evaluations)``; fills ``worst``.
 
     Straight pieces (polylines, degree-1 curves) by :func:`_segment_minimum`,
-    exact within ``SEGMENT_RTOL * scale`` and judged with ``CLEARANCE_RTOL``;
-    curved pieces by :func:`_curve_minimum`, judged with
-    ``CURVE_CLEARANCE_RTOL``; a lone point exactly.
+    exact within a tenth of ``tols[0]`` and judged with it; curved pieces by
+    :func:`_curve_minimum`, judged with ``tols[1]``; a lone point exactly.
     """
     obstacles = scene.obstacles
     radius = float(scene.vehicle.radius)
-    tol = CLEARANCE_RTOL * scale
+    tol = tols[0]
     if not obstacles:
         return math.inf, math.inf, tol, 0
     if dense is None or dense.ctrl.shape[1] == 2:
-        value, i, ob = _nearest(obstacles, pts, times)
+        value, i, ob = index.global_min(pts, times)
         t_i = None if times is None else float(times[i])
         res = _Minimum(value, value, pts[i], float(param[i]), t_i, ob, 0)
         if dense is not None:
@@ -1244,12 +1314,13 @@ def _clearance(
                 (res.value, res.point, res.param, res.time, res.obstacle),
                 dense.s0,
                 dense.s0 + dense.width,
-                SEGMENT_RTOL * scale,
+                tol / 10.0,
+                index=index,
             )
     else:
-        tol = CURVE_CLEARANCE_RTOL * scale
+        tol = tols[1]
         res = _curve_minimum(
-            obstacles,
+            index,
             dense.ctrl,
             dense.s0,
             dense.width,
@@ -1291,42 +1362,80 @@ def _max_turn(
     return float(ang[j])
 
 
+def _rest_pieces(tr: SampledTrajectory) -> np.ndarray:
+    """Hermite pieces with an end at rest: stored speed ``<= 1e-9`` of the largest one."""
+    speed = np.linalg.norm(tr.velocity, axis=1)
+    rest = speed <= 1e-9 * float(speed.max())
+    return rest[:-1] | rest[1:]
+
+
 def _tangent_figures(
-    pts: np.ndarray,
-    param: np.ndarray,
-    d1: np.ndarray,
-    d2: np.ndarray,
-    times: np.ndarray | None,
-    worst: dict[str, dict[str, Any]],
-) -> tuple[float | None, float]:
-    """``(max_pitch_deg or None in 2D, max_curvature)`` from first and second derivatives.
+    dense: _Dense,
+    kind: str,
+    obj: Any,
+    scene: Scene,
+    max_refine: int,
+    where: Any,
+) -> tuple[FigureBound | None, FigureBound]:
+    """``(pitch or None in 2D, curvature)``, certified for every parameter value.
 
-    Samples with ``|d1| <= 1e-9 max |d1|`` have no tangent and are skipped.
+    See :mod:`trajopt.figure_bounds`.  Parts with ``|c'| <= 1e-9 max |c'|``
+    (over the samples, in the object's parameter) have no tangent.  For a
+    trajectory, Hermite pieces with an end at rest are left out of the
+    curvature (the interpolant's curvature near a rest point is not the
+    path's: see the module docstring); corners are the caller's.
     """
-    dim = pts.shape[1]
-    speed = np.linalg.norm(d1, axis=1)
-    valid = speed > 1e-9 * (float(speed.max()) if speed.size else 0.0)
+    vehicle = scene.vehicle
+    speed = np.linalg.norm(dense.d1, axis=1)
+    floor = 1e-9 * (float(speed.max()) if speed.size else 0.0) * dense.width
+    pitch = None
+    if dense.ctrl.shape[2] == 3:
+        pitch = max_pitch(
+            dense.ctrl,
+            dense.all_piece,
+            dense.all_u,
+            limit_deg=vehicle.max_pitch_deg,
+            max_refine=max_refine,
+            tangent_floor=floor,
+        )
+        if pitch.piece >= 0:
+            where("max_pitch_deg", pitch)
+    live = ~_rest_pieces(obj) if kind == "trajectory" else None
+    limit = None if vehicle.min_turn_radius is None else 1.0 / vehicle.min_turn_radius
+    curv = max_curvature(
+        dense.ctrl,
+        dense.all_piece,
+        dense.all_u,
+        limit=limit,
+        max_refine=max_refine,
+        tangent_floor=floor,
+        live=live,
+    )
+    if curv.piece >= 0:
+        where("max_curvature", curv)
+    return pitch, curv
 
-    def where(i: int) -> dict[str, Any]:
-        return _loc(pts[i], param[i], None if times is None else float(times[i]))
 
-    max_pitch: float | None = None if dim == 2 else 0.0
-    if not np.any(valid):
-        return max_pitch, 0.0
-    g, a = d1[valid], d2[valid]
-    rows = np.flatnonzero(valid)
-    if dim == 3:
-        pitch = np.degrees(np.arctan2(np.abs(g[:, 2]), np.hypot(g[:, 0], g[:, 1])))
-        i = int(np.argmax(pitch))
-        max_pitch = float(pitch[i])
-        worst["max_pitch_deg"] = where(int(rows[i]))
-        cross = np.linalg.norm(np.cross(g, a), axis=1)
-    else:
-        cross = np.abs(g[:, 0] * a[:, 1] - g[:, 1] * a[:, 0])
-    kappa = cross / speed[valid] ** 3
-    i = int(np.argmax(kappa))
-    worst["max_curvature"] = where(int(rows[i]))
-    return max_pitch, float(kappa[i])
+def _stored_accel_error(
+    tr: SampledTrajectory, ctrl: np.ndarray, width: np.ndarray
+) -> tuple[float, int]:
+    """Largest distance (m/s^2) from a stored acceleration to the interpolant's, and its sample.
+
+    At sample ``i`` the Hermite cubic has the one-sided second derivatives
+    ``p''(t_i-)`` (piece ``i - 1`` at ``u = 1``) and ``p''(t_i+)`` (piece
+    ``i`` at ``u = 0``); the stored ``a_i`` is measured against the segment
+    between them (either side, or anything between, at a jump).
+    """
+    r = 6.0 * (ctrl[:, 2:] - 2.0 * ctrl[:, 1:-1] + ctrl[:, :-2]) / (width**2)[:, None, None]
+    a = np.asarray(tr.acceleration, dtype=float)
+    left = np.concatenate([r[:1, 0], r[:, 1]])  # p''(t_i-); at i = 0 the right value
+    right = np.concatenate([r[:, 0], r[-1:, 1]])  # p''(t_i+); at the end the left value
+    e = right - left
+    len2 = np.einsum("ij,ij->i", e, e)
+    u = np.clip(np.einsum("ij,ij->i", a - left, e) / np.where(len2 > 0.0, len2, 1.0), 0.0, 1.0)
+    err = np.linalg.norm(a - left - u[:, None] * e, axis=1)
+    i = int(np.argmax(err))
+    return float(err[i]), i
 
 
 def _first_corner(pieces: Pieces, eps: float) -> tuple[float, np.ndarray] | None:
@@ -1367,10 +1476,33 @@ def default_spacing(scene: Scene) -> float:
 
     With this spacing the chord between two samples deviates from the curve by
     at most ``h / 2 < margin / 10`` (the rule of ``spec/result.md`` for ``samples``).
+    The spacing is a cost, not a tolerance: every limit is certified between
+    the samples as well.
     """
     if scene.margin > 0.0:
         return float(scene.margin) / 10.0
-    return 1e-3 * float(np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min)))
+    extent = np.asarray(scene.bounds_max, float) - np.asarray(scene.bounds_min, float)
+    return 1e-3 * math.hypot(*(float(e) for e in extent))
+
+
+def tolerances(scene: Scene, xmax: float) -> tuple[float, float, float]:
+    r"""``(straight clearance, curved clearance, endpoint)`` tolerances (m) of an object.
+
+    .. math:: tol = \mathrm{RTOL} (\mathrm{margin} + R) + \mathrm{ULPS}\,\mathrm{ulp}(x_{max})
+
+    with ``RTOL`` :data:`CLEARANCE_RTOL` (1e-9), :data:`CURVE_CLEARANCE_RTOL`
+    (1e-4) and :data:`ENDPOINT_RTOL` (1e-6), ``R`` the vehicle radius and
+    ``x_max`` the largest ``|coordinate|`` of the object (its local
+    coordinate magnitude: rounding there is ``ulp(x_max)``).  They never
+    depend on the size of the workspace.
+    """
+    inflation = float(scene.margin) + float(scene.vehicle.radius)
+    ulps = ULPS * float(np.spacing(float(xmax)))
+    return (
+        CLEARANCE_RTOL * inflation + ulps,
+        CURVE_CLEARANCE_RTOL * inflation + ulps,
+        ENDPOINT_RTOL * inflation + ulps,
+    )
 
 
 def certify(
@@ -1416,8 +1548,6 @@ def certify(
     """
     dim = scene.dim
     lo, hi = np.asarray(scene.bounds_min, float), np.asarray(scene.bounds_max, float)
-    scale = float(np.linalg.norm(hi - lo))
-    eps = 1e-12 * scale
     if spacing is None:
         h = default_spacing(scene)
     else:
@@ -1429,8 +1559,10 @@ def certify(
     if int(max_refine) < 0:
         raise InvalidParameterError(f"certify: max_refine must be >= 0, got {max_refine!r}")
     max_refine = int(max_refine)
-    kind, pieces, lone = _as_pieces(obj, dim, eps)
+    kind, pieces, lone, xmax = _as_pieces(obj, dim)
     vehicle = scene.vehicle
+    tols = tolerances(scene, xmax)
+    eps = ULPS * float(np.spacing(xmax))  # lengths below this are rounding
     moving = [ob for ob in scene.obstacles if ob.moving]
     v_obs = max((float(np.linalg.norm(np.asarray(ob.velocity))) for ob in moving), default=0.0)
     cruise = vehicle.cruise_speed
@@ -1443,13 +1575,13 @@ def certify(
     else:
         timing = "untimed"
     worst: dict[str, dict[str, Any]] = {}
+    upper: dict[str, float] = {}
+    index = ReferenceIndex(scene.obstacles)
 
     # -- samples ------------------------------------------------------------------------------
     dense: _Dense | None = None
     if lone is not None:
         pts, param = lone, np.zeros(1)
-        all_pts, all_param = np.zeros((0, dim)), np.zeros(0)
-        d1 = d2 = np.zeros((0, dim))
         achieved = 0.0
     else:
         dense = _sample(
@@ -1461,7 +1593,6 @@ def certify(
             1.0 / cruise if timing == "cruise_speed" and cruise else 0.0,
         )
         pts, param = dense.points, dense.param
-        all_pts, all_param, d1, d2 = dense.all_points, dense.all_param, dense.d1, dense.d2
         achieved = dense.spacing
     chord_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     if timing == "trajectory":
@@ -1475,40 +1606,68 @@ def certify(
         return None if times is None else float(times[i])
 
     def time_of(s: float) -> float | None:
+        if kind == "trajectory":
+            return float(s)
         return None if times is None else float(np.interp(s, param, times))
 
+    def where(name: str, fb: FigureBound) -> None:
+        """``worst[name]`` at ``(piece, u)`` of ``fb`` (a point of the object)."""
+        if dense is None:  # pragma: no cover - figures exist only with pieces
+            return
+        c = dense.ctrl[fb.piece]
+        point = np.einsum("k,kd->d", bernstein(c.shape[0] - 1, np.array([fb.u]))[0], c)
+        s = float(dense.s0[fb.piece] + fb.u * dense.width[fb.piece])
+        worst[name] = _loc(point, s, time_of(s))
+
     min_clearance, lower, tol_clearance, n_refined = _clearance(
-        scene, dense, pts, param, times, v_obs, scale, max_refine, worst
+        scene, index, dense, pts, param, times, v_obs, tols, max_refine, worst
     )
     max_turn = _max_turn(pts, param, times, eps, worst)
-    if kind == "trajectory":  # tangent figures from the trajectory's own samples
-        tr: SampledTrajectory = obj
-        max_pitch, max_curv = _tangent_figures(
-            tr.position, tr.t, tr.velocity, tr.acceleration, tr.t, worst
-        )
-    else:
-        max_pitch, max_curv = _tangent_figures(all_pts, all_param, d1, d2, None, worst)
+    max_pitch_deg: float | None = None if dim == 2 else 0.0
+    max_curv = 0.0
+    if dense is not None:
+        pitch, curv = _tangent_figures(dense, kind, obj, scene, max_refine, where)
+        if pitch is not None:
+            max_pitch_deg, upper["max_pitch_deg"] = pitch.value, pitch.upper
+            n_refined += pitch.subdivisions
+        max_curv, upper["max_curvature"] = curv.value, curv.upper
+        n_refined += curv.subdivisions
     corner = _first_corner(pieces, eps)
     if corner is not None:
-        s0, where = corner
+        s0, point = corner
         j = int(np.argmin(np.abs(param - s0)))
-        max_curv = math.inf
-        worst["max_curvature"] = _loc(where, s0, time_at(j), corner=True)
+        max_curv = upper["max_curvature"] = math.inf
+        worst["max_curvature"] = _loc(point, s0, time_at(j), corner=True)
 
-    # -- speed and acceleration -------------------------------------------------------------
-    max_speed = max_accel = None
-    if kind == "trajectory":
-        sp = np.linalg.norm(d1, axis=1)
-        i = int(np.argmax(sp))
-        max_speed = float(sp[i])
-        worst["max_speed"] = _loc(all_pts[i], all_param[i], float(all_param[i]))
-        acc = np.linalg.norm(tr.acceleration, axis=1)
-        i = int(np.argmax(acc))
-        max_accel = float(acc[i])
-        worst["max_accel"] = _loc(tr.position[i], tr.t[i], float(tr.t[i]))
+    # -- speed and acceleration: the Hermite interpolant's own ------------------------------
+    max_speed = max_accel = stored_error = None
+    tol_stored = None
+    if kind == "trajectory" and dense is not None:
+        sp = fb_max_speed(
+            dense.ctrl,
+            dense.width,
+            dense.all_piece,
+            dense.all_u,
+            limit=vehicle.max_speed,
+            max_refine=max_refine,
+        )
+        max_speed, upper["max_speed"] = sp.value, sp.upper
+        n_refined += sp.subdivisions
+        where("max_speed", sp)
+        ac = fb_max_accel(dense.ctrl, dense.width)
+        max_accel, upper["max_accel"] = ac.value, ac.upper
+        where("max_accel", ac)
+        stored_error, i = _stored_accel_error(obj, dense.ctrl, dense.width)
+        tol_stored = (
+            STORED_ACCEL_RTOL * max_accel
+            + 24.0 * ULPS * float(np.spacing(xmax)) / float(dense.width.min()) ** 2
+        )
+        worst["stored_accel"] = _loc(obj.position[i], float(obj.t[i]), float(obj.t[i]))
 
     # -- bounds, altitude, endpoints ----------------------------------------------------------
-    tol_bounds = CLEARANCE_RTOL * scale
+    tol_bounds = ULPS * float(
+        np.spacing(max(xmax, float(np.abs(lo).max()), float(np.abs(hi).max())))
+    )
 
     def box_margin(x: np.ndarray) -> np.ndarray:
         return np.minimum(x - lo, hi - x).min(axis=-1)
@@ -1556,14 +1715,15 @@ def certify(
         "altitude": None if scene.altitude is None else [float(x) for x in scene.altitude],
         "tol_clearance": tol_clearance,
         "tol_bounds": tol_bounds,
-        "tol_endpoint": ENDPOINT_RTOL * scale,
+        "tol_endpoint": tols[2],
+        "tol_stored_accel": tol_stored,
         "max_refine": max_refine,
         "moving_obstacles": len(moving),
     }
     return _finish(
         {
             "min_clearance": min_clearance,
-            "max_pitch_deg": max_pitch,
+            "max_pitch_deg": max_pitch_deg,
             "max_turn_deg": max_turn,
             "max_curvature": max_curv,
             "max_speed": max_speed,
@@ -1582,5 +1742,7 @@ def certify(
             "timing": timing,
             "worst": worst,
             "limits": limits,
+            "upper_bounds": upper,
+            "stored_accel_error": stored_error,
         }
     )
