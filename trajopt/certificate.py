@@ -1526,14 +1526,16 @@ def certify(
         The scene whose limits are checked.
     spacing : float, optional
         Target bound ``h`` on the arc length between samples (m); default
-        ``margin / 10``, or ``1e-3`` of the bounds diagonal without a margin.
+        ``margin / 10``, or ``1e-3`` of the bounds diagonal without a margin
+        (a cost: no tolerance depends on it, see :func:`tolerances`).
     max_samples : int
         Cap on the number of sampling intervals; ``h`` grows to respect it.
     max_refine : int
         Cap on the samples added by the adaptive refinement of a curve's
-        clearance, and (separately) on the de Casteljau subdivisions of its
-        bounds and altitude tests.  A limit still not certified when the cap
-        is reached is a violation (``... could not be certified ...``).
+        clearance, and (separately, per test) on the de Casteljau
+        subdivisions of its bounds, altitude, pitch, curvature and speed
+        tests.  A limit still not certified when the cap is reached is a
+        violation (``... could not be certified ...``).
 
     Returns
     -------

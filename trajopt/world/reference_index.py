@@ -41,8 +41,8 @@ elements are cut into time windows (sorted by time, at most
 window each moving obstacle's swept ball -- centre at the window's mid
 time, radius grown by ``|v| (T1 - T0) / 2`` -- goes into the trees.  A
 group of at most :data:`BRUTE` balls, or a query of at most
-:data:`BRUTE_PAIRS` point-ball pairs (the loader's start and goal), is
-searched by brute force in chunks instead.  Memory is linear in elements
+:data:`BRUTE_PAIRS` point-ball pairs or :data:`BRUTE_POINTS` points (the
+loader's start and goal), is searched by brute force in chunks instead.  Memory is linear in elements
 + obstacles + pairs returned; no element x obstacle array is formed.
 
 Exact distances (:meth:`ReferenceIndex.nearest`, :meth:`~ReferenceIndex.global_min`,
@@ -69,14 +69,23 @@ from trajopt.world.reference import signed_distance
 if TYPE_CHECKING:  # pragma: no cover
     from scipy.spatial import cKDTree
 
-__all__ = ["BRUTE", "BRUTE_PAIRS", "MAX_WINDOWS", "ReferenceIndex", "bounding_balls"]
+__all__ = [
+    "BRUTE",
+    "BRUTE_PAIRS",
+    "BRUTE_POINTS",
+    "MAX_WINDOWS",
+    "ReferenceIndex",
+    "bounding_balls",
+]
 
 #: Ball sets up to this size are searched by brute force instead of a k-d tree.
 BRUTE = 32
 #: At most this many time windows for moving obstacles per query.
 MAX_WINDOWS = 64
-#: Brute force (no tree) when points x balls of a radius group is at most this.
-BRUTE_PAIRS = 1 << 20
+#: Brute force (no tree) when points x balls of a radius group is at most this ...
+BRUTE_PAIRS = 1 << 16
+#: ... or the query has at most this many points (the loader's start and goal).
+BRUTE_POINTS = 8
 #: Elements per tree query (bounds the temporary lists).
 _CHUNK = 1 << 15
 #: Point-ball distances formed at once by the brute force (bounds its temporary memory).
@@ -143,8 +152,9 @@ class _BallSet:
     """Balls ``B(c_j, rho_j)``: which could come within ``r_i`` of point ``x_i``.
 
     Balls are grouped by radius (factor 2); a group is searched by brute force
-    (chunked) when ``points x balls <= BRUTE_PAIRS`` or it has at most
-    :data:`BRUTE` balls, else by a k-d tree built on first use.
+    (chunked) when ``points x balls <= BRUTE_PAIRS``, the query has at most
+    ``BRUTE_POINTS`` points or the group at most :data:`BRUTE` balls, else by a
+    k-d tree built on first use.
     """
 
     def __init__(self, centers: np.ndarray, radii: np.ndarray, ids: np.ndarray) -> None:
@@ -174,7 +184,7 @@ class _BallSet:
         return self._trees[g]
 
     def _brute(self, n: int, members: np.ndarray) -> bool:
-        return members.size <= BRUTE or n * members.size <= BRUTE_PAIRS
+        return members.size <= BRUTE or n <= BRUTE_POINTS or n * members.size <= BRUTE_PAIRS
 
     def query(self, x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pairs ``(i, j)`` (j a position in this set) with ``|x_i - c_j| <= r_i + rho_max(group)``.
