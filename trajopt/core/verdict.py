@@ -27,6 +27,9 @@ limit              ``value``                                  ``bound``
 ``goal``           distance of the last point from the        the endpoint tolerance (m)
                    scene's goal (m)
 ``timing``         ``None``                                   ``None``
+``stored_accel``   largest gap (m/s^2) between a trajectory's   its tolerance (m/s^2, see
+                   stored accelerations and its Hermite         ``trajopt.certificate``)
+                   interpolant's
 ``max_pitch_deg``  largest climb/descent angle (deg)          ``vehicle.max_pitch_deg``
 ``max_turn_deg``   largest heading change (deg)               ``vehicle.max_turn_deg``
 ``max_curvature``  largest curvature (1/m; ``inf`` at a       ``1 / vehicle.min_turn_radius``
@@ -56,7 +59,7 @@ Both kinds make the certificate not ok.
 :data:`FLYABILITY` lists the limits a collision-free path may break and still
 be a usable, if rough, result: the pipeline reports a run breaking only these
 ``approximate``; any other violation (clearance, bounds, altitude, endpoints,
-timing) makes it ``solver_error`` (:func:`trajopt.pipeline.certificate_status`).
+timing, stored accelerations that disagree with the positions) makes it ``solver_error`` (:func:`trajopt.pipeline.certificate_status`).
 """
 
 from __future__ import annotations
@@ -71,7 +74,7 @@ from trajopt.core.errors import InvalidParameterError
 __all__ = ["FLYABILITY", "KEYS", "LIMITS", "SAFETY", "Violation", "limits_of"]
 
 #: Limits that make a path wrong, not merely rough, when broken.
-SAFETY = ("clearance", "bounds", "altitude", "start", "goal", "timing")
+SAFETY = ("clearance", "bounds", "altitude", "start", "goal", "timing", "stored_accel")
 #: Limits a collision-free path may break and still be an ``approximate`` result.
 FLYABILITY = ("max_pitch_deg", "max_turn_deg", "max_curvature", "max_speed", "max_accel")
 #: The stable vocabulary of :attr:`Violation.limit`.
