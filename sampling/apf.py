@@ -1,8 +1,8 @@
 """Compiled artificial-potential-field (APF) kernels of SAT-RRT (paper 001, §2.1-2.2).
 
-Everything here is ``numba.njit(cache=True)`` and is called from the compiled
-growth loop (:func:`sampling.bidirectional.apf_extend`); nothing is meant to
-be called per point from Python.
+Everything here is ``numba.njit`` code inlined into the compiled growth loop
+(:func:`sampling.bidirectional.apf_extend`, see :mod:`sampling.tree` on
+inlining); nothing is meant to be called per point from Python.
 
 Force (paper 001, §2.1)
 -----------------------

@@ -1,7 +1,7 @@
 """Compiled tree storage and primitives shared by every sampling planner.
 
-Everything that runs per iteration is ``numba.njit(cache=True)``; Python only
-allocates, grows and packs.  Planners follow one pattern:
+Everything that runs per iteration is compiled with numba (``nopython``,
+cached on disk); Python only allocates, grows and packs.  Planners follow one pattern:
 
 1. **Storage** — :class:`Tree` owns preallocated arrays (a
    :class:`TreeArrays` named tuple, passed as one argument to compiled code):
@@ -181,8 +181,9 @@ _kernel = njit(cache=True, _nrt=False)
 #: A primitive inlined into its callers at numba IR level (no compilation of its
 #: own; a compiled caller re-emits the code of every kernel it calls, so each
 #: dispatcher boundary costs compile time).  Called from Python, it compiles
-#: like any ``njit`` function.
-_inline = njit(cache=True, _nrt=False, inline="always")
+#: like any ``njit`` function, without numba's on-disk cache (only tests do
+#: that; a cached dispatcher costs about twice as much to create at import).
+_inline = njit(_nrt=False, inline="always")
 
 _U7, _U9, _U5 = np.uint64(7), np.uint64(9), np.uint64(5)
 _U11, _U17, _U45, _U64 = np.uint64(11), np.uint64(17), np.uint64(45), np.uint64(64)

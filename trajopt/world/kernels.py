@@ -189,8 +189,10 @@ _PAD_REL = 1e-9
 _kernel = njit(cache=True, _nrt=False)
 #: A helper inlined into its callers at numba IR level: no compilation of its
 #: own (compiling a kernel re-optimises and re-emits the code of every kernel it
-#: calls, so each dispatcher boundary costs compile time).
-_inline = njit(cache=True, _nrt=False, inline="always")
+#: calls, so each dispatcher boundary costs compile time).  Not cached: only a
+#: direct call from Python (tests) compiles it on its own, and a cached
+#: dispatcher costs about twice as much to create at import.
+_inline = njit(_nrt=False, inline="always")
 
 
 @intrinsic
