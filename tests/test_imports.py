@@ -38,6 +38,17 @@ def test_import_trajopt_and_sampling_loads_nothing_heavy() -> None:
     assert loaded == [], f"heavy modules imported at import time: {loaded}"
 
 
+def test_import_trajopt_and_sampling_loads_only_themselves() -> None:
+    # the whole cost of the import is then the two small __init__ modules (the
+    # start-up target is 50 ms; `typing` alone took 60-70 ms on a loaded machine)
+    base = _modules_after("pass")
+    new = _modules_after("import trajopt, sampling") - base
+    # (importlib, half-loaded at start-up anyway, and the `warnings` it imports)
+    cheap = {"trajopt", "sampling", "__future__", "warnings"}
+    extra = sorted(m for m in new - cheap if m.split(".")[0] != "importlib")
+    assert extra == [], f"`import trajopt, sampling` also imports {extra}"
+
+
 def test_import_sampling_does_not_load_back_end() -> None:
     mods = _modules_after("import sampling, sampling.api, sampling.registry, sampling.pruning")
     for back_end in (

@@ -126,11 +126,16 @@ def _grid_fill_reference(ilo, ihi, st, glo, inv, gs):  # type: ignore[no-untyped
     return ptr, np.array(items, np.int64), ocl, och
 
 
+@pytest.mark.parametrize("block", [5, 1 << 15])  # pairs per block: many blocks, one block
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("seed", range(4))
-def test_numpy_grid_fill_matches_the_loop_definition(dim: int, seed: int) -> None:
+def test_numpy_grid_fill_matches_the_loop_definition(
+    dim: int, seed: int, block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from trajopt.world import kernels
     from trajopt.world.kernels import _grid_count, _grid_fill
 
+    monkeypatch.setattr(kernels, "_FILL_BLOCK", block)
     rng = np.random.default_rng(seed)
     n = 40
     lo = rng.uniform(-5.0, 5.0, size=(n, dim))

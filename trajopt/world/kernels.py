@@ -183,6 +183,8 @@ _MAX_CELLS = 1 << 22
 _CELLS_PER_OBSTACLE = 4.0
 _MAX_ITEMS_PER_OBSTACLE = 32.0
 _PAD_REL = 1e-9
+#: Most (cell, obstacle) pairs :func:`_grid_fill` generates at once.
+_FILL_BLOCK = 1 << 15
 
 
 #: A compiled kernel: its own machine code (cached), linked into its callers.
@@ -1556,8 +1558,11 @@ def _cell_range(x: np.ndarray, lo: np.ndarray, inv: float, n: np.ndarray) -> np.
     subtraction and a multiplication, then a clamp), so the cells agree bit
     for bit with what the queries compute.
     """
-    u = (x - lo) * inv
-    return np.clip(np.floor(u), 0.0, (n - 1).astype(float)).astype(np.int64)
+    u = x - lo
+    u *= inv
+    np.floor(u, out=u)
+    np.clip(u, 0.0, (n - 1).astype(float), out=u)
+    return u.astype(np.int64)
 
 
 def _obstacle_cells(
@@ -1587,7 +1592,10 @@ def _grid_fill(
 
     Each cell lists the obstacles whose inflated box overlaps it, in
     increasing obstacle index; ``ocl``/``och`` (n, 3) are the lowest and
-    highest cell of each static obstacle (zero rows for moving ones).
+    highest cell of each static obstacle (zero rows for moving ones).  The
+    (cell, obstacle) pairs are generated for blocks of obstacles of at most
+    :data:`_FILL_BLOCK` pairs, so the temporaries stay small next to the
+    lists themselves.
     """
     n = ilo.shape[0]
     ocl = np.zeros((n, 3), np.int64)
@@ -1598,19 +1606,46 @@ def _grid_fill(
     ncell = int(gs[0] * gs[1] * gs[2])
     ext = ch - cl + 1
     m = np.prod(ext, axis=1)
-    total = int(m.sum())
-    owner = np.repeat(np.arange(st.size), m)
-    local = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(m) - m, m)
-    e1 = ext[owner, 1]
-    e2 = ext[owner, 2]
-    c2 = cl[owner, 2] + local % e2
-    rest = local // e2
-    c1 = cl[owner, 1] + rest % e1
-    c0 = cl[owner, 0] + rest // e1
-    cell = (c0 * gs[1] + c1) * gs[2] + c2
+    ends = np.cumsum(m)
+    blocks = []  # [j0, j1) ranges of static obstacles, each at most _FILL_BLOCK pairs (or one obstacle)
+    j0 = 0
+    while j0 < st.size:
+        base = ends[j0] - m[j0]
+        j1 = max(j0 + 1, int(np.searchsorted(ends, base + _FILL_BLOCK, side="right")))
+        blocks.append((j0, j1))
+        j0 = j1
+
+    def cells_of(j0: int, j1: int) -> np.ndarray:
+        """Cell of every (cell, obstacle) pair of obstacles ``st[j0:j1]``, in generation order."""
+        mb = m[j0:j1]
+        owner = np.repeat(np.arange(j0, j1), mb)
+        local = np.arange(owner.size, dtype=np.int64) - np.repeat(np.cumsum(mb) - mb, mb)
+        e1 = ext[owner, 1]
+        e2 = ext[owner, 2]
+        c2 = cl[owner, 2] + local % e2
+        rest = local // e2
+        c1 = cl[owner, 1] + rest % e1
+        c0 = cl[owner, 0] + rest // e1
+        return np.asarray((c0 * gs[1] + c1) * gs[2] + c2, dtype=np.int64)
+
+    counts = np.zeros(ncell, np.int64)
+    for j0, j1 in blocks:
+        counts += np.bincount(cells_of(j0, j1), minlength=ncell)
     ptr = np.zeros(ncell + 1, np.int64)
-    np.cumsum(np.bincount(cell, minlength=ncell), out=ptr[1:])
-    items = st[owner[np.argsort(cell, kind="stable")]].astype(np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    items = np.empty(int(ptr[-1]), np.int64)
+    cursor = ptr[:-1].copy()
+    for j0, j1 in blocks:
+        cell = cells_of(j0, j1)
+        owner = np.repeat(np.arange(j0, j1), m[j0:j1])
+        order = np.argsort(cell, kind="stable")  # by cell, generation order within a cell
+        sc = cell[order]
+        first = np.ones(sc.size, np.bool_)
+        first[1:] = sc[1:] != sc[:-1]
+        run_start = np.flatnonzero(first)
+        rank = np.arange(sc.size) - np.repeat(run_start, np.diff(np.append(run_start, sc.size)))
+        items[cursor[sc] + rank] = st[owner[order]]
+        np.add.at(cursor, sc[run_start], np.diff(np.append(run_start, sc.size)))
     return ptr, items, ocl, och
 
 
