@@ -871,9 +871,11 @@ class Tree:
 def _cells(tr: TreeArrays, p: np.ndarray) -> np.ndarray:
     """:func:`_cell_of` of each row of ``p`` (k, d): the same floating-point operations."""
     d = p.shape[1]
-    k = np.floor((p - tr.glo) * tr.ginv)
-    k = np.clip(k, 0.0, (tr.gres[:d] - 1).astype(float)).astype(np.int64)
-    return np.asarray(k @ tr.gstride[:d], dtype=np.int64)
+    u = p - tr.glo
+    u *= tr.ginv
+    np.floor(u, out=u)
+    np.clip(u, 0.0, (tr.gres[:d] - 1).astype(float), out=u)
+    return np.asarray(u.astype(np.int64) @ tr.gstride[:d], dtype=np.int64)
 
 
 def index_grid(tr: TreeArrays) -> None:
@@ -893,15 +895,15 @@ def index_grid(tr: TreeArrays) -> None:
     if idx.size == 0:
         return
     cell = _cells(tr, tr.pos[idx])
-    order = np.lexsort((idx, cell))  # by cell, then by index
+    order = np.argsort(cell, kind="stable")  # by cell, then by index (idx is increasing)
     sc = cell[order]
     si = idx[order]
-    same = np.zeros(si.size, np.bool_)
-    same[1:] = sc[1:] == sc[:-1]
-    tr.cell_next[si[1:][same[1:]]] = si[:-1][same[1:]]
-    last = np.ones(si.size, np.bool_)
-    last[:-1] = sc[1:] != sc[:-1]
-    tr.grid_head[sc[last]] = si[last]
+    del cell, order
+    same = sc[1:] == sc[:-1]
+    tr.cell_next[si[1:][same]] = si[:-1][same]
+    np.logical_not(same, out=same)  # the last node of each cell but the final one
+    tr.grid_head[sc[:-1][same]] = si[:-1][same]
+    tr.grid_head[sc[-1]] = si[-1]
 
 
 def path_to(tr: TreeArrays, i: int) -> np.ndarray:
