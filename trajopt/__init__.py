@@ -32,6 +32,8 @@ _EXPORTS: dict[str, str] = {
     "BSplineCurve": "trajopt.core.curve",
     "SampledTrajectory": "trajopt.core.trajectory",
     "certify": "trajopt.certificate",
+    "smooth": "trajopt.smoothing.api",
+    "SmoothResult": "trajopt.smoothing.result",
     "Certificate": "trajopt.certificate",
 }
 
@@ -45,6 +47,7 @@ __all__ = [
     "SampledTrajectory",
     "Scene",
     "SceneError",
+    "SmoothResult",
     "Status",
     "TrajoptError",
     "Vehicle",
@@ -52,6 +55,7 @@ __all__ = [
     "certify",
     "load_scene",
     "scene_from_dict",
+    "smooth",
 ]
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -66,6 +70,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from trajopt.core.path import Path
     from trajopt.core.status import Status
     from trajopt.core.trajectory import SampledTrajectory
+    from trajopt.smoothing.api import smooth
+    from trajopt.smoothing.result import SmoothResult
     from trajopt.world.collision import CollisionChecker
     from trajopt.world.scene import Scene, Vehicle, load_scene, scene_from_dict
 

@@ -10,14 +10,13 @@ geometry.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from trajopt.core.errors import BackendUnavailableError, InvalidParameterError, TrajoptError
+from trajopt.core.errors import BackendUnavailableError, TrajoptError
 from trajopt.core.status import Status
-from trajopt.core.verdict import FLYABILITY, Violation, limits_of
+from trajopt.core.verdict import certificate_status, limits_of
 
 if TYPE_CHECKING:  # pragma: no cover
     from trajopt.world.scene import Scene
@@ -153,40 +152,4 @@ def run_pipeline(
     return result
 
 
-def certificate_status(violations: Sequence[Violation]) -> Status:
-    """Status of the certify stage from the certificate's structured violations.
-
-    Decided by :attr:`Violation.limit` alone (never by the text):
-
-    - ``ok`` without violations;
-    - ``approximate`` when every violated limit is a flyability limit
-      (:data:`~trajopt.core.verdict.FLYABILITY`: pitch, turn, curvature,
-      speed, acceleration), violated or merely not certified -- a
-      collision-free path a smoother and a retiming stage are to make flyable;
-    - ``solver_error`` as soon as any other limit (clearance, bounds,
-      altitude band, start, goal, timing) is violated or not certified, which
-      a correct planner and pruner never produce: the result is then wrong,
-      not merely rough.
-
-    Parameters
-    ----------
-    violations : sequence of Violation
-        ``Certificate.violation_details``.
-
-    Raises
-    ------
-    InvalidParameterError
-        If an item is not a :class:`~trajopt.core.verdict.Violation` (for
-        instance one of the message strings of ``Certificate.violations``).
-    """
-    for v in violations:
-        if not isinstance(v, Violation):
-            raise InvalidParameterError(
-                "certificate_status: expects Violation objects (Certificate.violation_details), "
-                f"got {type(v).__name__}"
-            )
-    if not violations:
-        return Status.OK
-    if all(v.limit in FLYABILITY for v in violations):
-        return Status.APPROXIMATE
-    return Status.SOLVER_ERROR
+__all__ = ["SMOOTHERS", "certificate_status", "run_pipeline"]

@@ -59,7 +59,7 @@ Both kinds make the certificate not ok.
 :data:`FLYABILITY` lists the limits a collision-free path may break and still
 be a usable, if rough, result: the pipeline reports a run breaking only these
 ``approximate``; any other violation (clearance, bounds, altitude, endpoints,
-timing, stored accelerations that disagree with the positions) makes it ``solver_error`` (:func:`trajopt.pipeline.certificate_status`).
+timing, stored accelerations that disagree with the positions) makes it ``solver_error`` (:func:`certificate_status`).
 """
 
 from __future__ import annotations
@@ -70,8 +70,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from trajopt.core.errors import InvalidParameterError
+from trajopt.core.status import Status
 
-__all__ = ["FLYABILITY", "KEYS", "LIMITS", "SAFETY", "Violation", "limits_of"]
+__all__ = ["FLYABILITY", "KEYS", "LIMITS", "SAFETY", "Violation", "certificate_status", "limits_of"]
 
 #: Limits that make a path wrong, not merely rough, when broken.
 SAFETY = ("clearance", "bounds", "altitude", "start", "goal", "timing", "stored_accel")
@@ -230,3 +231,42 @@ def _fmt(x: float | None) -> str:
 def limits_of(violations: Sequence[Violation]) -> list[str]:
     """The distinct limits of ``violations``, in order of first appearance."""
     return list(dict.fromkeys(v.limit for v in violations))
+
+
+def certificate_status(violations: Sequence[Violation]) -> Status:
+    """Status of the certify stage from the certificate's structured violations.
+
+    Decided by :attr:`Violation.limit` alone (never by the text):
+
+    - ``ok`` without violations;
+    - ``approximate`` when every violated limit is a flyability limit
+      (:data:`~trajopt.core.verdict.FLYABILITY`: pitch, turn, curvature,
+      speed, acceleration), violated or merely not certified -- a
+      collision-free path a smoother and a retiming stage are to make flyable;
+    - ``solver_error`` as soon as any other limit (clearance, bounds,
+      altitude band, start, goal, timing) is violated or not certified, which
+      a correct planner and pruner never produce: the result is then wrong,
+      not merely rough.
+
+    Parameters
+    ----------
+    violations : sequence of Violation
+        ``Certificate.violation_details``.
+
+    Raises
+    ------
+    InvalidParameterError
+        If an item is not a :class:`~trajopt.core.verdict.Violation` (for
+        instance one of the message strings of ``Certificate.violations``).
+    """
+    for v in violations:
+        if not isinstance(v, Violation):
+            raise InvalidParameterError(
+                "certificate_status: expects Violation objects (Certificate.violation_details), "
+                f"got {type(v).__name__}"
+            )
+    if not violations:
+        return Status.OK
+    if all(v.limit in FLYABILITY for v in violations):
+        return Status.APPROXIMATE
+    return Status.SOLVER_ERROR
