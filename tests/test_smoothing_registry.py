@@ -13,6 +13,7 @@ from trajopt.world.scene import scene_from_dict
 def _scene() -> object:
     return scene_from_dict(
         {
+            "version": 1,
             "bounds": {"min": [0, 0, 0], "max": [10, 10, 10]},
             "start": [1, 1, 1],
             "goal": [9, 9, 9],
