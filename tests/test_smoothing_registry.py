@@ -14,6 +14,7 @@ def _scene() -> object:
     return scene_from_dict(
         {
             "version": 1,
+            "name": "registry-test",
             "bounds": {"min": [0, 0, 0], "max": [10, 10, 10]},
             "start": [1, 1, 1],
             "goal": [9, 9, 9],
