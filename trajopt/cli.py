@@ -103,8 +103,8 @@ def _run_exit_code(status: str) -> int:
     return 2 if status == "invalid_input" else 1
 
 
-def _print_certificate(cert: Any) -> None:
-    """The certificate's table, then its verdict (:func:`_print_verdict`)."""
+def _print_certificate(cert: Any, verdict: bool = True) -> None:
+    """The certificate's table, then (``verdict``) its verdict (:func:`_print_verdict`)."""
     from rich.table import Table
 
     if cert.ok:
@@ -116,11 +116,12 @@ def _print_certificate(cert: Any) -> None:
     table = Table(title=f"certificate: {title}")
     for col in ("figure", "value", "limit", "verdict"):
         table.add_column(col)
-    for figure, value, limit, verdict in cert.summary_rows():
-        table.add_row(str(figure), str(value), str(limit), verdict)
+    for figure, value, limit, judged in cert.summary_rows():
+        table.add_row(str(figure), str(value), str(limit), judged)
     con = _console()
     con.print(table)
-    _print_verdict(con, cert)
+    if verdict:
+        _print_verdict(con, cert)
 
 
 def _print_verdict(con: Any, cert: Any) -> None:
@@ -167,35 +168,104 @@ def plan_cmd(
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     budget: Annotated[float, typer.Option(help="Time budget in seconds.")] = 1.0,
     stop: Annotated[str, typer.Option(help="first | budget")] = "first",
-    smoother: Annotated[str, typer.Option(help="Smoother backend (none).")] = "none",
+    smoother: Annotated[
+        str, typer.Option(help="bezier | bspline | casadi | osqp | none (the pruned polyline).")
+    ] = "osqp",
     param: Annotated[
         list[str] | None, typer.Option("--param", "-p", help="Planner parameter NAME=VALUE.")
     ] = None,
+    smooth_param: Annotated[
+        list[str] | None,
+        typer.Option("--smooth-param", "-s", help="Smoother option NAME=VALUE."),
+    ] = None,
+    fallback: Annotated[
+        bool, typer.Option(help="Fall back to another smoother when an optimiser fails.")
+    ] = True,
     out: Annotated[str, typer.Option(help="Result file (spec/result.md).")] = "result.json",
 ) -> None:
-    """Plan, prune (and later smooth and retime) a path; write OUT."""
-    from trajopt.pipeline import run_pipeline
+    """Plan, prune, smooth, retime and certify a trajectory; write OUT."""
+    from trajopt.pipeline import check_smoother, run
     from trajopt.results import write_result
 
     sc = _load_scene_arg(scene)
     params = _parse_params(param or [])
+    options = _parse_params(smooth_param or [], "--smooth-param")
+    check_smoother(smoother, options)
     _writable_target(out, "--out")
-    result = run_pipeline(
-        sc, planner=planner, seed=seed, budget=budget, stop=stop, smoother=smoother, params=params
+    res = run(
+        sc,
+        planner=planner,
+        seed=seed,
+        budget=budget,
+        stop=stop,
+        smoother=smoother,
+        params=params,
+        smoother_options=options,
+        fallback=fallback,
     )
+    result = res.to_dict()
     write_result(out, result)
     con = _console()
     st = result["stages"]["plan"]
     con.print(
         f"{result['status']}: planner {planner} seed {seed}, "
         f"{st.get('nodes', 0)} nodes, plan length {st.get('length')}, "
-        f"pruned {result['stages'].get('prune', {}).get('length')} m -> {out}"
+        f"pruned {result['stages'].get('prune', {}).get('length')} m, "
+        f"smoother {smoother} -> {out}"
     )
+    _print_stages(con, result)
+    if res.certificate is not None:
+        _print_certificate(res.certificate, verdict=False)
     _print_run_verdict(con, result)
     raise typer.Exit(_run_exit_code(result["status"]))
 
 
-def _parse_params(items: list[str]) -> dict[str, Any]:
+def _stage_line(name: str, st: dict[str, Any]) -> str:
+    """One line per stage: status, time and what matters of it."""
+    bits: list[str] = []
+    if name == "plan":
+        bits = [f"{st.get('nodes')} nodes", f"length {_g(st.get('length'))} m"]
+    elif name == "prune":
+        bits = [f"{st.get('waypoints')} waypoints", f"length {_g(st.get('length'))} m"]
+    elif name == "smooth":
+        bits = [str(st.get("method"))]
+        if st.get("backend_status"):
+            bits.append(f"backend {st['backend_status']}")
+        if "iterations" in st:
+            bits.append(f"{st['iterations']} iterations")
+        if st.get("fallback_from"):
+            bits.append(f"fallback from {st['fallback_from']}: {st.get('reason', '')}")
+    elif name == "retime":
+        bits = [f"duration {_g(st.get('duration_s'))} s"]
+        if st.get("backend_status"):
+            bits.append(f"backend {st['backend_status']}")
+    elif name == "movers":
+        bits = [str(st.get("action"))]
+        if st.get("action") not in ("none", "clear"):
+            bits.append(f"wait {_g(st.get('delay_s'))} s, slow-down x{_g(st.get('scale'))}")
+            bits.append(f"duration {_g(st.get('duration_in_s'))} -> {_g(st.get('duration_s'))} s")
+    elif name == "certify":
+        bits = [f"{st.get('violations')} violations"]
+        if st.get("violated"):
+            bits.append(", ".join(st["violated"]))
+    status = st.get("status", "-")
+    return f"  {name:8s}{status:13s}{_g(st.get('time_s')):>10s} s  " + "; ".join(bits)
+
+
+def _g(x: Any) -> str:
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return "-" if x is None else str(x)
+
+
+def _print_stages(con: Any, result: dict[str, Any]) -> None:
+    from rich.markup import escape
+
+    for name, st in result["stages"].items():
+        con.print(escape(_stage_line(name, st)), highlight=False)
+
+
+def _parse_params(items: list[str], option: str = "--param") -> dict[str, Any]:
     """``NAME=VALUE`` items; values read as YAML like scene files (YAML 1.2 core schema)."""
     from trajopt.world.scene import parse_yaml
 
@@ -203,12 +273,12 @@ def _parse_params(items: list[str]) -> dict[str, Any]:
     for item in items:
         k, sep, v = item.partition("=")
         if not sep or not k.strip() or not v.strip():
-            raise TrajoptError(f"--param: must be NAME=VALUE with both parts, got {item!r}")
+            raise TrajoptError(f"{option}: must be NAME=VALUE with both parts, got {item!r}")
         try:
             params[k.strip()] = parse_yaml(v)
         except SceneError as exc:
             rule = exc.rule if exc.rule.startswith("leading zeros") else "value is not valid YAML"
-            raise TrajoptError(f"--param {k.strip()}: {rule}, got {v!r}") from None
+            raise TrajoptError(f"{option} {k.strip()}: {rule}, got {v!r}") from None
     return params
 
 
@@ -230,11 +300,11 @@ def demo_cmd(
     out_dir: Annotated[str, typer.Option("--out-dir", help="Where outputs go.")] = "trajopt-out",
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
 ) -> None:
-    """Run every stage on the built-in `demo` scene and write the outputs."""
+    """Run the whole pipeline on the built-in `demo` scene and write the outputs."""
     import json
 
-    from trajopt.pipeline import run_pipeline
-    from trajopt.results import write_result
+    from trajopt.pipeline import DEFAULT_SMOOTHER, OPTIMISERS, available_smoothers, run
+    from trajopt.results import atomic_write_text, write_result
     from trajopt.scenes import load_builtin
 
     sc = load_builtin("demo")
@@ -244,23 +314,27 @@ def demo_cmd(
     except OSError as exc:
         raise TrajoptError(f"--out-dir: cannot create {out_dir!r}: {exc.strerror or exc}") from None
     con = _console()
+    have = available_smoothers()
+    smoother = next(
+        (m for m in (DEFAULT_SMOOTHER, *OPTIMISERS, "bspline", "bezier") if m in have), "none"
+    )
     con.print(f"scene [bold]{sc.name}[/bold]: {len(sc.obstacles)} obstacles, {sc.dim}D")
-    result = run_pipeline(  # ended by the iteration limit: the same run on any machine
+    if smoother != DEFAULT_SMOOTHER:
+        con.print(f"smoother {DEFAULT_SMOOTHER} is not installed: using {smoother}")
+    res = run(  # ended by the iteration limit: the same run on any machine
         sc,
         planner="sat-rrt",
         seed=seed,
         budget=DEMO_BUDGET_S,
         stop="first",
-        smoother="none",
+        smoother=smoother,
         params={"max_iterations": DEMO_MAX_ITERATIONS},
     )
+    result = res.to_dict()
     write_result(out / "result.json", result)
-    (out / "scene.json").write_text(json.dumps(sc.to_dict(), indent=1))
-    for name, st in result["stages"].items():
-        con.print(f"  {name:7s} " + ", ".join(f"{k}={v}" for k, v in st.items()))
-    from trajopt.certificate import Certificate
-
-    cert = None if result["certificate"] is None else Certificate.from_dict(result["certificate"])
+    atomic_write_text(out / "scene.json", json.dumps(sc.to_dict(), indent=1))
+    _print_stages(con, result)
+    cert = res.certificate
     if cert is not None:
         _print_certificate(cert)
     con.print(f"status {result['status']}; wrote {out / 'result.json'} and {out / 'scene.json'}")
@@ -281,7 +355,8 @@ def _demo_conclusion(cert: Any, result: dict[str, Any]) -> str:
         failed = [f"{k} {v['status']}" for k, v in stages if v.get("status", "ok") != "ok"]
         return f"no path to certify ({', '.join(failed) or result['status']})"
     if cert.ok:
-        return "the path is certified: every limit of the scene holds at every point"
+        what = "trajectory" if result.get("trajectory") is not None else "path"
+        return f"the {what} is certified: every limit of the scene holds at every point"
     broken = {k: v for k, v in cert.verdicts().items() if v in ("violated", "not certified")}
     unsafe = [f"{k} {v}" for k, v in broken.items() if k not in FLYABILITY]
     if unsafe:
@@ -293,8 +368,50 @@ def _demo_conclusion(cert: Any, result: dict[str, Any]) -> str:
     return escape(
         f"the path is certified collision-free with the margin (clearance >= "
         f"{cert.clearance_lower_bound:.6g} m, margin {cert.limits['margin']:g} m), but not "
-        f"flyable as it is: {rough} (smoothing and retiming stages to come)"
+        f"flyable as it is: {rough}"
     )
+
+
+@app.command("compare")
+def compare_cmd(
+    scene: Annotated[str, typer.Argument(help="Scene file (YAML/JSON) or built-in name.")],
+    seeds: Annotated[int, typer.Option(help="Number of planner seeds (0 .. N-1).")] = 5,
+    planner: Annotated[str, typer.Option(help="Planner registry name.")] = "sat-rrt",
+    budget: Annotated[float, typer.Option(help="Planner time budget per seed (s).")] = 1.0,
+    smoother: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--smoother", help="Smoothers to compare (repeatable; default: all installed)."
+        ),
+    ] = None,
+    param: Annotated[
+        list[str] | None, typer.Option("--param", "-p", help="Planner parameter NAME=VALUE.")
+    ] = None,
+    json_out: Annotated[
+        str | None, typer.Option("--json", help="Also write every run and the medians (JSON).")
+    ] = None,
+) -> None:
+    """Heuristic versus optimised smoothers on the same planned paths: one table, medians over seeds."""
+    import json
+
+    from trajopt.bench.compare import compare, format_table
+    from trajopt.results import atomic_write_text, to_jsonable
+
+    if seeds < 1:
+        raise TrajoptError(f"--seeds: must be an integer >= 1, got {seeds}")
+    sc = _load_scene_arg(scene)
+    params = _parse_params(param or [])
+    if json_out:
+        _writable_target(json_out, "--json")
+    report = compare(
+        sc, seeds=seeds, planner=planner, budget=budget, smoothers=smoother, params=params
+    )
+    print(format_table(report))  # plain text: Markdown rows are not wrapped
+    if json_out:
+        atomic_write_text(
+            json_out, json.dumps(to_jsonable(report), indent=1, allow_nan=False) + "\n"
+        )
+        print(f"wrote {json_out}")
 
 
 @app.command("bench")
