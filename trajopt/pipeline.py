@@ -79,6 +79,7 @@ __all__ = [
     "CertifyStage",
     "PipelineResult",
     "PlanStage",
+    "Planned",
     "PruneStage",
     "RetimeStage",
     "SmoothStage",
@@ -429,12 +430,25 @@ def _polyline_samples(waypoints: np.ndarray, spacing: float) -> np.ndarray:
 # Stages
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class _Planned:
+class Planned:
+    """What the front end hands to the back end (:func:`plan_and_prune` -> :func:`finish`).
+
+    Attributes
+    ----------
+    plan, prune : PlanStage, PruneStage or None
+    raw : numpy.ndarray (n, d) or None
+        The planner's path (``None``: no path).
+    pruned : numpy.ndarray (m, d) or None
+        The pruned path (``None``: planning or pruning failed).
+    failed : Status or None
+        The run's status when it ends here; ``None`` when the back end runs.
+    """
+
     plan: PlanStage
     prune: PruneStage | None
     raw: np.ndarray | None
     pruned: np.ndarray | None
-    failed: Status | None  # the run's status when it ends here
+    failed: Status | None
 
 
 def plan_and_prune(
@@ -444,7 +458,7 @@ def plan_and_prune(
     budget: float = 1.0,
     stop: str = "first",
     params: dict[str, Any] | None = None,
-) -> _Planned:
+) -> Planned:
     """The front end: plan, then prune once (module docstring)."""
     import sampling
     from trajopt.core.path import polyline_length
@@ -471,7 +485,7 @@ def plan_and_prune(
         length=None if res.path is None else res.path.length(),
     )
     if res.path is None:
-        return _Planned(plan, None, None, None, plan.status)
+        return Planned(plan, None, None, None, plan.status)
     raw = np.asarray(res.path.waypoints, float)
     t0 = time.perf_counter()
     try:
@@ -480,10 +494,10 @@ def plan_and_prune(
         # prune rejects a path that is not collision-free: a planner fault, so
         # the file is still written, with the status and the reason.
         st = PruneStage(time.perf_counter() - t0, status=Status.SOLVER_ERROR, message=str(exc))
-        return _Planned(plan, st, raw, None, Status.worst(plan.status, Status.SOLVER_ERROR))
+        return Planned(plan, st, raw, None, Status.worst(plan.status, Status.SOLVER_ERROR))
     pruned = np.asarray(pruned, float)
     st = PruneStage(time.perf_counter() - t0, polyline_length(pruned), len(pruned))
-    return _Planned(plan, st, raw, pruned, None)
+    return Planned(plan, st, raw, pruned, None)
 
 
 def _smooth_stage(
@@ -612,7 +626,7 @@ def _certify_stage(scene: Scene, held: dict[str, Any]) -> CertifyStage:
 
 def finish(
     scene: Scene,
-    planned: _Planned,
+    planned: Planned,
     *,
     planner: str,
     seed: int,
