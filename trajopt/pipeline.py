@@ -616,11 +616,13 @@ def _sample_dt(traj: Any) -> float:
     return max(float(traj.duration) / 1000.0, 1e-6)
 
 
-def _certify_stage(scene: Scene, held: dict[str, Any]) -> CertifyStage:
+def _certify_stage(
+    scene: Scene, held: dict[str, Any], trajectory_certificate: Certificate | None = None
+) -> CertifyStage:
     from trajopt.results import check_result
 
     t0 = time.perf_counter()
-    cert = check_result(scene, held)
+    cert = check_result(scene, held, trajectory_certificate=trajectory_certificate)
     return CertifyStage(certificate_status(cert.violation_details), time.perf_counter() - t0, cert)
 
 
@@ -679,7 +681,9 @@ def finish(
         "samples": samples.tolist(),
         "waypoints": pruned.tolist(),
     }
-    cert_st = _certify_stage(scene, held)
+    # the movers stage certified exactly this trajectory (default arguments): not computed twice
+    known = None if movers_st is None else movers_st.certificate
+    cert_st = _certify_stage(scene, held, known)
     stages = [planned.plan.status, cert_st.status]
     stages += [st.status for st in (smooth_st, retime_st, movers_st) if st is not None]
     return PipelineResult(

@@ -513,7 +513,12 @@ def result_object(
     raise ResultFileError("result: has no curve, trajectory, samples or waypoints to check")
 
 
-def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
+def check_result(
+    scene: Scene,
+    result: dict[str, Any],
+    *,
+    trajectory_certificate: Certificate | None = None,
+) -> Certificate:
     """Certify a result against ``scene``, independently of the certificate it carries.
 
     The geometry of :func:`result_object` is certified; when the result also
@@ -526,6 +531,11 @@ def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
     certified).  ``trajopt check`` exits 0 only when the returned certificate
     is ``ok``.  The certificate stored in ``result`` is never read.
 
+    ``trajectory_certificate`` lets a caller that already holds
+    ``certify(trajectory, scene)`` (default arguments) of *exactly* the
+    result's trajectory pass it instead of recomputing it (the pipeline does,
+    after the movers stage); the outcome is the same certificate.
+
     Raises
     ------
     ResultFileError
@@ -536,11 +546,13 @@ def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
     obj = result_object(result)
     cert = certify(obj, scene)
     if not isinstance(obj, SampledTrajectory) and result.get("trajectory") is not None:
-        try:
-            traj = SampledTrajectory.from_dict(result["trajectory"])
-        except (ValueError, TypeError, KeyError) as exc:
-            raise ResultFileError(f"trajectory: {exc}") from None
-        cert = combine(cert, certify(traj, scene))
+        if trajectory_certificate is None:
+            try:
+                traj = SampledTrajectory.from_dict(result["trajectory"])
+            except (ValueError, TypeError, KeyError) as exc:
+                raise ResultFileError(f"trajectory: {exc}") from None
+            trajectory_certificate = certify(traj, scene)
+        cert = combine(cert, trajectory_certificate)
     if cert.max_speed is None:
         missing = [k for k in ("max_speed", "max_accel") if getattr(scene.vehicle, k) is not None]
         cert = cert.with_violations(
