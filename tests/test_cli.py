@@ -138,7 +138,8 @@ def test_plan_stages_and_status_are_consistent(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     data = json.loads(out.read_text())
     stages = data["stages"]
-    assert set(stages) == {"plan", "prune", "certify"}
+    # the default smoother (osqp) and retiming; demo has no moving obstacles: no movers stage
+    assert list(stages) == ["plan", "prune", "smooth", "retime", "certify"]
     # the file's status is the worst stage status
     assert data["status"] == Status.worst(*(s["status"] for s in stages.values() if "status" in s))
     # the planner did not prune itself: the pipeline prunes once, raw stays raw

@@ -252,3 +252,161 @@ def test_planners_doc_parameter_tables_match_the_registry() -> None:
     generated = dict(block.findall(buf.getvalue()))
     assert sorted(generated) == sorted(PLANNERS)
     assert dict(block.findall(text)) == generated, "regenerate the tables in docs/planners.md"
+
+
+# ---------------------------------------------------------------------------------------------
+# The back end: every smoother, the fallback, compare, demo
+# ---------------------------------------------------------------------------------------------
+#: Every smoother `trajopt plan --smoother` accepts.
+SMOOTHERS = ("bezier", "bspline", "casadi", "osqp", "none")
+#: A scene with moving obstacles (2D) for the smoother runs.
+SMOOTH_SCENE = "paper001-2d-simple"
+_FIXED = ["--seed", "0", "--budget", "120", "-p", "max_iterations=20000"]
+
+
+@pytest.fixture(scope="module")
+def smoothed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """`plan --smoother S` for every smoother, `check` of each file, `compare` and `demo`."""
+    tmp = tmp_path_factory.mktemp("smooth_cli")
+
+    def plan(s: str) -> dict[str, Any]:
+        out = tmp / f"{s}.json"
+        r = _run("plan", SMOOTH_SCENE, *_FIXED, "--smoother", s, "--out", str(out), cwd=tmp)
+        c = _run("check", SMOOTH_SCENE, str(out), cwd=tmp) if out.exists() else None
+        return {"plan": r, "check": c, "file": out}
+
+    def compare() -> dict[str, Any]:
+        out = tmp / "compare.json"
+        r = _run("compare", "demo", "--seeds", "2", "-p", "max_iterations=20000", "--budget", "120",
+                 "--json", str(out), cwd=tmp)  # fmt: skip
+        return {"run": r, "file": out}
+
+    def demo() -> dict[str, Any]:
+        r = _run("demo", "--out-dir", str(tmp / "demo"), cwd=tmp)
+        return {"run": r, "dir": tmp / "demo"}
+
+    with ThreadPoolExecutor(2) as pool:
+        plans = {s: pool.submit(plan, s) for s in SMOOTHERS}
+        cmp_, dem = pool.submit(compare), pool.submit(demo)
+        return {
+            "plans": {s: f.result() for s, f in plans.items()},
+            "compare": cmp_.result(),
+            "demo": dem.result(),
+        }
+
+
+@pytest.mark.parametrize("smoother", SMOOTHERS)
+def test_plan_with_each_smoother_writes_the_spec_layout_and_check_agrees(
+    smoothed: dict[str, Any], smoother: str
+) -> None:
+    run = smoothed["plans"][smoother]
+    r = run["plan"]
+    assert "Traceback" not in r.stderr, r.stderr
+    assert run["file"].exists(), (r.stdout, r.stderr)
+    data = json.loads(run["file"].read_text())
+    assert [k for k in SPEC_KEYS if k not in data] == []
+    assert data["smoother"] == smoother
+    stages = data["stages"]
+    assert list(stages)[:2] == ["plan", "prune"] and list(stages)[-1] == "certify"
+    if smoother == "none":
+        assert "smooth" not in stages and data["trajectory"] is None
+    else:
+        assert stages["smooth"]["method"] in (
+            smoother,
+            "bezier",
+            "bspline",
+            "casadi",
+            "osqp",
+            "none",
+        )
+        if stages["smooth"]["method"] != "none":
+            assert list(stages)[2:5] == ["smooth", "retime", "movers"]  # the scene has movers
+            assert data["trajectory"] is not None
+    cert = data["certificate"]
+    assert (data["status"] == "ok") == cert["ok"]
+    assert r.returncode == (0 if data["status"] in ("ok", "approximate") else 1), r.stdout
+    # plan prints every stage's status, then the certificate
+    flat = " ".join(r.stdout.split())
+    for name, st in stages.items():
+        assert f"{name} {st.get('status', '-')}" in flat, (name, r.stdout)
+    assert "certificate:" in flat
+    c = run["check"]
+    assert c is not None and "Traceback" not in c.stderr
+    assert c.returncode == (0 if cert["ok"] else 1), (cert["violations"], c.stdout)
+
+
+def test_plan_with_the_default_smoother_fallback_on_impossible_options(tmp_path: Path) -> None:
+    """osqp allowed no iteration at all: it cannot certify, the fallback reports why."""
+    out = tmp_path / "fb.json"
+    r = _run("plan", "demo", *_FIXED, "-s", "max_iterations=0", "--out", str(out), cwd=tmp_path)
+    assert "Traceback" not in r.stderr, r.stderr
+    if r.returncode == 2:  # the backend refuses the value itself: a one-line error
+        assert len(_lines(r.stderr)) == 1 and "osqp.max_iterations" in r.stderr, r.stderr
+        assert not out.exists()
+        return
+    data = json.loads(out.read_text())
+    smooth = data["stages"]["smooth"]
+    assert data["smoother"] == "osqp"
+    if smooth["status"] == "ok":  # osqp certified without iterating (its start was feasible)
+        return
+    assert smooth["fallback_from"] == "osqp" and smooth["reason"].startswith("osqp: ")
+    assert smooth["attempts"][0]["method"] == "osqp"
+    assert data["status"] != "ok"
+    c = _run("check", "demo", str(out), cwd=tmp_path)
+    assert c.returncode == (0 if data["certificate"]["ok"] else 1)
+
+
+def test_bad_smoother_and_smoother_options_exit_2(tmp_path: Path) -> None:
+    out = tmp_path / "r.json"
+    r = _run("plan", "demo", "--smoother", "magic", "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 2 and "magic" in r.stderr and len(_lines(r.stderr)) == 1
+    r = _run("plan", "demo", "--smoother", "osqp", "-s", "no_such_option=1", "--out", str(out),
+             cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 2 and "osqp.no_such_option" in r.stderr and len(_lines(r.stderr)) == 1
+    r = _run("plan", "demo", "--smoother", "none", "-s", "x=1", "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 2 and len(_lines(r.stderr)) == 1
+    r = _run("compare", "demo", "--seeds", "0", cwd=tmp_path)
+    assert r.returncode == 2 and "--seeds" in r.stderr and len(_lines(r.stderr)) == 1
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_compare_prints_one_row_per_smoother_and_writes_json(smoothed: dict[str, Any]) -> None:
+    run = smoothed["compare"]
+    r = run["run"]
+    assert r.returncode == 0, (r.stdout, r.stderr)
+    rows = [
+        ln
+        for ln in r.stdout.splitlines()
+        if ln.startswith("| ") and not ln.startswith("| smoother")
+    ]
+    names = [ln.split("|")[1].strip() for ln in rows]
+    assert names == list(("none", "bezier", "bspline", "casadi", "osqp"))
+    head = next(ln for ln in r.stdout.splitlines() if ln.startswith("| smoother"))
+    for col in ("length", "max curv", "max pitch", "min clear", "violations", "duration", "solve"):
+        assert col in head, head
+    data = json.loads(run["file"].read_text())
+    assert data["seeds"] == 2 and [row["smoother"] for row in data["rows"]] == names
+    assert len(data["runs"]) == 2 * len(names)
+    for row in data["rows"]:
+        mine = [x for x in data["runs"] if x["smoother"] == row["smoother"]]
+        assert row["ok"] == sum(x["status"] == "ok" for x in mine)
+        # ok means no violation, and every optimised run is judged by the same certificate
+        assert all(x["violations"] == 0 for x in mine if x["status"] == "ok")
+    polyline = next(row for row in data["rows"] if row["smoother"] == "none")
+    assert polyline["ok"] == 0 and polyline["duration_s"] is None  # corners, no retiming
+
+
+def test_demo_runs_the_whole_pipeline_and_ends_certified_ok(smoothed: dict[str, Any]) -> None:
+    run = smoothed["demo"]
+    r = run["run"]
+    assert r.returncode == 0, (r.stdout, r.stderr)
+    data = json.loads((run["dir"] / "result.json").read_text())
+    assert data["smoother"] == "osqp"
+    assert data["status"] == "ok" and data["certificate"]["ok"], data["stages"]
+    assert data["trajectory"] is not None
+    assert "is certified: every limit of the scene holds" in " ".join(r.stdout.split())
+    c = _run(
+        "check", str(run["dir"] / "scene.json"), str(run["dir"] / "result.json"), cwd=run["dir"]
+    )
+    assert c.returncode == 0, c.stdout

@@ -40,7 +40,7 @@ PROBE = textwrap.dedent(
 
     MODULES = json.loads(sys.argv[1])
     scene = load_builtin(sys.argv[2])
-    statuses = [run_pipeline(scene, planner=p, seed=0, budget=5.0)["status"] for p in sys.argv[3:]]
+    statuses = [run_pipeline(scene, planner=p, seed=0, budget=5.0, smoother="none")["status"] for p in sys.argv[3:]]
     counts = {}
     for name in MODULES:
         mod = importlib.import_module(name)
