@@ -27,9 +27,10 @@ smooth
     ``approximate``, with ``fallback_from`` (the chosen smoother) and
     ``reason`` (its status and message).  A chosen *heuristic* is not
     replaced: its curve is kept when it is collision-free with the margin
-    (its stage then says which flyability limits it breaks), else the
-    polyline is.  When no curve qualifies the polyline is kept, the stage
-    keeps the chosen smoother's status, and there is no retiming.
+    (``approximate``: its stage says which flyability limits it breaks).
+    Without fallback the chosen smoother's curve is kept on the same terms
+    (``trajopt compare``).  When no curve qualifies the polyline is kept,
+    the stage keeps the chosen smoother's status, and there is no retiming.
 retime
     :func:`trajopt.retime` of the curve, rest to rest; its trajectory
     (sampled, :class:`~trajopt.core.trajectory.SampledTrajectory`) is the one
@@ -557,18 +558,18 @@ def _smooth_stage(
             time_s=elapsed,
         )
     if (
-        smoother in HEURISTICS
+        (smoother in HEURISTICS or not fallback)
         and first is not None
         and first.curve is not None
         and first.status is Status.APPROXIMATE
     ):
-        # the user's heuristic, collision-free, breaking only flyability limits: kept, said so
+        # a heuristic's usual outcome, or the chosen smoother's own without fallback: a
+        # collision-free curve breaking only flyability limits, kept and reported so
         return SmoothStage(
             Status.APPROXIMATE, smoother, smoother, first, tuple(attempts), time_s=elapsed
         )
+    # nothing certified: the pruned polyline (collision-free) is kept, with the chosen status
     status = chosen.status if chosen.status is not Status.OK else Status.SOLVER_ERROR
-    if status is Status.APPROXIMATE:  # a curve breaking flyability limits, not kept
-        status = Status.SOLVER_ERROR if smoother in OPTIMISERS else status
     tried = ", ".join(f"{a.method} {a.status.value}" for a in attempts)
     return SmoothStage(
         status,
