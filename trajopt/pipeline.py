@@ -518,9 +518,9 @@ def _smooth_stage(
         t0 = time.perf_counter()
         try:
             res = smooth(pruned, scene, method, **options.get(method, {}))
-        except BackendUnavailableError as exc:
-            if method == smoother:
-                raise
+        except TrajoptError as exc:
+            # the chosen smoother and its options were checked before planning: what is left
+            # (a fallback not installed, a path the backend refuses) is this attempt's failure
             attempts.append(
                 SmoothAttempt(method, Status.SOLVER_ERROR, time.perf_counter() - t0, "", str(exc))
             )
@@ -592,7 +592,10 @@ def _retime_stage(curve: Any, scene: Scene, options: dict[str, Any]) -> RetimeSt
     except ImportError:
         return None
     t0 = time.perf_counter()
-    timed = retime(curve, scene.vehicle, v_start=0.0, v_end=0.0, **options)
+    try:
+        timed = retime(curve, scene.vehicle, v_start=0.0, v_end=0.0, **options)
+    except TrajoptError as exc:  # a curve the retimer refuses: this run's failure, not bad input
+        return RetimeStage(Status.SOLVER_ERROR, time.perf_counter() - t0, None, message=str(exc))
     elapsed = time.perf_counter() - t0
     info = dict(timed.to_stage_dict())
     traj = timed.trajectory
