@@ -19,14 +19,21 @@ This module is part of the core types: it imports only numpy at import time
 
 from __future__ import annotations
 
-import itertools
 from math import comb
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from trajopt.core.bspline_ops import (
+    BezierExtraction,
+    BezierPieces,
+    basis_matrix,
+    bezier_extraction,
+    derivative_matrix,
+)
+
 if TYPE_CHECKING:  # pragma: no cover
-    from scipy.interpolate import BSpline
+    from scipy.sparse import csr_matrix
 
 __all__ = ["BSplineCurve", "PiecewiseBezier", "bernstein", "curve_from_dict"]
 
@@ -53,12 +60,27 @@ def _params(s: Any) -> tuple[np.ndarray, bool]:
     """``s`` as a float array in [0, 1] (clipped within 1e-12) and whether it was scalar."""
     arr = np.asarray(s, dtype=float)
     scalar = arr.ndim == 0
-    arr = np.atleast_1d(arr)
+    if scalar:
+        arr = arr[None]
     if arr.ndim != 1:
         raise ValueError(f"s must be a scalar or a 1-D array, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)) or np.any(arr < -1e-12) or np.any(arr > 1.0 + 1e-12):
-        raise ValueError("s must lie in [0, 1]")
-    return np.clip(arr, 0.0, 1.0), scalar
+    if arr.size:
+        lo, hi = float(arr.min()), float(arr.max())
+        if not (lo >= -1e-12 and hi <= 1.0 + 1e-12):  # also catches NaN
+            raise ValueError("s must lie in [0, 1]")
+        if lo < 0.0 or hi > 1.0:
+            arr = np.clip(arr, 0.0, 1.0)
+    return arr, scalar
+
+
+def _scalar_param(s: Any) -> float | None:
+    """``s`` as a float in [0, 1] when it is a Python or numpy scalar number, else None."""
+    if isinstance(s, (float, int, np.floating, np.integer)) and not isinstance(s, bool):
+        x = float(s)
+        if not -1e-12 <= x <= 1.0 + 1e-12:  # also catches NaN
+            raise ValueError("s must lie in [0, 1]")
+        return min(max(x, 0.0), 1.0)
+    return None
 
 
 def bernstein(degree: int, u: np.ndarray) -> np.ndarray:
@@ -157,6 +179,7 @@ class PiecewiseBezier:
             seg[1:, 0] = seg[:-1, -1]
         self._segments = _readonly(seg)
         self._breaks = _readonly(b)
+        self._pieces_cache: BezierPieces | None = None
 
     # -- attributes -------------------------------------------------------------------------
     @property
@@ -220,32 +243,34 @@ class PiecewiseBezier:
         """
         if order < 0:
             raise ValueError(f"order must be >= 0, got {order}")
+        x = _scalar_param(s)
+        if x is not None:
+            return self._pieces().at(x, order)
         ss, scalar = _params(s)
-        b = self._breaks
-        idx = np.clip(np.searchsorted(b, ss, side="right") - 1, 0, len(self) - 1)
-        width = b[idx + 1] - b[idx]
-        u = np.clip((ss - b[idx]) / width, 0.0, 1.0)
-        out = np.empty((ss.shape[0], self.dim))
-        for i in np.unique(idx):
-            m = idx == i
-            q = bezier_derivative_control(self._segments[i], order)
-            out[m] = bernstein(q.shape[0] - 1, u[m]) @ q / width[m][:, None] ** order
+        out = self._pieces()(ss, order)
         return out[0] if scalar else out
+
+    def _pieces(self) -> BezierPieces:
+        if self._pieces_cache is None:
+            self._pieces_cache = BezierPieces(self._breaks, self._segments)
+        return self._pieces_cache
 
     def bezier_pieces(self) -> list[tuple[float, float, np.ndarray]]:
         """The segments as ``(s0, s1, control points (p + 1, d))`` triples, in order."""
-        b = self._breaks
-        return [(float(b[i]), float(b[i + 1]), self._segments[i]) for i in range(len(self))]
+        return self._pieces().pieces()
 
     def length(self, rtol: float = 1e-10) -> float:
-        """Arc length ``L = \\int_0^1 |c'(s)| ds`` in metres, by adaptive quadrature per segment.
+        """Arc length ``L = \\int_0^1 |c'(s)| ds`` in metres.
+
+        Adaptive Gauss-Legendre quadrature on the segments
+        (:meth:`trajopt.core.bspline_ops.BezierPieces.arc_length`), cached.
 
         Parameters
         ----------
         rtol : float
-            Relative tolerance passed to :func:`scipy.integrate.quad`.
+            Target relative error (> 0).
         """
-        return _piecewise_length(self.bezier_pieces(), rtol)
+        return self._pieces().arc_length(rtol)[0]
 
     def to_bspline(self) -> BSplineCurve:
         """The same curve as a :class:`BSplineCurve` (interior knots of multiplicity p), exactly."""
@@ -309,8 +334,14 @@ class BSplineCurve:
 
     with ``N_{i,p}`` the B-spline basis over the knots ``t`` and the domain
     ``[u_0, u_1] = [t_p, t_m]``.  Derivatives are taken with respect to
-    ``s``, i.e. ``d^r c / ds^r = (u_1 - u_0)^r d^r c / du^r``.  Evaluation uses
-    :class:`scipy.interpolate.BSpline` (imported on first use).
+    ``s``, i.e. ``d^r c / ds^r = (u_1 - u_0)^r d^r c / du^r``.
+
+    The linear operators of :mod:`trajopt.core.bspline_ops` are exposed for
+    solvers: :meth:`basis` (``B`` with ``B P = d^r c / ds^r``),
+    :meth:`derivative` and :attr:`extraction` (exact Bezier pieces
+    ``V_j = E_j P``).  Evaluation runs on the exact Bezier pieces, computed
+    once per curve and cached (the curve is immutable): a ``searchsorted``
+    and de Casteljau on all points at once.
 
     Parameters
     ----------
@@ -355,7 +386,7 @@ class BSplineCurve:
         self._control = _readonly(pts)
         self._knots = _readonly(t)
         self._degree = p
-        self._spline_cache: BSpline | None = None
+        self._pieces_cache: BezierPieces | None = None
 
     # -- attributes -------------------------------------------------------------------------
     @property
@@ -384,19 +415,62 @@ class BSplineCurve:
         p, m = self._degree, self._control.shape[0]
         return float(self._knots[p]), float(self._knots[m])
 
+    @property
+    def extraction(self) -> BezierExtraction:
+        """Exact Bezier extraction of the knot vector (in the knot parameter u), cached.
+
+        ``self.extraction.apply(self.control_points)[j]`` are the Bezier
+        control points of span ``j``; ``self.extraction[j]`` is the dense
+        ``(p + 1, m)`` matrix ``E_j``.  See
+        :func:`trajopt.core.bspline_ops.bezier_extraction`.
+        """
+        return bezier_extraction(self._knots, self._degree)
+
+    @property
+    def breaks(self) -> np.ndarray:
+        """Span ends in s, ``0 = b_0 < ... < b_S = 1`` (the distinct knots of the domain), read-only."""
+        return self._pieces().breaks
+
+    @property
+    def spans(self) -> np.ndarray:
+        """``[s0, s1]`` of every non-empty knot span, shape (S, 2)."""
+        b = self._pieces().breaks
+        return np.stack([b[:-1], b[1:]], axis=1)
+
     def __repr__(self) -> str:
         return f"BSplineCurve(control_points={self._control.shape[0]}, degree={self._degree}, dim={self.dim})"
 
-    def _spline(self) -> BSpline:
-        if self._spline_cache is None:
-            from scipy.interpolate import BSpline
+    def _pieces(self) -> BezierPieces:
+        """Exact Bezier pieces over s (may be discontinuous; never validated here)."""
+        if self._pieces_cache is None:
+            ext = self.extraction
+            u0, u1 = self.domain
+            b = (ext.breaks - u0) / (u1 - u0)
+            b[0], b[-1] = 0.0, 1.0
+            self._pieces_cache = BezierPieces(b, ext.apply(self._control))
+        return self._pieces_cache
 
-            self._spline_cache = BSpline(self._knots, self._control, self._degree, extrapolate=True)
-        return self._spline_cache
+    def _check_continuous(self) -> None:
+        p = self._degree
+        if p == 0:
+            raise ValueError("a degree-0 B-spline is not a continuous curve")
+        u0, u1 = self.domain
+        t = self._knots
+        edges, counts = np.unique(t[(t >= u0) & (t <= u1)], return_counts=True)
+        jump = np.flatnonzero(counts[1:-1] > p)
+        if jump.size:
+            u = float(edges[1 + jump[0]])
+            raise ValueError(
+                f"the curve is discontinuous at s = {(u - u0) / (u1 - u0):.6g} "
+                f"(knot repeated {p + 1} times)"
+            )
 
     # -- evaluation -------------------------------------------------------------------------
     def __call__(self, s: Any, order: int = 0) -> np.ndarray:
         """Evaluate the curve or its ``order``-th derivative with respect to s.
+
+        Right-continuous at interior knots (where a derivative may jump), the
+        last span at ``s = 1``.
 
         Parameters
         ----------
@@ -416,19 +490,50 @@ class BSplineCurve:
         """
         if order < 0:
             raise ValueError(f"order must be >= 0, got {order}")
+        x = _scalar_param(s)
+        if x is not None:
+            return np.zeros(self.dim) if order > self._degree else self._pieces().at(x, order)
         ss, scalar = _params(s)
-        u0, u1 = self.domain
         if order > self._degree:
             out = np.zeros((ss.shape[0], self.dim))
         else:
-            out = np.asarray(self._spline()(u0 + ss * (u1 - u0), nu=order)) * (u1 - u0) ** order
+            out = self._pieces()(ss, order)
         return out[0] if scalar else out
+
+    def basis(self, s: Any, order: int = 0, *, sparse: bool = False) -> np.ndarray | csr_matrix:
+        """Basis matrix ``B`` with ``B @ control_points == self(s, order)``.
+
+        .. math:: B_{k,i} = (u_1 - u_0)^r \\frac{d^r N_{i,p}}{du^r}(u_0 + s_k (u_1 - u_0))
+
+        Parameters
+        ----------
+        s : float or array_like, shape (n,)
+            Parameters in [0, 1].
+        order : int
+            Derivative order r >= 0 (with respect to s).
+        sparse : bool
+            Return a ``scipy.sparse.csr_matrix`` (at most p + 1 non-zeros per row).
+
+        Returns
+        -------
+        numpy.ndarray or scipy.sparse.csr_matrix, shape (n, m) (n = 1 for a scalar s)
+        """
+        if order < 0:
+            raise ValueError(f"order must be >= 0, got {order}")
+        ss, _ = _params(s)
+        u0, u1 = self.domain
+        mat = basis_matrix(self._knots, self._degree, u0 + ss * (u1 - u0), order, sparse=sparse)
+        if order:
+            mat = mat * (u1 - u0) ** order
+        return mat
 
     def derivative(self) -> BSplineCurve:
         """The derivative ``c'(s)`` as a B-spline of degree ``p - 1`` over the same domain.
 
         .. math:: Q_i = \\frac{p (P_{i+1} - P_i)}{t_{i+p+1} - t_{i+1}} (u_1 - u_0),
-                  \\qquad \\text{knots } t_1 \\ldots t_{m+p-1}.
+                  \\qquad \\text{knots } t_1 \\ldots t_{m+p-1}
+
+        (:func:`trajopt.core.bspline_ops.derivative_matrix`).
 
         Raises
         ------
@@ -439,28 +544,22 @@ class BSplineCurve:
         p = self._degree
         if p == 0:
             raise ValueError("a degree-0 B-spline has no derivative curve")
-        t, c = self._knots, self._control
         u0, u1 = self.domain
+        t = self._knots
         _, counts = np.unique(t[(t > u0) & (t < u1)], return_counts=True)
         if np.any(counts > p):
             raise ValueError(
                 "the curve is discontinuous (a knot repeated degree + 1 times): no derivative curve"
             )
-        den = t[p + 1 : p + c.shape[0]] - t[1 : c.shape[0]]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            q = np.where(den[:, None] > 0.0, p * np.diff(c, axis=0) / den[:, None], 0.0)
-        return BSplineCurve(q * (u1 - u0), degree=p - 1, knots=t[1:-1])
+        mat, tk = derivative_matrix(t, p)
+        return BSplineCurve((mat @ self._control) * (u1 - u0), degree=p - 1, knots=tk)
 
     def to_bezier(self) -> PiecewiseBezier:
         """The same curve as a :class:`PiecewiseBezier`, one segment per non-empty knot span.
 
-        On each span ``[t_j, t_{j+1}]`` the spline is a polynomial of degree p;
-        its Bezier control points solve ``B V = c(u_k)`` at ``p + 1`` Chebyshev
-        nodes inside the span (``B`` the Bernstein matrix there), exact up to
-        rounding.  Breakpoints are the span ends mapped to s.
-
-        The end control points of every segment are set to the exact joint
-        values ``c(t_j)``.
+        Exact: the Bezier control points of span ``j`` are ``E_j P`` by
+        Bezier extraction (blossoming, :func:`trajopt.core.bspline_ops.bezier_extraction`),
+        breakpoints are the span ends mapped to s.
 
         Raises
         ------
@@ -468,46 +567,44 @@ class BSplineCurve:
             For degree 0, or when the curve is discontinuous (a knot repeated
             ``p + 1`` times inside the domain).
         """
-        p = self._degree
-        if p == 0:
-            raise ValueError("a degree-0 B-spline is not a continuous curve")
-        u0, u1 = self.domain
-        t = self._knots
-        edges, counts = np.unique(t[(t >= u0) & (t <= u1)], return_counts=True)
-        jump = np.flatnonzero(counts[1:-1] > p)
-        if jump.size:
-            u = float(edges[1 + jump[0]])
-            raise ValueError(
-                f"the curve is discontinuous at s = {(u - u0) / (u1 - u0):.6g} "
-                f"(knot repeated {p + 1} times)"
-            )
-        k = np.arange(p + 1)
-        x = 0.5 - 0.5 * np.cos((2 * k + 1) * np.pi / (2 * (p + 1)))  # Chebyshev nodes in (0, 1)
-        basis_inv = np.linalg.inv(bernstein(p, x))
-        spl = self._spline()
-        ends = np.asarray(spl(edges))  # exact joint values (the curve is continuous)
-        segs = []
-        for j, (a, b) in enumerate(itertools.pairwise(edges)):
-            ctrl = basis_inv @ np.asarray(spl(a + x * (b - a)))
-            ctrl[0], ctrl[-1] = ends[j], ends[j + 1]
-            segs.append(ctrl)
-        return PiecewiseBezier(np.stack(segs), breaks=(edges - u0) / (u1 - u0))
+        self._check_continuous()
+        pcs = self._pieces()
+        return PiecewiseBezier(pcs.ctrl, breaks=pcs.breaks)
 
     def bezier_pieces(self) -> list[tuple[float, float, np.ndarray]]:
-        """The polynomial pieces as ``(s0, s1, Bezier control points (p + 1, d))``; see :meth:`to_bezier`."""
-        return self.to_bezier().bezier_pieces()
+        """The polynomial pieces as ``(s0, s1, Bezier control points (p + 1, d))``; see :meth:`to_bezier`.
+
+        The control-point arrays are read-only views of the curve's cache.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`to_bezier`.
+        """
+        self._check_continuous()
+        return self._pieces().pieces()
 
     def length(self, rtol: float = 1e-10) -> float:
-        """Arc length ``L = \\int_0^1 |c'(s)| ds`` in metres, by adaptive quadrature per knot span.
+        """Arc length ``L = \\int_0^1 |c'(s)| ds`` in metres.
+
+        Adaptive Gauss-Legendre quadrature on the exact Bezier pieces with an
+        error estimate (:meth:`trajopt.core.bspline_ops.BezierPieces.arc_length`),
+        cached per ``rtol``.
 
         Parameters
         ----------
         rtol : float
-            Relative tolerance passed to :func:`scipy.integrate.quad`.
+            Target relative error (> 0).
+
+        Raises
+        ------
+        ValueError
+            For a discontinuous curve.
         """
         if self._degree == 0:
             return 0.0
-        return _piecewise_length(self.bezier_pieces(), rtol)
+        self._check_continuous()
+        return self._pieces().arc_length(rtol)[0]
 
     # -- dictionary form --------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -557,25 +654,6 @@ def _int_degree(degree: Any) -> int:
     if isinstance(degree, bool) or not float(degree).is_integer() or int(degree) < 0:
         raise ValueError(f"degree must be an integer >= 0, got {degree!r}")
     return int(degree)
-
-
-def _piecewise_length(pieces: list[tuple[float, float, np.ndarray]], rtol: float) -> float:
-    from scipy.integrate import quad
-
-    total = 0.0
-    for s0, s1, ctrl in pieces:
-        q = bezier_derivative_control(ctrl, 1)  # d/du, u in [0, 1]
-        deg = q.shape[0] - 1
-
-        def speed(u: float, q: np.ndarray = q, deg: int = deg) -> float:
-            return float(np.linalg.norm(bernstein(deg, np.array([u]))[0] @ q))
-
-        bound = float(np.sum(np.linalg.norm(np.diff(ctrl, axis=0), axis=1)))
-        if bound == 0.0 or s1 <= s0:
-            continue
-        val, _ = quad(speed, 0.0, 1.0, epsabs=rtol * bound * 1e-3, epsrel=rtol, limit=200)
-        total += val
-    return total
 
 
 def curve_from_dict(data: dict[str, Any]) -> BSplineCurve | PiecewiseBezier:
