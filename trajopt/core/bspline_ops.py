@@ -752,6 +752,100 @@ def _length_rule(q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return bern, weights, np.stack([left, right])
 
 
+def _away_from_zero(h: np.ndarray) -> np.ndarray:
+    """Pieces (S, k, d) whose hodograph hull excludes the origin: ``v.Q_k > 0`` for all k, v = mean."""
+    v = h.sum(axis=1)
+    return np.einsum("skd,sd->sk", h, v).min(axis=1) > 0.0
+
+
+def _in_cone(h: np.ndarray, cos_min: float = 0.5) -> np.ndarray:
+    """Pieces (S, k, d) whose hodograph points all make an angle <= acos(cos_min) with their mean."""
+    v = h.sum(axis=1)
+    dots = np.einsum("skd,sd->sk", h, v)
+    norms = np.linalg.norm(h, axis=2) * np.linalg.norm(v, axis=1)[:, None]
+    return np.all(dots >= cos_min * norms, axis=1) & np.all(norms > 0.0, axis=1)
+
+
+def _subpieces(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Control points of Bezier pieces (K, k, d) restricted to ``[lo, hi]`` (K,), re-parameterised.
+
+    Blossoming: the i-th control point of the restriction is ``f(lo^{q-i}, hi^i)``,
+    de Casteljau's algorithm with the argument ``hi`` at the first i levels and ``lo`` after.
+    """
+    q = ctrl.shape[1] - 1
+    i = np.arange(q + 1)
+    cur = np.broadcast_to(ctrl[:, None], (ctrl.shape[0], q + 1, q + 1, ctrl.shape[2]))
+    for r in range(1, q + 1):
+        x = np.where(r <= i[None, :], hi[:, None], lo[:, None])[:, :, None, None]  # (K, q + 1)
+        cur = (1.0 - x) * cur[:, :, :-1] + x * cur[:, :, 1:]
+    return cur[:, :, 0]
+
+
+def _split_at_stationary_speed(
+    h: np.ndarray, share: np.ndarray, width: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split hodograph pieces whose hull contains the origin where their speed is stationary.
+
+    ``|c'|`` has a kink only where ``c' = 0`` (a cusp), which needs the origin in the
+    hodograph's hull.  There ``c'(u) = (u - c) g(u)``, so
+    ``c' . c'' = (u - c)(|g|^2 + (u - c) g . g')`` has a *simple* root at ``c``: the real
+    roots in (0, 1) of ``c' . c''`` (eigenvalues of its companion matrix, all pieces at once)
+    include every cusp accurately, and cutting there leaves pieces on which the speed is
+    analytic -- the Gauss rules converge geometrically and their comparison is a sound
+    estimate (a kink close to an end of an interval fools both rules alike otherwise).
+    """
+    q = h.shape[1] - 1
+    if q == 0:
+        return h, share, width
+    todo = np.flatnonzero(~_away_from_zero(h))
+    if todo.size == 0:
+        return h, share, width
+    conv = np.array(
+        [
+            [comb(q, j) * comb(j, i) * (-1.0) ** (j - i) if i <= j else 0.0 for i in range(q + 1)]
+            for j in range(q + 1)
+        ]
+    )
+    a = np.einsum("ji,tid->tjd", conv, h[todo])  # ascending powers of u, (T, q + 1, d)
+    da = a[:, 1:] * np.arange(1, q + 1)[None, :, None]  # (T, q, d)
+    n = 2 * q - 1  # degree of c' . c''
+    g = np.zeros((todo.size, n + 1))
+    for i in range(q + 1):
+        g[:, i : i + q] += np.einsum("td,tjd->tj", a[:, i], da)
+    scale = np.abs(g).max(axis=1)
+    # leading coefficient may vanish (a lower degree): drop vanishing top terms row by row
+    deg = np.full(todo.size, n)
+    for _ in range(n):
+        low = (deg > 0) & (np.abs(g[np.arange(todo.size), deg]) <= 1e-13 * scale)
+        if not low.any():
+            break
+        deg[low] -= 1
+    roots = np.full((todo.size, n), np.nan)
+    for d in np.unique(deg[deg > 0]):
+        rows = np.flatnonzero(deg == d)
+        comp = np.zeros((rows.size, d, d))
+        comp[:, np.arange(1, d), np.arange(d - 1)] = 1.0
+        comp[:, :, -1] = -g[rows, :d] / g[rows, d : d + 1]
+        ev = np.linalg.eigvals(comp)
+        real = np.where(np.abs(ev.imag) <= 1e-6, ev.real, np.nan)
+        roots[rows, :d] = real
+    roots = np.where((roots > 1e-9) & (roots < 1.0 - 1e-9), roots, 1.0)  # nan compares False
+    cuts = np.sort(np.concatenate([np.zeros((todo.size, 1)), roots, np.ones((todo.size, 1))], 1), 1)
+    lo, hi = cuts[:, :-1], cuts[:, 1:]
+    live = hi > lo
+    if live.sum() == todo.size:  # no cut anywhere
+        return h, share, width
+    owner = np.broadcast_to(todo[:, None], live.shape)[live]
+    lo, hi = lo[live], hi[live]
+    keep = np.ones(h.shape[0], dtype=bool)
+    keep[todo] = False
+    return (
+        np.concatenate([h[keep], _subpieces(h[owner], lo, hi)]),
+        np.concatenate([share[keep], share[owner]]),
+        np.concatenate([width[keep], width[owner] * (hi - lo)]),
+    )
+
+
 def _arc_length(pieces: BezierPieces, rtol: float) -> tuple[float, float]:
     if pieces.degree == 0:
         return 0.0, 0.0
@@ -761,6 +855,7 @@ def _arc_length(pieces: BezierPieces, rtol: float) -> tuple[float, float]:
     # to [0, 1]) and its share of the whole parameter range (for its part of the tolerance)
     share = pieces.width / float(pieces.breaks[-1] - pieces.breaks[0])
     width = np.ones(h.shape[0])
+    h, share, width = _split_at_stationary_speed(h, share, width)
     total = 0.0
     err_total = 0.0
     target = None
@@ -771,9 +866,12 @@ def _arc_length(pieces: BezierPieces, rtol: float) -> tuple[float, float]:
         i_hi = ints[:, 1]
         diff = np.abs(i_hi - ints[:, 0])
         # |I_16 - I_8| is the error of I_8; that of I_16 is far smaller (geometric
-        # convergence for the analytic speed): QUADPACK's scaling of the estimate.
+        # convergence) where the speed is analytic well beyond the interval: QUADPACK's
+        # scaling of the estimate is used only where every hodograph control point lies in
+        # the 60-degree cone around their mean (speed >= |Q|_max / 2, smooth direction);
+        # elsewhere (a cusp or a near-cusp, a sharp turn) the raw difference is kept.
         ratio = 200.0 * diff / np.maximum(i_hi, np.finfo(float).tiny)
-        err = diff * np.minimum(1.0, ratio**1.5)
+        err = np.where(_in_cone(h), diff * np.minimum(1.0, ratio**1.5), diff)
         if target is None:
             target = rtol * float(np.sum(i_hi))
         done = err <= target * share * width
