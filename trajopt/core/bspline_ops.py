@@ -56,7 +56,7 @@ unclamped knot vectors are treated alike.
 the fast evaluation path of both curve classes: a ``searchsorted`` for the
 pieces, then de Casteljau's algorithm on all points at once (``p`` array
 steps), with the hodographs of every order cached.  Its arc length is
-Gauss-Legendre quadrature with an error estimate (:meth:`BezierPieces.arc_length`).
+adaptive Gauss-Legendre quadrature with an error estimate (:meth:`BezierPieces.arc_length`).
 
 This module is part of the core types: numpy at import time, scipy only
 inside :func:`basis_matrix` / :func:`derivative_matrix` /
@@ -88,8 +88,8 @@ __all__ = [
     "local_basis",
 ]
 
-#: Gauss-Legendre orders of the length quadrature (estimate = |I_hi - I_lo|).
-_GL_LO, _GL_HI = 8, 16
+#: Gauss-Legendre orders of the length quadrature (estimate = |I_hi - I_lo|, I_hi returned).
+_GL_LO, _GL_HI = 16, 32
 #: Bisection rounds of the adaptive length quadrature before it gives up refining.
 _LENGTH_MAX_ROUNDS = 40
 
@@ -615,16 +615,7 @@ class BezierPieces:
         if a is None:
             w = self.derivative_ctrl(order)
             q = w.shape[1] - 1
-            conv = np.array(
-                [
-                    [
-                        comb(q, j) * comb(j, i) * (-1.0) ** (j - i) if i <= j else 0.0
-                        for i in range(q + 1)
-                    ]
-                    for j in range(q + 1)
-                ]
-            )
-            a = np.ascontiguousarray(np.einsum("ji,sid->jsd", conv, w))
+            a = np.ascontiguousarray(np.einsum("ji,sid->jsd", _bernstein_to_power(q), w))
             a.setflags(write=False)
             self._mono[order] = a
         return a
@@ -693,12 +684,20 @@ class BezierPieces:
         """Arc length ``L = sum_i int_0^1 |V_i'(u)| du`` and an estimate of its error.
 
         Adaptive Gauss-Legendre quadrature on the exact pieces, all intervals
-        at once: on every interval both the 8- and the 16-point rule are
-        applied, ``|I_16 - I_8|`` estimates the error of ``I_16`` (it bounds
-        it by far for the smooth speed of a polynomial), and intervals whose
-        estimate exceeds their share ``rtol L (x1 - x0) / (b_S - b_0)`` are
-        halved, at most 40 times.  Straight pieces (constant speed) and any
-        piece of degree <= 1 are exact at the first pass.
+        at once:
+
+        1. pieces whose hodograph hull contains the origin (where ``|c'|`` can
+           have a kink, at a cusp) are first cut at the real roots of
+           ``c' . c''`` in (0, 1), which include every cusp as a simple root;
+        2. on every interval the 16- and the 32-point rule are applied;
+           ``|I_32 - I_16|`` (the error of ``I_16``; that of the ``I_32``
+           returned is far smaller for the analytic speed between cusps) is
+           compared with the interval's share ``rtol L (x1 - x0) / (b_S - b_0)``
+           of the tolerance, and failing intervals are halved (de Casteljau),
+           at most 40 times.
+
+        Straight pieces (constant speed) and pieces of degree <= 2 away from
+        cusps converge at the first pass.
 
         Parameters
         ----------
@@ -710,7 +709,7 @@ class BezierPieces:
         length : float
             In the units of the control points.
         error : float
-            Sum of the per-interval estimates ``|I_16 - I_8|`` (not a rigorous bound).
+            Sum of the per-interval estimates ``|I_32 - I_16|`` (conservative, not a rigorous bound).
         """
         if not rtol > 0.0:
             raise ValueError(f"rtol must be > 0, got {rtol!r}")
@@ -726,6 +725,22 @@ class BezierPieces:
 def _gauss_rule(n: int) -> tuple[np.ndarray, np.ndarray]:
     x, w = np.polynomial.legendre.leggauss(n)
     return 0.5 * (x + 1.0), 0.5 * w  # on [0, 1]
+
+
+@lru_cache(maxsize=16)
+def _bernstein_to_power(q: int) -> np.ndarray:
+    """``M`` with ``a = M V``: power-basis coefficients (ascending) of a degree-q Bezier ``V``.
+
+    ``a_j = C(q, j) sum_{i <= j} (-1)^{j-i} C(j, i) V_i``.
+    """
+    m = np.array(
+        [
+            [comb(q, j) * comb(j, i) * (-1.0) ** (j - i) if i <= j else 0.0 for i in range(q + 1)]
+            for j in range(q + 1)
+        ]
+    )
+    m.setflags(write=False)
+    return m
 
 
 @lru_cache(maxsize=16)
@@ -756,14 +771,6 @@ def _away_from_zero(h: np.ndarray) -> np.ndarray:
     """Pieces (S, k, d) whose hodograph hull excludes the origin: ``v.Q_k > 0`` for all k, v = mean."""
     v = h.sum(axis=1)
     return np.einsum("skd,sd->sk", h, v).min(axis=1) > 0.0
-
-
-def _in_cone(h: np.ndarray, cos_min: float = 0.5) -> np.ndarray:
-    """Pieces (S, k, d) whose hodograph points all make an angle <= acos(cos_min) with their mean."""
-    v = h.sum(axis=1)
-    dots = np.einsum("skd,sd->sk", h, v)
-    norms = np.linalg.norm(h, axis=2) * np.linalg.norm(v, axis=1)[:, None]
-    return np.all(dots >= cos_min * norms, axis=1) & np.all(norms > 0.0, axis=1)
 
 
 def _subpieces(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -800,26 +807,19 @@ def _split_at_stationary_speed(
     todo = np.flatnonzero(~_away_from_zero(h))
     if todo.size == 0:
         return h, share, width
-    conv = np.array(
-        [
-            [comb(q, j) * comb(j, i) * (-1.0) ** (j - i) if i <= j else 0.0 for i in range(q + 1)]
-            for j in range(q + 1)
-        ]
-    )
-    a = np.einsum("ji,tid->tjd", conv, h[todo])  # ascending powers of u, (T, q + 1, d)
+    a = _bernstein_to_power(q) @ h[todo]  # ascending powers of u, (T, q + 1, d)
     da = a[:, 1:] * np.arange(1, q + 1)[None, :, None]  # (T, q, d)
     n = 2 * q - 1  # degree of c' . c''
     g = np.zeros((todo.size, n + 1))
     for i in range(q + 1):
         g[:, i : i + q] += np.einsum("td,tjd->tj", a[:, i], da)
     scale = np.abs(g).max(axis=1)
-    # leading coefficient may vanish (a lower degree): drop vanishing top terms row by row
+    # the leading coefficient may vanish (a lower degree): drop vanishing top terms
+    small = np.abs(g) <= 1e-13 * scale[:, None]
     deg = np.full(todo.size, n)
-    for _ in range(n):
-        low = (deg > 0) & (np.abs(g[np.arange(todo.size), deg]) <= 1e-13 * scale)
-        if not low.any():
-            break
-        deg[low] -= 1
+    if small[:, n].any():
+        nonzero = ~small
+        deg = np.where(nonzero.any(axis=1), n - np.argmax(nonzero[:, ::-1], axis=1), 0)
     roots = np.full((todo.size, n), np.nan)
     for d in np.unique(deg[deg > 0]):
         rows = np.flatnonzero(deg == d)
@@ -860,18 +860,13 @@ def _arc_length(pieces: BezierPieces, rtol: float) -> tuple[float, float]:
     err_total = 0.0
     target = None
     for rnd in range(_LENGTH_MAX_ROUNDS + 1):
-        vals = np.einsum("nk,skd->snd", bern, h)
+        vals = bern @ h  # (K, n, d)
         speed = np.sqrt(np.einsum("snd,snd->sn", vals, vals))
-        ints = (speed @ weights) * width[:, None]  # (K, 2): I_8, I_16
+        ints = (speed @ weights) * width[:, None]  # (K, 2): I_16, I_32
         i_hi = ints[:, 1]
-        diff = np.abs(i_hi - ints[:, 0])
-        # |I_16 - I_8| is the error of I_8; that of I_16 is far smaller (geometric
-        # convergence) where the speed is analytic well beyond the interval: QUADPACK's
-        # scaling of the estimate is used only where every hodograph control point lies in
-        # the 60-degree cone around their mean (speed >= |Q|_max / 2, smooth direction);
-        # elsewhere (a cusp or a near-cusp, a sharp turn) the raw difference is kept.
-        ratio = 200.0 * diff / np.maximum(i_hi, np.finfo(float).tiny)
-        err = np.where(_in_cone(h), diff * np.minimum(1.0, ratio**1.5), diff)
+        # |I_32 - I_16| estimates the error of I_16: that of the I_32 returned is smaller
+        # still (conservative; no extrapolation of the estimate is trusted).
+        err = np.abs(i_hi - ints[:, 0])
         if target is None:
             target = rtol * float(np.sum(i_hi))
         done = err <= target * share * width
@@ -882,7 +877,7 @@ def _arc_length(pieces: BezierPieces, rtol: float) -> tuple[float, float]:
         total += float(np.sum(i_hi[done]))
         err_total += float(np.sum(err[done]))
         keep = ~done
-        h = np.einsum("hij,kjd->hkid", halves, h[keep]).reshape(-1, *h.shape[1:])
+        h = (halves[:, None] @ h[keep][None]).reshape(-1, *h.shape[1:])  # left halves, right halves
         share = np.tile(share[keep], 2)
         width = np.tile(0.5 * width[keep], 2)
     return total, err_total
