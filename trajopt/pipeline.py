@@ -583,7 +583,7 @@ def _smooth_stage(
     )
 
 
-def _retime_stage(curve: Any, scene: Scene, options: dict[str, Any]) -> RetimeStage | None:
+def _retime_stage(curve: Any, vehicle: Any, options: dict[str, Any]) -> RetimeStage | None:
     """Retime ``curve`` rest to rest; ``None`` when no timing back end is installed."""
     from trajopt.core.trajectory import SampledTrajectory
 
@@ -593,7 +593,7 @@ def _retime_stage(curve: Any, scene: Scene, options: dict[str, Any]) -> RetimeSt
         return None
     t0 = time.perf_counter()
     try:
-        timed = retime(curve, scene.vehicle, v_start=0.0, v_end=0.0, **options)
+        timed = retime(curve, vehicle, v_start=0.0, v_end=0.0, **options)
     except TrajoptError as exc:  # a curve the retimer refuses: this run's failure, not bad input
         return RetimeStage(Status.SOLVER_ERROR, time.perf_counter() - t0, None, message=str(exc))
     elapsed = time.perf_counter() - t0
@@ -613,6 +613,27 @@ def _retime_stage(curve: Any, scene: Scene, options: dict[str, Any]) -> RetimeSt
         message=str(timed.message or ""),
         info={k: v for k, v in info.items() if k not in ("status", "time_s")},
     )
+
+
+def _bounded_timings(
+    curve: Any, scene: Scene, options: dict[str, Any] | None
+) -> list[tuple[str, SampledTrajectory]]:
+    """The retiming with the speed bounded to ``cruise_speed`` (the planner's timing), if slower.
+
+    Asked for by the movers stage only when the time-optimal trajectory
+    conflicts with a mover; empty when there is no cruise speed below the
+    speed limit or the retiming fails.
+    """
+    import dataclasses
+
+    v = scene.vehicle
+    if v.cruise_speed is None or (v.max_speed is not None and v.cruise_speed >= v.max_speed):
+        return []
+    bounded = dataclasses.replace(v, max_speed=v.cruise_speed)
+    st = _retime_stage(curve, bounded, dict(options or {}))
+    if st is None or st.trajectory is None or st.status is not Status.OK:
+        return []
+    return [(f"speed <= cruise_speed {v.cruise_speed:g} m/s", st.trajectory)]
 
 
 def _sample_dt(traj: Any) -> float:
@@ -667,12 +688,17 @@ def finish(
         curve = smooth_st.curve
     if curve is not None:
         samples = sample_curve(curve, spacing)
-        retime_st = _retime_stage(curve, scene, dict(retime_options or {}))
+        retime_st = _retime_stage(curve, scene.vehicle, dict(retime_options or {}))
         traj = None if retime_st is None else retime_st.trajectory
         if traj is not None and any(ob.moving for ob in scene.obstacles):
             from trajopt.spacetime import resolve_movers
 
-            movers_st = resolve_movers(traj, scene, mover_options)
+            movers_st = resolve_movers(
+                traj,
+                scene,
+                mover_options,
+                alternatives=lambda: _bounded_timings(curve, scene, retime_options),
+            )
             traj = movers_st.trajectory
     else:
         # the pruned polyline as a degree-1 B-spline (a start equal to the goal

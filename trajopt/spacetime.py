@@ -37,6 +37,11 @@ violation is returned.  A trajectory whose conflict no candidate resolves is
 returned unchanged with status ``infeasible`` and its certificate (which
 names the clearance violation, so the run is never ``ok``).
 
+The caller may offer further timings of the same path (``alternatives``:
+the pipeline offers the retiming bounded to ``cruise_speed``, the speed the
+planner found the path free at); their ``(w, k)`` families join the same
+search.
+
 This is the simplest repair that keeps every limit for certain; a local
 slow-down (a smooth time warp only around the conflict) or a stop-and-wait
 mid-route would arrive earlier in some scenes and is not done here.
@@ -48,7 +53,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -180,7 +186,8 @@ class MoverResolution:
         the caller certifies it).
     action : str
         ``"none"`` (no movers), ``"clear"`` (no conflict), ``"wait"``,
-        ``"slow"``, ``"wait+slow"`` or ``"unresolved"``.
+        ``"slow"``, ``"wait+slow"`` (each possibly after ``"bounded+"``: an
+        alternative timing was used) or ``"unresolved"``.
     delay_s : float
         Wait at the start (s).
     scale : float
@@ -197,6 +204,9 @@ class MoverResolution:
         Durations of the input and of the returned trajectory (s).
     message : str
         Why, when not ok; what was done otherwise.
+    timing : str
+        Which timing was waited on and scaled: ``"retimed"`` (the input) or
+        the name of one of the ``alternatives``.
     """
 
     status: Status
@@ -212,7 +222,7 @@ class MoverResolution:
     duration_in: float = 0.0
     duration_out: float = 0.0
     message: str = ""
-    info: dict[str, Any] = field(default_factory=dict)
+    timing: str = "retimed"
 
     @property
     def ok(self) -> bool:
@@ -225,6 +235,7 @@ class MoverResolution:
             "status": self.status.value,
             "time_s": round(self.time_s, 6),
             "action": self.action,
+            "timing": self.timing,
             "delay_s": round(self.delay_s, 6),
             "scale": round(self.scale, 6),
             "duration_in_s": round(self.duration_in, 6),
@@ -438,6 +449,11 @@ def _screen(sc: _Screen, candidates: list[tuple[float, float]]) -> np.ndarray:
     return out
 
 
+def _at_rest(traj: SampledTrajectory) -> bool:
+    vmax = float(np.linalg.norm(traj.velocity, axis=1).max(initial=0.0))
+    return float(np.linalg.norm(traj.velocity[0])) <= 1e-9 * max(vmax, 1.0)
+
+
 def _clearance_ok(cert: Certificate) -> bool:
     return not any(v.limit in ("clearance", "timing") for v in cert.violation_details)
 
@@ -451,6 +467,7 @@ def resolve_movers(
     options: MoverOptions | None = None,
     *,
     certificate: Certificate | None = None,
+    alternatives: Callable[[], Sequence[tuple[str, SampledTrajectory]]] | None = None,
 ) -> MoverResolution:
     """Certify ``traj`` against the scene's movers; on a conflict, wait and/or slow down.
 
@@ -462,6 +479,12 @@ def resolve_movers(
     options : MoverOptions, optional
     certificate : Certificate, optional
         :func:`trajopt.certify` of ``traj`` if the caller already has it.
+    alternatives : callable, optional
+        Called only when there is a conflict: further timings of the *same
+        path* as ``(name, trajectory)`` pairs -- the pipeline passes the
+        retiming bounded to ``cruise_speed``, the speed the planner found the
+        path free at.  Their ``(w, k)`` candidates join the search, in the
+        same arrival order (``action`` then starts with ``bounded``).
 
     Returns
     -------
@@ -506,41 +529,49 @@ def resolve_movers(
         )
     conflicts = find_conflicts(traj, scene, spacing=spacing)
     max_delay = 2.0 * d_in if opts.max_delay_s is None else float(opts.max_delay_s)
-    delays = [0.0]
-    if opts.delay_steps and max_delay > 0.0:
-        delays += list(np.linspace(0.0, max_delay, opts.delay_steps + 1)[1:])
-    at_rest = float(np.linalg.norm(traj.velocity[0])) <= 1e-9 * max(
-        float(np.linalg.norm(traj.velocity, axis=1).max(initial=0.0)), 1.0
-    )
-    if not at_rest:
+    bases: list[tuple[str, SampledTrajectory]] = [("retimed", traj)]
+    if alternatives is not None:
+        bases += [(str(name), tr) for name, tr in alternatives()]
+    # candidates (base, w, k), in arrival order w + k T_base
+    candidates: list[tuple[int, float, float]] = []
+    for b, (_, base) in enumerate(bases):
         delays = [0.0]
-    candidates = [(float(w), float(k)) for w in delays for k in opts.scales if (w, k) != (0.0, 1.0)]
-    candidates.sort(key=lambda c: (c[0] + c[1] * d_in, c[1]))
+        if opts.delay_steps and max_delay > 0.0 and _at_rest(base):
+            delays += [float(w) for w in np.linspace(0.0, max_delay, opts.delay_steps + 1)[1:]]
+        candidates += [
+            (b, w, float(k)) for w in delays for k in opts.scales if (b, w, k) != (0, 0.0, 1.0)
+        ]
+    candidates.sort(key=lambda c: (c[1] + c[2] * bases[c[0]][1].duration, c[2], c[0]))
     # screened lazily, in arrival order: blocks of candidates until one certifies
-    screen = _Screen.build(traj, scene, movers, spacing)
+    screens = [_Screen.build(base, scene, movers, spacing) for _, base in bases]
     n_cert, n_screened, n_passed = 1, 0, 0
     block = 16
     for b0 in range(0, len(candidates), block):
         if n_cert > opts.max_certify:
             break
         chunk = candidates[b0 : b0 + block]
-        slack = _screen(screen, chunk)
+        slack = np.empty(len(chunk))
+        for b in {c[0] for c in chunk}:
+            idx = [i for i, c in enumerate(chunk) if c[0] == b]
+            slack[idx] = _screen(screens[b], [chunk[i][1:] for i in idx])
         n_screened += len(chunk)
-        for (w, k), sl in zip(chunk, slack, strict=True):
+        for (b, w, k), sl in zip(chunk, slack, strict=True):
             if sl < 0.0:
                 continue
             n_passed += 1
             if n_cert > opts.max_certify:
                 break
-            trial = wait_and_scale(traj, w, k)
+            name, base = bases[b]
+            trial = wait_and_scale(base, w, k)
             c = certify(trial, scene)
             n_cert += 1
             if not _clearance_ok(c):
                 continue
-            action = "+".join(a for a, on in (("wait", w > 0.0), ("slow", k > 1.0)) if on)
+            steps = (("bounded", b > 0), ("wait", w > 0.0), ("slow", k > 1.0))
+            action = "+".join(a for a, on in steps if on)
             msg = (
-                f"mover conflict resolved: wait {w:.6g} s at the start, slow-down x{k:.6g} "
-                f"(duration {d_in:.6g} s -> {trial.duration:.6g} s)"
+                f"mover conflict resolved: {name} timing, wait {w:.6g} s at the start, "
+                f"slow-down x{k:.6g} (duration {d_in:.6g} s -> {trial.duration:.6g} s)"
             )
             return MoverResolution(
                 Status.OK,
@@ -556,6 +587,7 @@ def resolve_movers(
                 duration_out=trial.duration,
                 time_s=time.perf_counter() - t_begin,
                 message=msg,
+                timing=name,
             )
     first = conflicts[0] if conflicts else None
     where = (
@@ -565,7 +597,7 @@ def resolve_movers(
     )
     msg = (
         f"mover conflict{where} not resolved by a wait <= {max_delay:.6g} s and a slow-down "
-        f"<= x{max(opts.scales):.6g} ({n_passed} of {n_screened} candidates screened passed, "
+        f"<= x{max(opts.scales):.6g} of {len(bases)} timing(s) ({n_passed} of {n_screened} candidates screened passed, "
         f"{n_cert - 1} certified)"
     )
     return MoverResolution(
