@@ -166,3 +166,26 @@ def test_bad_options_and_a_wait_while_moving_are_errors() -> None:
         wait_and_scale(moving, delay=1.0)
     with pytest.raises(InvalidParameterError, match=r"movers.scale"):
         wait_and_scale(FLIGHT, scale=0.5)
+
+
+def test_an_alternative_timing_of_the_same_path_can_resolve_the_conflict() -> None:
+    sc = scene(CROSSING)
+    slower = trapezoid([10, 50], [90, 50], 5.0, 4.0)  # the planner's cruise speed
+    asked: list[bool] = []
+
+    def alternatives() -> list[tuple[str, SampledTrajectory]]:
+        asked.append(True)
+        return [("cruise", slower)]
+
+    # the time-optimal flight alone may neither wait nor slow down: only the alternative helps
+    res = resolve_movers(
+        FLIGHT, sc, MoverOptions(scales=(1.0,), delay_steps=0), alternatives=alternatives
+    )
+    assert asked == [True]
+    assert res.status is Status.OK and res.action == "bounded" and res.timing == "cruise"
+    assert certify(res.trajectory, sc).ok
+    # without a conflict the alternatives are never computed
+    clear = scene([{"circle": {"center": [50, 10], "radius": 4, "velocity": [0, -1]}}])
+    asked.clear()
+    assert resolve_movers(FLIGHT, clear, alternatives=alternatives).action == "clear"
+    assert asked == []
