@@ -176,7 +176,7 @@ def _measure_curve(
             f"{t_peer * 1e3:.2f} ms",
             f"{t_peer / t_ours:.1f}",
             "< 1 ms",
-            _verdict(t_ours < 1e-3) + f" (|ΔL| / L = {abs(got_len - ref_len) / ref_len:.1e})",
+            _verdict(t_ours < 1e-3) + f" (ΔL/L = {abs(got_len - ref_len) / ref_len:.1e})",
         )
     )
     try:
