@@ -335,3 +335,24 @@ def test_operators_reject_misuse() -> None:
         BSplineCurve(np.zeros((4, 2))).length(rtol=0.0)
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         BSplineCurve(np.zeros((4, 2))).basis([2.0])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 5), st.integers(0, 2**32 - 1))
+def test_de_casteljau_and_hodograph_helpers(p: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    ctrl = rng.normal(size=(7, p + 1, 3))
+    u = rng.uniform(0.0, 1.0, 7)
+    want = np.einsum(
+        "nk,nkd->nd", np.stack([bernstein(p, u[i : i + 1])[0] for i in range(7)]), ctrl
+    )
+    np.testing.assert_allclose(ops.de_casteljau(ctrl, u), want, atol=1e-12)
+    h = ops.hodograph(ctrl, 1)
+    assert h.shape == (7, max(p, 1), 3)
+    if p >= 1:
+        eps = 1e-6
+        fd = (ops.de_casteljau(ctrl, u + eps) - ops.de_casteljau(ctrl, u - eps)) / (2 * eps)
+        np.testing.assert_allclose(ops.de_casteljau(h, u), fd, atol=1e-5)
+    assert not ops.hodograph(ctrl, p + 1).any()
+    with pytest.raises(ValueError, match="strictly increasing"):
+        ops.BezierPieces([0.0, 0.0], ctrl[:1])

@@ -30,6 +30,7 @@ tree with the same code).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import time
 from collections.abc import Callable
@@ -118,8 +119,8 @@ def _measure_curve(
         ref = spl(u, nu=order) * (u1 - u0) ** order
         if not np.allclose(c(s, order), ref, rtol=0.0, atol=1e-9 * big * 100**order):
             raise RuntimeError(f"{name}: order-{order} values disagree with scipy")
-        t_ours = _cpu_time(lambda o=order: c(s, o), n_eval, repeats)
-        t_peer = _cpu_time(lambda o=order: spl(u, nu=o), n_eval, repeats)
+        t_ours = _cpu_time(functools.partial(c, s, order), n_eval, repeats)
+        t_peer = _cpu_time(functools.partial(spl, u, nu=order), n_eval, repeats)
         rows.append(
             (
                 f"{name}: evaluate order {order}, batch of {BATCH:,}",

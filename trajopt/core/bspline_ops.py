@@ -54,8 +54,10 @@ unclamped knot vectors are treated alike.
 
 :class:`BezierPieces` holds stacked Bezier pieces (any breakpoints) and is
 the fast evaluation path of both curve classes: a ``searchsorted`` for the
-pieces, then de Casteljau's algorithm on all points at once (``p`` array
-steps), with the hodographs of every order cached.  Its arc length is
+pieces, then Horner's rule on cached power-basis coefficients of each piece
+in ``dx = x - b_i`` (one gather and ``2 p`` array operations for all points at
+once; the hodographs of every order cached; a Python float takes a
+pure-Python path).  Its arc length is
 adaptive Gauss-Legendre quadrature with an error estimate (:meth:`BezierPieces.arc_length`).
 
 This module is part of the core types: numpy at import time, scipy only
@@ -66,6 +68,7 @@ inside :func:`basis_matrix` / :func:`derivative_matrix` /
 from __future__ import annotations
 
 from bisect import bisect_right
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from math import comb
@@ -415,7 +418,7 @@ class BezierExtraction:
         out[:, self._cols[j]] = self.local[j]
         return out
 
-    def __iter__(self) -> Any:
+    def __iter__(self) -> Iterator[np.ndarray]:
         return (self[j] for j in range(len(self)))
 
     def matrices(self) -> np.ndarray:
@@ -581,6 +584,8 @@ class BezierPieces:
             raise ValueError(
                 f"breaks (S + 1,) and ctrl (S, p + 1, d) do not match: {b.shape}, {v.shape}"
             )
+        if not np.all(np.isfinite(b)) or np.any(np.diff(b) <= 0.0):
+            raise ValueError("breaks must be finite and strictly increasing")
         self.breaks = _readonly(b)
         self.ctrl = _readonly(v)
         self.width = _readonly(np.diff(b))
