@@ -387,6 +387,7 @@ class BSplineCurve:
         self._knots = _readonly(t)
         self._degree = p
         self._pieces_cache: BezierPieces | None = None
+        self._discontinuity: str | None = None  # "" once checked continuous
 
     # -- attributes -------------------------------------------------------------------------
     @property
@@ -451,19 +452,27 @@ class BSplineCurve:
         return self._pieces_cache
 
     def _check_continuous(self) -> None:
+        """Raise ValueError for a degree-0 or discontinuous curve (the verdict is cached)."""
+        if self._discontinuity is None:
+            self._discontinuity = self._find_discontinuity()
+        if self._discontinuity:
+            raise ValueError(self._discontinuity)
+
+    def _find_discontinuity(self) -> str:
         p = self._degree
         if p == 0:
-            raise ValueError("a degree-0 B-spline is not a continuous curve")
+            return "a degree-0 B-spline is not a continuous curve"
         u0, u1 = self.domain
         t = self._knots
         edges, counts = np.unique(t[(t >= u0) & (t <= u1)], return_counts=True)
         jump = np.flatnonzero(counts[1:-1] > p)
         if jump.size:
             u = float(edges[1 + jump[0]])
-            raise ValueError(
+            return (
                 f"the curve is discontinuous at s = {(u - u0) / (u1 - u0):.6g} "
                 f"(knot repeated {p + 1} times)"
             )
+        return ""
 
     # -- evaluation -------------------------------------------------------------------------
     def __call__(self, s: Any, order: int = 0) -> np.ndarray:
