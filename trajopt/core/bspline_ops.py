@@ -626,12 +626,12 @@ class BezierPieces:
         return a
 
     def _shifted(self, order: int) -> np.ndarray:
-        """Coefficients ``g_j = a_j / w^j`` in ``dx = x - b_i``, shape (S, k, d) (one gather per call)."""
+        """Coefficients ``g_j = a_j / w^j`` in ``dx = x - b_i``, shape (k, S, d), C-contiguous."""
         g = self._shift.get(order)
         if g is None:
             a = self._monomial(order)
             scale = self.width[None, :, None] ** -np.arange(a.shape[0], dtype=float)[:, None, None]
-            g = np.ascontiguousarray((a * scale).transpose(1, 0, 2))
+            g = np.ascontiguousarray(a * scale)
             g.setflags(write=False)
             self._shift[order] = g
         return g
@@ -648,17 +648,16 @@ class BezierPieces:
         """Values (``order = 0``) or derivatives at ``x`` (a 1-D array inside the breaks), shape (n, d).
 
         Horner's rule in ``dx = x - b_i`` on the cached power-basis coefficients of each piece
-        (one gather, then ``2 (k - 1)`` array operations for all points at once).
+        (``k`` contiguous gathers and ``2 (k - 1)`` array operations for all points at once).
         """
         b = self.breaks
         idx = np.searchsorted(b[1:-1], x, side="right")
-        dx = (x - b[idx])[:, None]
-        coef = self._shifted(order)[idx]  # (n, k, d)
-        k = coef.shape[1]
-        acc = coef[:, k - 1].copy()
-        for j in range(k - 2, -1, -1):
+        dx = (x - b.take(idx))[:, None]
+        g = self._shifted(order)
+        acc = g[-1].take(idx, axis=0)
+        for j in range(g.shape[0] - 2, -1, -1):
             acc *= dx
-            acc += coef[:, j]
+            acc += g[j].take(idx, axis=0)
         return acc
 
     def at(self, x: float, order: int = 0) -> np.ndarray:
