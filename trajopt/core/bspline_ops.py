@@ -55,7 +55,7 @@ unclamped knot vectors are treated alike.
 :class:`BezierPieces` holds stacked Bezier pieces (any breakpoints) and is
 the fast evaluation path of both curve classes: a ``searchsorted`` for the
 pieces, then Horner's rule on cached power-basis coefficients of each piece
-in ``dx = x - b_i`` (one gather and ``2 p`` array operations for all points at
+in ``dx = x - b_i`` (``p + 1`` gathers and ``2 p`` array operations for all points at
 once; the hodographs of every order cached; a Python float takes a
 pure-Python path).  Its arc length is
 adaptive Gauss-Legendre quadrature with an error estimate (:meth:`BezierPieces.arc_length`).
