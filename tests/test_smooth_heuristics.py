@@ -197,6 +197,30 @@ def test_bezier_keeps_the_corner_sharp_when_no_size_is_clear() -> None:
     assert res.certificate.max_curvature == math.inf and "max_curvature" in res.violated
 
 
+def test_bezier_backtracks_when_a_blend_makes_it_meet_a_mover() -> None:
+    # a disc crosses the outgoing leg just before the polyline's vehicle gets there: a full
+    # blend shortens the path, the vehicle arrives earlier and would meet it
+    scene = scene_from_dict(
+        {
+            "version": 1,
+            "name": "heuristics-mover",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [10, 10],
+            "goal": [90, 90],
+            "margin": 0.5,
+            "vehicle": {"radius": 0.5, "min_turn_radius": 20.0, "cruise_speed": 10.0},
+            "obstacles": [{"circle": {"center": [145, 50], "radius": 2, "velocity": [-5, 0]}}],
+        }
+    )
+    assert not [v for v in trajopt.certify(L_PATH_2D, scene).violation_details if v.limit in SAFETY]
+    res = trajopt.smooth(L_PATH_2D, scene, "bezier")
+    assert res.info["backtracks"] >= 1
+    corner = res.info["corners"][0]
+    assert 0.0 < corner["size"] < corner["required"]
+    assert not [v for v in res.certificate.violation_details if v.limit in SAFETY]
+    assert "max_curvature" in res.violated
+
+
 @pytest.mark.parametrize("theta_deg", [10.0, 45.0, 90.0, 135.0])
 @pytest.mark.parametrize("shape", [0.2, 0.5, 0.8])
 def test_blend_max_curvature_matches_dense_evaluation(theta_deg: float, shape: float) -> None:
