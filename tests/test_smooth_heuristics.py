@@ -101,7 +101,11 @@ def test_bezier_blends_reach_the_turn_radius_where_they_fit(name: str) -> None:
     scene, _ = pruned(name)
     res = smoothed(name, "bezier")
     corners = res.info["corners"]
-    full = all(c["required"] is None or c["size"] >= c["required"] * (1 - 1e-12) for c in corners)
+    full = all(
+        c["angle_deg"] == 0.0
+        or (c["required"] is not None and c["size"] >= c["required"] * (1 - 1e-12))
+        for c in corners
+    )
     if full:
         assert res.certificate.max_curvature <= 1.0 / scene.vehicle.min_turn_radius
         assert "max_curvature" not in res.violated
@@ -308,10 +312,31 @@ def test_bspline_inserts_control_points_where_samples_violate() -> None:
     scene = _scene_2d([{"circle": {"center": [84, 16], "radius": 3}}])
     res = trajopt.smooth(L_PATH_2D, scene, "bspline")
     rounds = res.info["rounds"]
-    assert res.backend_status == "converged" and res.status is Status.OK
+    assert res.backend_status == "clear" and res.status is Status.OK
     assert len(rounds) >= 2 and rounds[0]["violating"] > 0 and rounds[-1]["violating"] == 0
     counts = [r["control_points"] for r in rounds]
     assert all(b > a for a, b in itertools.pairwise(counts))
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize(
+    "path",
+    [
+        [[10.0, 10.0], [90.0, 90.0]],  # one segment
+        [[10.0, 10.0], [50.0, 50.0], [90.0, 90.0]],  # a collinear waypoint
+        [[10.0, 10.0], [80.0, 10.0], [20.0, 10.0], [90.0, 90.0]],  # a full reversal
+    ],
+)
+def test_degenerate_paths(method: str, path: list) -> None:
+    w = np.asarray(path)
+    res = trajopt.smooth(w, _scene_2d([]), method)
+    assert not [v for v in res.certificate.violation_details if v.limit in SAFETY]
+    np.testing.assert_allclose(res.curve(0.0), w[0], atol=1e-9)
+    np.testing.assert_allclose(res.curve(1.0), w[-1], atol=1e-9)
+    if len(w) == 2 or len(w) == 3:
+        assert res.status is Status.OK and res.certificate.max_curvature == pytest.approx(
+            0.0, abs=1e-9
+        )
 
 
 # ---------------------------------------------------------------------------------------------

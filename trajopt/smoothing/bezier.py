@@ -47,6 +47,8 @@ corners, each blend may take ``max(f |seg|, |seg| - d_req(neighbour))``
 (``f`` = :attr:`~BezierOptions.segment_fraction`, 1/2 by default: half each
 when both want more than half, the rest when the neighbour needs less), so
 two blends never overlap.  Blends are symmetric (same ``d`` on both legs).
+A collinear waypoint (``theta < 1e-9``) needs no blend; a reversal (``theta``
+within ``1e-6`` of ``pi``) has none and stays sharp.
 
 Collision
 ---------
@@ -116,6 +118,8 @@ __all__ = ["BezierOptions", "blend_control_points", "blend_max_curvature", "smoo
 _GOLD = 0.5 * (math.sqrt(5.0) - 1.0)
 #: Turn angles below this (rad) are straight: no blend.
 _STRAIGHT_RAD = 1e-9
+#: Turn angles above this (rad) are reversals: no blend exists, the corner stays sharp.
+_REVERSAL_RAD = math.pi - 1e-6
 #: Certificate limits a smaller blend can repair (the others do not depend on the blends).
 _REPAIRABLE = ("clearance", "bounds", "altitude")
 
@@ -384,8 +388,8 @@ class _Placer:
         return sizes
 
     def _candidates(self, cap: float, theta: float) -> list[float]:
-        if theta < _STRAIGHT_RAD or cap <= 0.0:
-            return [0.0]
+        if theta < _STRAIGHT_RAD or theta > _REVERSAL_RAD or cap <= 0.0:
+            return [0.0]  # straight, a reversal (no blend exists), or no room
         scale = float(np.max(np.abs(self.geo.w))) or 1.0
         out = [cap * self.opts.shrink**j for j in range(self.opts.max_shrinks + 1)]
         return [d for d in out if d > 1e-12 * scale] + [0.0]
@@ -480,6 +484,9 @@ def _geometry(w: np.ndarray, shape: float | None) -> _Geometry:
         theta[i] = math.atan2(s, c)
         if theta[i] < _STRAIGHT_RAD:
             continue
+        if theta[i] > _REVERSAL_RAD:
+            g[i] = math.inf
+            continue
         th = round(float(theta[i]), 12)
         if shape is None:
             k[i], g[i] = _best_shape(th)
@@ -517,7 +524,7 @@ def smooth_bezier(problem: SmoothProblem, options: BezierOptions) -> BackendOutp
     required = np.zeros(n)
     for i in range(1, n - 1):
         if geo.theta[i] < _STRAIGHT_RAD:
-            continue
+            continue  # straight: no blend needed
         required[i] = (
             math.inf
             if r_min is None

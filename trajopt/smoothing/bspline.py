@@ -517,7 +517,7 @@ def smooth_bspline(problem: SmoothProblem, options: BSplineOptions) -> BackendOu
     curve: BSplineCurve | None = None
     t_gd = t_check = t_cert = 0.0
     total_steps = 0
-    backend_status = "converged"
+    backend_status = "clear"
     for r in range(options.max_rounds):
         P0 = poly.point(arcs)
         knots = chord_knots(P0)
@@ -582,7 +582,7 @@ def smooth_bspline(problem: SmoothProblem, options: BSplineOptions) -> BackendOu
         iterations=total_steps,
         timings={"build": t_build, "descent": t_gd, "check": t_check, "certify_inner": t_cert},
         message=""
-        if backend_status == "converged"
+        if backend_status == "clear"
         else "samples still violate d_safe after the last round: the path itself returned",
         info={"rounds": rounds, "spacing": spacing, "sample_spacing": h, "buffer": buffer},
         certificate=cert,
