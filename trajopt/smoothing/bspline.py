@@ -263,6 +263,7 @@ class BSplineEnergy:
         self.s = np.asarray(s, float)
         self.G = gram_second_derivative(self.knots)
         self.B = _basis(self.knots, self.s)
+        self.BT = self.B.T.tocsr()
         self.checker = checker
         self.w_smooth = float(w_smooth)
         self.w_obs = float(w_obs)
@@ -286,13 +287,13 @@ class BSplineEnergy:
         viol = np.maximum(0.0, self.target - dist)
         GP = self.G @ P
         e = self.w_smooth * float(np.sum(P * GP)) + self.w_obs * float(viol @ viol)
-        g = 2.0 * self.w_smooth * GP - 2.0 * self.w_obs * (self.B.T @ (viol[:, None] * grad))
+        g = 2.0 * self.w_smooth * GP - 2.0 * self.w_obs * (self.BT @ (viol[:, None] * grad))
         return e, np.asarray(g), np.asarray(dist)
 
     def lipschitz(self) -> float:
         """``2 w_smooth lambda_max(G) + 2 w_obs lambda_max(B^T B)`` (module doc)."""
         lam_g = float(np.linalg.eigvalsh(self.G)[-1]) if self.G.size else 0.0
-        btb = (self.B.T @ self.B).toarray()
+        btb = (self.BT @ self.B).toarray()
         lam_b = float(np.linalg.eigvalsh(btb)[-1]) if btb.size else 0.0
         return 2.0 * self.w_smooth * lam_g + 2.0 * self.w_obs * lam_b
 
@@ -538,8 +539,9 @@ def smooth_bspline(problem: SmoothProblem, options: BSplineOptions) -> BackendOu
         t1 = time.perf_counter()
         t_gd += t1 - t0
         curve = BSplineCurve(P, degree=_DEGREE, knots=knots)
-        spl = curve.length()
-        m_chk = min(options.max_samples, max(16, math.ceil(spl / h) + 1))
+        # the control polygon's length bounds the curve's (convex hull of the hodograph)
+        poly_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+        m_chk = min(options.max_samples, max(16, math.ceil(poly_len / h) + 1))
         bad, evals = _check(curve, np.linspace(0.0, 1.0, m_chk), checker, inv_speed, v_obs)
         t2 = time.perf_counter()
         t_check += t2 - t1
