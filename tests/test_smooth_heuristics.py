@@ -339,6 +339,15 @@ def test_degenerate_paths(method: str, path: list) -> None:
         )
 
 
+def test_bspline_paper_literal_start_from_the_path_points() -> None:
+    # spacing=inf: the control points are the path's points only (paper 001), insertion refines
+    scene, w = pruned("paper001-2d-simple")
+    res = trajopt.smooth(w, scene, "bspline", spacing=math.inf, max_iterations=60)
+    rounds = res.info["rounds"]
+    assert rounds[0]["control_points"] == max(len(w), 4)
+    assert not [v for v in res.certificate.violation_details if v.limit in SAFETY]
+
+
 # ---------------------------------------------------------------------------------------------
 # options, determinism
 # ---------------------------------------------------------------------------------------------
