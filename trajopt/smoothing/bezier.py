@@ -352,7 +352,7 @@ class _Placer:
             if i == n - 1:  # the last straight piece, to the goal
                 if self._straight_clear(a, g.w[-1], arc) or not self._backtrack(i, sizes, caps):
                     break
-                i = self._last_blended(i)
+                i = self._restart
                 continue
             found = False
             for d in self._candidates(caps[i], g.theta[i]):
@@ -384,7 +384,7 @@ class _Placer:
                 start_pt[i + 1], start_arc[i + 1] = g.w[i], arc + float(np.linalg.norm(g.w[i] - a))
                 i += 1
                 continue
-            i = self._last_blended(i)
+            i = self._restart
         return sizes
 
     def _candidates(self, cap: float, theta: float) -> list[float]:
@@ -413,9 +413,6 @@ class _Placer:
         caps[j] = sizes[j] * self.opts.shrink
         self._restart = j
         return True
-
-    def _last_blended(self, i: int) -> int:
-        return int(self._restart)
 
 
 def _caps(geo: _Geometry, required: np.ndarray, fraction: float) -> np.ndarray:
