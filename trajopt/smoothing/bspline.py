@@ -28,11 +28,12 @@ Control points and knots
 Smoothness term, exactly
     ``int_0^1 |C''|^2 ds = sum_k P_k^T G P_k`` over the coordinates ``k``,
     with the Gram matrix ``G_{ab} = int N_a'' N_b'' ds`` of the second
-    derivatives of the basis: ``N''`` is piecewise linear, so two
-    Gauss-Legendre points per knot span integrate it exactly.
+    derivatives of the basis (``basis_matrix(..., order=2)``): ``N''`` is
+    piecewise linear, so two Gauss-Legendre points per knot span integrate it
+    exactly.
 Obstacle term
     ``q = B P`` at ``m`` fixed parameters ``s_j`` (``B`` the sparse basis
-    matrix, spacing of the samples at most ``h`` = the certificate's
+    matrix of :func:`trajopt.core.bspline_ops.basis_matrix`, spacing of the samples at most ``h`` = the certificate's
     spacing), ``d`` the signed distance of
     :meth:`CollisionChecker.distance` and its unit gradient ``n_j``:
     ``grad_P = -2 w_obs B^T [max(0, d_t - d(q_j)) n_j]``; the target is
@@ -87,6 +88,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from trajopt.core.bspline_ops import basis_matrix, derivative_matrix
 from trajopt.core.curve import BSplineCurve, PiecewiseBezier
 from trajopt.core.status import Status
 from trajopt.smoothing.clearance import check_int, check_real, cruise_timing, obstacle_speed
@@ -175,21 +177,8 @@ class BSplineOptions:
 
 
 # ---------------------------------------------------------------------------------------------
-# basis matrices (private helpers until trajopt.core.bspline_ops lands)
+# linear operators (trajopt.core.bspline_ops)
 # ---------------------------------------------------------------------------------------------
-def _basis(knots: np.ndarray, s: np.ndarray, order: int = 0) -> Any:
-    """Basis matrix ``(len(s), n)`` of the clamped cubic over ``knots`` (sparse for order 0)."""
-    from scipy.interpolate import BSpline
-
-    n = len(knots) - _DEGREE - 1
-    s = np.clip(np.asarray(s, float), knots[_DEGREE], knots[n])
-    if order == 0:
-        return BSpline.design_matrix(s, knots, _DEGREE).tocsr()
-    spl = BSpline(knots, np.eye(n), _DEGREE, extrapolate=False)
-    out = np.asarray(spl(s, nu=order))
-    return np.nan_to_num(out)
-
-
 def chord_knots(ctrl: np.ndarray) -> np.ndarray:
     """Clamped cubic knots over [0, 1] by chord-length averaging of the control polygon.
 
@@ -221,7 +210,7 @@ def gram_second_derivative(knots: np.ndarray) -> np.ndarray:
     mid, half = 0.5 * (a + b), 0.5 * (b - a)
     s = (mid[:, None] + half[:, None] * x[None, :]).ravel()
     weights = (half[:, None] * wq[None, :]).ravel()
-    d2 = _basis(knots, s, order=2)
+    d2 = np.asarray(basis_matrix(knots, _DEGREE, s, order=2))
     return np.asarray((d2 * weights[:, None]).T @ d2)
 
 
@@ -262,7 +251,7 @@ class BSplineEnergy:
         self.knots = np.asarray(knots, float)
         self.s = np.asarray(s, float)
         self.G = gram_second_derivative(self.knots)
-        self.B = _basis(self.knots, self.s)
+        self.B = basis_matrix(self.knots, _DEGREE, self.s, sparse=True)
         self.BT = self.B.T.tocsr()
         self.checker = checker
         self.w_smooth = float(w_smooth)
@@ -346,12 +335,15 @@ def _exact_polyline(w: np.ndarray) -> BSplineCurve:
 # check
 # ---------------------------------------------------------------------------------------------
 def _span_speed(knots: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """Per knot index j (span [t_j, t_{j+1}]), an upper bound of |C'(s)| on the span."""
+    """Per knot index j (span [t_j, t_{j+1}]), an upper bound of |C'(s)| on the span.
+
+    ``C'`` is the B-spline of the derivative control points ``Q = D P``
+    (:func:`~trajopt.core.bspline_ops.derivative_matrix`); on span ``j`` it
+    lies in the hull of ``Q_{j-3} .. Q_{j-1}`` (knots over [0, 1]: ``d/ds = d/du``).
+    """
     n = len(P)
-    den = knots[_DEGREE + 1 : _DEGREE + n] - knots[1:n]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q = np.where(den[:, None] > 0, _DEGREE * np.diff(P, axis=0) / den[:, None], 0.0)
-    qn = np.linalg.norm(q, axis=1)
+    D, _ = derivative_matrix(knots, _DEGREE)
+    qn = np.linalg.norm(np.asarray(D) @ P, axis=1)
     out = np.zeros(len(knots))
     for j in range(_DEGREE, n):
         out[j] = qn[j - _DEGREE : j].max()
