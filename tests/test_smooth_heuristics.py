@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pathcheck import plan_fixed
 
 import trajopt
@@ -346,6 +348,67 @@ def test_bspline_paper_literal_start_from_the_path_points() -> None:
     rounds = res.info["rounds"]
     assert rounds[0]["control_points"] == max(len(w), 4)
     assert not [v for v in res.certificate.violation_details if v.limit in SAFETY]
+
+
+# ---------------------------------------------------------------------------------------------
+# invariants on random polylines (no obstacles: every limit but the turns is the box)
+# ---------------------------------------------------------------------------------------------
+def _open_scene(dim: int, start: list, goal: list) -> Scene:
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "heuristics-open",
+            "bounds": {"min": [0.0] * dim, "max": [100.0] * dim},
+            "start": start,
+            "goal": goal,
+            "vehicle": {"radius": 0.5, "min_turn_radius": 4.0},
+            "obstacles": [],
+        }
+    )
+
+
+def _polylines(dim: int) -> st.SearchStrategy:
+    point = st.lists(st.floats(5.0, 95.0), min_size=dim, max_size=dim)
+    return st.lists(point, min_size=2, max_size=6).filter(
+        lambda w: np.all(np.linalg.norm(np.diff(np.asarray(w), axis=0), axis=1) > 1.0)
+    )
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(data=st.data())
+def test_bezier_invariants_on_random_polylines(dim: int, data: st.DataObject) -> None:
+    w = np.asarray(data.draw(_polylines(dim)))
+    scene = _open_scene(dim, w[0].tolist(), w[-1].tolist())
+    res = trajopt.smooth(w, scene, "bezier")
+    cert = res.certificate
+    assert not [v for v in cert.violation_details if v.limit in SAFETY]
+    # a blend is a convex arc inside the triangle of its corner: never longer than the legs
+    assert res.curve.length() <= float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) * (
+        1 + 1e-9
+    )
+    corners = res.info["corners"]
+    full = all(
+        c["angle_deg"] < 1e-6
+        or (c["required"] is not None and c["size"] >= c["required"] * (1 - 1e-12))
+        for c in corners
+    )
+    if full:
+        assert cert.max_curvature <= 1.0 / scene.vehicle.min_turn_radius
+    # a corner that fell short says so
+    assert full or res.message
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@settings(max_examples=8, deadline=None, derandomize=True)
+@given(data=st.data())
+def test_bspline_invariants_on_random_polylines(dim: int, data: st.DataObject) -> None:
+    w = np.asarray(data.draw(_polylines(dim)))
+    scene = _open_scene(dim, w[0].tolist(), w[-1].tolist())
+    res = trajopt.smooth(w, scene, "bspline", max_iterations=30, max_rounds=2)
+    assert not [v for v in res.certificate.violation_details if v.limit in SAFETY]
+    np.testing.assert_allclose(res.curve(0.0), w[0], atol=1e-9)
+    np.testing.assert_allclose(res.curve(1.0), w[-1], atol=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------
