@@ -88,6 +88,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from trajopt.certificate import CURVE_CLEARANCE_RTOL
 from trajopt.core.bspline_ops import basis_matrix, derivative_matrix
 from trajopt.core.curve import BSplineCurve, PiecewiseBezier
 from trajopt.core.status import Status
@@ -112,6 +113,8 @@ _DEGREE = 3
 _REPAIRABLE = ("clearance", "bounds", "altitude")
 #: Bisection levels of a failing sample interval.
 _REFINE_LEVELS = 12
+#: Distance evaluations of one check (samples plus bisection points) before it gives up.
+_MAX_EVALUATIONS = 200_000
 
 
 @dataclass(frozen=True)
@@ -361,7 +364,9 @@ def _check(
     knots, P = curve.knots, curve.control_points
     speed = _span_speed(knots, P)
     n = len(P)
-    R = checker.radius
+    # half the certificate's tolerance for curved pieces: a curve that touches d_safe along a
+    # stretch (a path parallel to a face at exactly d_safe) passes after a few bisections
+    R = checker.radius * (1.0 - 0.5 * CURVE_CLEARANCE_RTOL)
 
     def bound(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
         """Arc bound of each interval: (sb - sa) times the largest span speed bound it meets."""
@@ -395,7 +400,8 @@ def _check(
         soft = fail & ~hard
         if not np.any(soft):
             break
-        if level == _REFINE_LEVELS:
+        if level == _REFINE_LEVELS or evals + int(soft.sum()) > _MAX_EVALUATIONS:
+            # out of bisections or of the evaluation budget: not proven clear
             bad.append(0.5 * (sa[soft] + sb[soft]))
             break
         sa, sb, da, db = sa[soft], sb[soft], da[soft], db[soft]
