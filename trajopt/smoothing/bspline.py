@@ -62,7 +62,9 @@ Check and adaptive insertion
     The curve is then checked at its samples with the Lipschitz bound of
     :mod:`trajopt.smoothing.clearance` (arc between samples bounded by the
     derivative's control points of the span), failing intervals bisected up
-    to 12 times.  Where samples still violate ``d_safe``, control points are
+    to 12 times (at most 200,000 distance evaluations); an interval passes
+    when its bound is at least ``d_safe (1 - CURVE_CLEARANCE_RTOL / 2)``, half
+    the certificate's tolerance for curved pieces.  Where samples still violate ``d_safe``, control points are
     inserted: on the knot spans around each violation the spacing of the
     initial polygon (on the path) is halved, and the round restarts from the
     refined polygon (at most :attr:`~BSplineOptions.max_rounds` rounds and
