@@ -298,6 +298,44 @@ def test_energy_gradient_matches_finite_differences(dim: int) -> None:
     np.testing.assert_allclose(g, fd, rtol=0, atol=1e-5 * scale + 1e3 * h**2 * scale)
 
 
+def test_lazy_distances_give_the_same_energy_and_gradient() -> None:
+    # the descent skips samples that are provably beyond the target (Lipschitz bound): the
+    # energy and gradient must be those of the full evaluation, also with a moving obstacle
+    scene = scene_from_dict(
+        {
+            "version": 1,
+            "name": "heuristics-lazy",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [10, 10],
+            "goal": [90, 90],
+            "vehicle": {"radius": 0.5, "cruise_speed": 10.0},
+            "obstacles": [
+                {"circle": {"center": [50, 14], "radius": 5}},
+                {"circle": {"center": [95, 40], "radius": 3, "velocity": [-1, 0]}},
+            ],
+        }
+    )
+    rng = np.random.default_rng(11)
+    w = L_PATH_2D
+    ctrl = np.concatenate([np.linspace(w[0], w[1], 7)[:-1], np.linspace(w[1], w[2], 7)])
+    knots = chord_knots(ctrl)
+    checker = CollisionChecker.from_scene(scene)
+    lazy = BSplineEnergy(
+        knots, np.linspace(0, 1, 500), checker, 0.01, 1.0, checker.radius + 4.0, 0.1, 1.0
+    )
+    full = BSplineEnergy(
+        knots, np.linspace(0, 1, 500), checker, 0.01, 1.0, checker.radius + 4.0, 0.1, 1.0
+    )
+    P = ctrl.copy()
+    for _ in range(25):
+        P[1:-1] += rng.normal(scale=0.4, size=P[1:-1].shape)
+        e1, g1, _ = lazy.value_and_grad(P, lazy=True)
+        e2, g2, _ = full.value_and_grad(P)
+        assert e1 == pytest.approx(e2, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(g1, g2, rtol=1e-12, atol=1e-12 * np.abs(g2).max())
+    assert lazy.evaluations < full.evaluations
+
+
 def test_bspline_falls_back_to_the_path_when_it_cannot_repair() -> None:
     # a huge smoothing weight pulls the curve through the disc, and one round is all it gets
     scene = _scene_2d([{"circle": {"center": [80, 20], "radius": 5}}])

@@ -57,7 +57,10 @@ Gradient descent
     box and the altitude band (the curve lies in the hull of its control
     points, so it keeps both).  At most :attr:`~BSplineOptions.max_iterations`
     steps per round; stops when no control point moves more than
-    ``tol h``.
+    ``tol h``.  The distances are evaluated lazily: ``d`` is 1-Lipschitz in
+    space and ``v_obs``-Lipschitz in time, so a sample whose last distance
+    minus its displacement since is still above the target has no penalty
+    and is not evaluated again (same ``E`` and gradient, fewer queries).
 Check and adaptive insertion
     The curve is then checked at its samples with the Lipschitz bound of
     :mod:`trajopt.smoothing.clearance` (arc between samples bounded by the
@@ -252,6 +255,7 @@ class BSplineEnergy:
         w_obs: float,
         target: float,
         inv_speed: float = 0.0,
+        v_obs: float = 0.0,
     ) -> None:
         self.knots = np.asarray(knots, float)
         self.s = np.asarray(s, float)
@@ -263,6 +267,9 @@ class BSplineEnergy:
         self.w_obs = float(w_obs)
         self.target = float(target)
         self.inv_speed = float(inv_speed)
+        self.v_obs = float(v_obs)
+        self.evaluations = 0
+        self._ref: tuple[np.ndarray, np.ndarray | None, np.ndarray] | None = None
 
     def times(self, q: np.ndarray) -> np.ndarray | None:
         """Sample times along the sampled curve at cruise speed (``None`` when static)."""
@@ -272,17 +279,48 @@ class BSplineEnergy:
         return np.concatenate([[0.0], np.cumsum(chords)]) * self.inv_speed
 
     def value_and_grad(
-        self, P: np.ndarray, times: np.ndarray | None = None
+        self, P: np.ndarray, times: np.ndarray | None = None, lazy: bool = False
     ) -> tuple[float, np.ndarray, np.ndarray]:
-        """``(E, dE/dP (n, d), d(q_j) (m,))``; ``times`` overrides the cruise timing."""
+        """``(E, dE/dP (n, d), d(q_j) (m,))``; ``times`` overrides the cruise timing.
+
+        With ``lazy=True`` the distance is evaluated only at the samples that
+        may be within the target: ``d`` is 1-Lipschitz in space and
+        ``v_obs``-Lipschitz in time, so a sample whose last known distance
+        minus its displacement since (``|q_j - q_j'| + v_obs |t_j - t_j'|``)
+        is still above the target has no penalty and no gradient.  ``E`` and
+        its gradient are the same as without; the returned distances are then
+        lower bounds where they were not evaluated.
+        """
         q = self.B @ P
         t = self.times(q) if times is None else times
-        dist, grad = self.checker.distance(q, t, gradient=True)
+        dist, grad = self._distance(q, t, lazy)
         viol = np.maximum(0.0, self.target - dist)
         GP = self.G @ P
         e = self.w_smooth * float(np.sum(P * GP)) + self.w_obs * float(viol @ viol)
         g = 2.0 * self.w_smooth * GP - 2.0 * self.w_obs * (self.BT @ (viol[:, None] * grad))
         return e, np.asarray(g), np.asarray(dist)
+
+    def _distance(
+        self, q: np.ndarray, t: np.ndarray | None, lazy: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if not lazy or self._ref is None:
+            dist, grad = self.checker.distance(q, t, gradient=True)
+            self.evaluations += len(q)
+            self._ref = (q, t, np.asarray(dist, float))
+            return np.asarray(dist), np.asarray(grad)
+        q0, t0, lb0 = self._ref
+        lb = lb0 - np.linalg.norm(q - q0, axis=1)
+        if t is not None and t0 is not None and self.v_obs > 0.0:
+            lb = lb - self.v_obs * np.abs(t - t0)
+        idx = np.flatnonzero(lb <= self.target)
+        grad = np.zeros_like(q)
+        if idx.size:
+            d_i, g_i = self.checker.distance(q[idx], None if t is None else t[idx], gradient=True)
+            self.evaluations += idx.size
+            lb[idx] = d_i
+            grad[idx] = g_i
+        self._ref = (q, t, lb)
+        return lb, grad
 
     def lipschitz(self) -> float:
         """``2 w_smooth lambda_max(G) + 2 w_obs lambda_max(B^T B)`` (module doc)."""
@@ -439,7 +477,7 @@ def _descend(
     P[free] = np.clip(P[free], lo, hi)
     lip = energy.lipschitz()
     eta = 1.0 / lip if lip > 0.0 else 0.0
-    e, g, _ = energy.value_and_grad(P)
+    e, g, _ = energy.value_and_grad(P, lazy=True)
     e_first = e
     steps = 0
     for _ in range(opts.max_iterations):
@@ -447,13 +485,13 @@ def _descend(
             break
         trial = P.copy()
         trial[free] = np.clip(P[free] - eta * g[free], lo, hi)
-        e_new, g_new, _ = energy.value_and_grad(trial)
+        e_new, g_new, _ = energy.value_and_grad(trial, lazy=True)
         halvings = 0
         while e_new > e and halvings < 30:
             eta *= 0.5
             halvings += 1
             trial[free] = np.clip(P[free] - eta * g[free], lo, hi)
-            e_new, g_new, _ = energy.value_and_grad(trial)
+            e_new, g_new, _ = energy.value_and_grad(trial, lazy=True)
         if e_new > e:
             break
         move = float(np.max(np.abs(trial - P)))
@@ -525,7 +563,9 @@ def smooth_bspline(problem: SmoothProblem, options: BSplineOptions) -> BackendOu
         m = min(options.max_samples, max(16, math.ceil(length / h) + 1))
         s = np.linspace(0.0, 1.0, m)
         t0 = time.perf_counter()
-        energy = BSplineEnergy(knots, s, checker, 0.0, options.w_obs, d_safe + buffer, inv_speed)
+        energy = BSplineEnergy(
+            knots, s, checker, 0.0, options.w_obs, d_safe + buffer, inv_speed, v_obs
+        )
         if options.w_smooth is not None:
             energy.w_smooth = float(options.w_smooth)
         else:
@@ -553,6 +593,7 @@ def smooth_bspline(problem: SmoothProblem, options: BSplineOptions) -> BackendOu
             "w_smooth": energy.w_smooth,
             "violating": len(bad),
             "evaluations": evals,
+            "descent_evaluations": energy.evaluations,
         }
         rounds.append(info)
         if len(bad) == 0:
