@@ -435,6 +435,15 @@ def test_bezier_invariants_on_random_polylines(dim: int, data: st.DataObject) ->
         assert cert.max_curvature <= 1.0 / scene.vehicle.min_turn_radius
     # a corner that fell short says so
     assert full or res.message
+    # C1 at every joint except the corners kept sharp
+    sharp = [w[c["vertex"]] for c in corners if c["size"] == 0.0 and c["angle_deg"] > 1e-6]
+    pieces = res.curve.bezier_pieces()
+    for (a0, a1, left), (b0, b1, right) in itertools.pairwise(pieces):
+        if any(np.allclose(left[-1], v, atol=1e-9) for v in sharp):
+            continue
+        d_left = 3.0 * (left[3] - left[2]) / (a1 - a0)
+        d_right = 3.0 * (right[1] - right[0]) / (b1 - b0)
+        np.testing.assert_allclose(d_left, d_right, rtol=1e-8, atol=1e-8 * np.abs(d_left).max())
 
 
 @pytest.mark.parametrize("dim", [2, 3])
