@@ -564,7 +564,7 @@ def smooth_bezier(problem: SmoothProblem, options: BezierOptions) -> BackendOutp
             caps = caps.copy()
             caps[hit] = sizes[hit] * options.shrink
     t_end = time.perf_counter()
-    corners = []
+    corners: list[dict[str, Any]] = []
     for i in range(1, n - 1):
         size = float(sizes[i])
         kap = geo.g[i] / size if size > 0.0 else (0.0 if geo.theta[i] < _STRAIGHT_RAD else math.inf)

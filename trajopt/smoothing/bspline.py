@@ -260,8 +260,9 @@ class BSplineEnergy:
         self.knots = np.asarray(knots, float)
         self.s = np.asarray(s, float)
         self.G = gram_second_derivative(self.knots)
-        self.B = basis_matrix(self.knots, _DEGREE, self.s, sparse=True)
-        self.BT = self.B.T.tocsr()
+        basis: Any = basis_matrix(self.knots, _DEGREE, self.s, sparse=True)
+        self.B: Any = basis
+        self.BT: Any = basis.T.tocsr()
         self.checker = checker
         self.w_smooth = float(w_smooth)
         self.w_obs = float(w_obs)
@@ -431,7 +432,7 @@ def _check(
     bad: list[np.ndarray] = []
     for level in range(_REFINE_LEVELS + 1):
         reach = bound(sa, sb)
-        if ta is not None:
+        if ta is not None and tb is not None:
             reach = reach + v_obs * np.abs(tb - ta)
         fail = 0.5 * (da + db - reach) < R
         hard = fail & ((da < R) | (db < R))
@@ -447,14 +448,14 @@ def _check(
         sa, sb, da, db = sa[soft], sb[soft], da[soft], db[soft]
         sm = 0.5 * (sa + sb)
         tm = None
-        if ta is not None:
+        if ta is not None and tb is not None:
             ta, tb = ta[soft], tb[soft]
             tm = 0.5 * (ta + tb)
         dm = np.asarray(checker.distance(curve(sm), tm))
         evals += len(sm)
         sa, sb = np.concatenate([sa, sm]), np.concatenate([sm, sb])
         da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
-        if ta is not None:
+        if ta is not None and tb is not None and tm is not None:
             ta, tb = np.concatenate([ta, tm]), np.concatenate([tm, tb])
     out = np.sort(np.concatenate(bad)) if bad else np.zeros(0)
     return out, evals
