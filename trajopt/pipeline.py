@@ -53,6 +53,7 @@ is never ``ok``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -588,7 +589,7 @@ def _retime_stage(curve: Any, vehicle: Any, options: dict[str, Any]) -> RetimeSt
     from trajopt.core.trajectory import SampledTrajectory
 
     try:
-        from trajopt.timing import retime
+        from trajopt.timing import retime  # type: ignore[import-not-found,unused-ignore]
     except ImportError:
         return None
     t0 = time.perf_counter()
@@ -624,8 +625,6 @@ def _bounded_timings(
     conflicts with a mover; empty when there is no cruise speed below the
     speed limit or the retiming fails.
     """
-    import dataclasses
-
     v = scene.vehicle
     if v.cruise_speed is None or (v.max_speed is not None and v.cruise_speed >= v.max_speed):
         return []
@@ -667,17 +666,18 @@ def finish(
     from trajopt.certificate import default_spacing
     from trajopt.core.curve import BSplineCurve
 
-    base = {
-        "scene": scene.name,
-        "planner": planner,
-        "smoother": smoother,
-        "seed": int(seed),
-        "plan": planned.plan,
-        "prune": planned.prune,
-        "raw_waypoints": planned.raw,
-    }
+    base = PipelineResult(
+        scene=scene.name,
+        planner=planner,
+        smoother=smoother,
+        seed=int(seed),
+        status=planned.failed or Status.SOLVER_ERROR,
+        plan=planned.plan,
+        prune=planned.prune,
+        raw_waypoints=planned.raw,
+    )
     if planned.failed is not None or planned.pruned is None:
-        return PipelineResult(status=planned.failed or Status.SOLVER_ERROR, **base)
+        return base
     pruned = planned.pruned
     spacing = default_spacing(scene)
     smooth_st = retime_st = movers_st = None
@@ -716,7 +716,8 @@ def finish(
     cert_st = _certify_stage(scene, held, known)
     stages = [planned.plan.status, cert_st.status]
     stages += [st.status for st in (smooth_st, retime_st, movers_st) if st is not None]
-    return PipelineResult(
+    return dataclasses.replace(
+        base,
         status=Status.worst(*stages),
         smooth=smooth_st,
         retime=retime_st,
@@ -726,7 +727,6 @@ def finish(
         curve=curve,
         samples=samples,
         trajectory=traj,
-        **base,
     )
 
 

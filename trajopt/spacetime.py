@@ -440,9 +440,9 @@ def _screen(sc: _Screen, candidates: list[tuple[float, float]]) -> np.ndarray:
         allowance = 0.5 * (spacing + v_obs * k * dt)
         out[b0 : b0 + block] = d.min(axis=1) - radius - margin - allowance
     if w_max > 0.0:
-        for j, (w, _) in enumerate(candidates):
-            if w > 0.0:
-                idx = min(int(np.searchsorted(tw, w, side="right")), n_wait) - 1
+        for j, (wj, _) in enumerate(candidates):
+            if wj > 0.0:
+                idx = min(int(np.searchsorted(tw, wj, side="right")), n_wait) - 1
                 out[j] = min(
                     out[j], float(prefix[max(idx, 0)]), float(prefix[min(idx + 1, n_wait - 1)])
                 )
