@@ -34,6 +34,8 @@ _EXPORTS: dict[str, str] = {
     "certify": "trajopt.certificate",
     "smooth": "trajopt.smoothing.api",
     "SmoothResult": "trajopt.smoothing.result",
+    "retime": "trajopt.timing.api",
+    "TimedResult": "trajopt.timing.result",
     "Certificate": "trajopt.certificate",
 }
 
@@ -49,11 +51,13 @@ __all__ = [
     "SceneError",
     "SmoothResult",
     "Status",
+    "TimedResult",
     "TrajoptError",
     "Vehicle",
     "__version__",
     "certify",
     "load_scene",
+    "retime",
     "scene_from_dict",
     "smooth",
 ]
@@ -72,6 +76,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from trajopt.core.trajectory import SampledTrajectory
     from trajopt.smoothing.api import smooth
     from trajopt.smoothing.result import SmoothResult
+    from trajopt.timing.api import retime
+    from trajopt.timing.result import TimedResult
     from trajopt.world.collision import CollisionChecker
     from trajopt.world.scene import Scene, Vehicle, load_scene, scene_from_dict
 

@@ -1,0 +1,211 @@
+"""Path geometry for the retiming: arc length, unit tangent and curvature vector.
+
+The retiming parameterises the path by its arc length ``sigma`` (m), whatever
+the curve's own parameter ``s in [0, 1]`` does: with ``c_s = dc/ds`` and
+``c_ss = d^2c/ds^2``
+
+.. math:: \\sigma(s) = \\int_0^s |c_s|\\,ds, \\qquad
+          T = \\frac{c_s}{|c_s|} = \\frac{dc}{d\\sigma}, \\qquad
+          K = \\frac{d^2c}{d\\sigma^2} = \\frac{c_{ss} - (c_{ss}\\cdot T)\\,T}{|c_s|^2},
+
+``|T| = 1`` and ``K = kappa N`` orthogonal to it.  A point where ``c_s``
+vanishes (duplicate or near-coincident control points, a cusp) therefore has
+no special role: its speed ``|dc/dsigma|`` is 1 like everywhere else, only its
+curvature may be large -- and where ``kappa L > KAPPA_STOP`` (or ``|c_s| <=
+1e-9 max |c_s|``) the point is a *stop*: the vehicle passes it at rest.
+
+Arc length is integrated by Gauss-Legendre quadrature on a fine table of
+``check_factor`` sub-intervals per grid interval; the same table carries the
+between-grid-points check and seeds the inversion ``s(sigma)``
+(:meth:`PathTable.invert`, Newton steps on the quadrature, safeguarded by
+bisection).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+__all__ = ["KAPPA_STOP", "PathTable", "breakpoints", "frame", "piece_lengths"]
+
+#: Scaled curvature ``kappa L`` beyond which a point is a stop (passed at rest).
+KAPPA_STOP = 1e8
+#: ``|c_s| <= SPEED_FLOOR max |c_s|``: no tangent, a stop.
+SPEED_FLOOR = 1e-9
+#: Gauss-Legendre nodes per fine sub-interval.
+N_GAUSS = 4
+
+
+@lru_cache(maxsize=8)
+def _gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(n)
+    return (x + 1.0) / 2.0, w / 2.0  # on [0, 1]
+
+
+def breakpoints(curve: Any) -> np.ndarray:
+    """Parameters ``0 = b_0 < ... < b_n = 1`` of the curve's polynomial pieces.
+
+    A :class:`~trajopt.core.curve.BSplineCurve`: its distinct knots in the
+    domain, mapped to s; a :class:`~trajopt.core.curve.PiecewiseBezier`: its
+    breaks; any other object with ``__call__(s, order)``: 16 equal pieces.
+    """
+    kind = getattr(curve, "kind", None)
+    if kind == "bspline":
+        u0, u1 = curve.domain
+        t = np.unique(np.asarray(curve.knots, dtype=float))
+        t = t[(t > u0) & (t < u1)]
+        b = np.concatenate([[0.0], (t - u0) / (u1 - u0), [1.0]])
+    elif kind == "bezier":
+        b = np.asarray(curve.breaks, dtype=float)
+    else:
+        b = np.linspace(0.0, 1.0, 17)
+    b = np.unique(np.clip(b, 0.0, 1.0))
+    return b
+
+
+def arc_lengths(curve: Any, s0: np.ndarray, s1: np.ndarray, n: int = N_GAUSS) -> np.ndarray:
+    """``int_{s0}^{s1} |c_s| ds`` for every pair, n-point Gauss-Legendre (m), shape (m,)."""
+    x, w = _gauss(n)
+    s0 = np.asarray(s0, dtype=float)
+    h = np.asarray(s1, dtype=float) - s0
+    nodes = np.clip(s0[:, None] + h[:, None] * x[None, :], 0.0, 1.0)
+    sp = np.linalg.norm(curve(nodes.ravel(), 1), axis=1).reshape(nodes.shape)
+    return h * (sp @ w)
+
+
+def piece_lengths(curve: Any, b: np.ndarray) -> np.ndarray:
+    """Arc length (m) of every piece ``[b_i, b_{i+1}]``, 8-point Gauss on halves of it."""
+    mid = (b[:-1] + b[1:]) / 2.0
+    return arc_lengths(curve, b[:-1], mid, 8) + arc_lengths(curve, mid, b[1:], 8)
+
+
+def frame(
+    curve: Any, s: np.ndarray, length: float, *, speed_max: float | None = None, cap: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(|c_s|, T, K, kappa, stop)`` at the parameters ``s`` (unit tangent, curvature vector).
+
+    ``stop`` marks points without a tangent (``|c_s| <= SPEED_FLOOR speed_max``,
+    ``speed_max`` by default the largest ``|c_s|`` of the query) and, with
+    ``cap``, points with ``kappa L > KAPPA_STOP``.  At a stop ``K = 0`` and
+    ``kappa`` is ``inf`` (the vehicle must be at rest there; at rest only the
+    tangential acceleration remains and its direction does not change the
+    norm); ``T`` is the direction of ``c_ss`` (the one-sided tangent where
+    ``c_s`` vanishes), else of ``c_s``, else the first axis.
+    """
+    s = np.asarray(s, dtype=float)
+    cs = curve(s, 1)
+    css = curve(s, 2)
+    sp = np.linalg.norm(cs, axis=1)
+    top = float(sp.max()) if speed_max is None and sp.size else float(speed_max or 0.0)
+    good = sp > SPEED_FLOOR * top
+    safe = np.where(good, sp, 1.0)
+    T = cs / safe[:, None]
+    along = np.einsum("ij,ij->i", css, T)
+    K = (css - along[:, None] * T) / (safe**2)[:, None]
+    kappa = np.linalg.norm(K, axis=1)
+    stop = ~good
+    if cap:
+        stop |= kappa * length > KAPPA_STOP
+    if np.any(stop):
+        for src in (css, cs):
+            n = np.linalg.norm(src, axis=1)
+            fix = stop & (n > 0.0) & ~good
+            T[fix] = src[fix] / n[fix, None]
+            good = good | fix
+        dead = stop & ~good
+        T[dead] = 0.0
+        T[dead, 0] = 1.0
+        K[stop] = 0.0
+        kappa[stop] = np.inf
+    return sp, T, K, kappa, stop
+
+
+@dataclass
+class PathTable:
+    """Geometry on a grid in s and on ``check_factor`` times denser points.
+
+    Attributes
+    ----------
+    s, sigma : numpy.ndarray, shape (M,)
+        Fine parameters and their arc lengths (m), ``M = N F + 1`` for ``N``
+        grid intervals of ``F`` sub-intervals; grid point ``k`` is fine point
+        ``k F``.
+    speed_s : numpy.ndarray, shape (M,)
+        ``|c_s|`` (m per unit s).
+    T, K : numpy.ndarray, shape (M, d)
+        Unit tangent and curvature vector (1/m).
+    kappa : numpy.ndarray, shape (M,)
+    stop : numpy.ndarray of bool, shape (M,)
+    factor : int
+        ``F``.
+    """
+
+    curve: Any
+    s: np.ndarray
+    sigma: np.ndarray
+    speed_s: np.ndarray
+    T: np.ndarray
+    K: np.ndarray
+    kappa: np.ndarray
+    stop: np.ndarray
+    factor: int
+
+    @classmethod
+    def build(cls, curve: Any, grid: np.ndarray, factor: int, length: float) -> PathTable:
+        """The table of ``curve`` for grid parameters ``grid`` (increasing, from 0 to 1)."""
+        n = grid.shape[0] - 1
+        j = np.arange(factor) / factor
+        fine = (grid[:-1, None] + np.diff(grid)[:, None] * j[None, :]).ravel()
+        fine = np.append(fine, 1.0)
+        seg = arc_lengths(curve, fine[:-1], fine[1:])
+        sigma = np.concatenate([[0.0], np.cumsum(seg)])
+        sp, T, K, kappa, stop = frame(curve, fine, length)
+        assert sigma.shape[0] == n * factor + 1
+        return cls(curve, fine, sigma, sp, T, K, kappa, stop, factor)
+
+    @property
+    def grid_index(self) -> np.ndarray:
+        """Fine indices of the grid points."""
+        return np.arange(0, self.s.shape[0], self.factor)
+
+    def invert(self, sigma: np.ndarray, iters: int = 6) -> np.ndarray:
+        """Parameters ``s`` with ``sigma(s) = sigma`` (vectorised), shape like ``sigma``.
+
+        The fine table brackets every query; Newton steps on
+        ``sigma_j + int_{s_j}^{s} |c_s| - sigma`` (Gauss-Legendre) refine the
+        linear guess, a step leaving the bracket is replaced by bisection.
+        """
+        q = np.asarray(sigma, dtype=float)
+        tab_s, tab_sig = self.s, self.sigma
+        j = np.clip(np.searchsorted(tab_sig, q, side="right") - 1, 0, tab_s.shape[0] - 2)
+        lo, hi = tab_s[j], tab_s[j + 1]
+        sig0, sig1 = tab_sig[j], tab_sig[j + 1]
+        q = np.clip(q, sig0, sig1)
+        span = sig1 - sig0
+        w = np.where(span > 0.0, (q - sig0) / np.where(span > 0.0, span, 1.0), 0.0)
+        s = lo + w * (hi - lo)
+        a, b = lo.copy(), hi.copy()
+        live = span > 0.0
+        tol = 1e-14 * max(float(tab_sig[-1]), 1e-300)
+        for _ in range(iters):
+            if not np.any(live):
+                break
+            f = sig0 + arc_lengths(self.curve, lo, s) - q
+            a = np.where(live & (f < 0.0), s, a)
+            b = np.where(live & (f > 0.0), s, b)
+            d = np.linalg.norm(self.curve(s, 1), axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = np.where(d > 0.0, s - f / d, np.nan)
+            inside = np.isfinite(step) & (step >= a) & (step <= b)
+            s = np.where(live, np.where(inside, step, 0.5 * (a + b)), s)
+            live = live & (np.abs(f) > tol)
+        return s
+
+    def sigma_at(self, s: np.ndarray) -> np.ndarray:
+        """Arc length (m) at parameters ``s``: the fine table plus quadrature from its node below."""
+        s = np.asarray(s, dtype=float)
+        j = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, self.s.shape[0] - 2)
+        return self.sigma[j] + arc_lengths(self.curve, self.s[j], np.maximum(s, self.s[j]))

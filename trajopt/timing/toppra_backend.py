@@ -1,0 +1,213 @@
+"""The TOPPRA solve: toppra's controllable sets, then an exact greedy forward pass.
+
+toppra (Pham & Pham 2018) discretises the path at grid points ``s_0 < ... <
+s_N`` with ``x_i = sdot_i^2`` and a constant ``u_i = sddot`` on every interval,
+``x_{i+1} = x_i + 2 Delta_i u_i``.  Its backward pass computes the
+*controllable sets* ``K_i`` (the ``x_i`` from which ``x_N = x_end`` can be
+reached), each by two 2-variable LPs; the forward pass then picks, stage by
+stage, the largest ``x_{i+1}`` in ``K_{i+1}`` -- the time-optimal profile.
+
+The backward pass is toppra's (``ReachabilityAlgorithm.compute_controllable_sets``,
+the same two LPs per stage, written out here so that the seidel wrapper is
+built directly -- toppra's algorithm class probes every solver package with
+``importlib`` on each construction, about 1 ms) on a constraint that hands
+toppra precomputed arrays (:mod:`trajopt.timing.constraints`).  The forward pass uses the same
+toppra solver wrapper but keeps ``x_{i+1} = x_i + 2 Delta_i u_i`` exact:
+toppra's own forward pass shaves ``1e-4 x`` off every step, which changes the
+acceleration of the step by ``1e-4 x / (2 Delta)`` -- several percent on fine
+grids, more than the tolerance of the norm limits.  Only when an LP fails
+(numerically, the start of a stage just outside its feasible set) is
+``x_i`` lowered, by ``1e-9`` relative at first.
+
+toppra is imported here, inside the functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SolveOutcome", "solve_profile"]
+
+
+@dataclass
+class SolveOutcome:
+    """Result of one TOPPRA solve in scaled units.
+
+    ``status`` is ``"ok"``, ``"infeasible"`` or ``"solver_error"``; ``x``
+    (N + 1) and ``u`` (N) are set when ok; ``K`` the controllable sets
+    (N + 1, 2) when computed.
+    """
+
+    status: str
+    backend_status: str
+    message: str = ""
+    x: np.ndarray | None = None
+    u: np.ndarray | None = None
+    K: np.ndarray | None = None
+    index: int = -1
+
+
+class _StubPath:
+    """The least toppra needs of a path: its interval and dof (constraints carry the rest)."""
+
+    def __init__(self, gridpoints: np.ndarray, dof: int) -> None:
+        self.path_interval = np.array([gridpoints[0], gridpoints[-1]])
+        self.dof = dof
+        self.duration = float(gridpoints[-1] - gridpoints[0])
+
+
+def _constraint_class() -> type:
+    from toppra.constraint import LinearConstraint
+
+    class ArrayConstraint(LinearConstraint):  # type: ignore[misc]
+        """A canonical linear constraint whose arrays are given (no path evaluation)."""
+
+        def __init__(self, params: tuple[Any, ...], identical: bool, dof: int) -> None:
+            super().__init__()
+            self._params = params
+            self.identical = identical
+            self.dof = dof
+
+        def compute_constraint_params(self, path: Any, gridpoints: Any, *args: Any, **kw: Any):
+            return self._params
+
+    return ArrayConstraint
+
+
+_CLASS: list[type] = []
+
+
+def _solver_wrapper(cons: list[Any], grid: np.ndarray, solver: str) -> Any:
+    """toppra's solver wrapper for the constraints (``seidel`` built directly: no solver probing)."""
+    if solver == "seidel":
+        from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
+
+        return seidelWrapper(cons, _StubPath(grid, 1), grid, solve_lp1d=True)
+    from toppra.algorithm import TOPPRA
+
+    return TOPPRA(cons, _StubPath(grid, 1), gridpoints=grid, solver_wrapper=solver).solver_wrapper
+
+
+def _controllable_sets(sw: Any, n: int, x_end: float) -> np.ndarray:
+    """toppra's backward pass (``ReachabilityAlgorithm.compute_controllable_sets``).
+
+    ``K_N = {x_end}``; ``K_i = [min x, max x]`` over the stage-i feasible
+    ``(u, x)`` with ``x + 2 Delta_i u in K_{i+1}`` (two LPs, toppra's
+    objectives ``(+-1e-9, -+1)``); NaN from the first empty set on.
+    """
+    K = np.full((n + 1, 2), np.nan)
+    K[n] = x_end
+    up = np.array([1e-9, -1.0])
+    down = -up
+    sw.setup_solver()
+    try:
+        for i in range(n - 1, -1, -1):
+            hi = sw.solve_stagewise_optim(i, None, up, np.nan, np.nan, K[i + 1, 0], K[i + 1, 1])[1]
+            lo = sw.solve_stagewise_optim(i, None, down, np.nan, np.nan, K[i + 1, 0], K[i + 1, 1])[
+                1
+            ]
+            if not (np.isfinite(hi) and np.isfinite(lo)):
+                break
+            K[i, 0] = max(lo, 0.0)
+            K[i, 1] = hi
+    finally:
+        sw.close_solver()
+    return K
+
+
+def solve_profile(
+    grid: np.ndarray,
+    accel: tuple[np.ndarray, ...] | None,
+    xbound: np.ndarray,
+    x_start: float,
+    x_end: float,
+    *,
+    solver: str = "seidel",
+    interpolation: bool = True,
+) -> SolveOutcome:
+    """Solve the time-optimal profile on ``grid`` (scaled arc length) with toppra.
+
+    Parameters
+    ----------
+    grid : numpy.ndarray, shape (N + 1,)
+        Strictly increasing path positions.
+    accel : (a, b, c, F, g) or None
+        Collocation arrays of the acceleration constraint (``F``, ``g`` identical).
+    xbound : numpy.ndarray, shape (N + 1, 2)
+    x_start, x_end : float
+        Squared boundary speeds.
+    """
+    from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+
+    if not _CLASS:
+        _CLASS.append(_constraint_class())
+    cls = _CLASS[0]
+    n = grid.shape[0] - 1
+    cons = [cls((None, None, None, None, None, None, xbound), False, 1)]
+    if accel is not None:
+        a, b, c, F, g = accel
+        if interpolation:
+            a, b, c, F, g, _, _ = canlinear_colloc_to_interpolate(
+                a, b, c, F, g, None, None, grid, identical=True
+            )
+        cons.append(cls((a, b, c, F, g, None, None), True, 1))
+    try:
+        sw = _solver_wrapper(cons, grid, solver)
+        K = _controllable_sets(sw, n, x_end)
+    except Exception as exc:  # toppra raises assorted types on bad numerics
+        return SolveOutcome("solver_error", type(exc).__name__, f"toppra: {exc}")
+    bad = np.flatnonzero(~np.all(np.isfinite(K), axis=1))
+    if bad.size:
+        i = int(bad[-1])
+        return SolveOutcome(
+            "infeasible",
+            "FailUncontrollable",
+            "no speed profile reaches the end speed: the controllable set is empty "
+            f"at grid point {i} of {n}",
+            K=K,
+            index=i,
+        )
+    tol = 1e-9 * max(1.0, float(K[0, 1]))
+    if not (K[0, 0] - tol <= x_start <= K[0, 1] + tol):
+        return SolveOutcome(
+            "infeasible",
+            "FailUncontrollable",
+            f"the start speed is not controllable: sdot^2 = {x_start:.6g} outside "
+            f"[{K[0, 0]:.6g}, {K[0, 1]:.6g}] (scaled)",
+            K=K,
+            index=0,
+        )
+    deltas = np.diff(grid)
+    xs = np.empty(n + 1)
+    us = np.empty(n)
+    xs[0] = min(max(x_start, K[0, 0]), K[0, 1])
+    gvec = np.zeros(2)
+    gvec[1] = -1.0
+    sw.setup_solver()
+    try:
+        for i in range(n):
+            gvec[0] = -2.0 * deltas[i]
+            lo, hi = K[i + 1, 0], K[i + 1, 1]
+            res = sw.solve_stagewise_optim(i, None, gvec, xs[i], xs[i], lo, hi)
+            shave = 1e-9
+            while not np.isfinite(res[0]) and shave < 1e-3:
+                xs[i] = xs[i] * (1.0 - shave)
+                res = sw.solve_stagewise_optim(i, None, gvec, xs[i], xs[i], lo, hi)
+                shave *= 10.0
+            if not np.isfinite(res[0]):
+                return SolveOutcome(
+                    "solver_error",
+                    "ErrForwardPassFail",
+                    f"toppra's forward pass failed at grid point {i} of {n}",
+                    K=K,
+                    index=i,
+                )
+            x_next = min(max(xs[i] + 2.0 * deltas[i] * float(res[0]), lo), hi)
+            xs[i + 1] = max(x_next, 0.0)
+    finally:
+        sw.close_solver()
+    us[:] = (xs[1:] - xs[:-1]) / (2.0 * deltas)
+    return SolveOutcome("ok", "Ok", x=xs, u=us, K=K)
