@@ -11,7 +11,7 @@ import numpy as np
 from trajopt.core.errors import InvalidParameterError, format_value
 from trajopt.core.status import Status
 from trajopt.timing.constraints import stage_arrays
-from trajopt.timing.geometry import PathTable, breakpoints, piece_lengths
+from trajopt.timing.geometry import LiveCurve, PathTable, breakpoints, piece_lengths
 from trajopt.timing.options import RetimeOptions
 from trajopt.timing.result import TimedResult
 from trajopt.timing.toppra_backend import solve_profile
@@ -283,6 +283,12 @@ def retime(
             "not_solved",
             f"the curve has no length ({total:.3g} m): nothing to retime",
         )
+    live = lengths > 1e-12 * total
+    if not np.all(live):
+        # stationary pieces (coincident control points): cut out of the parameter
+        curve = LiveCurve(curve, b, live)
+        b = curve.breaks
+        lengths = lengths[live]
     s_fac = 1.0 - opts.safety
     v_lim = None if v_max is None else s_fac * v_max
     a_lim = None if a_max is None else s_fac * a_max
@@ -313,8 +319,10 @@ def retime(
         t0 = time.perf_counter()
         if rounds:
             table = PathTable.build(curve, grid, opts.check_factor, total)
-        merged = _merge_zero_intervals(grid, table, total)
-        if merged is not None:
+        for _ in range(4):
+            merged = _merge_zero_intervals(grid, table, total)
+            if merged is None:
+                break
             grid = merged
             table = PathTable.build(curve, grid, opts.check_factor, total)
         gi = table.grid_index

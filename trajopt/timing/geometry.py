@@ -8,7 +8,10 @@ the curve's own parameter ``s in [0, 1]`` does: with ``c_s = dc/ds`` and
           T = \\frac{c_s}{|c_s|} = \\frac{dc}{d\\sigma}, \\qquad
           K = \\frac{d^2c}{d\\sigma^2} = \\frac{c_{ss} - (c_{ss}\\cdot T)\\,T}{|c_s|^2},
 
-``|T| = 1`` and ``K = kappa N`` orthogonal to it.  A point where ``c_s``
+``|T| = 1`` and ``K = kappa N`` orthogonal to it.  A grid point whose
+tangent just before it differs from its own by more than ``CORNER_RAD`` is a
+corner (a polyline's vertex, a cusp): the curvature there is unbounded, the
+vehicle passes it at rest.  A point where ``c_s``
 vanishes (duplicate or near-coincident control points, a cusp) therefore has
 no special role: its speed ``|dc/dsigma|`` is 1 like everywhere else, only its
 curvature may be large -- and where ``kappa L > KAPPA_STOP`` (or ``|c_s| <=
@@ -23,18 +26,33 @@ bisection).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-__all__ = ["KAPPA_STOP", "PathTable", "breakpoints", "frame", "piece_lengths"]
+__all__ = [
+    "KAPPA_STOP",
+    "LiveCurve",
+    "PathTable",
+    "breakpoints",
+    "chord_tangents",
+    "frame",
+    "piece_lengths",
+]
 
 #: Scaled curvature ``kappa L`` beyond which a point is a stop (passed at rest).
 KAPPA_STOP = 1e8
 #: ``|c_s| <= SPEED_FLOOR max |c_s|``: no tangent, a stop.
 SPEED_FLOOR = 1e-9
+#: Angle (rad) between the one-sided tangents of a grid point that makes it a corner (a stop).
+CORNER_RAD = 1e-6
+#: Offset (fraction of the grid interval before) where the left tangent is taken.
+CORNER_STEP = 1e-7
+#: Parameter step of the chords that give one-sided tangents at stops.
+CHORD_STEP = 1e-4
 #: Gauss-Legendre nodes per fine sub-interval.
 N_GAUSS = 4
 
@@ -83,7 +101,13 @@ def piece_lengths(curve: Any, b: np.ndarray) -> np.ndarray:
 
 
 def frame(
-    curve: Any, s: np.ndarray, length: float, *, speed_max: float | None = None, cap: bool = True
+    curve: Any,
+    s: np.ndarray,
+    length: float,
+    *,
+    speed_max: float | None = None,
+    cap: bool = True,
+    chord: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(|c_s|, T, K, kappa, stop)`` at the parameters ``s`` (unit tangent, curvature vector).
 
@@ -92,8 +116,9 @@ def frame(
     ``cap``, points with ``kappa L > KAPPA_STOP``.  At a stop ``K = 0`` and
     ``kappa`` is ``inf`` (the vehicle must be at rest there; at rest only the
     tangential acceleration remains and its direction does not change the
-    norm); ``T`` is the direction of ``c_ss`` (the one-sided tangent where
-    ``c_s`` vanishes), else of ``c_s``, else the first axis.
+    norm); ``T`` is the direction of ``c_s``, or where ``c_s`` vanishes the
+    tangent after the point (before it at ``s = 1``) from a short chord
+    (:func:`chord_tangents`, ``chord=True``) or from ``+-c_ss``.
     """
     s = np.asarray(s, dtype=float)
     cs = curve(s, 1)
@@ -109,11 +134,18 @@ def frame(
     stop = ~good
     if cap:
         stop |= kappa * length > KAPPA_STOP
+    if np.any(stop) and chord:
+        tl, tr = chord_tangents(curve, s, np.zeros_like(s), np.ones_like(s))
+        T[stop & ~good] = np.where((s >= 1.0)[:, None], tl, tr)[stop & ~good]
+        good = good | stop
     if np.any(stop):
+        # where c_s vanishes, c_s ~ (s - s*) c_ss: the tangent after the point is
+        # +c_ss, before it -c_ss (used at s = 1, where only "before" exists)
+        side = np.where(s >= 1.0, -1.0, 1.0)
         for src in (css, cs):
             n = np.linalg.norm(src, axis=1)
             fix = stop & (n > 0.0) & ~good
-            T[fix] = src[fix] / n[fix, None]
+            T[fix] = side[fix, None] * src[fix] / n[fix, None]
             good = good | fix
         dead = stop & ~good
         T[dead] = 0.0
@@ -163,7 +195,18 @@ class PathTable:
         seg = arc_lengths(curve, fine[:-1], fine[1:])
         sigma = np.concatenate([[0.0], np.cumsum(seg)])
         sp, T, K, kappa, stop = frame(curve, fine, length)
-        assert sigma.shape[0] == n * factor + 1
+        # corners: a grid point whose tangent just before it differs from its own
+        # (a joint of the curve's pieces: a polyline's vertex, a C0 knot, a cusp)
+        if n > 0:
+            gi = np.arange(1, n) * factor
+            if gi.size:
+                before = fine[gi] - CORNER_STEP * (fine[gi] - fine[gi - factor])
+                left = frame(curve, before, length, speed_max=float(sp.max()), cap=False)[1]
+                cos = np.einsum("ij,ij->i", left, T[gi])
+                sharp = cos < math.cos(CORNER_RAD)
+                stop[gi[sharp]] = True
+                K[gi[sharp]] = 0.0
+                kappa[gi[sharp]] = np.inf
         return cls(curve, fine, sigma, sp, T, K, kappa, stop, factor)
 
     @property
@@ -171,14 +214,16 @@ class PathTable:
         """Fine indices of the grid points."""
         return np.arange(0, self.s.shape[0], self.factor)
 
-    def invert(self, sigma: np.ndarray, iters: int = 6) -> np.ndarray:
+    def invert(self, sigma: np.ndarray, iters: int = 60) -> np.ndarray:
         """Parameters ``s`` with ``sigma(s) = sigma`` (vectorised), shape like ``sigma``.
 
         The fine table brackets every query; Newton steps on
-        ``sigma_j + int_{s_j}^{s} |c_s| - sigma`` (Gauss-Legendre) refine the
-        linear guess, a step leaving the bracket is replaced by bisection.
+        ``f(s) = sigma_j + int_{s_j}^{s} |c_s| - sigma`` (Gauss-Legendre) refine the
+        linear guess while they stay inside the bracket and at least halve it,
+        bisection otherwise (so it converges even where ``|c_s|`` vanishes like
+        a power of ``s - s*``), until ``|f| <= 1e-14 L``.
         """
-        q = np.asarray(sigma, dtype=float)
+        q = np.array(sigma, dtype=float, ndmin=1)
         tab_s, tab_sig = self.s, self.sigma
         j = np.clip(np.searchsorted(tab_sig, q, side="right") - 1, 0, tab_s.shape[0] - 2)
         lo, hi = tab_s[j], tab_s[j + 1]
@@ -188,24 +233,121 @@ class PathTable:
         w = np.where(span > 0.0, (q - sig0) / np.where(span > 0.0, span, 1.0), 0.0)
         s = lo + w * (hi - lo)
         a, b = lo.copy(), hi.copy()
-        live = span > 0.0
         tol = 1e-14 * max(float(tab_sig[-1]), 1e-300)
+        live = np.flatnonzero(span > 0.0)
         for _ in range(iters):
-            if not np.any(live):
+            if live.size == 0:
                 break
-            f = sig0 + arc_lengths(self.curve, lo, s) - q
-            a = np.where(live & (f < 0.0), s, a)
-            b = np.where(live & (f > 0.0), s, b)
-            d = np.linalg.norm(self.curve(s, 1), axis=1)
+            sl = s[live]
+            f = sig0[live] + arc_lengths(self.curve, lo[live], sl) - q[live]
+            keep = np.abs(f) > tol
+            live, sl, f = live[keep], sl[keep], f[keep]
+            if live.size == 0:
+                break
+            a[live] = np.where(f < 0.0, sl, a[live])
+            b[live] = np.where(f > 0.0, sl, b[live])
+            d = np.linalg.norm(self.curve(sl, 1), axis=1)
             with np.errstate(divide="ignore", invalid="ignore"):
-                step = np.where(d > 0.0, s - f / d, np.nan)
-            inside = np.isfinite(step) & (step >= a) & (step <= b)
-            s = np.where(live, np.where(inside, step, 0.5 * (a + b)), s)
-            live = live & (np.abs(f) > tol)
-        return s
+                step = np.where(d > 0.0, sl - f / d, np.nan)
+            al, bl = a[live], b[live]
+            ok = (
+                np.isfinite(step)
+                & (step > al)
+                & (step < bl)
+                & (np.abs(step - sl) <= 0.5 * (bl - al))
+            )
+            s[live] = np.where(ok, step, 0.5 * (al + bl))
+            done = (bl - al) <= 4.0 * np.spacing(np.maximum(np.abs(bl), 1e-300))
+            live = live[~done]
+        return s.reshape(np.shape(sigma))
 
     def sigma_at(self, s: np.ndarray) -> np.ndarray:
         """Arc length (m) at parameters ``s``: the fine table plus quadrature from its node below."""
         s = np.asarray(s, dtype=float)
         j = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, self.s.shape[0] - 2)
         return self.sigma[j] + arc_lengths(self.curve, self.s[j], np.maximum(s, self.s[j]))
+
+
+def chord_tangents(
+    curve: Any, s: np.ndarray, left: np.ndarray, right: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided unit tangents at ``s`` from short chords towards ``left`` and ``right``.
+
+    ``T- = (c(s) - c(s - d-)) / |.|`` and ``T+ = (c(s + d+) - c(s)) / |.|`` with
+    ``d = min(CHORD_STEP, |s - neighbour|)`` in the curve's parameter: robust
+    where ``c_s`` (and ``c_ss``) vanish -- the chord then follows the first
+    derivative that does not, and even a triple point's ``|c(s + d) - c(s)| ~
+    d^3`` stays far above rounding -- and within ``O(d)`` of the tangent elsewhere.  A side
+    without a neighbour (``left == s`` or ``right == s``) takes the other side's.
+    """
+    s = np.asarray(s, dtype=float)
+    p = curve(s, 0)
+    scale = 1.0 + float(np.max(np.abs(p))) if p.size else 1.0
+    step = CHORD_STEP
+    tl = np.zeros_like(p)
+    tr = np.zeros_like(p)
+    for _ in range(5):  # a stationary stretch (coincident control points): longer chords
+        dl = np.clip(s - np.minimum(step, s - left), 0.0, 1.0)
+        dr = np.clip(s + np.minimum(step, right - s), 0.0, 1.0)
+        nl0 = np.linalg.norm(tl, axis=1)
+        nr0 = np.linalg.norm(tr, axis=1)
+        tiny = 1e-12 * scale
+        tl = np.where((nl0 > tiny)[:, None], tl, p - curve(dl, 0))
+        tr = np.where((nr0 > tiny)[:, None], tr, curve(dr, 0) - p)
+        if np.all(np.linalg.norm(tl, axis=1) > tiny) and np.all(np.linalg.norm(tr, axis=1) > tiny):
+            break
+        step *= 10.0
+    nl = np.linalg.norm(tl, axis=1)
+    nr = np.linalg.norm(tr, axis=1)
+    tl = np.where(nl[:, None] > 0.0, tl / np.where(nl > 0.0, nl, 1.0)[:, None], 0.0)
+    tr = np.where(nr[:, None] > 0.0, tr / np.where(nr > 0.0, nr, 1.0)[:, None], 0.0)
+    tl = np.where((nl > 0.0)[:, None], tl, tr)
+    tr = np.where((nr > 0.0)[:, None], tr, tl)
+    return tl, tr
+
+
+class LiveCurve:
+    """The curve with its stationary pieces cut out, over ``r in [0, 1]``.
+
+    A piece of zero length (four or more coincident control points of a cubic,
+    a duplicated Bezier segment) is a single point of the path but a whole
+    interval of ``s``; arc-length tables and grids are simpler without it.  The
+    live pieces ``[b_i, b_{i+1}]`` keep their order and are mapped linearly
+    onto consecutive intervals of ``r`` (widths proportional to theirs), so
+    positions are the curve's own and ``d^k c / dr^k = (ds/dr)^k d^k c / ds^k``
+    with ``ds/dr`` constant per piece.
+    """
+
+    kind = "bezier"  # for :func:`breakpoints`: its pieces are given by ``breaks``
+
+    def __init__(self, curve: Any, b: np.ndarray, live: np.ndarray) -> None:
+        self._curve = curve
+        s0, s1 = b[:-1][live], b[1:][live]
+        w = s1 - s0
+        r = np.concatenate([[0.0], np.cumsum(w)]) / float(w.sum())
+        r[-1] = 1.0
+        self._s0, self._r0 = s0, r[:-1]
+        self._scale = w / np.diff(r)  # ds/dr per live piece
+        self.breaks = r
+
+    @property
+    def base(self) -> Any:
+        """The original curve."""
+        return self._curve
+
+    def to_s(self, r: np.ndarray) -> np.ndarray:
+        """The original curve's parameters of ``r``."""
+        rr = np.clip(np.asarray(r, dtype=float), 0.0, 1.0)
+        i = np.clip(np.searchsorted(self.breaks, rr, side="right") - 1, 0, self._s0.shape[0] - 1)
+        return np.clip(self._s0[i] + (rr - self._r0[i]) * self._scale[i], 0.0, 1.0)
+
+    def __call__(self, r: Any, order: int = 0) -> np.ndarray:
+        rr = np.asarray(r, dtype=float)
+        scalar = rr.ndim == 0
+        rr = np.clip(np.atleast_1d(rr), 0.0, 1.0)
+        i = np.clip(np.searchsorted(self.breaks, rr, side="right") - 1, 0, self._s0.shape[0] - 1)
+        s = np.clip(self._s0[i] + (rr - self._r0[i]) * self._scale[i], 0.0, 1.0)
+        out = self._curve(s, order)
+        if order:
+            out = out * (self._scale[i] ** order)[:, None]
+        return out[0] if scalar else out

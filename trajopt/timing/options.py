@@ -41,10 +41,10 @@ class RetimeOptions:
     check_factor : int
         Density of the between-grid-points check (>= 2, default 10).
     points_per_piece : int
-        Initial grid intervals per polynomial piece of the curve (>= 1, default 6).
+        Initial grid intervals per polynomial piece of the curve (>= 1, default 2).
     min_points : int
         Initial grid intervals over the whole curve, distributed by arc
-        length (>= 2, default 48).
+        length (>= 2, default 100).
     max_points : int
         Cap on the grid intervals during refinement (default 4000).
     max_refine : int
@@ -94,8 +94,8 @@ class RetimeOptions:
     safety: float = 0.01
     grid_tol: float = 0.01
     check_factor: int = 10
-    points_per_piece: int = 6
-    min_points: int = 48
+    points_per_piece: int = 2
+    min_points: int = 100
     max_points: int = 4000
     max_refine: int = 8
     accel_model: str = "plane"

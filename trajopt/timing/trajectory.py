@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from trajopt.core.trajectory import SampledTrajectory
-from trajopt.timing.geometry import PathTable, frame
+from trajopt.timing.geometry import PathTable, chord_tangents, frame
 
 __all__ = ["TimedTrajectory", "hermite_figures", "hermite_pieces"]
 
@@ -86,8 +86,9 @@ class TimedTrajectory:
 
     @property
     def grid_s(self) -> np.ndarray:
-        """Curve parameters of the grid points, shape (N + 1,)."""
-        return self._s.copy()
+        """The curve's parameters ``s`` of the grid points, shape (N + 1,)."""
+        to_s = getattr(self._table.curve, "to_s", None)
+        return to_s(self._s) if to_s is not None else self._s.copy()
 
     @property
     def grid_sigma(self) -> np.ndarray:
@@ -123,8 +124,9 @@ class TimedTrajectory:
         tau = np.maximum(t - self._t[k], 0.0)
         off = self._sd[k] * tau + 0.5 * self._u[k] * tau * tau
         off = np.clip(off, 0.0, self._sigma[k + 1] - self._sigma[k])
-        xx = np.maximum(self._x[k] + 2.0 * self._u[k] * off, 0.0)
-        return k, self._sigma[k] + off, xx
+        # sdot = sdot_k + u tau (the same as x_k + 2 u off, better conditioned near rest)
+        sd = np.clip(self._sd[k] + self._u[k] * tau, 0.0, None)
+        return k, self._sigma[k] + off, sd * sd
 
     def __call__(self, t: Any, order: int = 0) -> np.ndarray:
         """Position (``order=0``, m), velocity (1, m/s) or acceleration (2, m/s^2) at ``t``.
@@ -230,9 +232,9 @@ class TimedTrajectory:
         tau = t - self._t[k]
         off = self._sd[k] * tau + 0.5 * self._u[k] * tau * tau
         off = np.clip(off, 0.0, self._sigma[k + 1] - self._sigma[k])
-        xx = np.maximum(self._x[k] + 2.0 * self._u[k] * off, 0.0)
-        xx[gidx] = self._x
-        sq = np.sqrt(xx)
+        sq = np.clip(self._sd[k] + self._u[k] * tau, 0.0, None)
+        sq[gidx] = self._sd
+        xx = sq * sq
         s = self._table.invert(self._sigma[k] + off)
         s[gidx] = self._s
         pos = self._table.curve(s, 0)
@@ -248,15 +250,12 @@ class TimedTrajectory:
         u_right = self._u[np.clip(g, 0, n - 1)]
         Tl = T[gidx].copy()
         Tr = T[gidx].copy()
-        sharp = stop[gidx]
+        sharp = stop[gidx] | self._table.stop[self._table.grid_index]
         if np.any(sharp):
             sg = self._s[sharp]
             left = self._s[np.maximum(g[sharp] - 1, 0)]
             right = self._s[np.minimum(g[sharp] + 1, n)]
-            for out, where in ((Tl, sg - 1e-7 * (sg - left)), (Tr, sg + 1e-7 * (right - sg))):
-                out[sharp] = frame(
-                    self._table.curve, where, self._length, speed_max=self._speed_max, cap=False
-                )[1]
+            Tl[sharp], Tr[sharp] = chord_tangents(self._table.curve, sg, left, right)
         acc[gidx] = 0.5 * (Tl * u_left[:, None] + Tr * u_right[:, None]) + K[gidx] * xx[gidx, None]
         keep = np.concatenate([[True], np.diff(t) > 1e-12 * max(self.duration, 1e-300)])
         if not keep[-1]:  # keep the end sample itself, drop its twin before it
