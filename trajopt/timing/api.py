@@ -423,6 +423,11 @@ def retime(
         )
     t0 = time.perf_counter()
     counts = np.full(traj.path_accel.shape[0], opts.samples_per_interval)
+    # rounding: a Hermite p'' carries ~ 6 * 64 ulp(|x|) / h^2 of position rounding;
+    # steps below h_floor would add more than 1e-3 a_max of it, so counts stop there
+    ulp = 64.0 * float(np.spacing(max(xmax, 1e-300)))
+    h_floor = math.sqrt(6.0 * ulp / (1e-3 * a_max)) if a_max is not None else 0.0
+    dt_grid = np.diff(traj.grid_times)
     while True:
         sampled, piece_k = traj._samples(counts)
         sp, ac, err = hermite_pieces(sampled)
@@ -435,7 +440,10 @@ def retime(
             bad_piece |= bad_sample[:-1] | bad_sample[1:]
         good = not np.any(bad_piece)
         grow = np.unique(piece_k[bad_piece])
-        grow = grow[counts[grow] < _MAX_SAMPLES_PER_INTERVAL]
+        grow = grow[
+            (counts[grow] < _MAX_SAMPLES_PER_INTERVAL)
+            & (dt_grid[grow] / counts[grow] > 2.0 * h_floor)
+        ]
         if good or grow.size == 0:
             break
         # the Hermite error shrinks like the square of the step: grow the counts so
