@@ -18,19 +18,23 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from test_retime import PRUNED, dense_polyline  # noqa: E402
+from test_retime import PRUNED, dense_polyline
 
-import trajopt  # noqa: E402
-from trajopt.core.curve import BSplineCurve  # noqa: E402
-from trajopt.scenes import load_builtin  # noqa: E402
+import trajopt
+from trajopt.core.curve import BSplineCurve
+from trajopt.scenes import load_builtin
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=30)
-    ap.add_argument("--points", type=int, default=17, help="polyline points -> about points + 3 control points")
+    ap.add_argument(
+        "--points", type=int, default=17, help="polyline points -> about points + 3 control points"
+    )
     args = ap.parse_args()
-    print("scene                 ctrl  grid  dur_s    cpu_ms  wall_ms  cpu_nosample_ms  geometry/solve/check/sample ms")
+    print(
+        "scene                 ctrl  grid  dur_s    cpu_ms  wall_ms  cpu_nosample_ms  geometry/solve/check/sample ms"
+    )
     for name in sorted(PRUNED):
         scene = load_builtin(name)
         curve = BSplineCurve(dense_polyline(PRUNED[name], args.points), degree=3)
