@@ -287,6 +287,7 @@ def _cases() -> dict[str, tuple[object, Vehicle, dict]]:
             [[30, 5], [40, 5], [40, 5], [50, 20]],  # a duplicated inner control point
         ]
     )
+    zig = np.array([[0, 0], [1, 1], [2, 0], [3, 1], [4, 0], [4.001, 0.001], [4.002, 0]], float) * 10
     return {
         "3d": (BSplineCurve(w3), v, {}),
         "2d": (BSplineCurve(w2), v, {}),
@@ -309,6 +310,9 @@ def _cases() -> dict[str, tuple[object, Vehicle, dict]]:
         "line-degree1": (BSplineCurve(np.array([[0.0, 0.0], [10.0, 5.0]]), degree=1), v, {}),
         "end-speeds": (BSplineCurve(_wiggle(3, scale=40.0)), v, {"v_start": 3.0, "v_end": 2.0}),
         "bezier-2d": (bez, v, {}),
+        "zigzag-degree1": (BSplineCurve(zig, degree=1), v, {}),
+        "zigzag-degree2": (BSplineCurve(zig, degree=2), v, {}),  # C1: curvature jumps at knots
+        "zigzag-degree3": (BSplineCurve(zig, degree=3), v, {}),
         "speed-only": (BSplineCurve(w3), Vehicle(max_speed=8.0), {}),
         "accel-only": (BSplineCurve(w3), Vehicle(max_accel=4.0), {}),
         "ball-model": (BSplineCurve(w3), v, {"accel_model": "ball"}),

@@ -164,6 +164,8 @@ def _check(
     xf[:, 0] = np.maximum(x[:-1], 0.0)
     stop = table.stop[idx]
     kap = np.where(stop, 0.0, table.kappa[idx] * scale_l)
+    kap[:, -1] = table.kappa_left[1:] * scale_l  # the interval's end: the left limit
+    stop[:, -1] = False  # (a stop there has x = 0 and K_left = 0)
     acc = np.sqrt(u[k] ** 2 + (kap * xf) ** 2)
     moving_stop = stop & (xf > 1e-12)
     spd = np.sqrt(xf)
@@ -325,13 +327,35 @@ def retime(
                 break
             grid = merged
             table = PathTable.build(curve, grid, opts.check_factor, total)
+        # two stops in a row: the vehicle must start and stop again between them,
+        # which one interval of constant acceleration cannot do -- halve it
+        for _ in range(8):
+            st = table.stop[table.grid_index]
+            pair = np.flatnonzero(st[:-1] & st[1:])
+            if pair.size == 0:
+                break
+            grid = _split(grid, table, pair, np.full(pair.size, 2))
+            table = PathTable.build(curve, grid, opts.check_factor, total)
         gi = table.grid_index
+        if np.any(table.stop[gi][:-1] & table.stop[gi][1:]):
+            k = int(np.flatnonzero(table.stop[gi][:-1] & table.stop[gi][1:])[0])
+            return done(
+                Status.SOLVER_ERROR,
+                "not_solved",
+                f"the path has no usable tangent or an unbounded curvature all along "
+                f"{table.sigma[gi[k]]:.6g} .. {table.sigma[gi[k + 1]]:.6g} m: no profile can move there",
+                grid_points=int(gi.shape[0]),
+                refinements=rounds,
+                info=info,
+            )
         sig = table.sigma[gi] / total
         accel, xbound = stage_arrays(
             table.T[gi],
             table.K[gi] * total,
             table.kappa[gi] * total,
             table.stop[gi],
+            table.K_left * total,
+            table.kappa_left * total,
             v_lim=None if v_lim is None else v_lim / vel_ref,
             a_lim=None if a_lim is None else a_lim / acc_ref,
             model=opts.accel_model,
@@ -410,7 +434,17 @@ def retime(
         grid = _split(grid, table, bad, parts)
         rounds += 1
 
-    traj = TimedTrajectory(table, out.x * vel_ref**2, out.u * acc_ref, total)
+    try:
+        traj = TimedTrajectory(table, out.x * vel_ref**2, out.u * acc_ref, total)
+    except ValueError as exc:  # a profile at rest at both ends of an interval
+        return done(
+            Status.SOLVER_ERROR,
+            out.backend_status,
+            f"the profile has no finite duration: {exc}",
+            grid_points=n_grid,
+            refinements=rounds,
+            info=info,
+        )
     if not opts.sample:
         return done(
             Status.OK,

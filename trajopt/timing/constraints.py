@@ -80,6 +80,8 @@ def stage_arrays(
     K: np.ndarray,
     kappa: np.ndarray,
     stop: np.ndarray,
+    K_left: np.ndarray,
+    kappa_left: np.ndarray,
     *,
     v_lim: float | None,
     a_lim: float | None,
@@ -97,14 +99,18 @@ def stage_arrays(
         ``|K|``.
     stop : numpy.ndarray of bool, shape (N + 1,)
         Points passed at rest (``x = 0``).
+    K_left, kappa_left : numpy.ndarray
+        Left limits of ``K`` and ``kappa`` (where the curvature jumps).
     v_lim, a_lim : float or None
         Limits in the scaled units; ``None`` = unconstrained.
 
     Returns
     -------
-    accel : (a, b, c, F, g) or None
+    accel : (a, b, b_left, F, g) or None
         toppra's canonical arrays of the acceleration constraint (``F`` (k, m)
-        and ``g`` (k,) identical at every point), ``None`` without ``a_lim``.
+        and ``g`` (k,) identical at every point, ``c = 0``) with ``b`` on the
+        right of every point and ``b_left`` on its left (the end of the interval
+        before it), ``None`` without ``a_lim``.
     xbound : numpy.ndarray, shape (N + 1, 2)
         Bounds on ``x``: ``[0, v_lim^2 / |T|^2]`` (``[0, 0]`` at stops).
     """
@@ -124,10 +130,12 @@ def stage_arrays(
         a[:, 0] = 1.0
         b = np.zeros((n, 2))
         b[:, 1] = np.where(stop, 0.0, kappa)  # a stop has x = 0: its curvature does not act
+        bl = np.zeros((n, 2))
+        bl[:, 1] = np.where(stop, 0.0, kappa_left)
     else:
         F, ratio = ball_directions(directions, T.shape[1])
         a = np.array(T, dtype=float)
         b = np.array(K, dtype=float)
-    c = np.zeros_like(a)
+        bl = np.array(K_left, dtype=float)
     g = np.full(F.shape[0], a_lim * ratio)
-    return (a, b, c, np.array(F), g), xbound
+    return (a, b, bl, np.array(F), g), xbound

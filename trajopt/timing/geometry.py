@@ -173,6 +173,10 @@ class PathTable:
     stop : numpy.ndarray of bool, shape (M,)
     factor : int
         ``F``.
+    K_left, kappa_left : numpy.ndarray, shape (N + 1, d) and (N + 1,)
+        Left limits of ``K`` and ``kappa`` at the grid points (the values above
+        are the right ones; they differ where the curvature jumps, at a joint
+        that is only C1); 0 at stops.
     """
 
     curve: Any
@@ -184,6 +188,8 @@ class PathTable:
     kappa: np.ndarray
     stop: np.ndarray
     factor: int
+    K_left: np.ndarray
+    kappa_left: np.ndarray
 
     @classmethod
     def build(cls, curve: Any, grid: np.ndarray, factor: int, length: float) -> PathTable:
@@ -195,19 +201,27 @@ class PathTable:
         seg = arc_lengths(curve, fine[:-1], fine[1:])
         sigma = np.concatenate([[0.0], np.cumsum(seg)])
         sp, T, K, kappa, stop = frame(curve, fine, length)
-        # corners: a grid point whose tangent just before it differs from its own
-        # (a joint of the curve's pieces: a polyline's vertex, a C0 knot, a cusp)
-        if n > 0:
-            gi = np.arange(1, n) * factor
-            if gi.size:
-                before = fine[gi] - CORNER_STEP * (fine[gi] - fine[gi - factor])
-                left = frame(curve, before, length, speed_max=float(sp.max()), cap=False)[1]
-                cos = np.einsum("ij,ij->i", left, T[gi])
-                sharp = cos < math.cos(CORNER_RAD)
-                stop[gi[sharp]] = True
-                K[gi[sharp]] = 0.0
-                kappa[gi[sharp]] = np.inf
-        return cls(curve, fine, sigma, sp, T, K, kappa, stop, factor)
+        # the left limits at the grid points (the curvature of a C1 joint jumps),
+        # and corners: a grid point whose tangent just before it differs from its
+        # own (a joint of the curve's pieces: a polyline's vertex, a C0 knot, a cusp)
+        all_g = np.arange(n + 1) * factor
+        K_left = K[all_g].copy()
+        kappa_left = kappa[all_g].copy()
+        gi = all_g[1:-1]
+        if gi.size:
+            before = fine[gi] - CORNER_STEP * (fine[gi] - fine[gi - factor])
+            _, Tl, Kl, kl, sl = frame(curve, before, length, speed_max=float(sp.max()), cap=False)
+            K_left[1:-1] = np.where(sl[:, None], 0.0, Kl)
+            kappa_left[1:-1] = np.where(sl, 0.0, kl)
+            cos = np.einsum("ij,ij->i", Tl, T[gi])
+            sharp = cos < math.cos(CORNER_RAD)
+            stop[gi[sharp]] = True
+            K[gi[sharp]] = 0.0
+            kappa[gi[sharp]] = np.inf
+        gstop = stop[all_g]
+        K_left[gstop] = 0.0
+        kappa_left[gstop] = 0.0
+        return cls(curve, fine, sigma, sp, T, K, kappa, stop, factor, K_left, kappa_left)
 
     @property
     def grid_index(self) -> np.ndarray:

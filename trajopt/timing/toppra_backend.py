@@ -80,6 +80,37 @@ def _constraint_class() -> type:
 _CLASS: list[type] = []
 
 
+def _interpolation(
+    a: np.ndarray,
+    b: np.ndarray,
+    b_left: np.ndarray,
+    F: np.ndarray,
+    g: np.ndarray,
+    deltas: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """toppra's interpolation scheme (``canlinear_colloc_to_interpolate``) with one-sided limits.
+
+    Stage ``i`` constrains ``(u_i, x_i)`` at point ``i`` (its right-hand
+    coefficients) and ``(u_i, x_i + 2 Delta_i u_i)`` at point ``i + 1`` with the
+    *left*-hand coefficients there (toppra uses the point's one value), so a
+    curvature that jumps at a joint is met on both sides.  ``F``, ``g`` identical.
+    """
+    n1, d = a.shape
+    m = F.shape[0]
+    a2 = np.zeros((n1, 2 * d))
+    b2 = np.zeros((n1, 2 * d))
+    a2[:, :d] = a
+    b2[:, :d] = b
+    a2[:-1, d:] = a[1:] + 2.0 * deltas[:, None] * b_left[1:]
+    b2[:-1, d:] = b_left[1:]
+    a2[-1, d:] = a2[-1, :d]
+    b2[-1, d:] = b2[-1, :d]
+    F2 = np.zeros((2 * m, 2 * d))
+    F2[:m, :d] = F
+    F2[m:, d:] = F
+    return a2, b2, F2, np.concatenate([g, g])
+
+
 def _solver_wrapper(cons: list[Any], grid: np.ndarray, solver: str) -> Any:
     """toppra's solver wrapper for the constraints (``seidel`` built directly: no solver probing)."""
     if solver == "seidel":
@@ -140,20 +171,16 @@ def solve_profile(
     x_start, x_end : float
         Squared boundary speeds.
     """
-    from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
-
     if not _CLASS:
         _CLASS.append(_constraint_class())
     cls = _CLASS[0]
     n = grid.shape[0] - 1
     cons = [cls((None, None, None, None, None, None, xbound), False, 1)]
     if accel is not None:
-        a, b, c, F, g = accel
+        a, b, bl, F, g = accel
         if interpolation:
-            a, b, c, F, g, _, _ = canlinear_colloc_to_interpolate(
-                a, b, c, F, g, None, None, grid, identical=True
-            )
-        cons.append(cls((a, b, c, F, g, None, None), True, 1))
+            a, b, F, g = _interpolation(a, b, bl, F, g, np.diff(grid))
+        cons.append(cls((a, b, np.zeros_like(a), F, g, None, None), True, 1))
     try:
         sw = _solver_wrapper(cons, grid, solver)
         K = _controllable_sets(sw, n, x_end)

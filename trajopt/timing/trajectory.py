@@ -256,7 +256,11 @@ class TimedTrajectory:
             left = self._s[np.maximum(g[sharp] - 1, 0)]
             right = self._s[np.minimum(g[sharp] + 1, n)]
             Tl[sharp], Tr[sharp] = chord_tangents(self._table.curve, sg, left, right)
-        acc[gidx] = 0.5 * (Tl * u_left[:, None] + Tr * u_right[:, None]) + K[gidx] * xx[gidx, None]
+        Kl = self._table.K_left
+        acc[gidx] = (
+            0.5 * (Tl * u_left[:, None] + Tr * u_right[:, None])
+            + 0.5 * (Kl + K[gidx]) * xx[gidx, None]
+        )
         keep = np.concatenate([[True], np.diff(t) > 1e-12 * max(self.duration, 1e-300)])
         if not keep[-1]:  # keep the end sample itself, drop its twin before it
             keep[-1] = True
