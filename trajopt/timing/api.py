@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -37,7 +38,7 @@ def _limit(vehicle: Any, name: str) -> float | None:
     v = getattr(vehicle, name)
     if v is None:
         return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+    if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) or v <= 0:
         raise InvalidParameterError(
             f"retime: vehicle.{name}: must be > 0 or null, got {format_value(v)}"
         )
@@ -45,7 +46,7 @@ def _limit(vehicle: Any, name: str) -> float | None:
 
 
 def _speed_arg(name: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+    if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) or v < 0:
         raise InvalidParameterError(
             f"retime.{name}: must be a finite speed >= 0 (m/s), got {format_value(v)}"
         )

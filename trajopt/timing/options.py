@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from numbers import Integral, Real
 from typing import Any
 
 from trajopt.core.errors import InvalidParameterError, format_value
@@ -111,7 +112,7 @@ class RetimeOptions:
     def __post_init__(self) -> None:
         def num(name: str, lo: float, hi: float, lo_open: bool = False) -> None:
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v):
                 raise _bad(name, "must be a finite number", v)
             if (v <= lo if lo_open else v < lo) or v >= hi:
                 left = "(" if lo_open else "["
@@ -120,7 +121,7 @@ class RetimeOptions:
 
         def integer(name: str, lo: int) -> None:
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            if isinstance(v, bool) or not isinstance(v, Integral) or v < lo:
                 raise _bad(name, f"must be an integer >= {lo}", v)
 
         num("safety", 0.0, 0.5)
