@@ -56,17 +56,12 @@ def _speed_arg(name: str, v: Any) -> float:
 def _initial_grid(
     b: np.ndarray, lengths: np.ndarray, total: float, opts: RetimeOptions
 ) -> np.ndarray:
-    """Grid in s: per live piece ``max(points_per_piece, ceil(min_points L_i / L))`` equal steps."""
-    parts = []
-    live = lengths > 1e-12 * total
-    for i in range(lengths.shape[0]):
-        if not live[i]:
-            parts.append(b[i : i + 1])
-            continue
-        n = max(opts.points_per_piece, math.ceil(opts.min_points * lengths[i] / total))
-        parts.append(b[i] + (b[i + 1] - b[i]) * np.arange(n) / n)
-    parts.append(np.array([1.0]))
-    return np.unique(np.concatenate(parts))
+    """Grid in s: per piece ``max(points_per_piece, ceil(min_points L_i / L))`` equal steps."""
+    n = np.maximum(opts.points_per_piece, np.ceil(opts.min_points * lengths / total)).astype(int)
+    piece = np.repeat(np.arange(lengths.shape[0]), n)
+    j = np.arange(piece.shape[0]) - np.repeat(np.cumsum(n) - n, n)
+    grid = b[piece] + (b[piece + 1] - b[piece]) * j / n[piece]
+    return np.unique(np.append(grid, 1.0))
 
 
 def _merge_zero_intervals(grid: np.ndarray, table: PathTable, total: float) -> np.ndarray | None:

@@ -127,19 +127,25 @@ def _controllable_sets(sw: Any, n: int, x_end: float) -> np.ndarray:
 
     ``K_N = {x_end}``; ``K_i = [min x, max x]`` over the stage-i feasible
     ``(u, x)`` with ``x + 2 Delta_i u in K_{i+1}`` (two LPs, toppra's
-    objectives ``(+-1e-9, -+1)``); NaN from the first empty set on.
+    objectives ``(+-1e-9, -+1)``; with ``x_end = 0`` the minimum is 0 at every
+    stage -- rest is feasible -- and only the upper LP runs); NaN from the
+    first empty set on.
     """
     K = np.full((n + 1, 2), np.nan)
     K[n] = x_end
     up = np.array([1e-9, -1.0])
     down = -up
+    # with x_end = 0, rest (u = 0, x = 0) is feasible at every stage, so every
+    # K_i is [0, max]: the lower LP is skipped (a third of the LP calls)
+    rest = x_end == 0.0
+    solve = sw.solve_stagewise_optim
+    nan = np.nan
     sw.setup_solver()
     try:
         for i in range(n - 1, -1, -1):
-            hi = sw.solve_stagewise_optim(i, None, up, np.nan, np.nan, K[i + 1, 0], K[i + 1, 1])[1]
-            lo = sw.solve_stagewise_optim(i, None, down, np.nan, np.nan, K[i + 1, 0], K[i + 1, 1])[
-                1
-            ]
+            k0, k1 = K[i + 1, 0], K[i + 1, 1]
+            hi = solve(i, None, up, nan, nan, k0, k1)[1]
+            lo = 0.0 if rest else solve(i, None, down, nan, nan, k0, k1)[1]
             if not (np.isfinite(hi) and np.isfinite(lo)):
                 break
             K[i, 0] = max(lo, 0.0)
