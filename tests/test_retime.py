@@ -531,3 +531,28 @@ def test_invariants(pts, v_max: float, a_max: float, flat: bool) -> None:
     # faster vehicles are never slower
     faster = trajopt.retime(curve, Vehicle(max_speed=2 * v_max, max_accel=2 * a_max), sample=False)
     assert faster.ok and faster.duration_s <= tr.duration * (1 + 1e-9)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    v_start=st.floats(0.0, 12.0),
+    v_end=st.floats(0.0, 12.0),
+    scale=st.sampled_from([1.0, 20.0]),
+)
+def test_boundary_speeds_are_met_or_infeasible(v_start: float, v_end: float, scale: float) -> None:
+    curve = BSplineCurve(_wiggle(3, scale=scale))
+    vehicle = Vehicle(max_speed=8.0, max_accel=4.0)
+    res = trajopt.retime(curve, vehicle, v_start=v_start, v_end=v_end)
+    assert res.status in (Status.OK, Status.INFEASIBLE), res.message
+    json.dumps(res.to_stage_dict())
+    if res.status is Status.INFEASIBLE:
+        assert res.trajectory is None and ("v_start" in res.message or "v_end" in res.message)
+        # above the limit, or the fastest profile from v_start cannot end at v_end
+        # (or vice versa): then a rest-to-rest retiming still works
+        assert trajopt.retime(curve, vehicle, sample=False).ok
+        return
+    tr = res.trajectory
+    assert np.linalg.norm(tr(0.0, 1)) == pytest.approx(v_start, abs=1e-9, rel=1e-6)
+    assert np.linalg.norm(tr(tr.duration, 1)) == pytest.approx(v_end, abs=1e-9, rel=1e-6)
+    cert = trajopt.certify(res.sampled, free_scene(3, {"max_speed": 8.0, "max_accel": 4.0}))
+    assert timing_violations(cert) == []
