@@ -556,3 +556,31 @@ def test_boundary_speeds_are_met_or_infeasible(v_start: float, v_end: float, sca
     assert np.linalg.norm(tr(tr.duration, 1)) == pytest.approx(v_end, abs=1e-9, rel=1e-6)
     cert = trajopt.certify(res.sampled, free_scene(3, {"max_speed": 8.0, "max_accel": 4.0}))
     assert timing_violations(cert) == []
+
+
+def test_speed_cap_slows_the_vehicle_where_asked() -> None:
+    curve = polyline_curve(PRUNED["paper001-2d-simple"])
+    vehicle = Vehicle(max_speed=8.0, max_accel=6.0)
+
+    def cap(s: np.ndarray) -> np.ndarray:
+        return np.where((s > 0.4) & (s < 0.6), 2.0, np.inf)
+
+    free = trajopt.retime(curve, vehicle)
+    slow = trajopt.retime(curve, vehicle, speed_cap=cap)
+    assert free.ok and slow.ok, slow.message
+    assert slow.duration_s > free.duration_s
+    tr = slow.trajectory
+    t = np.linspace(0.0, tr.duration, 20_001)
+    v = np.linalg.norm(tr(t, 1), axis=1)
+    # where the vehicle is inside the capped stretch (by arc length of the grid)
+    s_of_t = np.interp(t, tr.grid_times, tr.grid_s)
+    inside = (s_of_t > 0.41) & (s_of_t < 0.59)
+    assert inside.any() and v[inside].max() <= 2.0 * 1.01
+    assert v.max() <= 8.0 * 1.01
+    cert = trajopt.certify(slow.sampled, load_builtin("paper001-2d-simple"))
+    assert timing_violations(cert) == []
+    # a cap below the start speed is infeasible, a bad cap is misuse
+    res = trajopt.retime(curve, vehicle, v_start=3.0, speed_cap=lambda s: np.full_like(s, 2.0))
+    assert res.status is Status.INFEASIBLE and "speed_cap" in res.message
+    with pytest.raises(InvalidParameterError, match="speed_cap"):
+        trajopt.retime(curve, vehicle, speed_cap=lambda s: -np.ones_like(s))

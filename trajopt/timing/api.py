@@ -138,7 +138,7 @@ def _check(
     table: PathTable,
     x: np.ndarray,
     u: np.ndarray,
-    v_lim: float | None,
+    v_lim: float | np.ndarray | None,
     a_lim: float | None,
     scale_l: float,
 ) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -147,7 +147,8 @@ def _check(
     At the ``F + 1`` fine points of every interval (both ends included)
     ``x = x_k + 2 u_k (sigma - sigma_k)`` and ``|a|^2 = u_k^2 + (kappa x)^2``
     (``T`` and ``K`` are orthogonal); a stop between grid points needs
-    ``x = 0``.  Scaled units (``scale_l`` turns curvature 1/m into 1/L).
+    ``x = 0``.  ``v_lim`` is a number or one limit per fine point (a speed
+    cap).  Scaled units (``scale_l`` turns curvature 1/m into 1/L).
     """
     F = table.factor
     n = u.shape[0]
@@ -167,7 +168,12 @@ def _check(
     spd = np.sqrt(xf)
     ratio = np.zeros_like(xf)
     if v_lim is not None:
-        ratio = np.maximum(ratio, spd / v_lim)
+        lim = v_lim[idx] if isinstance(v_lim, np.ndarray) else np.full_like(spd, v_lim)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(
+                lim > 0.0, spd / np.where(lim > 0.0, lim, 1.0), np.where(spd > 1e-6, np.inf, 0.0)
+            )
+        ratio = np.maximum(ratio, r)
     if a_lim is not None:
         ratio = np.maximum(ratio, acc / a_lim)
         ratio = np.where(moving_stop, np.inf, ratio)
@@ -179,6 +185,19 @@ def _check(
         float(spd.max()),
         float(np.where(moving_stop, np.inf, acc).max()),
     )
+
+
+def _caps(opts: RetimeOptions, curve: Any, s: np.ndarray) -> np.ndarray:
+    """``opts.speed_cap`` at the curve parameters ``s`` (m/s), validated."""
+    to_s = getattr(curve, "to_s", None)
+    s_orig = to_s(s) if to_s is not None else s
+    cap = np.asarray(opts.speed_cap(s_orig), dtype=float)  # type: ignore[misc]
+    if cap.shape != s.shape or np.any(np.isnan(cap)) or np.any(cap < 0.0):
+        raise InvalidParameterError(
+            f"retime.speed_cap: must return one speed >= 0 (m/s, inf = none) per parameter, "
+            f"got shape {cap.shape}"
+        )
+    return cap
 
 
 def retime(
@@ -305,6 +324,16 @@ def retime(
     }
     if note:
         info["note"] = note
+    if opts.speed_cap is not None:
+        ends = _caps(opts, curve, np.array([0.0, 1.0]))
+        for name, v, cap in (("v_start", v0, ends[0]), ("v_end", v1, ends[1])):
+            if v > cap * (1.0 + 1e-12):
+                return done(
+                    Status.INFEASIBLE,
+                    "not_solved",
+                    f"{name} = {v:.6g} m/s exceeds speed_cap {cap:.6g} m/s there",
+                )
+        info["speed_cap"] = True
     rounds = 0
     t0 = time.perf_counter()
     table = PathTable.build(curve, grid, opts.check_factor, total)
@@ -358,6 +387,11 @@ def retime(
             faces=opts.faces,
             directions=opts.directions,
         )
+        v_check: float | np.ndarray | None = None if v_lim is None else v_lim / vel_ref
+        if opts.speed_cap is not None:
+            cap = s_fac * _caps(opts, curve, table.s) / vel_ref
+            v_check = cap if v_check is None else np.minimum(cap, v_check)
+            xbound[:, 1] = np.minimum(xbound[:, 1], cap[gi] ** 2)
         x0, x1 = (v0 / vel_ref) ** 2, (v1 / vel_ref) ** 2
         if not table.stop[gi[0]]:
             xbound[0, 1] = max(xbound[0, 1], x0)
@@ -399,7 +433,7 @@ def retime(
             table,
             out.x,
             out.u,
-            None if v_lim is None else v_lim / vel_ref,
+            v_check,
             None if a_lim is None else a_lim / acc_ref,
             total,
         )

@@ -86,6 +86,12 @@ class RetimeOptions:
         Pre-refinement: largest heading change ``int kappa dsigma`` of one
         grid interval (rad, default 0.1); the discretisation error of TOPPRA
         and of the Hermite samples grows with it.
+    speed_cap : callable or None
+        An extra speed limit along the path, ``speed_cap(s) -> m/s`` for an
+        array of the curve's parameters (``inf`` = none, 0 = stop there), held
+        like ``max_speed``: ``(1 - safety) speed_cap`` at the grid points, within
+        ``grid_tol`` of it between them -- for example to slow down or stop
+        before a region a moving obstacle occupies (default None).
     sample : bool
         Build the result-file samples (:attr:`TimedResult.sampled`) and check
         their Hermite cubics (default True).  False skips it: the status then
@@ -107,6 +113,7 @@ class RetimeOptions:
     samples_per_interval: int = 2
     pre_refine: bool = True
     max_turn: float = 0.1
+    speed_cap: Any = None
     sample: bool = True
 
     def __post_init__(self) -> None:
@@ -138,6 +145,8 @@ class RetimeOptions:
         for flag in ("pre_refine", "sample"):
             if not isinstance(getattr(self, flag), bool):
                 raise _bad(flag, "must be true or false", getattr(self, flag))
+        if self.speed_cap is not None and not callable(self.speed_cap):
+            raise _bad("speed_cap", "must be a callable s -> speed (m/s) or None", self.speed_cap)
         if self.max_points < self.min_points:
             raise _bad("max_points", f"must be >= min_points = {self.min_points}", self.max_points)
         if self.accel_model not in ACCEL_MODELS:
