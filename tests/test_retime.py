@@ -307,6 +307,11 @@ def _cases() -> dict[str, tuple[object, Vehicle, dict]]:
             {},
         ),
         "back-and-forth": (BSplineCurve(seg, degree=1), v, {}),
+        "mid-span-reversal": (
+            BSplineCurve(np.array([[0, 0, 0], [0, 0, 0], [0, 0, 10.0], [0, 0, 0]])),
+            v,
+            {},
+        ),
         "line-degree1": (BSplineCurve(np.array([[0.0, 0.0], [10.0, 5.0]]), degree=1), v, {}),
         "end-speeds": (BSplineCurve(_wiggle(3, scale=40.0)), v, {"v_start": 3.0, "v_end": 2.0}),
         "bezier-2d": (bez, v, {}),
@@ -356,8 +361,9 @@ def test_robustness_suite(case: str) -> None:
     [
         BSplineCurve(_wiggle(3, n=200)),  # 200 noisy control points: radii down to mm
         BSplineCurve(1e3 + 1e-4 * _wiggle(3) / 30.0),  # 0.1 mm at 1 km: rounding-bound samples
+        BSplineCurve(np.array([[0, 0, 1], [14, 0, 0], [-1, 0, 0], [0, 0, 0]], float)),  # near-cusp
     ],
-    ids=["kinky", "sub-mm-at-km"],
+    ids=["kinky", "sub-mm-at-km", "near-cusp"],
 )
 def test_hopeless_inputs_give_a_status_never_nan(curve) -> None:
     res = trajopt.retime(curve, Vehicle(max_speed=8.0, max_accel=4.0), max_points=2000)
@@ -499,7 +505,9 @@ points = st.integers(min_value=4, max_value=9).flatmap(
 )
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(
     pts=points,
     v_max=st.floats(1.0, 30.0),
@@ -515,6 +523,13 @@ def test_invariants(pts, v_max: float, a_max: float, flat: bool) -> None:
     res = trajopt.retime(curve, vehicle)
     if res.status is Status.INVALID_INPUT:  # all points equal
         assert np.ptp(P, axis=0).max() == 0.0
+        return
+    sp = np.linalg.norm(curve(np.linspace(0.0, 1.0, 20_001), 1), axis=1)
+    if res.status is Status.SOLVER_ERROR:
+        # only a near-cusp (|c_s| dips to ~1e-4 of its peak without vanishing:
+        # turn radii of micrometres) may end here, with the figures, never NaN
+        assert res.trajectory is None and res.message
+        assert sp.min() <= 1e-3 * sp.max(), res.message
         return
     assert res.status is Status.OK, res.message
     tr = res.trajectory
@@ -533,7 +548,9 @@ def test_invariants(pts, v_max: float, a_max: float, flat: bool) -> None:
     assert faster.ok and faster.duration_s <= tr.duration * (1 + 1e-9)
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=10, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(
     v_start=st.floats(0.0, 12.0),
     v_end=st.floats(0.0, 12.0),

@@ -124,6 +124,44 @@ def _pre_refine(
     return _split(grid, table, bad, parts)
 
 
+def _hidden_cusps(curve: Any, table: PathTable) -> np.ndarray:
+    """Parameters of cusps between fine points: where the tangent turns back without curvature.
+
+    A reversal inside a piece (``c_s`` vanishes between two fine points, the
+    direction flips) carries no curvature in arc length -- it is a corner the
+    check cannot see.  Where consecutive fine tangents differ by more than 0.5
+    rad and by more than three times ``int kappa dsigma`` between them, the
+    minimiser of ``|c_s|^2`` in that sub-interval (golden section) is returned,
+    to become a grid point (and there a stop).
+    """
+    T = table.T
+    cos = np.einsum("ij,ij->i", T[:-1], T[1:])
+    ang = np.arccos(np.clip(cos, -1.0, 1.0))
+    kf = np.where(table.stop, 0.0, table.kappa)
+    turn = 0.5 * (kf[1:] + kf[:-1]) * np.diff(table.sigma)
+    j = np.flatnonzero((ang > 0.5) & (ang > 3.0 * turn) & ~table.stop[:-1] & ~table.stop[1:])
+    if j.size == 0:
+        return j.astype(float)
+    a, b = table.s[j].copy(), table.s[j + 1].copy()
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+
+    def f(x: np.ndarray) -> np.ndarray:
+        d = curve(x, 1)
+        return np.einsum("ij,ij->i", d, d)
+
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(60):
+        left = fc < fd
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        c_new = b - g * (b - a)
+        d_new = a + g * (b - a)
+        c, d = np.where(left, c_new, d), np.where(left, c, d_new)
+        fc, fd = np.where(left, f(c_new), fd), np.where(left, fc, f(d_new))
+    return 0.5 * (a + b)
+
+
 def _split(grid: np.ndarray, table: PathTable, bad: np.ndarray, parts: np.ndarray) -> np.ndarray:
     """``grid`` with interval ``bad[i]`` cut into ``parts[i]`` near-equal parts at fine points."""
     F = table.factor
@@ -159,7 +197,9 @@ def _check(
     xf = np.maximum(x[k] + 2.0 * u[k] * off, 0.0)
     xf[:, -1] = np.maximum(x[1:], 0.0)
     xf[:, 0] = np.maximum(x[:-1], 0.0)
-    stop = table.stop[idx]
+    # a stop without a tangent (kappa = inf) needs x = 0; one of capped
+    # curvature is measured with its curvature
+    stop = table.stop[idx] & ~np.isfinite(table.kappa[idx])
     kap = np.where(stop, 0.0, table.kappa[idx] * scale_l)
     kap[:, -1] = table.kappa_left[1:] * scale_l  # the interval's end: the left limit
     stop[:, -1] = False  # (a stop there has x = 0 and K_left = 0)
@@ -352,14 +392,29 @@ def retime(
                 break
             grid = merged
             table = PathTable.build(curve, grid, opts.check_factor, total)
+        cusps = _hidden_cusps(curve, table)
+        if cusps.size and rounds < opts.max_refine:
+            grid = np.unique(np.concatenate([grid, cusps]))
+            table = PathTable.build(curve, grid, opts.check_factor, total)
         # two stops in a row: the vehicle must start and stop again between them,
         # which one interval of constant acceleration cannot do -- halve it
+        # (two stops closer than 1e-9 L are one: the later is dropped)
         for _ in range(8):
-            st = table.stop[table.grid_index]
+            gi = table.grid_index
+            st = table.stop[gi]
             pair = np.flatnonzero(st[:-1] & st[1:])
             if pair.size == 0:
                 break
-            grid = _split(grid, table, pair, np.full(pair.size, 2))
+            close = np.diff(table.sigma[gi])[pair] <= 1e-9 * total
+            if np.any(close):
+                drop = np.minimum(pair[close] + 1, grid.shape[0] - 1)
+                drop = np.where(drop == grid.shape[0] - 1, drop - 1, drop)
+                keep = np.ones(grid.shape[0], dtype=bool)
+                keep[drop] = False
+                keep[0] = keep[-1] = True
+                grid = grid[keep]
+            else:
+                grid = _split(grid, table, pair, np.full(pair.size, 2))
             table = PathTable.build(curve, grid, opts.check_factor, total)
         gi = table.grid_index
         if np.any(table.stop[gi][:-1] & table.stop[gi][1:]):

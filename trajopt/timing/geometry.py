@@ -114,7 +114,8 @@ def frame(
     ``stop`` marks points without a tangent (``|c_s| <= SPEED_FLOOR speed_max``,
     ``speed_max`` by default the largest ``|c_s|`` of the query) and, with
     ``cap``, points with ``kappa L > KAPPA_STOP``.  At a stop ``K = 0`` and
-    ``kappa`` is ``inf`` (the vehicle must be at rest there; at rest only the
+    ``kappa`` is ``inf`` without a tangent, its value otherwise (the vehicle is
+    at rest at a stop grid point; at rest only the
     tangential acceleration remains and its direction does not change the
     norm); ``T`` is the direction of ``c_s``, or where ``c_s`` vanishes the
     tangent after the point (before it at ``s = 1``) from a short chord
@@ -132,6 +133,7 @@ def frame(
     K = (css - along[:, None] * T) / (safe**2)[:, None]
     kappa = np.linalg.norm(K, axis=1)
     stop = ~good
+    tangentless = ~good
     if cap:
         stop |= kappa * length > KAPPA_STOP
     if np.any(stop) and chord:
@@ -151,7 +153,7 @@ def frame(
         T[dead] = 0.0
         T[dead, 0] = 1.0
         K[stop] = 0.0
-        kappa[stop] = np.inf
+        kappa[tangentless] = np.inf  # a capped curvature keeps its (finite) value
     return sp, T, K, kappa, stop
 
 
