@@ -253,7 +253,7 @@ def retime(
       ball ``|a| <= a_max`` (``accel_model``, :mod:`trajopt.timing.constraints`),
       so the norm cannot exceed the limit at a grid point;
     - grid rule: at ``check_factor`` (10) times denser points the norms stay
-      within ``grid_tol`` (1 %) of the limits the problem used, else the
+      within ``grid_tol`` (0.5 %) of the limits the problem used, else the
       failing intervals are split and the problem solved again;
     - the problem uses ``(1 - safety)`` times the vehicle's limits (1 %), so
       the trajectory, between the grid points too, keeps the limits themselves.
