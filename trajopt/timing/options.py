@@ -13,8 +13,10 @@ __all__ = ["ACCEL_MODELS", "SOLVERS", "RetimeOptions"]
 
 #: Polyhedral models of the acceleration ball (see :mod:`trajopt.timing.constraints`).
 ACCEL_MODELS = ("plane", "ball")
-#: toppra solver wrappers that can be asked for (``seidel`` is toppra's fast 2-variable LP).
-SOLVERS = ("seidel", "cvxpy", "qpoases", "hotqpoases")
+#: toppra solver wrappers that can be asked for: ``seidel``, toppra's exact 2-variable LP
+#: (its cvxpy wrapper was tried: its inexact LPs fail the exact forward pass; qpOASES is
+#: not installed).
+SOLVERS = ("seidel",)
 
 
 def _bad(field: str, rule: str, value: Any) -> InvalidParameterError:
@@ -67,7 +69,8 @@ class RetimeOptions:
         ``"ball"``: number of unit directions (>= 2 d, default 64; 2D: a
         regular polygon, 3D: a Fibonacci sphere).
     solver : str
-        toppra solver wrapper, default ``"seidel"``.
+        toppra solver wrapper: ``"seidel"`` (the only one supported; see
+        :data:`SOLVERS`).
     discretization : {"interpolation", "collocation"}
         toppra's scheme: ``"interpolation"`` (default) constrains the
         acceleration of every interval at both of its ends (so the norm holds
