@@ -589,7 +589,7 @@ def _retime_stage(curve: Any, vehicle: Any, options: dict[str, Any]) -> RetimeSt
     from trajopt.core.trajectory import SampledTrajectory
 
     try:
-        from trajopt.timing import retime  # type: ignore[import-not-found,unused-ignore]
+        from trajopt.timing import retime
     except ImportError:
         return None
     t0 = time.perf_counter()
@@ -599,9 +599,12 @@ def _retime_stage(curve: Any, vehicle: Any, options: dict[str, Any]) -> RetimeSt
         return RetimeStage(Status.SOLVER_ERROR, time.perf_counter() - t0, None, message=str(exc))
     elapsed = time.perf_counter() - t0
     info = dict(timed.to_stage_dict())
-    traj = timed.trajectory
-    if traj is not None and not isinstance(traj, SampledTrajectory):
-        traj = traj.sample(_sample_dt(traj))
+    # the timing back end's own samples for the result file (certified by it); else sample
+    traj = getattr(timed, "sampled", None)
+    if traj is None and timed.trajectory is not None:
+        traj = timed.trajectory
+        if not isinstance(traj, SampledTrajectory):
+            traj = traj.sample(_sample_dt(traj))
     status = Status(timed.status)
     if traj is None and status is Status.OK:
         status = Status.SOLVER_ERROR
