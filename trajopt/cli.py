@@ -240,10 +240,18 @@ def _stage_line(name: str, st: dict[str, Any]) -> str:
         if st.get("backend_status"):
             bits.append(f"backend {st['backend_status']}")
     elif name == "movers":
-        bits = [str(st.get("action"))]
-        if st.get("action") not in ("none", "clear"):
-            bits.append(f"wait {_g(st.get('delay_s'))} s, slow-down x{_g(st.get('scale'))}")
+        action = str(st.get("action"))
+        bits = [action]
+        if action not in ("none", "clear", "unresolved"):
+            how = f"wait {_g(st.get('delay_s'))} s, slow-down x{_g(st.get('scale'))}"
+            if st.get("timing", "retimed") != "retimed":
+                how += f" of the timing with {st['timing']}"
+            bits = [f"{action}: {how}"]
             bits.append(f"duration {_g(st.get('duration_in_s'))} -> {_g(st.get('duration_s'))} s")
+        for c in st.get("conflicts", [])[:1]:
+            bits.append(
+                f"conflict with {c['mover']} in t = [{_g(c['t_start'])}, {_g(c['t_end'])}] s"
+            )
     elif name == "certify":
         bits = [f"{st.get('violations')} violations"]
         if st.get("violated"):
