@@ -1,0 +1,475 @@
+"""Safe corridors: convex polytopes around the segments of a polyline, free of every inflated obstacle.
+
+A corridor of the segment ``[a, b]`` is
+
+.. math:: C = \\{x : A x \\le c\\} = B_{loc} \\cap W \\cap Z \\cap
+          \\bigcap_{O \\text{ near}} \\{x : n_O \\cdot x \\ge h_{\\hat O}(n_O) + r\\}
+
+with ``B_loc`` the segment's bounding box padded by ``pad``, ``W`` the
+workspace box, ``Z`` the altitude band (closed and shrunk by a relative
+``1e-9``: the band is open), ``r`` the clearance (vehicle radius + margin) and
+``h_K(n) = max_{y in K} n . y`` the exact support function of the obstacle
+``K`` (:func:`support`).
+
+Soundness (why a point of ``C`` keeps clearance ``r`` from every obstacle)
+    For any unit ``n`` and any ``x`` with ``n . x >= h_K(n) + r``:
+    ``dist(x, K) >= min_{y in K} n . (x - y) = n . x - h_K(n) >= r`` -- the
+    half-space misses ``K`` inflated by ``r``, whatever ``n`` is.  Obstacles
+    whose inflated bounding box misses ``B_loc`` are disjoint from ``C`` because
+    ``C`` lies in ``B_loc``.  Every obstacle is therefore excluded, and as ``C``
+    is convex, a curve piece whose control points lie in ``C`` lies in ``C``
+    (convex-hull property) for every s.  Nothing here is sampled: only the
+    support function must be exact, and it is a closed form for every kind
+    (ball, capped vertical cylinder, oriented box, hull of points).
+
+Moving obstacles
+    A mover seen over the time window ``[t0, t1]`` sweeps
+    ``K + {v t : t in [t0, t1]}``, convex, with support
+    ``h_K(n) + max(n . v t0, n . v t1)``: its half-space is built from that
+    swept set.  A curve piece in the corridor, flown (at cruise speed) while
+    the clock is inside the window, keeps clearance from the mover;
+    :mod:`trajopt.smoothing.osqp_sqp` checks the curve's own times against the
+    windows and rebuilds the corridors when they leave them.
+
+Choice of the normals (a heuristic: soundness does not depend on it)
+    ``n_O`` maximises ``g(n) = min(n . a, n . b) - h_K(n)`` over a set of
+    candidate directions that contains the optimal separating direction of a
+    polytope and a segment -- face normals, edge x segment cross products (3D)
+    or the segment normal (2D), vertex-endpoint differences, vertex-to-segment
+    and endpoint-to-edge perpendiculars -- so that for balls, boxes and
+    polytopes ``max g`` is the exact segment-obstacle distance and a segment
+    with clearance ``r`` stays in its corridor; cylinders use a 16-gon prism as
+    the candidate proxy (their support stays exact).  ``g(n) - r`` is the
+    corridor's *room* at that obstacle (negative: the segment pokes out).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from trajopt.world.obstacles import Box, Cylinder, Obstacle, Polyhedron, Sphere
+
+if TYPE_CHECKING:  # pragma: no cover
+    from trajopt.world.scene import Scene
+
+__all__ = [
+    "Corridor",
+    "ObstacleShape",
+    "build_corridor",
+    "chebyshev_center",
+    "shapes_of",
+    "support",
+]
+
+#: Rows of a corridor that are not obstacles.
+ROW_LOCAL, ROW_BOUNDS, ROW_ALTITUDE = -1, -2, -3
+
+
+@dataclass(frozen=True)
+class ObstacleShape:
+    """An obstacle's exact support data and its candidate-direction proxy (at t = 0).
+
+    Attributes
+    ----------
+    kind : str
+        ``"ball"``, ``"cylinder"``, ``"box"`` or ``"poly"``.
+    center : numpy.ndarray (d,)
+    radius : float
+        Ball or cylinder radius (m); 0 otherwise.
+    rot, half : numpy.ndarray
+        Box axes (columns) and half extents; cylinder ``half = (r, r, hz)``.
+    points : numpy.ndarray (k, d)
+        Support points of a polytope (all its given points).
+    verts, edges, normals : numpy.ndarray
+        Candidate proxy: vertices (V, d), edges (E, 2, d), unit outward face normals (F, d).
+    velocity : numpy.ndarray (d,) or None
+    lo, hi : numpy.ndarray (d,)
+        Bounding box at t = 0.
+    """
+
+    kind: str
+    center: np.ndarray
+    radius: float
+    rot: np.ndarray
+    half: np.ndarray
+    points: np.ndarray
+    verts: np.ndarray
+    edges: np.ndarray
+    normals: np.ndarray
+    velocity: np.ndarray | None
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def _box_features(center: np.ndarray, rot: np.ndarray, half: np.ndarray) -> tuple[Any, Any, Any]:
+    d = center.shape[0]
+    signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * d), indexing="ij")).reshape(d, -1).T
+    verts = center + (signs * half) @ rot.T
+    edges = []
+    for i in range(len(signs)):
+        for j in range(i + 1, len(signs)):
+            if np.sum(signs[i] != signs[j]) == 1:
+                edges.append((verts[i], verts[j]))
+    normals = np.concatenate([rot.T, -rot.T])
+    return verts, np.array(edges), normals
+
+
+def _shape(ob: Obstacle) -> ObstacleShape:
+    d = ob.dim
+    vel = ob.velocity if ob.moving else None
+    lo, hi = ob.aabb(0.0)
+    eye = np.eye(d)
+    none = np.zeros((0, d))
+    if isinstance(ob, Sphere):
+        c = np.asarray(ob.center, float)
+        return ObstacleShape(
+            "ball", c, float(ob.radius), eye, np.zeros(d), c[None], c[None],
+            np.zeros((0, 2, d)), none, vel, lo, hi,
+        )  # fmt: skip
+    if isinstance(ob, Cylinder):
+        zc, hz = 0.5 * (ob.z[0] + ob.z[1]), 0.5 * (ob.z[1] - ob.z[0])
+        c = np.array([ob.center[0], ob.center[1], zc])
+        ang = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+        ring = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        rim = c[:2] + ob.radius * ring
+        bottom = np.column_stack([rim, np.full(16, ob.z[0])])
+        top = np.column_stack([rim, np.full(16, ob.z[1])])
+        verts = np.concatenate([bottom, top])
+        nxt = np.roll(np.arange(16), -1)
+        edges = np.concatenate(
+            [
+                np.stack([bottom, bottom[nxt]], axis=1),
+                np.stack([top, top[nxt]], axis=1),
+                np.stack([bottom, top], axis=1),
+            ]
+        )
+        mid = 0.5 * (ring + ring[nxt])
+        mid /= np.linalg.norm(mid, axis=1)[:, None]
+        normals = np.concatenate([np.column_stack([mid, np.zeros(16)]), [[0, 0, 1.0], [0, 0, -1.0]]])
+        half = np.array([ob.radius, ob.radius, hz])
+        return ObstacleShape(
+            "cylinder", c, float(ob.radius), np.eye(3), half, none, verts, edges, normals, vel, lo, hi
+        )
+    if isinstance(ob, Box):
+        c = np.asarray(ob.center, float)
+        rot = np.asarray(ob.rotation, float)
+        half = np.asarray(ob.size, float) / 2.0
+        verts, edges, normals = _box_features(c, rot, half)
+        return ObstacleShape("box", c, 0.0, rot, half, verts, verts, edges, normals, vel, lo, hi)
+    if isinstance(ob, Polyhedron):
+        h = ob.hull
+        verts = np.asarray(h.vertices, float)
+        edges = []
+        for loop in h.loops:
+            loop = np.asarray(loop)
+            if d == 2:
+                edges.append((verts[loop[0]], verts[loop[1]]))
+            else:
+                for i in range(len(loop)):
+                    edges.append((verts[loop[i]], verts[loop[(i + 1) % len(loop)]]))
+        pts = np.asarray(ob.points, float)
+        return ObstacleShape(
+            "poly", pts.mean(axis=0), 0.0, eye, np.zeros(d), pts, verts,
+            np.array(edges).reshape(-1, 2, d), np.asarray(h.normals, float), vel, lo, hi,
+        )  # fmt: skip
+    raise TypeError(f"unknown obstacle type {type(ob).__name__}")
+
+
+_SHAPE_CACHE: dict[int, tuple[Any, list[ObstacleShape]]] = {}
+
+
+def shapes_of(scene: Scene) -> list[ObstacleShape]:
+    """The :class:`ObstacleShape` of every obstacle of ``scene`` (cached per scene object)."""
+    key = id(scene)
+    hit = _SHAPE_CACHE.get(key)
+    if hit is not None and hit[0] is scene:
+        return hit[1]
+    shapes = [_shape(ob) for ob in scene.obstacles]
+    if len(_SHAPE_CACHE) > 16:
+        _SHAPE_CACHE.clear()
+    _SHAPE_CACHE[key] = (scene, shapes)
+    return shapes
+
+
+def support(
+    shape: ObstacleShape, normals: np.ndarray, window: tuple[float, float] | None = None
+) -> np.ndarray:
+    """Exact support function ``h(n) = max_{y in K} n . y`` of an obstacle, swept over a window.
+
+    Parameters
+    ----------
+    shape : ObstacleShape
+    normals : numpy.ndarray, shape (m, d)
+        Unit directions.
+    window : (t0, t1) or None
+        Time window (s) of a moving obstacle: the support of the swept set
+        ``K + {v t : t0 <= t <= t1}`` is ``h_K(n) + max(n . v t0, n . v t1)``.
+        Ignored for static obstacles.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+        Closed forms: ball ``n . c + rho``; box ``n . c + sum_j |n . R_j| h_j``;
+        vertical cylinder ``n_xy . c_xy + rho |n_xy| + n_z z_c + |n_z| h_z``;
+        polytope ``max_i n . p_i`` over all its given points.
+    """
+    n = np.atleast_2d(normals)
+    k = shape.kind
+    if k == "ball":
+        h = n @ shape.center + shape.radius * np.linalg.norm(n, axis=1)
+    elif k == "box":
+        h = n @ shape.center + np.abs(n @ shape.rot) @ shape.half
+    elif k == "cylinder":
+        c = shape.center
+        h = (
+            n[:, :2] @ c[:2]
+            + shape.radius * np.linalg.norm(n[:, :2], axis=1)
+            + n[:, 2] * c[2]
+            + np.abs(n[:, 2]) * shape.half[2]
+        )
+    else:
+        h = np.max(n @ shape.points.T, axis=1)
+    if window is not None and shape.velocity is not None:
+        nv = n @ shape.velocity
+        h = h + np.maximum(nv * window[0], nv * window[1])
+    return np.asarray(h, dtype=float)
+
+
+def _closest_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Closest points of segments ``[a_i, b_i]`` (k, d) to points ``p`` (k, d) or (d,)."""
+    e = b - a
+    ee = np.einsum("ij,ij->i", e, e)
+    t = np.einsum("ij,ij->i", p - a, e) / np.where(ee > 0.0, ee, 1.0)
+    return a + np.clip(t, 0.0, 1.0)[:, None] * e
+
+
+def _candidates(
+    shape: ObstacleShape, a: np.ndarray, b: np.ndarray, window: tuple[float, float] | None
+) -> np.ndarray:
+    """Candidate separating directions (unnormalised, pointing from the obstacle to the segment)."""
+    d = a.shape[0]
+    verts, edges, normals = shape.verts, shape.edges, shape.normals
+    if window is not None and shape.velocity is not None:
+        v = shape.velocity
+        o0, o1 = v * window[0], v * window[1]
+        dv = o1 - o0
+        v0, v1 = verts + o0, verts + o1
+        e_all = [edges + o0, edges + o1, np.stack([v0, v1], axis=1)]
+        edges = np.concatenate(e_all)
+        verts = np.concatenate([v0, v1])
+        extra = []
+        if np.linalg.norm(dv) > 0.0:
+            if d == 3:
+                ed = shape.edges[:, 1] - shape.edges[:, 0] if len(shape.edges) else np.zeros((0, 3))
+                cr = np.cross(ed, dv) if len(ed) else np.zeros((0, 3))
+                extra = [cr, -cr]
+            else:
+                perp = np.array([-dv[1], dv[0]])
+                extra = [perp[None], -perp[None]]
+        normals = np.concatenate([normals, *extra]) if extra else normals
+    seg = b - a
+    cands = [normals, a - verts, b - verts]
+    if len(verts):
+        aa = np.broadcast_to(a, verts.shape)
+        bb = np.broadcast_to(b, verts.shape)
+        cands.append(_closest_on_segments(verts, aa, bb) - verts)
+    if len(edges):
+        ea, eb = edges[:, 0], edges[:, 1]
+        cands.append(a - _closest_on_segments(a, ea, eb))
+        cands.append(b - _closest_on_segments(b, ea, eb))
+        if d == 3:
+            cr = np.cross(eb - ea, seg)
+            cands += [cr, -cr]
+    if d == 2:
+        perp = np.array([-seg[1], seg[0]])
+        cands += [perp[None], -perp[None]]
+    else:
+        cands.append(np.cross(np.cross(seg, a - shape.center), seg)[None] * -1.0)
+    c = np.concatenate(cands)
+    nrm = np.linalg.norm(c, axis=1)
+    scale = max(float(np.max(nrm)) if len(nrm) else 0.0, 1e-300)
+    keep = nrm > 1e-12 * scale
+    return np.asarray(c[keep] / nrm[keep][:, None])
+
+
+def separating_plane(
+    shape: ObstacleShape,
+    a: np.ndarray,
+    b: np.ndarray,
+    clearance: float,
+    window: tuple[float, float] | None = None,
+) -> tuple[np.ndarray, float, float]:
+    """A half-space ``{x : n . x >= c}`` missing the inflated (swept) obstacle, best for ``[a, b]``.
+
+    Returns
+    -------
+    n : numpy.ndarray (d,)
+        Unit normal (from the obstacle towards the segment).
+    c : float
+        ``support(shape, n, window) + clearance`` -- the half-space is sound by construction.
+    room : float
+        ``min(n . a, n . b) - c``: >= 0 when the segment lies in the half-space.
+    """
+    cand = _candidates(shape, a, b, window)
+    h = support(shape, cand, window)
+    g = np.minimum(cand @ a, cand @ b) - h
+    k = int(np.argmax(g))
+    n = cand[k]
+    c = float(h[k]) + clearance
+    return n, c, float(g[k]) - clearance
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """A convex polytope ``{x : A x <= c}`` around the segment ``[a, b]`` (see the module doc).
+
+    Attributes
+    ----------
+    A : numpy.ndarray, shape (m, d)
+        Unit row normals.
+    c : numpy.ndarray, shape (m,)
+    a, b : numpy.ndarray, shape (d,)
+        The segment.
+    window : (t0, t1) or None
+        Time window (s) the moving obstacles were swept over; ``None`` when no
+        mover was near.
+    rows : numpy.ndarray of int, shape (m,)
+        Obstacle index of each row, or :data:`ROW_LOCAL`, :data:`ROW_BOUNDS`,
+        :data:`ROW_ALTITUDE`.
+    room : float
+        ``min_rows (c - A x)`` over ``a`` and ``b`` (m): >= 0 when the segment
+        lies in the corridor.
+    movers : bool
+        True when a moving obstacle contributed a row.
+    """
+
+    A: np.ndarray
+    c: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    window: tuple[float, float] | None
+    rows: np.ndarray
+    room: float
+    movers: bool
+
+    def slack(self, x: np.ndarray) -> np.ndarray:
+        """``c - A x`` for points ``x`` (k, d): shape (k, m), >= 0 inside."""
+        return np.asarray(self.c[None, :] - np.atleast_2d(x) @ self.A.T)
+
+    def contains(self, x: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """True for the points ``x`` (k, d) with ``A x <= c + tol``."""
+        return np.asarray(np.all(self.slack(x) >= -tol, axis=1))
+
+    def worst_row(self) -> int:
+        """Row of the smallest room at the segment endpoints."""
+        s = self.slack(np.stack([self.a, self.b])).min(axis=0)
+        return int(np.argmin(s))
+
+
+def build_corridor(
+    scene: Scene,
+    a: np.ndarray,
+    b: np.ndarray,
+    clearance: float,
+    pad: float,
+    window: tuple[float, float] | None = None,
+) -> Corridor:
+    """The safe corridor of the segment ``[a, b]`` (module doc).
+
+    Parameters
+    ----------
+    scene : Scene
+    a, b : numpy.ndarray, shape (d,)
+        Segment endpoints (m).
+    clearance : float
+        ``r``: vehicle radius + margin (m).
+    pad : float
+        The local box is the segment's bounding box grown by ``pad`` (m) on
+        every side, cut to the workspace and the altitude band.
+    window : (t0, t1) or None
+        Time window (s) over which moving obstacles are swept.
+
+    Returns
+    -------
+    Corridor
+    """
+    d = scene.dim
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    lo = np.minimum(a, b) - pad
+    hi = np.maximum(a, b) + pad
+    blo = np.asarray(scene.bounds_min, float)
+    bhi = np.asarray(scene.bounds_max, float)
+    rows_a: list[np.ndarray] = []
+    rows_c: list[float] = []
+    rows_i: list[int] = []
+    eye = np.eye(d)
+    for j in range(d):
+        for sign, val_loc, val_b in ((1.0, hi[j], bhi[j]), (-1.0, lo[j], blo[j])):
+            kind = ROW_LOCAL
+            val = val_loc
+            if (sign > 0 and val_b <= val_loc) or (sign < 0 and val_b >= val_loc):
+                val, kind = val_b, ROW_BOUNDS
+            if j == 2 and scene.altitude is not None:
+                h0, h1 = scene.altitude
+                eps = 1e-9 * max(abs(h0), abs(h1), 1.0)
+                band = (h1 - eps) if sign > 0 else (h0 + eps)
+                if (sign > 0 and band <= val) or (sign < 0 and band >= val):
+                    val, kind = band, ROW_ALTITUDE
+            rows_a.append(sign * eye[j])
+            rows_c.append(sign * val)
+            rows_i.append(kind)
+    lo_box = np.maximum(lo, blo)
+    hi_box = np.minimum(hi, bhi)
+    movers = False
+    for i, sh in enumerate(shapes_of(scene)):
+        slo, shi = sh.lo - clearance, sh.hi + clearance
+        if sh.velocity is not None:
+            if window is None:
+                raise ValueError("build_corridor: moving obstacles need a time window")
+            o0, o1 = sh.velocity * window[0], sh.velocity * window[1]
+            slo = slo + np.minimum(o0, o1)
+            shi = shi + np.maximum(o0, o1)
+        if np.any(shi < lo_box) or np.any(slo > hi_box):
+            continue  # disjoint from the local box, hence from the corridor
+        n, c, _ = separating_plane(sh, a, b, clearance, window)
+        rows_a.append(-n)
+        rows_c.append(-c)
+        rows_i.append(i)
+        movers = movers or sh.velocity is not None
+    A = np.array(rows_a)
+    cc = np.array(rows_c)
+    room = float(np.min(cc[None, :] - np.stack([a, b]) @ A.T))
+    return Corridor(
+        A=A, c=cc, a=a, b=b, window=window if movers else None,
+        rows=np.array(rows_i, dtype=np.int64), room=room, movers=movers,
+    )  # fmt: skip
+
+
+def chebyshev_center(corridor: Corridor) -> tuple[np.ndarray, float]:
+    """Centre and radius of the largest ball in the corridor (LP; for checks, not the hot path).
+
+    Raises
+    ------
+    ValueError
+        When the LP fails (an empty corridor).
+    """
+    from scipy.optimize import linprog
+
+    A, c = corridor.A, corridor.c
+    d = A.shape[1]
+    norms = np.linalg.norm(A, axis=1)
+    res = linprog(
+        np.concatenate([np.zeros(d), [-1.0]]),
+        A_ub=np.column_stack([A, norms]),
+        b_ub=c,
+        bounds=[(None, None)] * d + [(0.0, None)],
+        method="highs",
+    )
+    if res.status != 0:
+        raise ValueError(f"chebyshev_center: LP failed ({res.message})")
+    return np.asarray(res.x[:d]), float(res.x[d])

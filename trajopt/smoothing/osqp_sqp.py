@@ -1,0 +1,830 @@
+"""``osqp``: safe corridors + sequential convex QP over a piecewise cubic Bezier curve.
+
+Problem
+-------
+The pruned polyline's segments get safe corridors
+(:mod:`trajopt.smoothing.corridors`, convex polytopes free of every obstacle
+inflated by ``r = radius + margin``).  Each corridor holds
+``pieces_per_corridor`` cubic Bezier pieces; the unknowns are all control
+points ``P_{i,k}`` (``k = 0..3``), in coordinates scaled by the polyline
+length.  The QP of one SQP round is
+
+.. math:: \\min_P \\sum_i \\frac{w_L}{h_i} \\int_0^1 |c_i'|^2 du
+          + \\frac{w_A}{h_i^3} \\int_0^1 |c_i''|^2 du
+          + \\frac{w_J}{h_i^5} \\int_0^1 |c_i'''|^2 du
+
+(``h_i`` the width of piece ``i`` in ``s``, i.e. ``int |c'(s)|^2 ds`` -- a
+length proxy, ``>= length^2`` -- plus ``int |c''(s)|^2`` and ``int |c'''(s)|^2``,
+exact quadratic forms by the Bernstein Gram matrices) subject to
+
+- ``P_{0,0}`` = start, ``P_{n-1,3}`` = goal; C0, C1 (and C2 with
+  ``continuity=2``) at the joints, as linear equalities in ``s``;
+- corridor: ``A_k P_{i,j} <= c_k`` for the four control points of every piece
+  of corridor ``k`` -- by the convex-hull property the piece, for every s,
+  stays in the corridor, hence at clearance ``>= r`` from every obstacle, in
+  the workspace and in the altitude band;
+- pitch (3D): ``|q_z| <= tan(gamma) (u_i . q_xy)`` for the three hodograph
+  control points ``q`` of piece ``i``, ``u_i`` the horizontal unit direction
+  of the previous iterate's piece.  Since ``u . q_xy <= |q_xy|`` the cone is
+  inside the pitch cone ``|q_z| <= tan(gamma) |q_xy|``, convex, so the whole
+  hodograph (convex combinations of the ``q``) keeps the pitch limit;
+- curvature (SQP rounds >= 1): ``u_i . q >= v_i`` (a speed floor along the
+  previous iterate's chord direction ``u_i``) and the second-derivative
+  control points ``w`` in an inner polytope of the ball of radius
+  ``rho_i = kappa_max v_i^2``.  Then ``|c'| >= u . c' >= v_i`` and
+  ``|c''| <= rho_i`` for every u (convex hull), so
+  ``kappa = |c' x c''| / |c'|^3 <= |c''| / |c'|^2 <= kappa_max``;
+- control-polygon turn (rounds >= 1, ``turn_cone=True``): the three legs of
+  every piece in a polyhedral cone of half-angle ``max_turn / 2`` around
+  ``u_i`` (a diamond inside the circular cone in 3D), so any two legs differ by
+  at most ``max_turn``; across a joint the legs are parallel (C1);
+- trust region (rounds >= 1): ``|P - P_prev|_inf <= trust_region * chord_i``.
+
+Every constraint is an *inner* approximation: any QP solution keeps every
+limit for every s.  Round 0 has no curvature constraint; when its curve
+certifies, it is returned, else the curvature is linearised around it, and so
+on for at most ``max_iterations`` rounds.  A QP is solved through qpsolvers
+(``solver``, osqp by default) and its solution checked against the true
+(un-tightened) constraints: the solver's "solved" is never trusted.  The
+inequalities are tightened by ``tol`` (relative to the scale) for the solver,
+so that a solution within the solver's tolerance still meets the true ones.
+
+Moving obstacles
+----------------
+Each corridor sweeps the movers over a time window: the polyline's arrival
+times at cruise speed, widened by ``time_slack`` of the total flight time on
+each side.  After each solve the curve's own times (arc length at cruise
+speed, Gauss-Legendre quadrature) are compared with the windows; a piece that
+leaves its window triggers a rebuild of its corridor around the curve's times
+and another round.  A segment whose swept movers cut it is split (at most
+``max_split`` times in halves) to shorten its window.
+
+Statuses
+--------
+``ok`` when the curve certifies (:func:`trajopt.certify`); ``infeasible``
+when a QP is infeasible -- the message names the limit, found by dropping the
+curvature, turn and pitch constraints in turn (or the corridors / clearance
+when even the bare corridor QP is infeasible); ``solver_error`` for a solver
+failure or a "solved" whose residuals break the constraints; ``timeout`` when
+``max_iterations`` rounds end without a certified curve.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
+from trajopt.core.status import Status
+from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
+from trajopt.smoothing.corridors import Corridor, build_corridor
+from trajopt.smoothing.result import BackendOutput
+
+if TYPE_CHECKING:  # pragma: no cover
+    from trajopt.core.curve import PiecewiseBezier
+    from trajopt.smoothing.problem import SmoothProblem
+
+__all__ = ["OsqpOptions", "QPData", "smooth_osqp"]
+
+#: Solver settings applied by default (high accuracy; qpsolvers passes them through).
+_SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000, "verbose": False},
+    "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
+    "clarabel": {"verbose": False},
+    "highs": {},
+    "daqp": {},
+    "proxqp": {"eps_abs": 1e-10},
+    "piqp": {},
+}
+
+
+def _bad(field: str, rule: str, value: Any) -> InvalidParameterError:
+    return InvalidParameterError(f"osqp.{field}: {rule}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class OsqpOptions:
+    """Options of the ``osqp`` smoother (see the module doc for the QP).
+
+    Attributes
+    ----------
+    solver : str
+        qpsolvers backend name (``qpsolvers.available_solvers``); default ``"osqp"``.
+    max_iterations : int
+        SQP rounds at most (>= 1; round 0 has no curvature linearisation).
+    continuity : int
+        1 (C1) or 2 (C2) at the joints.
+    pieces_per_corridor : int
+        Cubic pieces per corridor (>= 1).
+    corridor_pad : float
+        Local box of a corridor: the segment's bounding box grown by
+        ``corridor_pad * |b - a| + pad_turn_radii * min_turn_radius`` (>= 0).
+    pad_turn_radii : float
+        See ``corridor_pad`` (>= 0).
+    w_length, w_accel, w_jerk : float
+        Weights of ``int |c'|^2``, ``int |c''|^2`` and ``int |c'''|^2`` (scaled
+        coordinates; >= 0, ``w_length + w_accel + w_jerk > 0``).
+    trust_region : float
+        Trust-region half-width per piece as a fraction of its chord (> 0).
+    speed_floor : float
+        ``v_i = speed_floor * min_k u_i . q_k(previous)`` (0 < value <= 1).
+    turn_cone : bool
+        Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
+    time_slack : float
+        Half-width added to each corridor's time window, as a fraction of the
+        polyline's flight time at cruise speed (>= 0).
+    max_split : int
+        Times a segment may be halved to separate it from swept movers (>= 0).
+    tol : float
+        Tightening of every inequality for the solver, relative to the scale
+        (the polyline length); also the equality residual allowed (> 0).
+    """
+
+    solver: str = "osqp"
+    max_iterations: int = 6
+    continuity: int = 2
+    pieces_per_corridor: int = 2
+    corridor_pad: float = 0.5
+    pad_turn_radii: float = 2.0
+    w_length: float = 1.0
+    w_accel: float = 1e-3
+    w_jerk: float = 0.0
+    trust_region: float = 0.5
+    speed_floor: float = 0.85
+    turn_cone: bool = True
+    time_slack: float = 0.03
+    max_split: int = 3
+    tol: float = 1e-7
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.solver, str) or not self.solver:
+            raise _bad("solver", "must be a non-empty string", self.solver)
+        for name, lo in (("max_iterations", 1), ("pieces_per_corridor", 1), ("max_split", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise _bad(name, f"must be an integer >= {lo}", v)
+        if self.continuity not in (1, 2) or isinstance(self.continuity, bool):
+            raise _bad("continuity", "must be 1 or 2", self.continuity)
+        for name in ("corridor_pad", "pad_turn_radii", "w_length", "w_accel", "w_jerk", "time_slack"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise _bad(name, "must be a finite number >= 0", v)
+        if self.w_length + self.w_accel + self.w_jerk <= 0:
+            raise _bad("w_length", "w_length + w_accel + w_jerk must be > 0", self.w_length)
+        for name in ("trust_region", "tol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise _bad(name, "must be a finite number > 0", v)
+        v = self.speed_floor
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
+            raise _bad("speed_floor", "must be in (0, 1]", v)
+        if not isinstance(self.turn_cone, bool):
+            raise _bad("turn_cone", "must be a bool", self.turn_cone)
+
+
+# --------------------------------------------------------------------------- layout
+@dataclass
+class _Layout:
+    """Pieces, their corridors and breaks; scaling of the coordinates."""
+
+    corridors: list[Corridor]
+    owner: np.ndarray  # corridor of each piece (n,)
+    h: np.ndarray  # piece widths in s (n,)
+    init: np.ndarray  # initial control points (n, 4, d), scaled
+    origin: np.ndarray
+    scale: float
+    dim: int
+
+    @property
+    def n(self) -> int:
+        return int(self.owner.shape[0])
+
+
+def _var(i: int, k: int, d: int) -> int:
+    return (i * 4 + k) * d
+
+
+@dataclass
+class QPData:
+    """One QP in qpsolvers' form (scaled coordinates): ``min 1/2 x'Px + q'x``, ``Gx <= h``, ``Ax = b``.
+
+    ``h`` is already tightened by ``tol``; ``h_true`` holds the sound bounds the
+    solution is checked against.  ``lb``/``ub`` are the trust region (or ``None``).
+    """
+
+    P: Any
+    q: np.ndarray
+    G: Any
+    h: np.ndarray
+    h_true: np.ndarray
+    A: Any
+    b: np.ndarray
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+    families: dict[str, slice]
+
+
+class _Rows:
+    def __init__(self, nvar: int) -> None:
+        self.r: list[int] = []
+        self.c: list[int] = []
+        self.v: list[float] = []
+        self.rhs: list[float] = []
+        self.nvar = nvar
+
+    def add(self, cols: np.ndarray, vals: np.ndarray, rhs: float) -> None:
+        k = len(self.rhs)
+        self.r.extend([k] * len(cols))
+        self.c.extend(int(c) for c in cols)
+        self.v.extend(float(v) for v in vals)
+        self.rhs.append(float(rhs))
+
+    def add_block(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+        """Rows given as dense coefficient arrays: ``rows`` local ids (m,), cols/vals (m, k)."""
+        base = len(self.rhs)
+        m = rhs.shape[0]
+        self.r.extend((base + np.repeat(np.arange(m), cols.shape[1])).tolist())
+        self.c.extend(cols.ravel().tolist())
+        self.v.extend(vals.ravel().tolist())
+        self.rhs.extend(rhs.tolist())
+
+    def __len__(self) -> int:
+        return len(self.rhs)
+
+    def matrix(self) -> Any:
+        from scipy.sparse import csc_matrix
+
+        return csc_matrix((self.v, (self.r, self.c)), shape=(len(self.rhs), self.nvar))
+
+
+def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
+    from scipy.sparse import block_diag, csc_matrix, kron
+    from scipy.sparse import eye as speye
+
+    d = lay.dim
+    g2, g1 = bernstein_gram(2), bernstein_gram(1)
+    blocks = []
+    for hi in lay.h:
+        m = (
+            opts.w_length / hi * D1.T @ g2 @ D1
+            + opts.w_accel / hi**3 * D2.T @ g1 @ D2
+            + opts.w_jerk / hi**5 * D3.T @ D3
+        )
+        blocks.append(m)
+    base = block_diag(blocks, format="csc")
+    P = kron(base, speye(d), format="csc")
+    P = csc_matrix(2.0 * P)  # qpsolvers: 1/2 x'Px
+    return P, np.zeros(P.shape[0])
+
+
+def _equalities(lay: _Layout, start: np.ndarray, goal: np.ndarray, continuity: int) -> tuple[Any, np.ndarray]:
+    d, n = lay.dim, lay.n
+    rows = _Rows(4 * n * d)
+    for j in range(d):
+        rows.add(np.array([_var(0, 0, d) + j]), np.array([1.0]), start[j])
+        rows.add(np.array([_var(n - 1, 3, d) + j]), np.array([1.0]), goal[j])
+    for i in range(n - 1):
+        h0, h1 = lay.h[i], lay.h[i + 1]
+        for j in range(d):
+            p = [_var(i, k, d) + j for k in range(4)]
+            q = [_var(i + 1, k, d) + j for k in range(4)]
+            rows.add(np.array([p[3], q[0]]), np.array([1.0, -1.0]), 0.0)
+            # (P3 - P2)/h0 = (Q1 - Q0)/h1, scaled by h1
+            rows.add(np.array([p[3], p[2], q[1], q[0]]), np.array([h1 / h0, -h1 / h0, -1.0, 1.0]), 0.0)
+            if continuity >= 2:
+                r2 = (h1 / h0) ** 2
+                rows.add(
+                    np.array([p[3], p[2], p[1], q[2], q[1], q[0]]),
+                    np.array([r2, -2 * r2, r2, -1.0, 2.0, -1.0]),
+                    0.0,
+                )
+    return rows.matrix(), np.array(rows.rhs)
+
+
+def _inequalities(
+    lay: _Layout,
+    prev: np.ndarray | None,
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    use: dict[str, bool],
+) -> tuple[Any, np.ndarray, np.ndarray, dict[str, slice]]:
+    """G, h (tightened), h_true and the row range of each family."""
+    d, n = lay.dim, lay.n
+    nvar = 4 * n * d
+    rows = _Rows(nvar)
+    norms: list[float] = []
+    fam: dict[str, slice] = {}
+    ref = lay.init if prev is None else prev
+
+    def mark(name: str, start: int) -> None:
+        fam[name] = slice(start, len(rows))
+
+    # corridors
+    s0 = len(rows)
+    for i in range(n):
+        cor = lay.corridors[lay.owner[i]]
+        A = cor.A
+        c = (cor.c - A @ lay.origin) / lay.scale
+        m = A.shape[0]
+        for k in range(4):
+            cols = np.tile(_var(i, k, d) + np.arange(d), (m, 1))
+            rows.add_block(np.arange(m), cols, A, c)
+            norms.extend(np.linalg.norm(A, axis=1).tolist())
+    mark("corridor", s0)
+
+    hod_cols = np.array([[_var(0, k, d) for k in range(4)]])  # template
+
+    def hod(i: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Columns and coefficient matrix (d, cols) of hodograph point k of piece i per axis."""
+        base = _var(i, 0, d)
+        cols = base + np.arange(4)[:, None] * d + np.arange(d)[None, :]  # (4, d)
+        return cols, D1[k]
+
+    del hod_cols
+
+    def add_linear(i: int, coef_pts: np.ndarray, vec: np.ndarray, rhs: float) -> None:
+        """Row sum_k coef_pts[k] * (vec . P_{i,k}) <= rhs."""
+        cols = (_var(i, 0, d) + np.arange(4)[:, None] * d + np.arange(d)[None, :]).ravel()
+        vals = (coef_pts[:, None] * vec[None, :]).ravel()
+        keep = vals != 0.0
+        rows.add(cols[keep], vals[keep], rhs)
+        norms.append(float(np.linalg.norm(vals)))
+
+    # pitch (3D)
+    tan_p = None
+    if use.get("pitch", False) and problem.max_pitch_rad is not None and d == 3:
+        tan_p = math.tan(problem.max_pitch_rad)
+    s0 = len(rows)
+    if tan_p is not None:
+        for i in range(n):
+            ch = ref[i, 3] - ref[i, 0]
+            uxy = ch[:2]
+            nu = np.linalg.norm(uxy)
+            if nu <= 1e-12 * max(np.linalg.norm(ch), 1e-300):
+                cor = lay.corridors[lay.owner[i]]
+                uxy = (cor.b - cor.a)[:2]
+                nu = np.linalg.norm(uxy)
+                if nu == 0.0:
+                    uxy, nu = np.array([1.0, 0.0]), 1.0
+            u = np.array([uxy[0] / nu, uxy[1] / nu, 0.0])
+            for k in range(3):
+                for sgn in (1.0, -1.0):
+                    vec = sgn * np.array([0.0, 0.0, 1.0]) - tan_p * u
+                    add_linear(i, D1[k], vec, 0.0)
+    mark("pitch", s0)
+
+    # curvature and turn cone around the previous iterate's chord direction
+    kmax = problem.max_curvature * lay.scale
+    s0 = len(rows)
+    if use.get("curvature", False) and math.isfinite(kmax) and prev is not None:
+        mdirs, beta = ball_directions(d)
+        for i in range(n):
+            u = _chord_dir(prev[i])
+            q = D1 @ prev[i]
+            vmin = float(np.min(q @ u))
+            chord = float(np.linalg.norm(prev[i, 3] - prev[i, 0]))
+            v = opts.speed_floor * vmin if vmin > 0.0 else 0.5 * opts.speed_floor * max(chord, 1e-12)
+            v = max(v, 0.25 * opts.speed_floor * chord)
+            rho = kmax * v * v
+            for k in range(3):
+                add_linear(i, D1[k], -u, -v)
+            for k in range(2):
+                for m in mdirs:
+                    add_linear(i, D2[k], m, beta * rho)
+    mark("curvature", s0)
+
+    s0 = len(rows)
+    turn = problem.max_turn_rad
+    if use.get("turn", False) and opts.turn_cone and turn is not None and prev is not None and turn < math.pi:
+        t = math.tan(0.5 * turn)
+        for i in range(n):
+            u = _chord_dir(prev[i])
+            basis = _perp_basis(u)
+            legs = np.array([[-1.0, 1.0, 0, 0], [0, -1.0, 1.0, 0], [0, 0, -1.0, 1.0]])
+            for k in range(3):
+                if d == 2:
+                    e = basis[0]
+                    for sg in (1.0, -1.0):
+                        add_linear(i, legs[k], sg * e - t * u, 0.0)
+                else:
+                    for s1 in (1.0, -1.0):
+                        for s2 in (1.0, -1.0):
+                            add_linear(i, legs[k], s1 * basis[0] + s2 * basis[1] - t * u, 0.0)
+    mark("turn", s0)
+
+    G = rows.matrix()
+    h_true = np.array(rows.rhs)
+    h = h_true - opts.tol * np.array(norms)
+    return G, h, h_true, fam
+
+
+def _chord_dir(ctrl: np.ndarray) -> np.ndarray:
+    ch = ctrl[3] - ctrl[0]
+    nrm = np.linalg.norm(ch)
+    if nrm <= 0.0:
+        ch = np.sum(D1 @ ctrl, axis=0)
+        nrm = np.linalg.norm(ch)
+    return ch / nrm if nrm > 0 else np.eye(ctrl.shape[1])[0]
+
+
+def _perp_basis(u: np.ndarray) -> np.ndarray:
+    if u.shape[0] == 2:
+        return np.array([[-u[1], u[0]]])
+    a = np.eye(3)[int(np.argmin(np.abs(u)))]
+    e1 = np.cross(u, a)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    return np.array([e1, e2])
+
+
+def build_qp(
+    lay: _Layout,
+    prev: np.ndarray | None,
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    use: dict[str, bool],
+    trust: bool,
+) -> QPData:
+    """The QP of one SQP round (scaled coordinates)."""
+    P, q = _objective(lay, opts)
+    start = (problem.waypoints[0] - lay.origin) / lay.scale
+    goal = (problem.waypoints[-1] - lay.origin) / lay.scale
+    A, b = _equalities(lay, start, goal, opts.continuity)
+    G, h, h_true, fam = _inequalities(lay, prev, problem, opts, use)
+    lb = ub = None
+    if trust and prev is not None:
+        chords = np.linalg.norm(lay.init[:, 3] - lay.init[:, 0], axis=1)
+        delta = np.repeat(opts.trust_region * chords, 4 * lay.dim)
+        x0 = prev.ravel()
+        lb, ub = x0 - delta, x0 + delta
+    return QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
+
+
+# --------------------------------------------------------------------------- solve
+def _solve(qp: QPData, solver: str, x0: np.ndarray | None) -> tuple[str, np.ndarray | None, str]:
+    """(status, x, raw) with status in {"ok", "infeasible", "solver_error"}; residuals checked."""
+    import qpsolvers
+
+    prob = qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+    settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
+    try:
+        sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
+    except Exception as exc:  # a solver crash is an outcome, not misuse
+        return "solver_error", None, f"{type(exc).__name__}: {exc}"
+    raw = _raw_status(sol)
+    if not sol.found or sol.x is None:
+        low = raw.lower()
+        if "infeas" in low or "primal" in low and "inf" in low:
+            return "infeasible", None, raw
+        # several backends report no status text: a residual-free answer is a failure
+        return ("infeasible" if "infeas" in low else "unsolved"), None, raw
+    x = np.asarray(sol.x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        return "solver_error", None, raw
+    return "ok", x, raw
+
+
+def _raw_status(sol: Any) -> str:
+    ext = getattr(sol, "extras", None) or {}
+    info = ext.get("info") if isinstance(ext, dict) else None
+    for attr in ("status", "status_val"):
+        if info is not None and hasattr(info, attr):
+            return str(getattr(info, attr))
+    if isinstance(ext, dict) and "status" in ext:
+        return str(ext["status"])
+    return "solved" if getattr(sol, "found", False) else "not found"
+
+
+def _snap(lay: _Layout, x: np.ndarray, start: np.ndarray, goal: np.ndarray, continuity: int) -> np.ndarray:
+    """Control points (n, 4, d) with the endpoints and the continuity relations exact."""
+    p = x.reshape(lay.n, 4, lay.dim).copy()
+    p[0, 0] = start
+    p[-1, 3] = goal
+    for i in range(lay.n - 1):
+        r = lay.h[i + 1] / lay.h[i]
+        p[i + 1, 0] = p[i, 3]
+        p[i + 1, 1] = p[i, 3] + r * (p[i, 3] - p[i, 2])
+        if continuity >= 2:
+            p[i + 1, 2] = 2.0 * p[i + 1, 1] - p[i + 1, 0] + r * r * (p[i, 3] - 2.0 * p[i, 2] + p[i, 1])
+    return p
+
+
+# --------------------------------------------------------------------------- helpers
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
+_GL_U = 0.5 * (_GL_X + 1.0)
+_GL_W = 0.5 * _GL_W
+
+
+def _piece_lengths(ctrl: np.ndarray) -> np.ndarray:
+    """Arc length of each cubic piece (n, 4, d) by 16-point Gauss-Legendre."""
+    from trajopt.core.curve import bernstein
+
+    b2 = bernstein(2, _GL_U)  # (16, 3)
+    q = np.einsum("kj,njd->nkd", D1, ctrl)  # (n, 3, d)
+    vel = np.einsum("gk,nkd->ngd", b2, q)
+    return np.asarray(np.linalg.norm(vel, axis=2) @ _GL_W)
+
+
+def _max_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> float:
+    from trajopt.core.curve import bernstein
+
+    u = np.linspace(0.0, 1.0, m)
+    q = np.einsum("kj,njd->nkd", D1, ctrl)
+    w = np.einsum("kj,njd->nkd", D2, ctrl)
+    v = np.einsum("gk,nkd->ngd", bernstein(2, u), q)
+    a = np.einsum("gk,nkd->ngd", bernstein(1, u), w)
+    sp = np.linalg.norm(v, axis=2)
+    if ctrl.shape[2] == 2:
+        cr = np.abs(v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0])
+    else:
+        cr = np.linalg.norm(np.cross(v, a), axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(sp > 0, cr / sp**3, np.inf)
+    return float(np.max(k))
+
+
+def _windows(
+    problem: SmoothProblem, opts: OsqpOptions, pts: np.ndarray
+) -> tuple[np.ndarray | None, float]:
+    """Cruise-speed arrival times at ``pts`` along the polyline, and the slack (s)."""
+    sc = problem.scene
+    if not any(ob.moving for ob in sc.obstacles):
+        return None, 0.0
+    v = sc.vehicle.cruise_speed
+    if v is None or not v > 0:
+        return None, 0.0
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    times = cum / float(v)
+    return times, opts.time_slack * float(times[-1])
+
+
+def _segments_with_corridors(
+    problem: SmoothProblem, opts: OsqpOptions, windows_override: dict[int, tuple[float, float]] | None = None
+) -> tuple[list[Corridor], list[tuple[np.ndarray, np.ndarray]]]:
+    """Corridors of the polyline segments, halving segments cut by swept movers."""
+    sc = problem.scene
+    w = problem.waypoints
+    r = problem.clearance
+    rmin = sc.vehicle.min_turn_radius or 0.0
+    times, slack = _windows(problem, opts, w)
+    todo: list[tuple[np.ndarray, np.ndarray, float, float, int]] = []
+    for k in range(len(w) - 1):
+        ta = tb = 0.0
+        if times is not None:
+            ta, tb = float(times[k]), float(times[k + 1])
+        todo.append((w[k], w[k + 1], ta, tb, 0))
+    cors: list[Corridor] = []
+    segs: list[tuple[np.ndarray, np.ndarray]] = []
+    tol_room = 1e-6 * r + 1e-12
+    while todo:
+        a, b, ta, tb, depth = todo.pop(0)
+        L = float(np.linalg.norm(b - a))
+        pad = opts.corridor_pad * L + opts.pad_turn_radii * rmin + 2.0 * r
+        win = None if times is None else (ta - slack, tb + slack)
+        cor = build_corridor(sc, a, b, r, pad, win)
+        if cor.room < -tol_room and cor.movers and depth < opts.max_split:
+            m = 0.5 * (a + b)
+            tm = 0.5 * (ta + tb)
+            todo[:0] = [(a, m, ta, tm, depth + 1), (m, b, tm, tb, depth + 1)]
+            continue
+        cors.append(cor)
+        segs.append((a, b))
+    return cors, segs
+
+
+def _layout(problem: SmoothProblem, opts: OsqpOptions, cors: list[Corridor]) -> _Layout:
+    d = problem.dim
+    w = problem.waypoints
+    origin = w[0].copy()
+    scale = max(problem.length, 1e-300)
+    m = opts.pieces_per_corridor
+    init, owner, lens = [], [], []
+    for k, cor in enumerate(cors):
+        a = (cor.a - origin) / scale
+        b = (cor.b - origin) / scale
+        for j in range(m):
+            p0 = a + (b - a) * (j / m)
+            p1 = a + (b - a) * ((j + 1) / m)
+            init.append(np.stack([p0 + (p1 - p0) * (t / 3.0) for t in range(4)]))
+            owner.append(k)
+            lens.append(float(np.linalg.norm(p1 - p0)))
+    lens_a = np.maximum(np.array(lens), 1e-12)
+    h = lens_a / lens_a.sum()
+    return _Layout(cors, np.array(owner), h, np.array(init), origin, scale, d)
+
+
+def _curve(lay: _Layout, ctrl_scaled: np.ndarray) -> PiecewiseBezier:
+    from trajopt.core.curve import PiecewiseBezier
+
+    pts = lay.origin + lay.scale * ctrl_scaled
+    breaks = np.concatenate([[0.0], np.cumsum(lay.h)])
+    breaks[-1] = 1.0
+    return PiecewiseBezier(pts, breaks=breaks)
+
+
+def _check_residuals(
+    qp: QPData, lay: _Layout, ctrl: np.ndarray, x_raw: np.ndarray, tol: float
+) -> str | None:
+    """None when the snapped solution meets the sound constraints, else a message."""
+    eq = qp.A @ x_raw - qp.b
+    if eq.size and float(np.max(np.abs(eq))) > tol:
+        return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
+    x = ctrl.ravel()
+    viol = qp.G @ x - qp.h_true
+    if viol.size and float(np.max(viol)) > 1e-12:
+        k = int(np.argmax(viol))
+        fam = next((f for f, s in qp.families.items() if s.start <= k < s.stop), "?")
+        return f"{fam} constraint residual {float(viol[k]):.3g} > 0 (row {k})"
+    return None
+
+
+def _times_ok(lay: _Layout, ctrl: np.ndarray, speed: float) -> list[int]:
+    """Corridors (with movers) whose window misses the curve's own times of their pieces."""
+    lens = _piece_lengths(ctrl) * lay.scale
+    cum = np.concatenate([[0.0], np.cumsum(lens)])
+    bad = []
+    for k, cor in enumerate(lay.corridors):
+        if cor.window is None:
+            continue
+        idx = np.flatnonzero(lay.owner == k)
+        t0, t1 = cum[idx[0]] / speed, cum[idx[-1] + 1] / speed
+        if t0 < cor.window[0] or t1 > cor.window[1]:
+            bad.append(k)
+    return bad
+
+
+def _rewindow(
+    problem: SmoothProblem, opts: OsqpOptions, lay: _Layout, ctrl: np.ndarray, bad: list[int]
+) -> None:
+    """Rebuild the corridors ``bad`` with windows around the curve's own times."""
+    sc = problem.scene
+    speed = float(sc.vehicle.cruise_speed)
+    lens = _piece_lengths(ctrl) * lay.scale
+    cum = np.concatenate([[0.0], np.cumsum(lens)])
+    total = cum[-1] / speed
+    slack = opts.time_slack * total
+    r = problem.clearance
+    rmin = sc.vehicle.min_turn_radius or 0.0
+    for k in bad:
+        cor = lay.corridors[k]
+        idx = np.flatnonzero(lay.owner == k)
+        t0, t1 = cum[idx[0]] / speed, cum[idx[-1] + 1] / speed
+        L = float(np.linalg.norm(cor.b - cor.a))
+        pad = opts.corridor_pad * L + opts.pad_turn_radii * rmin + 2.0 * r
+        lay.corridors[k] = build_corridor(sc, cor.a, cor.b, r, pad, (t0 - slack, t1 + slack))
+
+
+# --------------------------------------------------------------------------- entry point
+def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
+    """Smooth ``problem`` by safe corridors and sequential QP (module doc).
+
+    Raises
+    ------
+    BackendUnavailableError
+        ``options.solver`` is not an installed qpsolvers backend (the message
+        lists the installed ones).
+    """
+    import qpsolvers
+
+    from trajopt.certificate import certify
+
+    opts = options
+    installed = list(qpsolvers.available_solvers)
+    if opts.solver not in installed:
+        raise BackendUnavailableError(
+            f"osqp.solver: QP solver {opts.solver!r} is not installed "
+            f"(installed qpsolvers backends: {', '.join(installed)})"
+        )
+    timings = {"corridors": 0.0, "qp_build": 0.0, "solve": 0.0, "certificate": 0.0}
+    t = time.perf_counter()
+    cors, _ = _segments_with_corridors(problem, opts)
+    lay = _layout(problem, opts, cors)
+    timings["corridors"] += time.perf_counter() - t
+    info: dict[str, Any] = {
+        "corridors": len(cors),
+        "pieces": lay.n,
+        "control_points": 3 * lay.n + 1,
+        "corridor_room_min": float(min(c.room for c in cors)),
+        "solver": opts.solver,
+    }
+    start = (problem.waypoints[0] - lay.origin) / lay.scale
+    goal = (problem.waypoints[-1] - lay.origin) / lay.scale
+    speed = problem.scene.vehicle.cruise_speed
+    prev: np.ndarray | None = None
+    x_prev: np.ndarray | None = None
+    raw = ""
+    last_cert = None
+    last_curve = None
+    it = 0
+    for it in range(opts.max_iterations):
+        linearise = prev is not None
+        use = {"pitch": True, "curvature": linearise, "turn": linearise}
+        t = time.perf_counter()
+        qp = build_qp(lay, prev, problem, opts, use, trust=linearise)
+        timings["qp_build"] += time.perf_counter() - t
+        t = time.perf_counter()
+        status, x, raw = _solve(qp, opts.solver, x_prev)
+        if status != "ok" and qp.lb is not None:
+            qp = build_qp(lay, prev, problem, opts, use, trust=False)
+            status, x, raw = _solve(qp, opts.solver, x_prev)
+        timings["solve"] += time.perf_counter() - t
+        if status != "ok":
+            return _failure(problem, opts, lay, prev, status, raw, it, timings, info)
+        assert x is not None
+        ctrl = _snap(lay, x, start, goal, opts.continuity)
+        msg = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
+        if msg is not None:
+            return BackendOutput(
+                None, Status.SOLVER_ERROR, raw, it + 1, timings,
+                f"QP solver {opts.solver!r} reported {raw!r} but the solution breaks the QP: {msg}",
+                info,
+            )  # fmt: skip
+        prev, x_prev = ctrl, ctrl.ravel()
+        if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
+            bad = _times_ok(lay, ctrl, float(speed))
+            if bad:
+                t = time.perf_counter()
+                _rewindow(problem, opts, lay, ctrl, bad)
+                timings["corridors"] += time.perf_counter() - t
+                info["rewindowed"] = info.get("rewindowed", 0) + len(bad)
+                continue
+        kmax = problem.max_curvature * lay.scale
+        if not linearise and math.isfinite(kmax) and _max_curvature_sampled(ctrl) > kmax:
+            continue  # round 0 breaks the turn radius: linearise around it
+        t = time.perf_counter()
+        curve = _curve(lay, ctrl)
+        cert = certify(curve, problem.scene)
+        timings["certificate"] += time.perf_counter() - t
+        last_cert, last_curve = cert, curve
+        if cert.ok:
+            info["objective"] = float(0.5 * x @ (qp.P @ x))
+            return BackendOutput(curve, Status.OK, raw, it + 1, timings, "", info, cert)
+    if last_curve is not None:
+        return BackendOutput(
+            last_curve, Status.TIMEOUT, raw, it + 1, timings,
+            f"no certified curve after max_iterations={opts.max_iterations} SQP rounds",
+            info, last_cert,
+        )  # fmt: skip
+    return BackendOutput(
+        None, Status.TIMEOUT, raw, it + 1, timings,
+        f"no certified curve after max_iterations={opts.max_iterations} SQP rounds",
+        info,
+    )  # fmt: skip
+
+
+def _failure(
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    lay: _Layout,
+    prev: np.ndarray | None,
+    status: str,
+    raw: str,
+    it: int,
+    timings: dict[str, float],
+    info: dict[str, Any],
+) -> BackendOutput:
+    """Name the limit of an infeasible (or unsolved) QP by dropping constraint families in turn."""
+    if status == "solver_error":
+        return BackendOutput(
+            None, Status.SOLVER_ERROR, raw, it + 1, timings, f"QP solver {opts.solver!r} failed: {raw}", info
+        )
+    linearise = prev is not None
+    full = {"pitch": True, "curvature": linearise, "turn": linearise}
+    names = {
+        "curvature": f"min_turn_radius {problem.scene.vehicle.min_turn_radius} m",
+        "turn": f"max_turn_deg {problem.scene.vehicle.max_turn_deg}",
+        "pitch": f"max_pitch_deg {problem.scene.vehicle.max_pitch_deg}",
+    }
+    t = time.perf_counter()
+    culprit = None
+    use = dict(full)
+    for fam in ("curvature", "turn", "pitch"):
+        if not use.get(fam):
+            continue
+        use[fam] = False
+        qp = build_qp(lay, prev, problem, opts, use, trust=False)
+        st, _, _ = _solve(qp, opts.solver, None)
+        if st == "ok":
+            culprit = fam
+            break
+    timings["solve"] += time.perf_counter() - t
+    if culprit is None:
+        msg = (
+            f"the safe-corridor QP is infeasible (clearance {problem.clearance:g} m: the corridors "
+            f"cannot hold a C{opts.continuity} curve from start to goal; smallest corridor room "
+            f"{info.get('corridor_room_min', float('nan')):.3g} m)"
+        )
+        info["infeasible_limit"] = "clearance"
+    else:
+        limit = {"curvature": "min_turn_radius", "turn": "max_turn_deg", "pitch": "max_pitch_deg"}[culprit]
+        info["infeasible_limit"] = limit
+        msg = (
+            f"{names[culprit]} cannot be met in the safe corridors: the QP of SQP round {it} is "
+            f"infeasible with the {culprit} constraints and feasible without them"
+        )
+    st_out = Status.INFEASIBLE if status in ("infeasible", "unsolved") else Status.SOLVER_ERROR
+    return BackendOutput(None, st_out, raw, it + 1, timings, msg, info)
