@@ -71,6 +71,7 @@ failure or a "solved" whose residuals break the constraints; ``timeout`` when
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -92,7 +93,14 @@ __all__ = ["OsqpOptions", "QPData", "smooth_osqp"]
 
 #: Solver settings applied by default (high accuracy; qpsolvers passes them through).
 _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000, "verbose": False},
+    "osqp": {
+        "eps_abs": 1e-5,
+        "eps_rel": 1e-5,
+        "polish": True,
+        "polish_refine_iter": 5,
+        "max_iter": 20000,
+        "verbose": False,
+    },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
     "clarabel": {"verbose": False},
     "highs": {},
@@ -155,7 +163,7 @@ class OsqpOptions:
     w_jerk: float = 0.0
     trust_region: float = 0.5
     speed_floor: float = 0.85
-    turn_cone: bool = True
+    turn_cone: bool = False
     time_slack: float = 0.03
     max_split: int = 3
     tol: float = 1e-7
@@ -205,7 +213,12 @@ class _Layout:
 
 
 def _var(i: int, k: int, d: int) -> int:
-    return (i * 4 + k) * d
+    """First column of control point ``k`` of piece ``i``: joints are shared, ``3 i + k``."""
+    return (3 * i + k) * d
+
+
+def _nvar(lay: _Layout) -> int:
+    return (3 * lay.n + 1) * lay.dim
 
 
 @dataclass
@@ -262,28 +275,26 @@ class _Rows:
 
 
 def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
-    from scipy.sparse import block_diag, csc_matrix, kron
+    from scipy.sparse import csc_matrix, kron
     from scipy.sparse import eye as speye
 
-    d = lay.dim
+    d, n = lay.dim, lay.n
     g2, g1 = bernstein_gram(2), bernstein_gram(1)
-    blocks = []
-    for hi in lay.h:
+    base = np.zeros((3 * n + 1, 3 * n + 1))
+    for i, hi in enumerate(lay.h):
         m = (
             opts.w_length / hi * D1.T @ g2 @ D1
             + opts.w_accel / hi**3 * D2.T @ g1 @ D2
             + opts.w_jerk / hi**5 * D3.T @ D3
         )
-        blocks.append(m)
-    base = block_diag(blocks, format="csc")
-    P = kron(base, speye(d), format="csc")
-    P = csc_matrix(2.0 * P)  # qpsolvers: 1/2 x'Px
+        base[3 * i : 3 * i + 4, 3 * i : 3 * i + 4] += m
+    P = kron(csc_matrix(2.0 * base), speye(d), format="csc")  # qpsolvers: 1/2 x'Px
     return P, np.zeros(P.shape[0])
 
 
 def _equalities(lay: _Layout, start: np.ndarray, goal: np.ndarray, continuity: int) -> tuple[Any, np.ndarray]:
     d, n = lay.dim, lay.n
-    rows = _Rows(4 * n * d)
+    rows = _Rows(_nvar(lay))
     for j in range(d):
         rows.add(np.array([_var(0, 0, d) + j]), np.array([1.0]), start[j])
         rows.add(np.array([_var(n - 1, 3, d) + j]), np.array([1.0]), goal[j])
@@ -292,7 +303,6 @@ def _equalities(lay: _Layout, start: np.ndarray, goal: np.ndarray, continuity: i
         for j in range(d):
             p = [_var(i, k, d) + j for k in range(4)]
             q = [_var(i + 1, k, d) + j for k in range(4)]
-            rows.add(np.array([p[3], q[0]]), np.array([1.0, -1.0]), 0.0)
             # (P3 - P2)/h0 = (Q1 - Q0)/h1, scaled by h1
             rows.add(np.array([p[3], p[2], q[1], q[0]]), np.array([h1 / h0, -h1 / h0, -1.0, 1.0]), 0.0)
             if continuity >= 2:
@@ -314,8 +324,7 @@ def _inequalities(
 ) -> tuple[Any, np.ndarray, np.ndarray, dict[str, slice]]:
     """G, h (tightened), h_true and the row range of each family."""
     d, n = lay.dim, lay.n
-    nvar = 4 * n * d
-    rows = _Rows(nvar)
+    rows = _Rows(_nvar(lay))
     norms: list[float] = []
     fam: dict[str, slice] = {}
     ref = lay.init if prev is None else prev
@@ -325,26 +334,16 @@ def _inequalities(
 
     # corridors
     s0 = len(rows)
-    for i in range(n):
-        cor = lay.corridors[lay.owner[i]]
+    for kc, cor in enumerate(lay.corridors):
+        idx = np.flatnonzero(lay.owner == kc)
         A = cor.A
         c = (cor.c - A @ lay.origin) / lay.scale
         m = A.shape[0]
-        for k in range(4):
-            cols = np.tile(_var(i, k, d) + np.arange(d), (m, 1))
+        for g in range(3 * int(idx[0]), 3 * int(idx[-1]) + 4):
+            cols = np.tile(g * d + np.arange(d), (m, 1))
             rows.add_block(np.arange(m), cols, A, c)
             norms.extend(np.linalg.norm(A, axis=1).tolist())
     mark("corridor", s0)
-
-    hod_cols = np.array([[_var(0, k, d) for k in range(4)]])  # template
-
-    def hod(i: int, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Columns and coefficient matrix (d, cols) of hodograph point k of piece i per axis."""
-        base = _var(i, 0, d)
-        cols = base + np.arange(4)[:, None] * d + np.arange(d)[None, :]  # (4, d)
-        return cols, D1[k]
-
-    del hod_cols
 
     def add_linear(i: int, coef_pts: np.ndarray, vec: np.ndarray, rhs: float) -> None:
         """Row sum_k coef_pts[k] * (vec . P_{i,k}) <= rhs."""
@@ -458,19 +457,25 @@ def build_qp(
     lb = ub = None
     if trust and prev is not None:
         chords = np.linalg.norm(lay.init[:, 3] - lay.init[:, 0], axis=1)
-        delta = np.repeat(opts.trust_region * chords, 4 * lay.dim)
-        x0 = prev.ravel()
+        per_pt = np.concatenate([np.repeat(chords, 3), chords[-1:]])
+        per_pt[3:-1:3] = np.minimum(chords[:-1], chords[1:])  # joints: the smaller piece
+        delta = np.repeat(opts.trust_region * per_pt, lay.dim)
+        x0 = _shared(prev).ravel()
         lb, ub = x0 - delta, x0 + delta
     return QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
 
 
 # --------------------------------------------------------------------------- solve
-def _solve(qp: QPData, solver: str, x0: np.ndarray | None) -> tuple[str, np.ndarray | None, str]:
-    """(status, x, raw) with status in {"ok", "infeasible", "solver_error"}; residuals checked."""
+def _solve(
+    qp: QPData, solver: str, x0: np.ndarray | None, precise: bool = False
+) -> tuple[str, np.ndarray | None, str]:
+    """(status, x, raw) with status in {"ok", "infeasible", "unsolved", "solver_error"}."""
     import qpsolvers
 
     prob = qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
     settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
+    if precise and solver == "osqp":
+        settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000)
     try:
         sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
     except Exception as exc:  # a solver crash is an outcome, not misuse
@@ -501,7 +506,8 @@ def _raw_status(sol: Any) -> str:
 
 def _snap(lay: _Layout, x: np.ndarray, start: np.ndarray, goal: np.ndarray, continuity: int) -> np.ndarray:
     """Control points (n, 4, d) with the endpoints and the continuity relations exact."""
-    p = x.reshape(lay.n, 4, lay.dim).copy()
+    g = x.reshape(3 * lay.n + 1, lay.dim)
+    p = np.stack([g[3 * i : 3 * i + 4] for i in range(lay.n)]).copy()
     p[0, 0] = start
     p[-1, 3] = goal
     for i in range(lay.n - 1):
@@ -545,6 +551,23 @@ def _max_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> float:
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.where(sp > 0, cr / sp**3, np.inf)
     return float(np.max(k))
+
+
+def _round0_fine(ctrl: np.ndarray, kmax: float, pitch: float | None) -> bool:
+    """Sampled curvature and pitch of round 0 within the limits (then it is worth certifying)."""
+    if math.isfinite(kmax) and _max_curvature_sampled(ctrl) > kmax:
+        return False
+    if pitch is not None and ctrl.shape[2] == 3:
+        q = np.einsum("kj,njd->nkd", D1, ctrl)  # the hodograph hull bounds the pitch
+        tz = np.abs(q[..., 2]) - math.tan(pitch) * np.linalg.norm(q[..., :2], axis=2)
+        if np.any(tz > 0.0):
+            return False
+    return True
+
+
+def _shared(ctrl: np.ndarray) -> np.ndarray:
+    """The ``3 n + 1`` shared control points of pieces (n, 4, d)."""
+    return np.concatenate([ctrl[0], ctrl[1:, 1:].reshape(-1, ctrl.shape[2])])
 
 
 def _windows(
@@ -633,7 +656,7 @@ def _check_residuals(
     eq = qp.A @ x_raw - qp.b
     if eq.size and float(np.max(np.abs(eq))) > tol:
         return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
-    x = ctrl.ravel()
+    x = _shared(ctrl).ravel()
     viol = qp.G @ x - qp.h_true
     if viol.size and float(np.max(viol)) > 1e-12:
         k = int(np.argmax(viol))
@@ -710,6 +733,7 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
         "control_points": 3 * lay.n + 1,
         "corridor_room_min": float(min(c.room for c in cors)),
         "solver": opts.solver,
+        "continuity": opts.continuity,
     }
     start = (problem.waypoints[0] - lay.origin) / lay.scale
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
@@ -722,7 +746,7 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     it = 0
     for it in range(opts.max_iterations):
         linearise = prev is not None
-        use = {"pitch": True, "curvature": linearise, "turn": linearise}
+        use = {"pitch": linearise, "curvature": linearise, "turn": linearise}
         t = time.perf_counter()
         qp = build_qp(lay, prev, problem, opts, use, trust=linearise)
         timings["qp_build"] += time.perf_counter() - t
@@ -732,18 +756,34 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
             qp = build_qp(lay, prev, problem, opts, use, trust=False)
             status, x, raw = _solve(qp, opts.solver, x_prev)
         timings["solve"] += time.perf_counter() - t
+        if status != "ok" and prev is None and opts.continuity == 2:
+            # C2 joints may not fit the corridors where C1 ones do: fall back (reported in info)
+            opts = dataclasses.replace(opts, continuity=1)
+            info["continuity"] = 1
+            t = time.perf_counter()
+            qp = build_qp(lay, prev, problem, opts, use, trust=False)
+            status, x, raw = _solve(qp, opts.solver, None)
+            timings["solve"] += time.perf_counter() - t
         if status != "ok":
             return _failure(problem, opts, lay, prev, status, raw, it, timings, info)
         assert x is not None
         ctrl = _snap(lay, x, start, goal, opts.continuity)
         msg = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
+        if msg is not None:  # an unpolished first-order answer: once more, precisely
+            t = time.perf_counter()
+            status, x2, raw = _solve(qp, opts.solver, x, precise=True)
+            timings["solve"] += time.perf_counter() - t
+            if status == "ok" and x2 is not None:
+                x = x2
+                ctrl = _snap(lay, x, start, goal, opts.continuity)
+                msg = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
         if msg is not None:
             return BackendOutput(
                 None, Status.SOLVER_ERROR, raw, it + 1, timings,
                 f"QP solver {opts.solver!r} reported {raw!r} but the solution breaks the QP: {msg}",
                 info,
             )  # fmt: skip
-        prev, x_prev = ctrl, ctrl.ravel()
+        prev, x_prev = ctrl, _shared(ctrl).ravel()
         if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
             bad = _times_ok(lay, ctrl, float(speed))
             if bad:
@@ -753,15 +793,16 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
                 info["rewindowed"] = info.get("rewindowed", 0) + len(bad)
                 continue
         kmax = problem.max_curvature * lay.scale
-        if not linearise and math.isfinite(kmax) and _max_curvature_sampled(ctrl) > kmax:
-            continue  # round 0 breaks the turn radius: linearise around it
+        if not linearise and not _round0_fine(ctrl, kmax, problem.max_pitch_rad):
+            continue  # round 0 breaks the turn radius or the pitch: linearise around it
         t = time.perf_counter()
         curve = _curve(lay, ctrl)
         cert = certify(curve, problem.scene)
         timings["certificate"] += time.perf_counter() - t
         last_cert, last_curve = cert, curve
         if cert.ok:
-            info["objective"] = float(0.5 * x @ (qp.P @ x))
+            xs = _shared(ctrl).ravel()
+            info["objective"] = float(0.5 * xs @ (qp.P @ xs))
             return BackendOutput(curve, Status.OK, raw, it + 1, timings, "", info, cert)
     if last_curve is not None:
         return BackendOutput(
@@ -793,7 +834,7 @@ def _failure(
             None, Status.SOLVER_ERROR, raw, it + 1, timings, f"QP solver {opts.solver!r} failed: {raw}", info
         )
     linearise = prev is not None
-    full = {"pitch": True, "curvature": linearise, "turn": linearise}
+    full = {"pitch": linearise, "curvature": linearise, "turn": linearise}
     names = {
         "curvature": f"min_turn_radius {problem.scene.vehicle.min_turn_radius} m",
         "turn": f"max_turn_deg {problem.scene.vehicle.max_turn_deg}",
