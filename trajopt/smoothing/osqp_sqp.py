@@ -483,7 +483,7 @@ def _solve(
     raw = _raw_status(sol)
     if not sol.found or sol.x is None:
         low = raw.lower()
-        if "infeas" in low or "primal" in low and "inf" in low:
+        if "infeas" in low or ("primal" in low and "inf" in low):
             return "infeasible", None, raw
         # several backends report no status text: a residual-free answer is a failure
         return ("infeasible" if "infeas" in low else "unsolved"), None, raw

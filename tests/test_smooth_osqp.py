@@ -1,0 +1,340 @@
+"""The ``osqp`` smoother: certified curves, sound corridors, the QP against cvxpy, statuses, solvers."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import trajopt
+from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
+from trajopt.core.status import Status
+from trajopt.smoothing.corridors import build_corridor, chebyshev_center, shapes_of
+from trajopt.smoothing.osqp_sqp import OsqpOptions
+from trajopt.world.obstacles import Box, Circle, Cylinder, Polygon, Polyhedron, Rectangle, Sphere
+from trajopt.world.reference import signed_distance
+from trajopt.world.scene import scene_from_dict
+
+VEHICLE_2D = {"radius": 1.0, "max_turn_deg": 60, "min_turn_radius": 5, "cruise_speed": 5}
+
+
+def _scene_2d(**vehicle: float) -> trajopt.Scene:
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "osqp-test-2d",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [5, 50],
+            "goal": [95, 50],
+            "margin": 0.5,
+            "vehicle": {**VEHICLE_2D, **vehicle},
+            "obstacles": [
+                {"circle": {"center": [50, 50], "radius": 12}},
+                {"rectangle": {"center": [75, 75], "size": [20, 6], "angle_deg": 30}},
+            ],
+        }
+    )
+
+
+#: A collision-free detour around the circle of :func:`_scene_2d`.
+PATH_2D = np.array([[5.0, 50.0], [35.0, 66.0], [65.0, 66.0], [95.0, 50.0]])
+
+
+def _scene_3d(**vehicle: float) -> trajopt.Scene:
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "osqp-test-3d",
+            "bounds": {"min": [0, 0, 0], "max": [100, 100, 40]},
+            "altitude": [2, 38],
+            "start": [8, 10, 10],
+            "goal": [92, 88, 18],
+            "margin": 1,
+            "vehicle": {
+                "radius": 1,
+                "max_pitch_deg": 30,
+                "max_turn_deg": 60,
+                "min_turn_radius": 8,
+                "cruise_speed": 6,
+                **vehicle,
+            },
+            "obstacles": [{"sphere": {"center": [50, 50, 14], "radius": 12}}],
+        }
+    )
+
+
+PATH_3D = np.array([[8.0, 10.0, 10.0], [60.0, 30.0, 14.0], [92.0, 88.0, 18.0]])
+
+
+# --------------------------------------------------------------------------- options
+def test_options_validate_with_the_field_name() -> None:
+    with pytest.raises(InvalidParameterError, match=r"osqp\.max_iterations: must be an integer >= 1"):
+        OsqpOptions(max_iterations=0)
+    with pytest.raises(InvalidParameterError, match=r"osqp\.continuity"):
+        OsqpOptions(continuity=3)
+    with pytest.raises(InvalidParameterError, match=r"osqp\.speed_floor"):
+        OsqpOptions(speed_floor=1.5)
+    with pytest.raises(InvalidParameterError, match=r"osqp\.trust_region"):
+        OsqpOptions(trust_region=-1.0)
+
+
+def test_unknown_solver_lists_the_installed_ones() -> None:
+    import qpsolvers
+
+    with pytest.raises(BackendUnavailableError, match="installed qpsolvers backends") as exc:
+        trajopt.smooth(PATH_2D, _scene_2d(), "osqp", solver="no-such-solver")
+    for name in qpsolvers.available_solvers:
+        assert name in str(exc.value)
+
+
+# --------------------------------------------------------------------------- curves
+def test_2d_detour_certifies_with_every_limit() -> None:
+    sc = _scene_2d()
+    r = trajopt.smooth(PATH_2D, sc, "osqp")
+    assert r.ok, r.message
+    cert = r.certificate
+    assert cert is not None and cert.ok
+    assert cert.max_curvature <= 1.0 / 5.0 * (1 + 1e-9)
+    # independently of the certificate: the clearance at dense samples
+    pts = r.curve(np.linspace(0.0, 1.0, 4001))
+    for ob in sc.obstacles:
+        assert signed_distance(ob, pts).min() >= sc.inflation * (1 - 1e-6)
+    poly = np.linalg.norm(np.diff(PATH_2D, axis=0), axis=1).sum()
+    assert r.curve.length() <= poly * 1.03
+
+
+def test_3d_path_keeps_pitch_and_curvature() -> None:
+    sc = _scene_3d()
+    r = trajopt.smooth(PATH_3D, sc, "osqp")
+    assert r.ok, r.message
+    assert r.certificate.max_pitch_deg <= 30 * (1 + 1e-9)
+    # C1 at the joints, endpoints fixed
+    np.testing.assert_allclose(r.curve(0.0), sc.start, atol=1e-9)
+    np.testing.assert_allclose(r.curve(1.0), sc.goal, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("name", "seeds", "need"),
+    [
+        ("demo", (0, 1, 2), 3),
+        ("paper000-env1", (0, 1), 2),
+        ("paper000-env2", (0, 1), 2),
+        ("paper000-env3", (0, 1), 2),
+        ("paper001-2d-simple", (0, 1, 2), 3),
+        ("paper001-2d-complex", (1, 2, 3, 4), 2),
+        ("paper001-3d-simple", (1, 7, 12), 1),
+        ("paper001-3d-corridor", (0, 1, 2), 3),
+    ],
+)
+def test_builtin_scenes_certify_or_say_why(name: str, seeds: tuple[int, ...], need: int) -> None:
+    """Pruned sat-rrt paths (iteration-limited): ok, or a failure status without an uncertified ok.
+
+    paper001-3d-simple's pruned paths mostly climb far steeper than its 45-degree pitch limit
+    (the planners ignore pitch), which the corridors around them cannot always undo: its
+    seeds are those whose paths are within reach (see docs/smoothing.md).
+    """
+    from pathcheck import plan_fixed
+
+    import sampling
+    from trajopt.scenes import load_builtin
+
+    sc = load_builtin(name)
+    prob = sampling.Problem.from_scene(sc)
+    ok = 0
+    for seed in seeds:
+        plan = plan_fixed(sc, "sat-rrt", seed=seed)
+        assert plan.path is not None
+        w = sampling.prune(np.asarray(plan.path.waypoints), prob.checker, speed=prob.speed)
+        r = trajopt.smooth(w, sc, "osqp")
+        if r.ok:
+            ok += 1
+            assert r.certificate.ok
+        else:
+            assert r.status in (Status.INFEASIBLE, Status.TIMEOUT, Status.SOLVER_ERROR), r.status
+            assert r.message
+    assert ok >= need, f"{name}: {ok}/{len(seeds)} certified"
+
+
+# --------------------------------------------------------------------------- statuses
+def test_impossible_turn_radius_is_infeasible_and_named() -> None:
+    sc = _scene_2d(min_turn_radius=400)
+    r = trajopt.smooth(PATH_2D, sc, "osqp")
+    assert r.status is Status.INFEASIBLE
+    assert r.curve is None
+    assert "min_turn_radius" in r.message
+    assert r.info["infeasible_limit"] == "min_turn_radius"
+
+
+def test_impossible_pitch_is_infeasible_and_named() -> None:
+    sc = _scene_3d(max_pitch_deg=1)
+    path = np.array([[8.0, 10.0, 10.0], [20.0, 12.0, 30.0], [90.0, 30.0, 30.0], [92.0, 88.0, 18.0]])
+    r = trajopt.smooth(path, sc, "osqp")
+    assert r.status is Status.INFEASIBLE
+    assert "max_pitch_deg" in r.message
+
+
+# --------------------------------------------------------------------------- solvers
+def _installed() -> list[str]:
+    import qpsolvers
+
+    return sorted(qpsolvers.available_solvers)
+
+
+@pytest.mark.parametrize("solver", _installed())
+def test_every_installed_qp_solver_by_name(solver: str) -> None:
+    r = trajopt.smooth(PATH_2D, _scene_2d(), "osqp", solver=solver)
+    assert r.ok, f"{solver}: {r.status} {r.message}"
+    assert r.info["solver"] == solver
+
+
+# --------------------------------------------------------------------------- cvxpy reference
+@pytest.mark.parametrize("round_", [0, 1])
+def test_qp_matches_cvxpy(round_: int) -> None:
+    """The same QP (round 0, and round 1 with pitch/curvature/trust region) solved by cvxpy."""
+    import cvxpy as cp
+
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.problem import SmoothProblem
+
+    sc = _scene_3d()
+    prob = SmoothProblem(PATH_3D, sc)
+    opts = OsqpOptions()
+    cors, _ = m._segments_with_corridors(prob, opts)
+    lay = m._layout(prob, opts, cors)
+    use = {"pitch": False, "curvature": False, "turn": False}
+    qp = m.build_qp(lay, None, prob, opts, use, trust=False)
+    status, x, _ = m._solve(qp, "osqp", None)
+    assert status == "ok"
+    if round_ == 1:
+        prev = m._snap(lay, x, *(((w - lay.origin) / lay.scale) for w in (sc.start, sc.goal)), 2)
+        use = {"pitch": True, "curvature": True, "turn": False}
+        qp = m.build_qp(lay, prev, prob, opts, use, trust=True)
+        status, x, _ = m._solve(qp, "osqp", None)
+        assert status == "ok"
+    P = qp.P.toarray()
+    z = cp.Variable(P.shape[0])
+    cons = [qp.G.toarray() @ z <= qp.h, qp.A.toarray() @ z == qp.b]
+    if qp.lb is not None:
+        cons += [z >= qp.lb, z <= qp.ub]
+    pr = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(P))), cons)
+    pr.solve()
+    assert pr.status == "optimal"
+    ref = float(pr.value)
+    ours = float(0.5 * x @ P @ x)
+    assert abs(ours - ref) <= 1e-6 * abs(ref) + 1e-9
+    assert np.max(np.abs(x - z.value)) <= 1e-4
+
+
+# --------------------------------------------------------------------------- corridor soundness
+def _exact_gap(cor, ob, window, r):
+    """min over the corridor polytope of the distance to the (swept) obstacle, by cvxpy."""
+    import cvxpy as cp
+
+    d = cor.A.shape[1]
+    x = cp.Variable(d)
+    y = cp.Variable(d)
+    tau = cp.Variable()
+    cons = [cor.A @ x <= cor.c]
+    shift = 0
+    if ob.moving:
+        cons += [tau >= window[0], tau <= window[1]]
+        shift = tau * ob.velocity
+    yy = y - shift
+    if isinstance(ob, Sphere):
+        cons.append(cp.norm(yy - ob.center) <= ob.radius)
+    elif isinstance(ob, Cylinder):
+        cons += [
+            cp.norm(yy[:2] - ob.center) <= ob.radius,
+            yy[2] >= ob.z[0],
+            yy[2] <= ob.z[1],
+        ]
+    elif isinstance(ob, Box):
+        loc = ob.rotation.T @ (yy - ob.center)
+        cons += [loc <= ob.size / 2, loc >= -ob.size / 2]
+    else:
+        lam = cp.Variable(len(ob.points))
+        cons += [lam >= 0, cp.sum(lam) == 1, yy == ob.points.T @ lam]
+    pr = cp.Problem(cp.Minimize(cp.norm(x - y)), cons)
+    pr.solve()
+    assert pr.status in ("optimal", "optimal_inaccurate"), pr.status
+    return float(pr.value) - r
+
+
+def _obstacle(kind: int, rng: np.random.Generator, dim: int, moving: bool):
+    vel = rng.normal(size=dim) * 0.5 if moving else None
+    c = rng.uniform(40, 60, size=dim)
+    if dim == 2:
+        if kind == 0:
+            return Circle(c, float(rng.uniform(3, 10)), velocity=vel)
+        if kind == 1:
+            ang = float(rng.uniform(0, 180))
+            return Rectangle(c, rng.uniform(3, 15, size=2), angle_deg=ang, velocity=vel)
+        return Polygon(c + rng.normal(size=(6, 2)) * 5, velocity=vel)
+    if kind == 0:
+        return Sphere(c, float(rng.uniform(3, 10)), velocity=vel)
+    if kind == 1:
+        return Box(c, rng.uniform(3, 15, size=3), rpy_deg=rng.uniform(-90, 90, size=3), velocity=vel)
+    if kind == 2:
+        return Cylinder(c[:2], float(rng.uniform(3, 8)), z=[c[2] - 8, c[2] + 8], velocity=vel)
+    return Polyhedron(c + rng.normal(size=(8, 3)) * 5, velocity=vel)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    dim=st.sampled_from([2, 3]),
+    kind=st.integers(0, 3),
+    moving=st.booleans(),
+)
+def test_corridor_misses_every_inflated_obstacle_exactly(
+    seed: int, dim: int, kind: int, moving: bool
+) -> None:
+    """The exact distance from the corridor polytope to each obstacle is >= the clearance."""
+    rng = np.random.default_rng(seed)
+    ob = _obstacle(kind, rng, dim, moving)
+    lo, hi = np.zeros(dim), np.full(dim, 100.0)
+    r = float(rng.uniform(0.5, 3.0))
+    # a segment roughly passing the obstacle
+    a = rng.uniform(5, 30, size=dim)
+    b = rng.uniform(70, 95, size=dim)
+    sc = scene_from_dict(
+        {
+            "version": 1,
+            "name": "corridor-test",
+            "bounds": {"min": lo.tolist(), "max": hi.tolist()},
+            "start": [1.0] * dim,
+            "goal": [99.0] * dim,
+            "vehicle": {"radius": r, "cruise_speed": 5},
+            "obstacles": [ob.to_dict()],
+        }
+    )
+    ob = sc.obstacles[0]
+    window = (float(rng.uniform(0, 5)), float(rng.uniform(6, 12))) if ob.moving else None
+    cor = build_corridor(sc, a, b, r, pad=20.0, window=window)
+    if 0 not in cor.rows:
+        return  # the local box keeps the obstacle out on its own
+    gap = _exact_gap(cor, ob, window, r) if _nonempty(cor) else math.inf
+    assert gap >= -1e-6 * (1 + r), gap
+
+
+def _nonempty(cor) -> bool:
+    try:
+        _, rad = chebyshev_center(cor)
+    except ValueError:
+        return False
+    return rad > 1e-9
+
+
+def test_corridors_of_a_free_segment_contain_it() -> None:
+    """A segment with clearance r (static balls, boxes, polytopes) stays inside its corridor."""
+    sc = _scene_2d()
+    for a, b in itertools.pairwise(PATH_2D):
+        cor = build_corridor(sc, a, b, sc.inflation, pad=10.0)
+        assert cor.room >= -1e-9
+        centre, rad = chebyshev_center(cor)
+        assert rad > 0 and cor.contains(centre[None])[0]
+    assert len(shapes_of(sc)) == 2
