@@ -72,7 +72,9 @@ PATH_3D = np.array([[8.0, 10.0, 10.0], [60.0, 30.0, 14.0], [92.0, 88.0, 18.0]])
 
 # --------------------------------------------------------------------------- options
 def test_options_validate_with_the_field_name() -> None:
-    with pytest.raises(InvalidParameterError, match=r"osqp\.max_iterations: must be an integer >= 1"):
+    with pytest.raises(
+        InvalidParameterError, match=r"osqp\.max_iterations: must be an integer >= 1"
+    ):
         OsqpOptions(max_iterations=0)
     with pytest.raises(InvalidParameterError, match=r"osqp\.continuity"):
         OsqpOptions(continuity=3)
@@ -277,7 +279,9 @@ def _obstacle(kind: int, rng: np.random.Generator, dim: int, moving: bool):
     if kind == 0:
         return Sphere(c, float(rng.uniform(3, 10)), velocity=vel)
     if kind == 1:
-        return Box(c, rng.uniform(3, 15, size=3), rpy_deg=rng.uniform(-90, 90, size=3), velocity=vel)
+        return Box(
+            c, rng.uniform(3, 15, size=3), rpy_deg=rng.uniform(-90, 90, size=3), velocity=vel
+        )
     if kind == 2:
         return Cylinder(c[:2], float(rng.uniform(3, 8)), z=[c[2] - 8, c[2] + 8], velocity=vel)
     return Polyhedron(c + rng.normal(size=(8, 3)) * 5, velocity=vel)

@@ -149,10 +149,23 @@ def _shape(ob: Obstacle) -> ObstacleShape:
         )
         mid = 0.5 * (ring + ring[nxt])
         mid /= np.linalg.norm(mid, axis=1)[:, None]
-        normals = np.concatenate([np.column_stack([mid, np.zeros(16)]), [[0, 0, 1.0], [0, 0, -1.0]]])
+        normals = np.concatenate(
+            [np.column_stack([mid, np.zeros(16)]), [[0, 0, 1.0], [0, 0, -1.0]]]
+        )
         half = np.array([ob.radius, ob.radius, hz])
         return ObstacleShape(
-            "cylinder", c, float(ob.radius), np.eye(3), half, none, verts, edges, normals, vel, lo, hi
+            "cylinder",
+            c,
+            float(ob.radius),
+            np.eye(3),
+            half,
+            none,
+            verts,
+            edges,
+            normals,
+            vel,
+            lo,
+            hi,
         )
     if isinstance(ob, Box):
         c = np.asarray(ob.center, float)

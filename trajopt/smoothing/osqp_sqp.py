@@ -177,15 +177,32 @@ class OsqpOptions:
                 raise _bad(name, f"must be an integer >= {lo}", v)
         if self.continuity not in (1, 2) or isinstance(self.continuity, bool):
             raise _bad("continuity", "must be 1 or 2", self.continuity)
-        for name in ("corridor_pad", "pad_turn_radii", "w_length", "w_accel", "w_jerk", "time_slack"):
+        for name in (
+            "corridor_pad",
+            "pad_turn_radii",
+            "w_length",
+            "w_accel",
+            "w_jerk",
+            "time_slack",
+        ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v < 0
+            ):
                 raise _bad(name, "must be a finite number >= 0", v)
         if self.w_length + self.w_accel + self.w_jerk <= 0:
             raise _bad("w_length", "w_length + w_accel + w_jerk must be > 0", self.w_length)
         for name in ("trust_region", "tol"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v <= 0
+            ):
                 raise _bad(name, "must be a finite number > 0", v)
         v = self.speed_floor
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
@@ -256,7 +273,9 @@ class _Rows:
         self.v.extend(float(v) for v in vals)
         self.rhs.append(float(rhs))
 
-    def add_block(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+    def add_block(
+        self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray
+    ) -> None:
         """Rows given as dense coefficient arrays: ``rows`` local ids (m,), cols/vals (m, k)."""
         base = len(self.rhs)
         m = rhs.shape[0]
@@ -292,7 +311,9 @@ def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
     return P, np.zeros(P.shape[0])
 
 
-def _equalities(lay: _Layout, start: np.ndarray, goal: np.ndarray, continuity: int) -> tuple[Any, np.ndarray]:
+def _equalities(
+    lay: _Layout, start: np.ndarray, goal: np.ndarray, continuity: int
+) -> tuple[Any, np.ndarray]:
     d, n = lay.dim, lay.n
     rows = _Rows(_nvar(lay))
     for j in range(d):
@@ -304,7 +325,9 @@ def _equalities(lay: _Layout, start: np.ndarray, goal: np.ndarray, continuity: i
             p = [_var(i, k, d) + j for k in range(4)]
             q = [_var(i + 1, k, d) + j for k in range(4)]
             # (P3 - P2)/h0 = (Q1 - Q0)/h1, scaled by h1
-            rows.add(np.array([p[3], p[2], q[1], q[0]]), np.array([h1 / h0, -h1 / h0, -1.0, 1.0]), 0.0)
+            rows.add(
+                np.array([p[3], p[2], q[1], q[0]]), np.array([h1 / h0, -h1 / h0, -1.0, 1.0]), 0.0
+            )
             if continuity >= 2:
                 r2 = (h1 / h0) ** 2
                 rows.add(
@@ -386,7 +409,11 @@ def _inequalities(
             q = D1 @ prev[i]
             vmin = float(np.min(q @ u))
             chord = float(np.linalg.norm(prev[i, 3] - prev[i, 0]))
-            v = opts.speed_floor * vmin if vmin > 0.0 else 0.5 * opts.speed_floor * max(chord, 1e-12)
+            v = (
+                opts.speed_floor * vmin
+                if vmin > 0.0
+                else 0.5 * opts.speed_floor * max(chord, 1e-12)
+            )
             v = max(v, 0.25 * opts.speed_floor * chord)
             rho = kmax * v * v
             for k in range(3):
@@ -398,7 +425,13 @@ def _inequalities(
 
     s0 = len(rows)
     turn = problem.max_turn_rad
-    if use.get("turn", False) and opts.turn_cone and turn is not None and prev is not None and turn < math.pi:
+    if (
+        use.get("turn", False)
+        and opts.turn_cone
+        and turn is not None
+        and prev is not None
+        and turn < math.pi
+    ):
         t = math.tan(0.5 * turn)
         for i in range(n):
             u = _chord_dir(prev[i])
@@ -504,7 +537,9 @@ def _raw_status(sol: Any) -> str:
     return "solved" if getattr(sol, "found", False) else "not found"
 
 
-def _snap(lay: _Layout, x: np.ndarray, start: np.ndarray, goal: np.ndarray, continuity: int) -> np.ndarray:
+def _snap(
+    lay: _Layout, x: np.ndarray, start: np.ndarray, goal: np.ndarray, continuity: int
+) -> np.ndarray:
     """Control points (n, 4, d) with the endpoints and the continuity relations exact."""
     g = x.reshape(3 * lay.n + 1, lay.dim)
     p = np.stack([g[3 * i : 3 * i + 4] for i in range(lay.n)]).copy()
@@ -515,7 +550,9 @@ def _snap(lay: _Layout, x: np.ndarray, start: np.ndarray, goal: np.ndarray, cont
         p[i + 1, 0] = p[i, 3]
         p[i + 1, 1] = p[i, 3] + r * (p[i, 3] - p[i, 2])
         if continuity >= 2:
-            p[i + 1, 2] = 2.0 * p[i + 1, 1] - p[i + 1, 0] + r * r * (p[i, 3] - 2.0 * p[i, 2] + p[i, 1])
+            p[i + 1, 2] = (
+                2.0 * p[i + 1, 1] - p[i + 1, 0] + r * r * (p[i, 3] - 2.0 * p[i, 2] + p[i, 1])
+            )
     return p
 
 
@@ -586,7 +623,9 @@ def _windows(
 
 
 def _segments_with_corridors(
-    problem: SmoothProblem, opts: OsqpOptions, windows_override: dict[int, tuple[float, float]] | None = None
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    windows_override: dict[int, tuple[float, float]] | None = None,
 ) -> tuple[list[Corridor], list[tuple[np.ndarray, np.ndarray]]]:
     """Corridors of the polyline segments, halving segments cut by swept movers."""
     sc = problem.scene
@@ -831,7 +870,13 @@ def _failure(
     """Name the limit of an infeasible (or unsolved) QP by dropping constraint families in turn."""
     if status == "solver_error":
         return BackendOutput(
-            None, Status.SOLVER_ERROR, raw, it + 1, timings, f"QP solver {opts.solver!r} failed: {raw}", info
+            None,
+            Status.SOLVER_ERROR,
+            raw,
+            it + 1,
+            timings,
+            f"QP solver {opts.solver!r} failed: {raw}",
+            info,
         )
     linearise = prev is not None
     full = {"pitch": linearise, "curvature": linearise, "turn": linearise}
@@ -861,7 +906,9 @@ def _failure(
         )
         info["infeasible_limit"] = "clearance"
     else:
-        limit = {"curvature": "min_turn_radius", "turn": "max_turn_deg", "pitch": "max_pitch_deg"}[culprit]
+        limit = {"curvature": "min_turn_radius", "turn": "max_turn_deg", "pitch": "max_pitch_deg"}[
+            culprit
+        ]
         info["infeasible_limit"] = limit
         msg = (
             f"{names[culprit]} cannot be met in the safe corridors: the QP of SQP round {it} is "
