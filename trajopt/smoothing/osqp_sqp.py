@@ -741,6 +741,11 @@ def _rewindow(
 
 
 # --------------------------------------------------------------------------- entry point
+def _acc(wall: dict[str, float], cpu: dict[str, float], key: str, t: float, tc: float) -> None:
+    """Add the wall and CPU seconds since ``t`` / ``tc`` to phase ``key``."""
+    wall[key] = wall.get(key, 0.0) + time.perf_counter() - t
+    cpu[key] = cpu.get(key, 0.0) + time.process_time() - tc
+
 def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     """Smooth ``problem`` by safe corridors and sequential QP (module doc).
 
@@ -762,10 +767,11 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
             f"(installed qpsolvers backends: {', '.join(installed)})"
         )
     timings = {"corridors": 0.0, "qp_build": 0.0, "solve": 0.0, "certificate": 0.0}
-    t = time.perf_counter()
+    cpu = dict(timings)
+    t, tc = time.perf_counter(), time.process_time()
     cors, _ = _segments_with_corridors(problem, opts)
     lay = _layout(problem, opts, cors)
-    timings["corridors"] += time.perf_counter() - t
+    _acc(timings, cpu, "corridors", t, tc)
     info: dict[str, Any] = {
         "corridors": len(cors),
         "pieces": lay.n,
@@ -773,6 +779,7 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
         "corridor_room_min": float(min(c.room for c in cors)),
         "solver": opts.solver,
         "continuity": opts.continuity,
+        "cpu_s": cpu,
     }
     start = (problem.waypoints[0] - lay.origin) / lay.scale
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
@@ -786,32 +793,32 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     for it in range(opts.max_iterations):
         linearise = prev is not None
         use = {"pitch": linearise, "curvature": linearise, "turn": linearise}
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.process_time()
         qp = build_qp(lay, prev, problem, opts, use, trust=linearise)
-        timings["qp_build"] += time.perf_counter() - t
-        t = time.perf_counter()
+        _acc(timings, cpu, "qp_build", t, tc)
+        t, tc = time.perf_counter(), time.process_time()
         status, x, raw = _solve(qp, opts.solver, x_prev)
         if status != "ok" and qp.lb is not None:
             qp = build_qp(lay, prev, problem, opts, use, trust=False)
             status, x, raw = _solve(qp, opts.solver, x_prev)
-        timings["solve"] += time.perf_counter() - t
+        _acc(timings, cpu, "solve", t, tc)
         if status != "ok" and prev is None and opts.continuity == 2:
             # C2 joints may not fit the corridors where C1 ones do: fall back (reported in info)
             opts = dataclasses.replace(opts, continuity=1)
             info["continuity"] = 1
-            t = time.perf_counter()
+            t, tc = time.perf_counter(), time.process_time()
             qp = build_qp(lay, prev, problem, opts, use, trust=False)
             status, x, raw = _solve(qp, opts.solver, None)
-            timings["solve"] += time.perf_counter() - t
+            _acc(timings, cpu, "solve", t, tc)
         if status != "ok":
             return _failure(problem, opts, lay, prev, status, raw, it, timings, info)
         assert x is not None
         ctrl = _snap(lay, x, start, goal, opts.continuity)
         msg = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
         if msg is not None:  # an unpolished first-order answer: once more, precisely
-            t = time.perf_counter()
+            t, tc = time.perf_counter(), time.process_time()
             status, x2, raw = _solve(qp, opts.solver, x, precise=True)
-            timings["solve"] += time.perf_counter() - t
+            _acc(timings, cpu, "solve", t, tc)
             if status == "ok" and x2 is not None:
                 x = x2
                 ctrl = _snap(lay, x, start, goal, opts.continuity)
@@ -826,18 +833,18 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
         if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
             bad = _times_ok(lay, ctrl, float(speed))
             if bad:
-                t = time.perf_counter()
+                t, tc = time.perf_counter(), time.process_time()
                 _rewindow(problem, opts, lay, ctrl, bad)
-                timings["corridors"] += time.perf_counter() - t
+                _acc(timings, cpu, "corridors", t, tc)
                 info["rewindowed"] = info.get("rewindowed", 0) + len(bad)
                 continue
         kmax = problem.max_curvature * lay.scale
         if not linearise and not _round0_fine(ctrl, kmax, problem.max_pitch_rad):
             continue  # round 0 breaks the turn radius or the pitch: linearise around it
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.process_time()
         curve = _curve(lay, ctrl)
         cert = certify(curve, problem.scene)
-        timings["certificate"] += time.perf_counter() - t
+        _acc(timings, cpu, "certificate", t, tc)
         last_cert, last_curve = cert, curve
         if cert.ok:
             xs = _shared(ctrl).ravel()
