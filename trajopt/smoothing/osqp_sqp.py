@@ -138,6 +138,9 @@ class OsqpOptions:
         coordinates; >= 0, ``w_length + w_accel + w_jerk > 0``).
     trust_region : float
         Trust-region half-width per piece as a fraction of its chord (> 0).
+    homotopy : float
+        In [0, 1): a piece whose sampled curvature is ``k`` gets the bound
+        ``max(kappa_max, homotopy * k)`` in the next round (0: the limit at once).
     speed_floor : float
         ``v_i = speed_floor * min_k u_i . q_k(previous)`` (0 < value <= 1).
     turn_cone : bool
@@ -164,6 +167,7 @@ class OsqpOptions:
     trust_region: float = 0.5
     speed_floor: float = 0.85
     turn_cone: bool = False
+    homotopy: float = 0.0
     time_slack: float = 0.03
     max_split: int = 3
     tol: float = 1e-7
@@ -207,6 +211,9 @@ class OsqpOptions:
         v = self.speed_floor
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
             raise _bad("speed_floor", "must be in (0, 1]", v)
+        v = self.homotopy
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < 1.0:
+            raise _bad("homotopy", "must be in [0, 1)", v)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
 
@@ -404,7 +411,10 @@ def _inequalities(
     s0 = len(rows)
     if use.get("curvature", False) and math.isfinite(kmax) and prev is not None:
         mdirs, beta = ball_directions(d)
+        kprev = _piece_curvature_sampled(prev)
         for i in range(n):
+            # homotopy: a piece far above the limit is first asked for a fraction of its excess
+            ki = max(kmax, opts.homotopy * float(kprev[i]))
             u = _chord_dir(prev[i])
             q = D1 @ prev[i]
             vmin = float(np.min(q @ u))
@@ -415,7 +425,7 @@ def _inequalities(
                 else 0.5 * opts.speed_floor * max(chord, 1e-12)
             )
             v = max(v, 0.25 * opts.speed_floor * chord)
-            rho = kmax * v * v
+            rho = ki * v * v
             for k in range(3):
                 add_linear(i, D1[k], -u, -v)
             for k in range(2):
@@ -573,6 +583,11 @@ def _piece_lengths(ctrl: np.ndarray) -> np.ndarray:
 
 
 def _max_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> float:
+    return float(np.max(_piece_curvature_sampled(ctrl, m)))
+
+
+def _piece_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> np.ndarray:
+    """Largest sampled curvature of each piece (n,), scaled units."""
     from trajopt.core.curve import bernstein
 
     u = np.linspace(0.0, 1.0, m)
@@ -587,7 +602,7 @@ def _max_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> float:
         cr = np.linalg.norm(np.cross(v, a), axis=2)
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.where(sp > 0, cr / sp**3, np.inf)
-    return float(np.max(k))
+    return np.asarray(np.max(k, axis=1))
 
 
 def _round0_fine(ctrl: np.ndarray, kmax: float, pitch: float | None) -> bool:
@@ -746,6 +761,7 @@ def _acc(wall: dict[str, float], cpu: dict[str, float], key: str, t: float, tc: 
     wall[key] = wall.get(key, 0.0) + time.perf_counter() - t
     cpu[key] = cpu.get(key, 0.0) + time.process_time() - tc
 
+
 def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     """Smooth ``problem`` by safe corridors and sequential QP (module doc).
 
@@ -839,8 +855,8 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
                 info["rewindowed"] = info.get("rewindowed", 0) + len(bad)
                 continue
         kmax = problem.max_curvature * lay.scale
-        if not linearise and not _round0_fine(ctrl, kmax, problem.max_pitch_rad):
-            continue  # round 0 breaks the turn radius or the pitch: linearise around it
+        if not _round0_fine(ctrl, kmax, problem.max_pitch_rad):
+            continue  # breaks the turn radius or the pitch (round 0, homotopy): linearise again
         t, tc = time.perf_counter(), time.process_time()
         curve = _curve(lay, ctrl)
         cert = certify(curve, problem.scene)
