@@ -205,8 +205,8 @@ def test_qp_matches_cvxpy(round_: int) -> None:
     sc = _scene_3d()
     prob = SmoothProblem(PATH_3D, sc)
     opts = OsqpOptions()
-    cors, _ = m._segments_with_corridors(prob, opts)
-    lay = m._layout(prob, opts, cors)
+    cors, items = m._segments_with_corridors(prob, opts)
+    lay = m._layout(prob, opts, cors, items)
     use = {"pitch": False, "curvature": False, "turn": False}
     qp = m.build_qp(lay, None, prob, opts, use, trust=False)
     status, x, _ = m._solve(qp, "osqp", None)

@@ -94,11 +94,11 @@ __all__ = ["OsqpOptions", "QPData", "smooth_osqp"]
 #: Solver settings applied by default (high accuracy; qpsolvers passes them through).
 _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
     "osqp": {
-        "eps_abs": 1e-5,
-        "eps_rel": 1e-5,
+        "eps_abs": 1e-4,
+        "eps_rel": 1e-4,
         "polish": True,
         "polish_refine_iter": 5,
-        "max_iter": 20000,
+        "max_iter": 10000,
         "verbose": False,
     },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
@@ -122,6 +122,11 @@ class OsqpOptions:
     ----------
     solver : str
         qpsolvers backend name (``qpsolvers.available_solvers``); default ``"osqp"``.
+    fallback_solver : str or None
+        Tried when ``solver`` neither returns a verified solution nor proves the QP
+        infeasible (OSQP at its iteration limit, an "inaccurate" status, residuals
+        that break the QP); used only if installed; ``None``: never.  Rounds it
+        solved are counted in ``info["fallback_rounds"]``.
     max_iterations : int
         SQP rounds at most (>= 1; round 0 has no curvature linearisation).
     continuity : int
@@ -138,6 +143,11 @@ class OsqpOptions:
         coordinates; >= 0, ``w_length + w_accel + w_jerk > 0``).
     trust_region : float
         Trust-region half-width per piece as a fraction of its chord (> 0).
+    corner_corridors : bool
+        Add a corridor at every turning waypoint, grown around a short
+        segment along the outward bisector (room to swing wide of a corner).
+    corner_pieces : int
+        Cubic pieces in each corner corridor (>= 1).
     homotopy : float
         In [0, 1): a piece whose sampled curvature is ``k`` gets the bound
         ``max(kappa_max, homotopy * k)`` in the next round (0: the limit at once).
@@ -156,6 +166,7 @@ class OsqpOptions:
     """
 
     solver: str = "osqp"
+    fallback_solver: str | None = "clarabel"
     max_iterations: int = 6
     continuity: int = 2
     pieces_per_corridor: int = 2
@@ -168,6 +179,8 @@ class OsqpOptions:
     speed_floor: float = 0.85
     turn_cone: bool = False
     homotopy: float = 0.0
+    corner_corridors: bool = True
+    corner_pieces: int = 1
     time_slack: float = 0.03
     max_split: int = 3
     tol: float = 1e-7
@@ -175,7 +188,18 @@ class OsqpOptions:
     def __post_init__(self) -> None:
         if not isinstance(self.solver, str) or not self.solver:
             raise _bad("solver", "must be a non-empty string", self.solver)
-        for name, lo in (("max_iterations", 1), ("pieces_per_corridor", 1), ("max_split", 0)):
+        if self.fallback_solver is not None and (
+            not isinstance(self.fallback_solver, str) or not self.fallback_solver
+        ):
+            raise _bad(
+                "fallback_solver", "must be a non-empty string or None", self.fallback_solver
+            )
+        for name, lo in (
+            ("max_iterations", 1),
+            ("pieces_per_corridor", 1),
+            ("max_split", 0),
+            ("corner_pieces", 1),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise _bad(name, f"must be an integer >= {lo}", v)
@@ -214,6 +238,8 @@ class OsqpOptions:
         v = self.homotopy
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < 1.0:
             raise _bad("homotopy", "must be in [0, 1)", v)
+        if not isinstance(self.corner_corridors, bool):
+            raise _bad("corner_corridors", "must be a bool", self.corner_corridors)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
 
@@ -499,7 +525,10 @@ def build_qp(
     G, h, h_true, fam = _inequalities(lay, prev, problem, opts, use)
     lb = ub = None
     if trust and prev is not None:
-        chords = np.linalg.norm(lay.init[:, 3] - lay.init[:, 0], axis=1)
+        chords = np.maximum(
+            np.linalg.norm(prev[:, 3] - prev[:, 0], axis=1),
+            np.linalg.norm(lay.init[:, 3] - lay.init[:, 0], axis=1),
+        )
         per_pt = np.concatenate([np.repeat(chords, 3), chords[-1:]])
         per_pt[3:-1:3] = np.minimum(chords[:-1], chords[1:])  # joints: the smaller piece
         delta = np.repeat(opts.trust_region * per_pt, lay.dim)
@@ -526,10 +555,9 @@ def _solve(
     raw = _raw_status(sol)
     if not sol.found or sol.x is None:
         low = raw.lower()
-        if "infeas" in low or ("primal" in low and "inf" in low):
+        if "inaccurate" not in low and ("infeas" in low or ("primal" in low and "inf" in low)):
             return "infeasible", None, raw
-        # several backends report no status text: a residual-free answer is a failure
-        return ("infeasible" if "infeas" in low else "unsolved"), None, raw
+        return "unsolved", None, raw
     x = np.asarray(sol.x, dtype=float)
     if not np.all(np.isfinite(x)):
         return "solver_error", None, raw
@@ -550,19 +578,23 @@ def _raw_status(sol: Any) -> str:
 def _snap(
     lay: _Layout, x: np.ndarray, start: np.ndarray, goal: np.ndarray, continuity: int
 ) -> np.ndarray:
-    """Control points (n, 4, d) with the endpoints and the continuity relations exact."""
+    """Control points (n, 4, d) with the endpoints and the C1 joints exact.
+
+    ``P_{i+1,1} = P_{i,3} + (h_{i+1} / h_i) (P_{i,3} - P_{i,2})`` from the solver's own
+    ``P_{i,2}, P_{i,3}`` (never from an already snapped point, so nothing propagates along the
+    chain); the C2 relations are left at the solver's residual (a curvature jump of that size
+    is harmless, whereas a tangent kink of 1e-9 rad is a corner to the certificate).
+    """
+    del continuity
     g = x.reshape(3 * lay.n + 1, lay.dim)
     p = np.stack([g[3 * i : 3 * i + 4] for i in range(lay.n)]).copy()
     p[0, 0] = start
     p[-1, 3] = goal
+    if lay.n > 1:
+        p[1:, 0] = p[:-1, 3]
     for i in range(lay.n - 1):
         r = lay.h[i + 1] / lay.h[i]
-        p[i + 1, 0] = p[i, 3]
         p[i + 1, 1] = p[i, 3] + r * (p[i, 3] - p[i, 2])
-        if continuity >= 2:
-            p[i + 1, 2] = (
-                2.0 * p[i + 1, 1] - p[i + 1, 0] + r * r * (p[i, 3] - 2.0 * p[i, 2] + p[i, 1])
-            )
     return p
 
 
@@ -637,59 +669,118 @@ def _windows(
     return times, opts.time_slack * float(times[-1])
 
 
+@dataclass
+class _Item:
+    """A corridor of the layout: its segment, time span, pieces and their length estimate (m)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    ta: float
+    tb: float
+    pieces: int
+    length: float
+    corner: bool
+    depth: int = 0
+
+
+def _pad(opts: OsqpOptions, problem: SmoothProblem, length: float) -> float:
+    rmin = problem.scene.vehicle.min_turn_radius or 0.0
+    return opts.corridor_pad * length + opts.pad_turn_radii * rmin + 2.0 * problem.clearance
+
+
 def _segments_with_corridors(
-    problem: SmoothProblem,
-    opts: OsqpOptions,
-    windows_override: dict[int, tuple[float, float]] | None = None,
-) -> tuple[list[Corridor], list[tuple[np.ndarray, np.ndarray]]]:
-    """Corridors of the polyline segments, halving segments cut by swept movers."""
+    problem: SmoothProblem, opts: OsqpOptions
+) -> tuple[list[Corridor], list[_Item]]:
+    """Corridors of the polyline segments (halved where swept movers cut them) and corners.
+
+    A corner corridor sits at every interior waypoint ``w`` turning by ``theta > 2`` degrees:
+    the corridor of the short segment from ``w`` along the outward bisector, of length
+    ``min(r_min (1 / cos(theta / 2) - 1), 2 r_min)`` (halved until the segment is free, down
+    to the point ``w`` itself), so that a curve keeping the turn radius may swing wide of a
+    corner that an obstacle hugs.
+    """
     sc = problem.scene
     w = problem.waypoints
     r = problem.clearance
-    rmin = sc.vehicle.min_turn_radius or 0.0
+    rmin = float(sc.vehicle.min_turn_radius or 0.0)
     times, slack = _windows(problem, opts, w)
-    todo: list[tuple[np.ndarray, np.ndarray, float, float, int]] = []
+    tol_room = 1e-6 * r + 1e-12
+
+    def win(ta: float, tb: float) -> tuple[float, float] | None:
+        return None if times is None else (ta - slack, tb + slack)
+
+    todo: list[_Item] = []
     for k in range(len(w) - 1):
         ta = tb = 0.0
         if times is not None:
             ta, tb = float(times[k]), float(times[k + 1])
-        todo.append((w[k], w[k + 1], ta, tb, 0))
+        if k > 0 and opts.corner_corridors:
+            e1 = w[k] - w[k - 1]
+            e2 = w[k + 1] - w[k]
+            e1 = e1 / np.linalg.norm(e1)
+            e2 = e2 / np.linalg.norm(e2)
+            theta = math.atan2(float(np.linalg.norm(e1 - e2 * (e1 @ e2))), float(e1 @ e2))
+            if theta > math.radians(2.0):
+                out = e1 - e2
+                out = out / np.linalg.norm(out)
+                half = 0.5 * theta
+                delta = min(rmin * (1.0 / max(math.cos(half), 1e-9) - 1.0), 2.0 * rmin)
+                seg = min(
+                    float(np.linalg.norm(w[k] - w[k - 1])), float(np.linalg.norm(w[k + 1] - w[k]))
+                )
+                est = max(rmin * theta, 0.5 * seg / opts.pieces_per_corridor)
+                todo.append(_Item(w[k], w[k] + delta * out, ta, ta, opts.corner_pieces, est, True))
+        todo.append(_Item(w[k], w[k + 1], ta, tb, opts.pieces_per_corridor, 0.0, False))
     cors: list[Corridor] = []
-    segs: list[tuple[np.ndarray, np.ndarray]] = []
-    tol_room = 1e-6 * r + 1e-12
+    items: list[_Item] = []
     while todo:
-        a, b, ta, tb, depth = todo.pop(0)
-        L = float(np.linalg.norm(b - a))
-        pad = opts.corridor_pad * L + opts.pad_turn_radii * rmin + 2.0 * r
-        win = None if times is None else (ta - slack, tb + slack)
-        cor = build_corridor(sc, a, b, r, pad, win)
-        if cor.room < -tol_room and cor.movers and depth < opts.max_split:
-            m = 0.5 * (a + b)
-            tm = 0.5 * (ta + tb)
-            todo[:0] = [(a, m, ta, tm, depth + 1), (m, b, tm, tb, depth + 1)]
+        it = todo.pop(0)
+        L = float(np.linalg.norm(it.b - it.a))
+        cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+        if it.corner:
+            for _ in range(3):
+                if cor.room >= -tol_room:
+                    break
+                it.b = it.a + 0.5 * (it.b - it.a)
+                L = float(np.linalg.norm(it.b - it.a))
+                cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+            if cor.room < -tol_room:
+                it.b = it.a.copy()
+                cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, 0.0), win(it.ta, it.tb))
+        elif cor.room < -tol_room and cor.movers and it.depth < opts.max_split:
+            m = 0.5 * (it.a + it.b)
+            tm = 0.5 * (it.ta + it.tb)
+            todo[:0] = [
+                _Item(it.a, m, it.ta, tm, it.pieces, 0.0, False, it.depth + 1),
+                _Item(m, it.b, tm, it.tb, it.pieces, 0.0, False, it.depth + 1),
+            ]
             continue
+        if not it.corner:
+            it.length = L
         cors.append(cor)
-        segs.append((a, b))
-    return cors, segs
+        items.append(it)
+    return cors, items
 
 
-def _layout(problem: SmoothProblem, opts: OsqpOptions, cors: list[Corridor]) -> _Layout:
+def _layout(
+    problem: SmoothProblem, opts: OsqpOptions, cors: list[Corridor], items: list[_Item]
+) -> _Layout:
     d = problem.dim
     w = problem.waypoints
     origin = w[0].copy()
     scale = max(problem.length, 1e-300)
-    m = opts.pieces_per_corridor
     init, owner, lens = [], [], []
-    for k, cor in enumerate(cors):
+    for k, (cor, it) in enumerate(zip(cors, items, strict=True)):
         a = (cor.a - origin) / scale
-        b = (cor.b - origin) / scale
+        b = (cor.b - origin) / scale if not it.corner else a
+        m = it.pieces
         for j in range(m):
             p0 = a + (b - a) * (j / m)
             p1 = a + (b - a) * ((j + 1) / m)
             init.append(np.stack([p0 + (p1 - p0) * (t / 3.0) for t in range(4)]))
             owner.append(k)
-            lens.append(float(np.linalg.norm(p1 - p0)))
-    lens_a = np.maximum(np.array(lens), 1e-12)
+            lens.append(it.length / m)
+    lens_a = np.maximum(np.array(lens), 1e-9 * scale)
     h = lens_a / lens_a.sum()
     return _Layout(cors, np.array(owner), h, np.array(init), origin, scale, d)
 
@@ -745,13 +836,11 @@ def _rewindow(
     total = cum[-1] / speed
     slack = opts.time_slack * total
     r = problem.clearance
-    rmin = sc.vehicle.min_turn_radius or 0.0
     for k in bad:
         cor = lay.corridors[k]
         idx = np.flatnonzero(lay.owner == k)
         t0, t1 = cum[idx[0]] / speed, cum[idx[-1] + 1] / speed
-        L = float(np.linalg.norm(cor.b - cor.a))
-        pad = opts.corridor_pad * L + opts.pad_turn_radii * rmin + 2.0 * r
+        pad = _pad(opts, problem, float(np.linalg.norm(cor.b - cor.a)))
         lay.corridors[k] = build_corridor(sc, cor.a, cor.b, r, pad, (t0 - slack, t1 + slack))
 
 
@@ -785,8 +874,8 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     timings = {"corridors": 0.0, "qp_build": 0.0, "solve": 0.0, "certificate": 0.0}
     cpu = dict(timings)
     t, tc = time.perf_counter(), time.process_time()
-    cors, _ = _segments_with_corridors(problem, opts)
-    lay = _layout(problem, opts, cors)
+    cors, items = _segments_with_corridors(problem, opts)
+    lay = _layout(problem, opts, cors, items)
     _acc(timings, cpu, "corridors", t, tc)
     info: dict[str, Any] = {
         "corridors": len(cors),
@@ -800,52 +889,45 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     start = (problem.waypoints[0] - lay.origin) / lay.scale
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
     speed = problem.scene.vehicle.cruise_speed
-    prev: np.ndarray | None = None
+    lin_ref: np.ndarray | None = None
+    rounds: list[str] = []
+    info["rounds"] = rounds
     x_prev: np.ndarray | None = None
     raw = ""
     last_cert = None
     last_curve = None
     it = 0
     for it in range(opts.max_iterations):
-        linearise = prev is not None
+        # the limits are linearised once an iterate broke them (a rebuild of the mover
+        # corridors alone does not call for it)
+        linearise = lin_ref is not None
         use = {"pitch": linearise, "curvature": linearise, "turn": linearise}
         t, tc = time.perf_counter(), time.process_time()
-        qp = build_qp(lay, prev, problem, opts, use, trust=linearise)
+        qp = build_qp(lay, lin_ref, problem, opts, use, trust=linearise)
         _acc(timings, cpu, "qp_build", t, tc)
         t, tc = time.perf_counter(), time.process_time()
-        status, x, raw = _solve(qp, opts.solver, x_prev)
+        status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, x_prev, info)
+        rounds.append(f"{it}:{'lin' if linearise else 'corr'}:{raw}")
         if status != "ok" and qp.lb is not None:
-            qp = build_qp(lay, prev, problem, opts, use, trust=False)
-            status, x, raw = _solve(qp, opts.solver, x_prev)
+            qp = build_qp(lay, lin_ref, problem, opts, use, trust=False)
+            status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, x_prev, info)
         _acc(timings, cpu, "solve", t, tc)
-        if status != "ok" and prev is None and opts.continuity == 2:
+        if status in ("infeasible", "unsolved") and lin_ref is None and opts.continuity == 2:
             # C2 joints may not fit the corridors where C1 ones do: fall back (reported in info)
             opts = dataclasses.replace(opts, continuity=1)
             info["continuity"] = 1
             t, tc = time.perf_counter(), time.process_time()
-            qp = build_qp(lay, prev, problem, opts, use, trust=False)
-            status, x, raw = _solve(qp, opts.solver, None)
+            qp = build_qp(lay, lin_ref, problem, opts, use, trust=False)
+            status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, None, info)
             _acc(timings, cpu, "solve", t, tc)
+        if status == "solver_error":
+            return BackendOutput(None, Status.SOLVER_ERROR, raw, it + 1, timings, msg, info)
         if status != "ok":
-            return _failure(problem, opts, lay, prev, status, raw, it, timings, info)
-        assert x is not None
-        ctrl = _snap(lay, x, start, goal, opts.continuity)
-        msg = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
-        if msg is not None:  # an unpolished first-order answer: once more, precisely
-            t, tc = time.perf_counter(), time.process_time()
-            status, x2, raw = _solve(qp, opts.solver, x, precise=True)
-            _acc(timings, cpu, "solve", t, tc)
-            if status == "ok" and x2 is not None:
-                x = x2
-                ctrl = _snap(lay, x, start, goal, opts.continuity)
-                msg = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
-        if msg is not None:
-            return BackendOutput(
-                None, Status.SOLVER_ERROR, raw, it + 1, timings,
-                f"QP solver {opts.solver!r} reported {raw!r} but the solution breaks the QP: {msg}",
-                info,
-            )  # fmt: skip
-        prev, x_prev = ctrl, _shared(ctrl).ravel()
+            return _failure(problem, opts, lay, lin_ref, status, raw, it, timings, info)
+        assert ctrl is not None
+        x_prev = _shared(ctrl).ravel()
+        if lin_ref is not None:
+            lin_ref = ctrl  # a linearised round's iterate keeps the limits: the next centre
         if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
             bad = _times_ok(lay, ctrl, float(speed))
             if bad:
@@ -856,7 +938,8 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
                 continue
         kmax = problem.max_curvature * lay.scale
         if not _round0_fine(ctrl, kmax, problem.max_pitch_rad):
-            continue  # breaks the turn radius or the pitch (round 0, homotopy): linearise again
+            lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
+            continue
         t, tc = time.perf_counter(), time.process_time()
         curve = _curve(lay, ctrl)
         cert = certify(curve, problem.scene)
@@ -877,6 +960,52 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
         f"no certified curve after max_iterations={opts.max_iterations} SQP rounds",
         info,
     )  # fmt: skip
+
+
+def _solve_verified(
+    qp: QPData,
+    lay: _Layout,
+    start: np.ndarray,
+    goal: np.ndarray,
+    opts: OsqpOptions,
+    x0: np.ndarray | None,
+    info: dict[str, Any],
+) -> tuple[str, np.ndarray | None, str, str]:
+    """Solve, snap and check the residuals; once more precisely (osqp), then the fallback solver.
+
+    Returns ``(status, control points (n, 4, d) or None, raw status, message)`` with status
+    ``ok`` (verified), ``infeasible`` (the solver proved it), ``unsolved`` or ``solver_error``
+    (a "solved" whose residuals break the QP, or a crash).
+    """
+    import qpsolvers
+
+    solvers = [opts.solver]
+    fb = opts.fallback_solver
+    if fb and fb != opts.solver and fb in qpsolvers.available_solvers:
+        solvers.append(fb)
+    status, raw, msg = "unsolved", "", ""
+    for k, name in enumerate(solvers):
+        status, x, raw = _solve(qp, name, x0)
+        if status == "ok" and x is not None:
+            ctrl = _snap(lay, x, start, goal, opts.continuity)
+            msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
+            if msg_r is not None and name == "osqp":  # unpolished: once more, precisely
+                st2, x2, raw2 = _solve(qp, name, x, precise=True)
+                if st2 == "ok" and x2 is not None:
+                    ctrl = _snap(lay, x2, start, goal, opts.continuity)
+                    msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol)
+                    raw = raw2
+            if msg_r is None:
+                if k:
+                    info["fallback_rounds"] = info.get("fallback_rounds", 0) + 1
+                return "ok", ctrl, raw, ""
+            status = "solver_error"
+            msg = f"QP solver {name!r} reported {raw!r} but the solution breaks the QP: {msg_r}"
+        elif status == "infeasible":
+            return status, None, raw, f"QP solver {name!r}: {raw}"
+        elif status == "solver_error":
+            msg = f"QP solver {name!r} failed: {raw}"
+    return status, None, raw, msg
 
 
 def _failure(
@@ -916,7 +1045,9 @@ def _failure(
             continue
         use[fam] = False
         qp = build_qp(lay, prev, problem, opts, use, trust=False)
-        st, _, _ = _solve(qp, opts.solver, None)
+        start = (problem.waypoints[0] - lay.origin) / lay.scale
+        goal = (problem.waypoints[-1] - lay.origin) / lay.scale
+        st, _, _, _ = _solve_verified(qp, lay, start, goal, opts, None, {})
         if st == "ok":
             culprit = fam
             break
