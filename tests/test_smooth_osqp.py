@@ -127,17 +127,18 @@ def test_3d_path_keeps_pitch_and_curvature() -> None:
         ("paper000-env2", (0, 1), 2),
         ("paper000-env3", (0, 1), 2),
         ("paper001-2d-simple", (0, 1, 2), 3),
-        ("paper001-2d-complex", (1, 2, 3, 4), 2),
-        ("paper001-3d-simple", (1, 7, 12), 1),
+        ("paper001-2d-complex", (0, 1, 2, 3), 3),
+        ("paper001-3d-simple", (0, 1, 2), 1),
         ("paper001-3d-corridor", (0, 1, 2), 3),
     ],
 )
 def test_builtin_scenes_certify_or_say_why(name: str, seeds: tuple[int, ...], need: int) -> None:
     """Pruned sat-rrt paths (iteration-limited): ok, or a failure status without an uncertified ok.
 
-    paper001-3d-simple's pruned paths mostly climb far steeper than its 45-degree pitch limit
-    (the planners ignore pitch), which the corridors around them cannot always undo: its
-    seeds are those whose paths are within reach (see docs/smoothing.md).
+    The first seeds of each scene; the counts are those measured on 20 seeds (docs/smoothing.md)
+    with a margin.  paper001-3d-simple's pruned paths mostly climb far steeper than its
+    45-degree pitch limit (the planners ignore pitch): the corridors around them often cannot
+    hold a curve that keeps it, and the result is then ``infeasible`` naming the limit.
     """
     from pathcheck import plan_fixed
 

@@ -252,6 +252,20 @@ def support(
     return np.asarray(h, dtype=float)
 
 
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise 3D cross product of (k, 3) arrays (either may be (3,)); cheaper than np.cross."""
+    u = np.atleast_2d(u)
+    v = np.atleast_2d(v)
+    return np.stack(
+        [
+            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+        ],
+        axis=1,
+    )
+
+
 def _closest_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Closest points of segments ``[a_i, b_i]`` (k, d) to points ``p`` (k, d) or (d,)."""
     e = b - a
@@ -278,7 +292,7 @@ def _candidates(
         if np.linalg.norm(dv) > 0.0:
             if d == 3:
                 ed = shape.edges[:, 1] - shape.edges[:, 0] if len(shape.edges) else np.zeros((0, 3))
-                cr = np.cross(ed, dv) if len(ed) else np.zeros((0, 3))
+                cr = _cross(ed, dv) if len(ed) else np.zeros((0, 3))
                 extra = [cr, -cr]
             else:
                 perp = np.array([-dv[1], dv[0]])
@@ -295,13 +309,13 @@ def _candidates(
         cands.append(a - _closest_on_segments(a, ea, eb))
         cands.append(b - _closest_on_segments(b, ea, eb))
         if d == 3:
-            cr = np.cross(eb - ea, seg)
+            cr = _cross(eb - ea, seg)
             cands += [cr, -cr]
     if d == 2:
         perp = np.array([-seg[1], seg[0]])
         cands += [perp[None], -perp[None]]
     else:
-        cands.append(np.cross(np.cross(seg, a - shape.center), seg)[None] * -1.0)
+        cands.append(-_cross(_cross(seg, a - shape.center), seg))
     c = np.concatenate(cands)
     nrm = np.linalg.norm(c, axis=1)
     scale = max(float(np.max(nrm)) if len(nrm) else 0.0, 1e-300)
@@ -327,6 +341,15 @@ def separating_plane(
     room : float
         ``min(n . a, n . b) - c``: >= 0 when the segment lies in the half-space.
     """
+    if shape.kind == "ball" and (window is None or shape.velocity is None):
+        # closed form: the closest point of the segment to the centre gives the optimal normal
+        p = _closest_on_segments(shape.center, a[None], b[None])[0]
+        n = p - shape.center
+        nn = float(np.linalg.norm(n))
+        if nn > 0.0:
+            n = n / nn
+            c = float(support(shape, n[None])[0]) + clearance
+            return n, c, float(min(n @ a, n @ b)) - c
     cand = _candidates(shape, a, b, window)
     h = support(shape, cand, window)
     g = np.minimum(cand @ a, cand @ b) - h
