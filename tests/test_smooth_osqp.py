@@ -343,3 +343,18 @@ def test_corridors_of_a_free_segment_contain_it() -> None:
         centre, rad = chebyshev_center(cor)
         assert rad > 0 and cor.contains(centre[None])[0]
     assert len(shapes_of(sc)) == 2
+
+
+def test_turn_cone_bounds_the_control_polygon() -> None:
+    """``turn_cone=True``: successive control-polygon legs differ by at most max_turn_deg."""
+    from trajopt.smoothing.osqp_sqp import _legs_turn
+
+    sc = _scene_2d(max_turn_deg=12)  # round 0's polygon turns by 17 degrees
+    opts = {"turn_cone": True, "pieces_per_corridor": 3, "corner_pieces": 2}
+    r = trajopt.smooth(PATH_2D, sc, "osqp", **opts)
+    assert r.ok, r.message
+    assert any(":lin:" in x for x in r.info["rounds"])
+    assert _legs_turn(np.asarray(r.curve.segments)) <= math.radians(12) * (1 + 1e-6)
+    bad = trajopt.smooth(PATH_2D, _scene_2d(max_turn_deg=4), "osqp", **opts)
+    assert bad.status is Status.INFEASIBLE
+    assert "max_turn_deg" in bad.message

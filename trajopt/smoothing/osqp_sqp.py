@@ -637,8 +637,28 @@ def _piece_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> np.ndarray:
     return np.asarray(np.max(k, axis=1))
 
 
-def _round0_fine(ctrl: np.ndarray, kmax: float, pitch: float | None) -> bool:
-    """Sampled curvature and pitch of round 0 within the limits (then it is worth certifying)."""
+def _legs_turn(ctrl: np.ndarray) -> float:
+    """Largest angle (rad) between successive legs of the control polygon (joints included)."""
+    legs = np.concatenate([ctrl[0, 1:] - ctrl[0, :-1]] + [c[1:] - c[:-1] for c in ctrl[1:]])
+    n = np.linalg.norm(legs, axis=1)
+    legs = legs[n > 0]
+    if len(legs) < 2:
+        return 0.0
+    a, b = legs[:-1], legs[1:]
+    dot = np.einsum("ij,ij->i", a, b)
+    if legs.shape[1] == 2:
+        cr = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    else:
+        cr = np.linalg.norm(np.cross(a, b), axis=1)
+    return float(np.max(np.arctan2(cr, dot)))
+
+
+def _round0_fine(
+    ctrl: np.ndarray, kmax: float, pitch: float | None, turn: float | None = None
+) -> bool:
+    """Sampled curvature and pitch (and the control-polygon turn when asked) within the limits."""
+    if turn is not None and _legs_turn(ctrl) > turn:
+        return False
     if math.isfinite(kmax) and _max_curvature_sampled(ctrl) > kmax:
         return False
     if pitch is not None and ctrl.shape[2] == 3:
@@ -937,7 +957,8 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
                 info["rewindowed"] = info.get("rewindowed", 0) + len(bad)
                 continue
         kmax = problem.max_curvature * lay.scale
-        if not _round0_fine(ctrl, kmax, problem.max_pitch_rad):
+        turn = problem.max_turn_rad if opts.turn_cone else None
+        if not _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn):
             lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
             continue
         t, tc = time.perf_counter(), time.process_time()
