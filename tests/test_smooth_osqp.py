@@ -358,3 +358,30 @@ def test_turn_cone_bounds_the_control_polygon() -> None:
     bad = trajopt.smooth(PATH_2D, _scene_2d(max_turn_deg=4), "osqp", **opts)
     assert bad.status is Status.INFEASIBLE
     assert "max_turn_deg" in bad.message
+
+
+def test_bezier_operators_and_gram_matrices() -> None:
+    """D1..D3 are the cubic's derivative maps; the Gram matrices integrate Bernstein products."""
+    from trajopt.core.curve import PiecewiseBezier, bernstein
+    from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
+
+    rng = np.random.default_rng(3)
+    ctrl = rng.normal(size=(4, 2))
+    curve = PiecewiseBezier(ctrl[None])
+    u = np.linspace(0.0, 1.0, 7)
+    np.testing.assert_allclose(bernstein(2, u) @ (D1 @ ctrl), curve(u, 1), atol=1e-12)
+    np.testing.assert_allclose(bernstein(1, u) @ (D2 @ ctrl), curve(u, 2), atol=1e-12)
+    np.testing.assert_allclose(np.repeat(D3 @ ctrl, 7, axis=0), curve(u, 3), atol=1e-12)
+    x, w = np.polynomial.legendre.leggauss(8)
+    x, w = 0.5 * (x + 1.0), 0.5 * w
+    for p in (1, 2, 3):
+        b = bernstein(p, x)
+        np.testing.assert_allclose(bernstein_gram(p), b.T @ (w[:, None] * b), atol=1e-14)
+    for dim in (2, 3):  # the inner polytope lies in the unit ball: no vertex leaves it
+        m, beta = ball_directions(dim)
+        v = rng.normal(size=(20000, dim))
+        v /= np.linalg.norm(v, axis=1)[:, None]
+        # the polytope's support in direction v is <= 1 (ball radius) iff max over its
+        # vertices is; sample boundary points t v with t the largest step inside the polytope
+        t = np.min(beta / np.where(v @ m.T > 0, v @ m.T, np.inf), axis=1)
+        assert np.all(t <= 1.0 + 1e-12)

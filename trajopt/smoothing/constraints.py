@@ -25,14 +25,21 @@ from math import comb
 
 import numpy as np
 
+from trajopt.core.bspline_ops import derivative_matrix
+
 __all__ = ["D1", "D2", "D3", "ball_directions", "bernstein_gram"]
 
-#: Hodograph control points of a cubic from its control points: (3, 4).
-D1 = 3.0 * np.array([[-1.0, 1.0, 0.0, 0.0], [0.0, -1.0, 1.0, 0.0], [0.0, 0.0, -1.0, 1.0]])
-#: Second-derivative control points: (2, 4).
-D2 = 6.0 * np.array([[1.0, -2.0, 1.0, 0.0], [0.0, 1.0, -2.0, 1.0]])
-#: Third derivative (constant on the piece): (1, 4).
-D3 = 6.0 * np.array([[-1.0, 3.0, -3.0, 1.0]])
+#: A cubic Bezier piece is the B-spline over the knots (0, 0, 0, 0, 1, 1, 1, 1): its
+#: derivative maps are :func:`trajopt.core.bspline_ops.derivative_matrix` of those knots.
+_BEZIER3_KNOTS = np.array([0.0] * 4 + [1.0] * 4)
+#: Hodograph control points of a cubic from its control points: (3, 4), ``3 (P_{k+1} - P_k)``.
+D1 = np.asarray(derivative_matrix(_BEZIER3_KNOTS, 3, 1)[0])
+#: Second-derivative control points: (2, 4), ``6 (P_{k+2} - 2 P_{k+1} + P_k)``.
+D2 = np.asarray(derivative_matrix(_BEZIER3_KNOTS, 3, 2)[0])
+#: Third derivative (constant on the piece): (1, 4), ``6 (P_3 - 3 P_2 + 3 P_1 - P_0)``.
+D3 = np.asarray(derivative_matrix(_BEZIER3_KNOTS, 3, 3)[0])
+for _m in (D1, D2, D3):
+    _m.setflags(write=False)
 
 
 @lru_cache(maxsize=8)

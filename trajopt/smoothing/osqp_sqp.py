@@ -79,6 +79,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from trajopt.core.bspline_ops import hodograph
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
@@ -609,7 +610,7 @@ def _piece_lengths(ctrl: np.ndarray) -> np.ndarray:
     from trajopt.core.curve import bernstein
 
     b2 = bernstein(2, _GL_U)  # (16, 3)
-    q = np.einsum("kj,njd->nkd", D1, ctrl)  # (n, 3, d)
+    q = hodograph(ctrl, 1)  # (n, 3, d)
     vel = np.einsum("gk,nkd->ngd", b2, q)
     return np.asarray(np.linalg.norm(vel, axis=2) @ _GL_W)
 
@@ -623,8 +624,8 @@ def _piece_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> np.ndarray:
     from trajopt.core.curve import bernstein
 
     u = np.linspace(0.0, 1.0, m)
-    q = np.einsum("kj,njd->nkd", D1, ctrl)
-    w = np.einsum("kj,njd->nkd", D2, ctrl)
+    q = hodograph(ctrl, 1)
+    w = hodograph(ctrl, 2)
     v = np.einsum("gk,nkd->ngd", bernstein(2, u), q)
     a = np.einsum("gk,nkd->ngd", bernstein(1, u), w)
     sp = np.linalg.norm(v, axis=2)
@@ -662,7 +663,7 @@ def _round0_fine(
     if math.isfinite(kmax) and _max_curvature_sampled(ctrl) > kmax:
         return False
     if pitch is not None and ctrl.shape[2] == 3:
-        q = np.einsum("kj,njd->nkd", D1, ctrl)  # the hodograph hull bounds the pitch
+        q = hodograph(ctrl, 1)  # the hodograph hull bounds the pitch
         tz = np.abs(q[..., 2]) - math.tan(pitch) * np.linalg.norm(q[..., :2], axis=2)
         if np.any(tz > 0.0):
             return False
