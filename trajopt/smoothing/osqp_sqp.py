@@ -427,9 +427,15 @@ def _inequalities(
                 if nu == 0.0:
                     uxy, nu = np.array([1.0, 0.0]), 1.0
             u = np.array([uxy[0] / nu, uxy[1] / nu, 0.0])
+            ti = tan_p
+            if opts.homotopy > 0.0 and prev is not None:
+                q = D1 @ prev[i]
+                along = q @ u
+                if np.all(along > 0.0):
+                    ti = max(tan_p, opts.homotopy * float(np.max(np.abs(q[:, 2]) / along)))
             for k in range(3):
                 for sgn in (1.0, -1.0):
-                    vec = sgn * np.array([0.0, 0.0, 1.0]) - tan_p * u
+                    vec = sgn * np.array([0.0, 0.0, 1.0]) - ti * u
                     add_linear(i, D1[k], vec, 0.0)
     mark("pitch", s0)
 
