@@ -192,20 +192,41 @@ def _shape(ob: Obstacle) -> ObstacleShape:
     raise TypeError(f"unknown obstacle type {type(ob).__name__}")
 
 
-_SHAPE_CACHE: dict[int, tuple[Any, list[ObstacleShape]]] = {}
+@dataclass(frozen=True)
+class _Boxes:
+    """Bounding boxes of all obstacles at t = 0 and their velocities, stacked (n, d)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    vel: np.ndarray
+
+
+_SHAPE_CACHE: dict[int, tuple[Any, list[ObstacleShape], _Boxes]] = {}
+
+
+def _cached(scene: Scene) -> tuple[list[ObstacleShape], _Boxes]:
+    key = id(scene)
+    hit = _SHAPE_CACHE.get(key)
+    if hit is not None and hit[0] is scene:
+        return hit[1], hit[2]
+    shapes = [_shape(ob) for ob in scene.obstacles]
+    d = scene.dim
+    boxes = _Boxes(
+        np.array([sh.lo for sh in shapes]).reshape(-1, d),
+        np.array([sh.hi for sh in shapes]).reshape(-1, d),
+        np.array([np.zeros(d) if sh.velocity is None else sh.velocity for sh in shapes]).reshape(
+            -1, d
+        ),
+    )
+    if len(_SHAPE_CACHE) > 16:
+        _SHAPE_CACHE.clear()
+    _SHAPE_CACHE[key] = (scene, shapes, boxes)
+    return shapes, boxes
 
 
 def shapes_of(scene: Scene) -> list[ObstacleShape]:
     """The :class:`ObstacleShape` of every obstacle of ``scene`` (cached per scene object)."""
-    key = id(scene)
-    hit = _SHAPE_CACHE.get(key)
-    if hit is not None and hit[0] is scene:
-        return hit[1]
-    shapes = [_shape(ob) for ob in scene.obstacles]
-    if len(_SHAPE_CACHE) > 16:
-        _SHAPE_CACHE.clear()
-    _SHAPE_CACHE[key] = (scene, shapes)
-    return shapes
+    return _cached(scene)[0]
 
 
 def support(
@@ -462,16 +483,18 @@ def build_corridor(
     lo_box = np.maximum(lo, blo)
     hi_box = np.minimum(hi, bhi)
     movers = False
-    for i, sh in enumerate(shapes_of(scene)):
-        slo, shi = sh.lo - clearance, sh.hi + clearance
-        if sh.velocity is not None:
-            if window is None:
-                raise ValueError("build_corridor: moving obstacles need a time window")
-            o0, o1 = sh.velocity * window[0], sh.velocity * window[1]
-            slo = slo + np.minimum(o0, o1)
-            shi = shi + np.maximum(o0, o1)
-        if np.any(shi < lo_box) or np.any(slo > hi_box):
-            continue  # disjoint from the local box, hence from the corridor
+    shapes, boxes = _cached(scene)
+    slo, shi = boxes.lo - clearance, boxes.hi + clearance
+    if window is not None:
+        o0, o1 = boxes.vel * window[0], boxes.vel * window[1]
+        slo = slo + np.minimum(o0, o1)
+        shi = shi + np.maximum(o0, o1)
+    elif len(shapes) and np.any(boxes.vel != 0.0):
+        raise ValueError("build_corridor: moving obstacles need a time window")
+    # boxes disjoint from the local box are disjoint from the corridor
+    near = np.flatnonzero(np.all(shi >= lo_box, axis=1) & np.all(slo <= hi_box, axis=1))
+    for i in near.tolist():
+        sh = shapes[i]
         n, c, _ = separating_plane(sh, a, b, clearance, window)
         rows_a.append(-n)
         rows_c.append(-c)
