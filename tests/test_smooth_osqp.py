@@ -319,9 +319,9 @@ def test_corridor_misses_every_inflated_obstacle_exactly(
     )
     ob = sc.obstacles[0]
     window = (float(rng.uniform(0, 5)), float(rng.uniform(6, 12))) if ob.moving else None
-    cor = build_corridor(sc, a, b, r, pad=20.0, window=window)
-    if 0 not in cor.rows:
-        return  # the local box keeps the obstacle out on its own
+    pad = float(rng.choice([2.0, 20.0]))  # small pads: the broad phase skips the obstacle
+    cor = build_corridor(sc, a, b, r, pad=pad, window=window)
+    # with or without a half-space of its own (the local box may keep it out): exact gap >= 0
     gap = _exact_gap(cor, ob, window, r) if _nonempty(cor) else math.inf
     assert gap >= -1e-6 * (1 + r), gap
 
