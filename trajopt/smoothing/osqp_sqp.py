@@ -2,12 +2,14 @@
 
 Problem
 -------
-The pruned polyline's segments get safe corridors
+The pruned polyline's segments, and its turning waypoints (a short segment
+along the outward bisector), get safe corridors
 (:mod:`trajopt.smoothing.corridors`, convex polytopes free of every obstacle
-inflated by ``r = radius + margin``).  Each corridor holds
-``pieces_per_corridor`` cubic Bezier pieces; the unknowns are all control
-points ``P_{i,k}`` (``k = 0..3``), in coordinates scaled by the polyline
-length.  The QP of one SQP round is
+inflated by ``r = radius + margin``).  Each segment corridor holds
+``pieces_per_corridor`` cubic Bezier pieces, each corner corridor
+``corner_pieces``; the unknowns are the ``3 n + 1`` control points
+``P_{i,k}`` (``k = 0..3``, joints shared), in coordinates scaled by the
+polyline length.  The QP of one SQP round is
 
 .. math:: \\min_P \\sum_i \\frac{w_L}{h_i} \\int_0^1 |c_i'|^2 du
           + \\frac{w_A}{h_i^3} \\int_0^1 |c_i''|^2 du
@@ -23,7 +25,7 @@ exact quadratic forms by the Bernstein Gram matrices) subject to
   of corridor ``k`` -- by the convex-hull property the piece, for every s,
   stays in the corridor, hence at clearance ``>= r`` from every obstacle, in
   the workspace and in the altitude band;
-- pitch (3D): ``|q_z| <= tan(gamma) (u_i . q_xy)`` for the three hodograph
+- pitch (3D, SQP rounds >= 1): ``|q_z| <= tan(gamma) (u_i . q_xy)`` for the three hodograph
   control points ``q`` of piece ``i``, ``u_i`` the horizontal unit direction
   of the previous iterate's piece.  Since ``u . q_xy <= |q_xy|`` the cone is
   inside the pitch cone ``|q_z| <= tan(gamma) |q_xy|``, convex, so the whole
@@ -41,11 +43,14 @@ exact quadratic forms by the Bernstein Gram matrices) subject to
 - trust region (rounds >= 1): ``|P - P_prev|_inf <= trust_region * chord_i``.
 
 Every constraint is an *inner* approximation: any QP solution keeps every
-limit for every s.  Round 0 has no curvature constraint; when its curve
-certifies, it is returned, else the curvature is linearised around it, and so
-on for at most ``max_iterations`` rounds.  A QP is solved through qpsolvers
-(``solver``, osqp by default) and its solution checked against the true
-(un-tightened) constraints: the solver's "solved" is never trusted.  The
+limit for every s.  Round 0 has only the corridors; when its sampled
+curvature and pitch pass and its curve certifies, it is returned, else pitch
+and curvature are linearised around it, and so on for at most
+``max_iterations`` rounds (a round that only rebuilt mover corridors does not
+linearise).  A QP is solved through qpsolvers (``solver``, osqp by default;
+``fallback_solver`` when it neither solves nor proves infeasibility) and its
+solution checked against the true (un-tightened) constraints: the solver's
+"solved" is never trusted.  The
 inequalities are tightened by ``tol`` (relative to the scale) for the solver,
 so that a solution within the solver's tolerance still meets the true ones.
 
