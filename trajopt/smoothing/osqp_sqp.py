@@ -298,38 +298,52 @@ class QPData:
 
 
 class _Rows:
+    """Sparse rows collected in chunks of arrays; ``matrix()`` stacks them (CSC)."""
+
     def __init__(self, nvar: int) -> None:
-        self.r: list[int] = []
-        self.c: list[int] = []
-        self.v: list[float] = []
-        self.rhs: list[float] = []
+        self.r: list[np.ndarray] = []
+        self.c: list[np.ndarray] = []
+        self.v: list[np.ndarray] = []
+        self.rhs: list[np.ndarray] = []
+        self.count = 0
         self.nvar = nvar
 
     def add(self, cols: np.ndarray, vals: np.ndarray, rhs: float) -> None:
-        k = len(self.rhs)
-        self.r.extend([k] * len(cols))
-        self.c.extend(int(c) for c in cols)
-        self.v.extend(float(v) for v in vals)
-        self.rhs.append(float(rhs))
+        """One row ``vals . x[cols] (<=, =) rhs``."""
+        self.add_bulk(np.asarray(cols)[None, :], np.asarray(vals, float)[None, :], np.array([rhs]))
+
+    def add_bulk(self, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+        """Rows ``vals[j] . x[cols[j]] (<=, =) rhs[j]``; ``cols``, ``vals`` of shape (m, k)."""
+        m, k = cols.shape
+        self.r.append(np.repeat(self.count + np.arange(m), k))
+        self.c.append(cols.ravel())
+        self.v.append(vals.ravel())
+        self.rhs.append(np.asarray(rhs, float).ravel())
+        self.count += m
 
     def add_block(
         self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray
     ) -> None:
         """Rows given as dense coefficient arrays: ``rows`` local ids (m,), cols/vals (m, k)."""
-        base = len(self.rhs)
-        m = rhs.shape[0]
-        self.r.extend((base + np.repeat(np.arange(m), cols.shape[1])).tolist())
-        self.c.extend(cols.ravel().tolist())
-        self.v.extend(vals.ravel().tolist())
-        self.rhs.extend(rhs.tolist())
+        del rows
+        self.add_bulk(cols, vals, rhs)
 
     def __len__(self) -> int:
-        return len(self.rhs)
+        return self.count
+
+    def rhs_array(self) -> np.ndarray:
+        return np.concatenate(self.rhs) if self.rhs else np.zeros(0)
 
     def matrix(self) -> Any:
         from scipy.sparse import csc_matrix
 
-        return csc_matrix((self.v, (self.r, self.c)), shape=(len(self.rhs), self.nvar))
+        if not self.r:
+            return csc_matrix((0, self.nvar))
+        v = np.concatenate(self.v)
+        keep = v != 0.0
+        r = np.concatenate(self.r)[keep]
+        c = np.concatenate(self.c)[keep]
+        return csc_matrix((v[keep], (r, c)), shape=(self.count, self.nvar))
 
 
 def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
@@ -374,7 +388,7 @@ def _equalities(
                     np.array([r2, -2 * r2, r2, -1.0, 2.0, -1.0]),
                     0.0,
                 )
-    return rows.matrix(), np.array(rows.rhs)
+    return rows.matrix(), rows.rhs_array()
 
 
 def _inequalities(
@@ -401,19 +415,39 @@ def _inequalities(
         A = cor.A
         c = (cor.c - A @ lay.origin) / lay.scale
         m = A.shape[0]
-        for g in range(3 * int(idx[0]), 3 * int(idx[-1]) + 4):
-            cols = np.tile(g * d + np.arange(d), (m, 1))
-            rows.add_block(np.arange(m), cols, A, c)
-            norms.extend(np.linalg.norm(A, axis=1).tolist())
+        pts = np.arange(3 * int(idx[0]), 3 * int(idx[-1]) + 4)
+        cols = (pts[:, None, None] * d + np.arange(d)[None, None, :]).repeat(m, axis=1)
+        k = len(pts)
+        rows.add_bulk(cols.reshape(k * m, d), np.tile(A, (k, 1)), np.tile(c, k))
+        norms.extend(np.tile(np.linalg.norm(A, axis=1), k).tolist())
     mark("corridor", s0)
 
+    pend_i: list[int] = []
+    pend_c: list[np.ndarray] = []
+    pend_v: list[np.ndarray] = []
+    pend_r: list[float] = []
+
     def add_linear(i: int, coef_pts: np.ndarray, vec: np.ndarray, rhs: float) -> None:
-        """Row sum_k coef_pts[k] * (vec . P_{i,k}) <= rhs."""
-        cols = (_var(i, 0, d) + np.arange(4)[:, None] * d + np.arange(d)[None, :]).ravel()
-        vals = (coef_pts[:, None] * vec[None, :]).ravel()
-        keep = vals != 0.0
-        rows.add(cols[keep], vals[keep], rhs)
-        norms.append(float(np.linalg.norm(vals)))
+        """Row sum_k coef_pts[k] * (vec . P_{i,k}) <= rhs (queued; see ``flush``)."""
+        pend_i.append(i)
+        pend_c.append(coef_pts)
+        pend_v.append(vec)
+        pend_r.append(rhs)
+
+    def flush() -> None:
+        if not pend_i:
+            return
+        pi = np.array(pend_i)
+        coef = np.array(pend_c)  # (R, 4)
+        vec = np.array(pend_v)  # (R, d)
+        cols = (3 * pi[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
+        vals = (coef[:, :, None] * vec[:, None, :]).reshape(len(pi), -1)
+        rows.add_bulk(cols.reshape(len(pi), -1), vals, np.array(pend_r))
+        norms.extend(np.linalg.norm(vals, axis=1).tolist())
+        pend_i.clear()
+        pend_c.clear()
+        pend_v.clear()
+        pend_r.clear()
 
     # pitch (3D)
     tan_p = None
@@ -442,6 +476,7 @@ def _inequalities(
                 for sgn in (1.0, -1.0):
                     vec = sgn * np.array([0.0, 0.0, 1.0]) - ti * u
                     add_linear(i, D1[k], vec, 0.0)
+    flush()
     mark("pitch", s0)
 
     # curvature and turn cone around the previous iterate's chord direction
@@ -469,6 +504,7 @@ def _inequalities(
             for k in range(2):
                 for m in mdirs:
                     add_linear(i, D2[k], m, beta * rho)
+    flush()
     mark("curvature", s0)
 
     s0 = len(rows)
@@ -494,10 +530,11 @@ def _inequalities(
                     for s1 in (1.0, -1.0):
                         for s2 in (1.0, -1.0):
                             add_linear(i, legs[k], s1 * basis[0] + s2 * basis[1] - t * u, 0.0)
+    flush()
     mark("turn", s0)
 
     G = rows.matrix()
-    h_true = np.array(rows.rhs)
+    h_true = rows.rhs_array()
     h = h_true - opts.tol * np.array(norms)
     return G, h, h_true, fam
 
@@ -914,6 +951,8 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
         "pieces": lay.n,
         "control_points": 3 * lay.n + 1,
         "corridor_room_min": float(min(c.room for c in cors)),
+        # segments poking out of their own corridor (swept movers cutting them, after splits)
+        "corridors_cut": int(sum(c.room < -1e-6 * problem.clearance for c in cors)),
         "solver": opts.solver,
         "continuity": opts.continuity,
         "cpu_s": cpu,
