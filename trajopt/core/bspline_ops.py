@@ -54,8 +54,10 @@ unclamped knot vectors are treated alike.
 
 :class:`BezierPieces` holds stacked Bezier pieces (any breakpoints) and is
 the fast evaluation path of both curve classes: a ``searchsorted`` for the
-pieces, then de Casteljau's algorithm on all points at once (``p`` array
-steps), with the hodographs of every order cached.  Its arc length is
+pieces, then Horner's rule on cached power-basis coefficients of each piece
+in ``dx = x - b_i`` (``p + 1`` gathers and ``2 p`` array operations for all points at
+once; the hodographs of every order cached; a Python float takes a
+pure-Python path).  Its arc length is
 adaptive Gauss-Legendre quadrature with an error estimate (:meth:`BezierPieces.arc_length`).
 
 This module is part of the core types: numpy at import time, scipy only
@@ -66,6 +68,7 @@ inside :func:`basis_matrix` / :func:`derivative_matrix` /
 from __future__ import annotations
 
 from bisect import bisect_right
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from math import comb
@@ -415,7 +418,7 @@ class BezierExtraction:
         out[:, self._cols[j]] = self.local[j]
         return out
 
-    def __iter__(self) -> Any:
+    def __iter__(self) -> Iterator[np.ndarray]:
         return (self[j] for j in range(len(self)))
 
     def matrices(self) -> np.ndarray:
@@ -581,6 +584,8 @@ class BezierPieces:
             raise ValueError(
                 f"breaks (S + 1,) and ctrl (S, p + 1, d) do not match: {b.shape}, {v.shape}"
             )
+        if not np.all(np.isfinite(b)) or np.any(np.diff(b) <= 0.0):
+            raise ValueError("breaks must be finite and strictly increasing")
         self.breaks = _readonly(b)
         self.ctrl = _readonly(v)
         self.width = _readonly(np.diff(b))
@@ -621,12 +626,12 @@ class BezierPieces:
         return a
 
     def _shifted(self, order: int) -> np.ndarray:
-        """Coefficients ``g_j = a_j / w^j`` in ``dx = x - b_i``, shape (S, k, d) (one gather per call)."""
+        """Coefficients ``g_j = a_j / w^j`` in ``dx = x - b_i``, shape (k, S, d), C-contiguous."""
         g = self._shift.get(order)
         if g is None:
             a = self._monomial(order)
             scale = self.width[None, :, None] ** -np.arange(a.shape[0], dtype=float)[:, None, None]
-            g = np.ascontiguousarray((a * scale).transpose(1, 0, 2))
+            g = np.ascontiguousarray(a * scale)
             g.setflags(write=False)
             self._shift[order] = g
         return g
@@ -643,17 +648,16 @@ class BezierPieces:
         """Values (``order = 0``) or derivatives at ``x`` (a 1-D array inside the breaks), shape (n, d).
 
         Horner's rule in ``dx = x - b_i`` on the cached power-basis coefficients of each piece
-        (one gather, then ``2 (k - 1)`` array operations for all points at once).
+        (``k`` contiguous gathers and ``2 (k - 1)`` array operations for all points at once).
         """
         b = self.breaks
         idx = np.searchsorted(b[1:-1], x, side="right")
-        dx = (x - b[idx])[:, None]
-        coef = self._shifted(order)[idx]  # (n, k, d)
-        k = coef.shape[1]
-        acc = coef[:, k - 1].copy()
-        for j in range(k - 2, -1, -1):
+        dx = (x - b.take(idx))[:, None]
+        g = self._shifted(order)
+        acc = g[-1].take(idx, axis=0)
+        for j in range(g.shape[0] - 2, -1, -1):
             acc *= dx
-            acc += coef[:, j]
+            acc += g[j].take(idx, axis=0)
         return acc
 
     def at(self, x: float, order: int = 0) -> np.ndarray:
