@@ -385,3 +385,20 @@ def test_bezier_operators_and_gram_matrices() -> None:
         # vertices is; sample boundary points t v with t the largest step inside the polytope
         t = np.min(beta / np.where(v @ m.T > 0, v @ m.T, np.inf), axis=1)
         assert np.all(t <= 1.0 + 1e-12)
+
+
+def test_movers_without_cruise_speed_are_invalid_input() -> None:
+    sc = scene_from_dict(
+        {
+            "version": 1,
+            "name": "osqp-test-mover",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [5, 50],
+            "goal": [95, 50],
+            "vehicle": {"radius": 1.0},
+            "obstacles": [{"circle": {"center": [50, 80], "radius": 5, "velocity": [0, 1]}}],
+        }
+    )
+    r = trajopt.smooth(np.array([[5.0, 50.0], [95.0, 50.0]]), sc, "osqp")
+    assert r.status is Status.INVALID_INPUT
+    assert "cruise_speed" in r.message

@@ -942,6 +942,17 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
         )
     timings = {"corridors": 0.0, "qp_build": 0.0, "solve": 0.0, "certificate": 0.0}
     cpu = dict(timings)
+    cruise = problem.scene.vehicle.cruise_speed
+    if any(ob.moving for ob in problem.scene.obstacles) and not (cruise is not None and cruise > 0):
+        return BackendOutput(
+            None,
+            Status.INVALID_INPUT,
+            "",
+            0,
+            timings,
+            "moving obstacles need vehicle.cruise_speed: a curve is timed at cruise speed "
+            "(retime it and certify the trajectory instead)",
+        )
     t, tc = time.perf_counter(), time.process_time()
     cors, items = _segments_with_corridors(problem, opts)
     lay = _layout(problem, opts, cors, items)
