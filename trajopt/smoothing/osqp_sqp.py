@@ -71,7 +71,8 @@ when a QP is infeasible -- the message names the limit, found by dropping the
 curvature, turn and pitch constraints in turn (or the corridors / clearance
 when even the bare corridor QP is infeasible); ``solver_error`` for a solver
 failure or a "solved" whose residuals break the constraints; ``timeout`` when
-``max_iterations`` rounds end without a certified curve.
+``max_iterations`` rounds end without a certified curve; ``invalid_input`` for
+moving obstacles without ``vehicle.cruise_speed`` (no time windows).
 """
 
 from __future__ import annotations
