@@ -155,6 +155,9 @@ class OsqpOptions:
         segment along the outward bisector (room to swing wide of a corner).
     corner_pieces : int
         Cubic pieces in each corner corridor (>= 1).
+    refine_layouts : int
+        Retries with one more piece per corridor when a turn, pitch or
+        control-polygon limit cannot be met (>= 0).
     homotopy : float
         In [0, 1): a piece whose sampled curvature is ``k`` gets the bound
         ``max(kappa_max, homotopy * k)`` in the next round (0: the limit at once).
@@ -188,6 +191,7 @@ class OsqpOptions:
     homotopy: float = 0.0
     corner_corridors: bool = True
     corner_pieces: int = 1
+    refine_layouts: int = 1
     time_slack: float = 0.03
     max_split: int = 3
     tol: float = 1e-7
@@ -206,6 +210,7 @@ class OsqpOptions:
             ("pieces_per_corridor", 1),
             ("max_split", 0),
             ("corner_pieces", 1),
+            ("refine_layouts", 0),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -924,6 +929,11 @@ def _acc(wall: dict[str, float], cpu: dict[str, float], key: str, t: float, tc: 
 def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     """Smooth ``problem`` by safe corridors and sequential QP (module doc).
 
+    When a limit cannot be met with the layout of ``options``, the smoothing is
+    repeated up to ``refine_layouts`` times with one more piece per segment and
+    corner corridor (a finer layout has more freedom to turn and climb);
+    ``info["layout_refinements"]`` counts them and the timings add up.
+
     Raises
     ------
     BackendUnavailableError
@@ -932,15 +942,47 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
     """
     import qpsolvers
 
-    from trajopt.certificate import certify
-
-    opts = options
     installed = list(qpsolvers.available_solvers)
-    if opts.solver not in installed:
+    if options.solver not in installed:
         raise BackendUnavailableError(
-            f"osqp.solver: QP solver {opts.solver!r} is not installed "
+            f"osqp.solver: QP solver {options.solver!r} is not installed "
             f"(installed qpsolvers backends: {', '.join(installed)})"
         )
+    opts = options
+    out = _smooth_once(problem, opts)
+    total: dict[str, float] = dict(out.timings)
+    cpu_total: dict[str, float] = dict(out.info.get("cpu_s", {}))
+    iterations = out.iterations
+    for k in range(options.refine_layouts):
+        limit = out.info.get("infeasible_limit")
+        if out.status is not Status.INFEASIBLE or limit not in _REFINABLE:
+            break
+        opts = dataclasses.replace(
+            opts,
+            pieces_per_corridor=opts.pieces_per_corridor + 1,
+            corner_pieces=opts.corner_pieces + 1,
+        )
+        out = _smooth_once(problem, opts)
+        for key, v in out.timings.items():
+            total[key] = total.get(key, 0.0) + v
+        for key, v in out.info.get("cpu_s", {}).items():
+            cpu_total[key] = cpu_total.get(key, 0.0) + v
+        iterations += out.iterations
+        out.info["layout_refinements"] = k + 1
+    out.timings = total
+    out.info["cpu_s"] = cpu_total
+    out.iterations = iterations
+    return out
+
+
+#: Limits a finer layout may meet where a coarse one could not.
+_REFINABLE = ("min_turn_radius", "max_pitch_deg", "max_turn_deg")
+
+
+def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
+    """One smoothing with the layout of ``opts`` (see :func:`smooth_osqp`)."""
+    from trajopt.certificate import certify
+
     timings = {"corridors": 0.0, "qp_build": 0.0, "solve": 0.0, "certificate": 0.0}
     cpu = dict(timings)
     cruise = problem.scene.vehicle.cruise_speed
