@@ -336,22 +336,20 @@ def test_plan_with_each_smoother_writes_the_spec_layout_and_check_agrees(
 
 
 def test_plan_with_the_default_smoother_fallback_on_impossible_options(tmp_path: Path) -> None:
-    """osqp allowed no iteration at all: it cannot certify, the fallback reports why."""
+    """osqp told to tighten every inequality by half the path's scale: its QP is infeasible."""
     out = tmp_path / "fb.json"
-    r = _run("plan", "demo", *_FIXED, "-s", "max_iterations=0", "--out", str(out), cwd=tmp_path)
+    r = _run("plan", "demo", *_FIXED, "-s", "tol=0.5", "--out", str(out), cwd=tmp_path)
     assert "Traceback" not in r.stderr, r.stderr
-    if r.returncode == 2:  # the backend refuses the value itself: a one-line error
-        assert len(_lines(r.stderr)) == 1 and "osqp.max_iterations" in r.stderr, r.stderr
-        assert not out.exists()
-        return
     data = json.loads(out.read_text())
     smooth = data["stages"]["smooth"]
     assert data["smoother"] == "osqp"
-    if smooth["status"] == "ok":  # osqp certified without iterating (its start was feasible)
-        return
-    assert smooth["fallback_from"] == "osqp" and smooth["reason"].startswith("osqp: ")
+    assert smooth["fallback_from"] == "osqp" and smooth["reason"].startswith("osqp: infeasible")
+    assert smooth["method"] in ("casadi", "bezier", "bspline")
     assert smooth["attempts"][0]["method"] == "osqp"
-    assert data["status"] != "ok"
+    assert smooth["attempts"][-1]["status"] == "ok"  # only a certified curve is accepted
+    assert smooth["status"] == "approximate" and data["status"] != "ok"
+    assert r.returncode == (0 if data["status"] in ("ok", "approximate") else 1)
+    assert "fallback from osqp" in " ".join(r.stdout.split())
     c = _run("check", "demo", str(out), cwd=tmp_path)
     assert c.returncode == (0 if data["certificate"]["ok"] else 1)
 
