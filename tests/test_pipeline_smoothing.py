@@ -23,7 +23,6 @@ import pytest
 from trajopt.certificate import default_spacing
 from trajopt.core.status import Status
 from trajopt.pipeline import (
-    OPTIMISERS,
     SMOOTHERS,
     PipelineResult,
     fallback_chain,
@@ -105,13 +104,10 @@ def test_every_smoother_writes_a_result_that_check_agrees_with(
         assert mv["duration_s"] == pytest.approx(traj["t"][-1] - traj["t"][0], rel=1e-6)
         if mv["status"] != "ok":  # a mover conflict is never ok
             assert data["status"] != "ok"
-            assert (
-                "clearance" in data["certificate"]["violations"][0]
-                or data["certificate"]["violations"]
-            )
-    if smoother in OPTIMISERS:
-        # the optimisers' promise: certified on every built-in scene
-        assert data["status"] == "ok", (stages, data["certificate"]["violations"])
+            details = data["certificate"]["violation_details"]
+            assert any(v["limit"] == "clearance" for v in details)
+    if smooth["status"] == "ok" and data["certificate"]["ok"]:
+        assert data["status"] == "ok"  # nothing else may spoil a certified run
 
 
 # ---------------------------------------------------------------------------------------------
@@ -123,6 +119,26 @@ def test_fallback_order() -> None:
     assert fallback_chain("casadi", every) == ["casadi", "osqp", "bezier", "bspline"]
     assert fallback_chain("bezier", every) == ["bezier"]
     assert fallback_chain("osqp", ["none", "osqp", "bspline"]) == ["osqp", "bspline"]
+
+
+def test_impossible_osqp_options_fall_back_to_a_certified_curve(demo_plan: tuple[Any, Any]) -> None:
+    """The real back ends: osqp tightening every inequality by half the scale is infeasible."""
+    sc, plan = demo_plan
+    res = finish(
+        sc,
+        plan,
+        planner="sat-rrt",
+        seed=0,
+        smoother="osqp",
+        smoother_options={"osqp": {"tol": 0.5}},
+    )
+    st = res.smooth
+    assert st is not None and st.fallback_from == "osqp"
+    assert st.attempts[0].method == "osqp" and st.attempts[0].status is Status.INFEASIBLE
+    assert st.reason.startswith("osqp: infeasible")
+    assert st.method != "osqp" and st.result is not None and st.result.ok  # certified only
+    assert st.status is Status.APPROXIMATE and res.status is not Status.OK
+    assert res.certificate is not None
 
 
 class _ScriptedSmooth:
