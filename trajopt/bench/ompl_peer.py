@@ -92,6 +92,7 @@ __all__ = [
     "INSTALL_HINT",
     "OPTIMAL_PLANNERS",
     "exact_check",
+    "exact_kernels",
     "import_ompl",
     "motion_step",
     "ompl_available",
@@ -141,7 +142,46 @@ def import_ompl() -> tuple[ModuleType, ModuleType, ModuleType]:
             f"ompl: OMPL's Python bindings are not installed ({exc}); install them with "
             f"{INSTALL_HINT}"
         ) from None
+    _quiet_exit()
     return ob, og, ou
+
+
+_QUIET_EXIT = [False]
+
+
+def _quiet_exit() -> None:
+    """Keep nanobind's ``leaked N instances`` lines at interpreter exit off the terminal.
+
+    OMPL 2.0.1's planners (BIT* in particular) keep objects alive past a run,
+    and nanobind reports them on stderr while the interpreter finalises.  An
+    ``atexit`` handler -- registered once, the first time OMPL is imported
+    through :func:`import_ompl`; it runs after everything else the program
+    does and before the finalisation that prints them -- flushes both streams
+    and points file descriptor 2 at ``os.devnull``.  Set
+    ``TRAJOPT_OMPL_EXIT_STDERR=1`` to see the lines.
+    """
+    import os
+
+    if _QUIET_EXIT[0] or os.environ.get("TRAJOPT_OMPL_EXIT_STDERR") == "1":
+        return
+    _QUIET_EXIT[0] = True
+    import atexit
+    import sys
+
+    def silence() -> None:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # pragma: no cover - closed stream
+                pass
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+            os.close(devnull)
+        except OSError:  # pragma: no cover - nothing to silence then
+            pass
+
+    atexit.register(silence)
 
 
 def ompl_available() -> bool:
@@ -256,6 +296,7 @@ def ompl_plan(
     step: float | None = None,
     callback: str = "kernel",
     max_iterations: int | None = None,
+    motion: str = "exact",
 ) -> dict[str, Any]:
     """Plan with an OMPL geometric planner, our checker as validity callback.
 
@@ -293,6 +334,18 @@ def ompl_plan(
         at the same point on any machine (the tests use it; the benchmark
         uses the wall-time ``budget``, which then stays a cap).  ``None``
         (default): the budget only.
+    motion : {"exact", "discrete"}
+        How OMPL checks a motion.  ``"exact"`` (default, the strongest peer a
+        Python user can build): a ``MotionValidator`` subclass whose
+        ``checkMotion`` makes one compiled call of our exact swept-sphere
+        segment test per edge, and a state-validity checker making one
+        compiled call of our point kernel per state, both compiled for this
+        scene with its collision data frozen in (:func:`exact_kernels`, about
+        1.5 us per call instead of ~9 us when the data tuple is passed);
+        ``callback`` and ``step`` are then unused and every path is exact.
+        ``"discrete"``: OMPL's ``DiscreteMotionValidator`` every ``step``
+        metres, the state callback chosen by ``callback`` (the former peer;
+        its paths can fail our exact check).
 
     Returns
     -------
@@ -333,6 +386,8 @@ def ompl_plan(
         )
     if stop not in ("first", "budget"):
         raise InvalidParameterError(f"stop: must be one of ['first', 'budget'], got {stop!r}")
+    if motion not in ("exact", "discrete"):
+        raise InvalidParameterError(f"motion: must be one of ['exact', 'discrete'], got {motion!r}")
     if callback not in ("kernel", "is_free"):
         raise InvalidParameterError(
             f"callback: must be one of ['kernel', 'is_free'], got {callback!r}"
@@ -382,6 +437,7 @@ def ompl_plan(
             step,
             callback,
             max_iterations,
+            motion,
         )
     finally:
         ou.setLogLevel(previous_level)
@@ -420,6 +476,106 @@ def _validity_callback(checker: Any, d: int, callback: str) -> tuple[Any, list[i
     return valid, calls
 
 
+_EXACT_KERNELS: dict[int, tuple[Any, Any, Any]] = {}
+
+
+def exact_kernels(checker: Any) -> tuple[Any, Any]:
+    """Compiled exact segment and point tests of ``checker`` taking plain floats.
+
+    Returns ``(seg_free, pt_free)``: ``seg_free(ax, ay[, az], bx, by[, bz])``
+    is :func:`trajopt.world.kernels.segment_free_nb` (the swept-sphere test)
+    and ``pt_free(x, y[, z])`` is :func:`~trajopt.world.kernels.point_free_nb`,
+    both static (t = 0).  The checker's data tuple is frozen into the compiled
+    code as a constant: passing it as an argument costs ~8 us of unboxing per
+    call (29 arrays), the closure ~1.5 us per call, which is what a careful
+    Python user writes.  Compiled once per checker (a few seconds, cached for
+    the process; not charged to any timed solve).
+    """
+    key = id(checker)
+    hit = _EXACT_KERNELS.get(key)
+    if hit is not None and hit[0] is checker:
+        return hit[1], hit[2]
+    from numba import njit
+
+    from trajopt.world.kernels import point_free_nb, segment_free_nb
+
+    data = checker.data
+    if checker.dim == 3:
+
+        @njit
+        def seg_free(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> bool:
+            a = np.empty(3)
+            b = np.empty(3)
+            a[0], a[1], a[2] = ax, ay, az
+            b[0], b[1], b[2] = bx, by, bz
+            return segment_free_nb(data, a, b, 0.0, 0.0)  # type: ignore[no-any-return]
+
+        @njit
+        def pt_free(x: float, y: float, z: float) -> bool:
+            a = np.empty(3)
+            a[0], a[1], a[2] = x, y, z
+            return point_free_nb(data, a, 0.0)  # type: ignore[no-any-return]
+
+        seg_free(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        pt_free(0.0, 0.0, 0.0)
+    else:
+
+        @njit
+        def seg_free(ax: float, ay: float, bx: float, by: float) -> bool:  # type: ignore[misc]
+            a = np.empty(2)
+            b = np.empty(2)
+            a[0], a[1] = ax, ay
+            b[0], b[1] = bx, by
+            return segment_free_nb(data, a, b, 0.0, 0.0)  # type: ignore[no-any-return]
+
+        @njit
+        def pt_free(x: float, y: float) -> bool:  # type: ignore[misc]
+            a = np.empty(2)
+            a[0], a[1] = x, y
+            return point_free_nb(data, a, 0.0)  # type: ignore[no-any-return]
+
+        seg_free(0.0, 0.0, 0.0, 0.0)
+        pt_free(0.0, 0.0)
+    if len(_EXACT_KERNELS) > 32:
+        _EXACT_KERNELS.clear()
+    _EXACT_KERNELS[key] = (checker, seg_free, pt_free)
+    return seg_free, pt_free
+
+
+def _exact_state_callback(pt_free: Any, d: int) -> tuple[Any, list[int]]:
+    calls = [0]
+    if d == 3:
+
+        def valid(s: Any) -> bool:
+            calls[0] += 1
+            return bool(pt_free(s[0], s[1], s[2]))
+
+    else:
+
+        def valid(s: Any) -> bool:
+            calls[0] += 1
+            return bool(pt_free(s[0], s[1]))
+
+    return valid, calls
+
+
+def _exact_motion_validator(ob: ModuleType, si: Any, seg_free: Any, d: int) -> Any:
+    """An ``ob.MotionValidator`` checking a whole edge with one compiled call."""
+
+    class ExactMotionValidator(ob.MotionValidator):  # type: ignore[misc,name-defined]
+        def __init__(self, si: Any) -> None:
+            super().__init__(si)
+            self.calls = 0
+
+        def checkMotion(self, s1: Any, s2: Any, *last: Any) -> bool:
+            self.calls += 1
+            if d == 3:
+                return bool(seg_free(s1[0], s1[1], s1[2], s2[0], s2[1], s2[2]))
+            return bool(seg_free(s1[0], s1[1], s2[0], s2[1]))
+
+    return ExactMotionValidator(si)
+
+
 def _solve(
     ob: ModuleType,
     og: ModuleType,
@@ -436,7 +592,11 @@ def _solve(
     step: float | None,
     callback: str,
     max_iterations: int | None = None,
+    motion: str = "discrete",
 ) -> dict[str, Any]:
+    exact_mv = motion == "exact"
+    if exact_mv:
+        seg_free, pt_free = exact_kernels(checker)  # compiled once per checker, not timed
     t_setup = time.perf_counter()
     space = ob.RealVectorStateSpace(d)
     bounds = ob.RealVectorBounds(d)
@@ -446,12 +606,21 @@ def _solve(
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
 
-    valid, calls = _validity_callback(checker, d, callback)
+    if exact_mv:
+        valid, calls = _exact_state_callback(pt_free, d)
+    else:
+        valid, calls = _validity_callback(checker, d, callback)
 
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
-    step_m, fraction = motion_step(scene, float(space.getMaximumExtent()), step)
-    si.setStateValidityCheckingResolution(fraction)
+    mv = None
+    if exact_mv:
+        step_m, fraction = None, None
+        mv = _exact_motion_validator(ob, si, seg_free, d)
+        si.setMotionValidator(mv)
+    else:
+        step_m, fraction = motion_step(scene, float(space.getMaximumExtent()), step)
+        si.setStateValidityCheckingResolution(fraction)
 
     start, goal = space.allocState(), space.allocState()
     for i in range(d):
@@ -485,6 +654,8 @@ def _solve(
         else timed
     )
     calls[0] = 0
+    if mv is not None:
+        mv.calls = 0
     t0 = time.perf_counter()
     status = ss.solve(ptc)
     t_end = time.perf_counter()
@@ -509,6 +680,8 @@ def _solve(
         "time_to_first_s": elapsed if exact and (stop == "first" or not optimal) else None,
         "nodes": nodes,
         "validity_calls": solve_calls,
+        "motion_calls": None if mv is None else int(mv.calls),
+        "motion": motion,
         "step_m": step_m,
         "resolution": fraction,
         "path": None,
@@ -539,5 +712,6 @@ def _solve(
     out["length"] = polyline_length(final)
     out["exact_valid"] = bad == 0
     out["invalid_segments"] = bad
-    out["min_clearance_m"] = sampled_clearance(checker, final, step_m / 20.0)
+    spacing = (step_m if step_m is not None else max(checker.radius, 1e-3)) / 20.0
+    out["min_clearance_m"] = sampled_clearance(checker, final, spacing)
     return out

@@ -113,8 +113,14 @@ if TYPE_CHECKING:  # pragma: no cover
 
 SUITE = "vs-ompl"
 
-#: Target ratio ours / OMPL of the median time to the first solution.
-TIME_RATIO_TARGET = 0.2
+#: Target ratio ours / OMPL (strongest peer) of the median time to the first solution.
+TIME_RATIO_TARGET = 0.5
+#: The same where OMPL's median is at least :data:`SLOW_PEER_S`.
+TIME_RATIO_TARGET_SLOW = 0.2
+#: Peer median (s) from which :data:`TIME_RATIO_TARGET_SLOW` applies.
+SLOW_PEER_S = 0.005
+#: Target ratio against the former (discrete-motion) peer configuration.
+TIME_RATIO_TARGET_DISCRETE = 0.2
 #: Target ratio of the median first-solution time, 2,000 / 20 obstacles.
 SCALE_RATIO_TARGET = 10.0
 #: Target memory of a 100,000-node tree (bytes).
@@ -141,8 +147,16 @@ class Settings:
     memory_nodes : int
         Tree size of the memory figure.
     ompl_callback : {"kernel", "is_free"}
-        OMPL's state-validity callback: our compiled point kernel called from
-        Python (default, the faster peer) or ``checker.is_free``.
+        State-validity callback of the ``"discrete"`` peer: our compiled point
+        kernel called from Python (default, the faster peer) or
+        ``checker.is_free``.
+    peers : tuple of {"exact", "discrete"}
+        OMPL configurations of the time-to-first rows (:data:`PEERS`): the
+        strongest (an exact whole-edge ``MotionValidator``), and the former
+        peer (OMPL's discrete motion check).  Every other OMPL figure uses
+        ``"exact"``.
+    suite_scenes : bool
+        Also measure the generated suite scenes (:func:`suite_benches`).
     """
 
     seeds: int = 20
@@ -153,6 +167,8 @@ class Settings:
     scale_counts: tuple[int, int] = (20, 2000)
     memory_nodes: int = 100_000
     ompl_callback: str = "kernel"
+    peers: tuple[str, ...] = ("exact", "discrete")
+    suite_scenes: bool = True
 
     @classmethod
     def quick(cls) -> Settings:
@@ -304,6 +320,144 @@ def corridor(hole: float = 1.5, radius: float = 0.3) -> Scene:
     )
 
 
+def mixed_2d(n: int = 120, seed: int = 0, side: float = 200.0, radius: float = 0.5) -> Scene:
+    """A dense 2D map: ``n`` obstacles, circles, rectangles and convex polygons in turn.
+
+    ``side`` x ``side`` m, start ``(5, 5)``, goal the opposite corner; half of
+    the obstacles are centred near the start-goal diagonal (normal scatter of
+    ``side / 10``), the others uniform; sizes U(4, 14) m (circle diameter,
+    rectangle sides, polygon span: the hull of 6 random points); obstacles
+    within ``radius + 2`` m of the start or the goal are dropped.  Deterministic
+    in ``seed``.
+    """
+    from trajopt.world.obstacles import Circle, Polygon, Rectangle
+
+    rng = np.random.default_rng(seed)
+    ends = np.array([[5.0, 5.0], [side - 5.0, side - 5.0]])
+    obs: list[Any] = []
+    for i in range(n):
+        if i % 2 == 0:
+            u = rng.uniform(0.05, 0.95)
+            c = ends[0] + u * (ends[1] - ends[0]) + rng.normal(0.0, side / 10.0, 2)
+        else:
+            c = rng.uniform(0.0, side, 2)
+        size = float(rng.uniform(4.0, 14.0))
+        kind = i % 3
+        if kind == 0:
+            obs.append(Circle(c, size / 2.0))
+        elif kind == 1:
+            e = rng.uniform(0.3, 1.0, 2) * size
+            obs.append(Rectangle(c, e, angle_deg=float(rng.uniform(-90.0, 90.0))))
+        else:
+            obs.append(Polygon(c + rng.uniform(-size / 2.0, size / 2.0, (6, 2))))
+    obs = _clear_of(obs, ends, radius + 2.0)
+    return _scene(
+        {
+            "version": 1,
+            "name": f"generated-mixed-2d-{n}",
+            "bounds": {"min": [0, 0], "max": [side, side]},
+            "start": ends[0].tolist(),
+            "goal": ends[1].tolist(),
+            "vehicle": {"radius": radius},
+            "obstacles": [ob.to_dict() for ob in obs],
+        }
+    )
+
+
+def sphere_field(n: int = 2000, seed: int = 0, side: float = 1000.0) -> Scene:
+    """``n`` small spheres (radius U(5, 15) m) in a cube of side ``side`` m.
+
+    Half are centred near the start-goal diagonal (normal scatter of
+    ``side / 20``) so the straight line is blocked, the others uniform;
+    vehicle radius 1 m, margin 2 m; start ``(20, 20, 20)``, goal the opposite
+    corner; spheres within 10 m of either are dropped.
+    """
+    from trajopt.world.obstacles import Sphere
+
+    rng = np.random.default_rng(seed)
+    ends = np.array([[20.0, 20.0, 20.0], [side - 20.0, side - 20.0, side - 20.0]])
+    centers = rng.uniform(0.0, side, (n, 3))
+    half = n // 2
+    u = rng.uniform(0.02, 0.98, (half, 1))
+    centers[:half] = ends[0] + u * (ends[1] - ends[0]) + rng.normal(0.0, side / 20.0, (half, 3))
+    radii = rng.uniform(5.0, 15.0, n)
+    obs: list[Any] = [Sphere(c, float(r)) for c, r in zip(centers, radii, strict=True)]
+    near = np.min(np.linalg.norm(centers[:, None, :] - ends[None, :, :], axis=2), axis=1) - radii
+    obs = [ob for ob, dn in zip(obs, near, strict=True) if dn > 10.0]
+    return _scene(
+        {
+            "version": 1,
+            "name": f"generated-sphere-field-{n}",
+            "bounds": {"min": [0, 0, 0], "max": [side, side, side]},
+            "start": ends[0].tolist(),
+            "goal": ends[1].tolist(),
+            "margin": 2.0,
+            "vehicle": {"radius": 1.0},
+            "obstacles": [ob.to_dict() for ob in obs],
+        }
+    )
+
+
+def moving_scene(seed: int = 0) -> Scene:
+    """A small 3D scene with moving obstacles: a 30 m cube, 8 static boxes, 6 moving spheres.
+
+    The spheres (radius 1.5 m) cross the start-goal diagonal at 1 m/s; the
+    vehicle (R = 0.3 m) is timed at its cruise speed of 3 m/s.  Start
+    ``(2, 2, 2)``, goal the opposite corner.
+    """
+    from trajopt.world.obstacles import Box, Sphere
+
+    rng = np.random.default_rng(seed)
+    ends = np.array([[2.0, 2.0, 2.0], [28.0, 28.0, 28.0]])
+    obs: list[Any] = []
+    for _ in range(8):
+        u = rng.uniform(0.15, 0.85)
+        c = ends[0] + u * (ends[1] - ends[0]) + rng.normal(0.0, 3.0, 3)
+        obs.append(Box(c, rng.uniform(2.0, 5.0, 3), rng.uniform(-180.0, 180.0, 3)))
+    for k in range(6):
+        u = (k + 1) / 7.0
+        c = ends[0] + u * (ends[1] - ends[0]) + rng.normal(0.0, 1.0, 3)
+        v = rng.normal(0.0, 1.0, 3)
+        v -= v.dot([1, 1, 1]) / 3.0  # across the diagonal
+        v /= max(float(np.linalg.norm(v)), 1e-9)
+        c = c - 4.0 * v  # reaches the diagonal after ~4 s
+        obs.append(Sphere(c, 1.5, velocity=v))
+    obs = _clear_of(obs, ends, 1.3)
+    return _scene(
+        {
+            "version": 1,
+            "name": "generated-moving",
+            "bounds": {"min": [0, 0, 0], "max": [30, 30, 30]},
+            "start": ends[0].tolist(),
+            "goal": ends[1].tolist(),
+            "vehicle": {"radius": 0.3, "cruise_speed": 3.0},
+            "obstacles": [ob.to_dict() for ob in obs],
+        }
+    )
+
+
+def frozen(scene: Scene) -> tuple[Scene, int]:
+    """``scene`` with every moving obstacle frozen at its ``t = 0`` position.
+
+    What OMPL's geometric planners (no time axis) can be given of a scene
+    with movers; returns the scene and how many obstacles were frozen.
+    """
+    movers = sum(1 for ob in scene.obstacles if ob.moving)
+    if movers == 0:
+        return scene, 0
+    d = scene.to_dict()
+    obs = []
+    for ob in scene.obstacles:
+        item = ob.to_dict()
+        for body in item.values():
+            if isinstance(body, dict):
+                body.pop("velocity", None)
+        obs.append(item)
+    d["obstacles"] = obs
+    d["name"] = f"{scene.name}-frozen"
+    return _scene(d), movers
+
+
 def scale_scene(n: int, seed: int = 0) -> Scene:
     """``n`` boxes in a 100 m cube at the occupied volume of 20 boxes of edge U(10, 30) m."""
     k = (20.0 / n) ** (1.0 / 3.0)
@@ -323,6 +477,26 @@ def static_part(scene: Scene) -> tuple[Scene, int]:
     d["obstacles"] = [ob.to_dict() for ob in scene.obstacles if not ob.moving]
     d["name"] = f"{scene.name}-static"
     return _scene(d), movers
+
+
+def suite_benches() -> list[Bench]:
+    """The generated suite scenes of issue 9 (deterministic; built on each call).
+
+    A 20 km threat field of cylinders and domes (:func:`threat_field`), a
+    20 m cube with 30 boxes (:func:`box_clutter`), a narrow corridor
+    (:func:`corridor`), a dense 2D map of circles, rectangles and polygons
+    (:func:`mixed_2d`), 2,000 small spheres in a 1 km cube
+    (:func:`sphere_field`) and a small scene with moving obstacles
+    (:func:`moving_scene`; OMPL is given them frozen at t = 0).
+    """
+    return [
+        Bench(threat_field(20), "gen: 20 km threat field, 20 zones"),
+        Bench(box_clutter(30), "gen: 20 m cube, 30 boxes"),
+        Bench(corridor(), "gen: narrow corridor (1.5 m hole)"),
+        Bench(mixed_2d(), "gen: 2D map, 120 circles/rectangles/polygons"),
+        Bench(sphere_field(), "gen: 2,000 spheres in a 1 km cube"),
+        Bench(moving_scene(), "gen: 30 m cube, 6 moving spheres (OMPL: frozen)"),
+    ]
 
 
 def _builtin(name: str) -> tuple[Scene, str]:
@@ -400,9 +574,29 @@ class Bench:
     label: str
     fp: str = ""
     _problem: Problem | None = field(default=None, repr=False)
+    _peer: tuple[Scene, Problem | None] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.fp = fingerprint(self.scene)
+
+    @property
+    def peer_scene(self) -> Scene:
+        """What OMPL is given: the scene, its moving obstacles frozen at t = 0 (:func:`frozen`)."""
+        if self._peer is None:
+            fz, movers = frozen(self.scene)
+            self._peer = (fz, None if movers else self.problem)
+        return self._peer[0]
+
+    @property
+    def peer_problem(self) -> Problem:
+        """The :class:`sampling.api.Problem` of :attr:`peer_scene` (built once)."""
+        fz = self.peer_scene
+        assert self._peer is not None
+        if self._peer[1] is None:
+            from sampling.api import Problem
+
+            self._peer = (fz, Problem.from_scene(fz))
+        return self._peer[1]  # type: ignore[return-value]
 
     @property
     def problem(self) -> Problem:
@@ -434,9 +628,10 @@ def ours_record(bench: Bench, planner: str, seed: int, budget: float, stop: str)
     """
     import sampling
 
-    res = sampling.plan(
-        bench.scene, planner, seed=seed, budget=budget, stop=stop, problem=bench.problem
-    )
+    problem = bench.problem
+    t0 = time.perf_counter()
+    res = sampling.plan(bench.scene, planner, seed=seed, budget=budget, stop=stop, problem=problem)
+    call = time.perf_counter() - t0
     ok = str(res.status) == "ok" and res.path is not None
     invalid = exact_check(bench.problem.checker, res.path.waypoints) if ok else None
     ttf = res.time_to_first_s
@@ -452,7 +647,7 @@ def ours_record(bench: Bench, planner: str, seed: int, budget: float, stop: str)
         "status": str(res.status),
         "time_to_first_s": ttf if ok or stop == "budget" else None,
         "time_s": res.time_s,
-        "call_time_s": res.time_s,
+        "call_time_s": call,
         "nodes": res.nodes,
         "iterations": res.iterations,
         "collision_checks": res.collision_checks,
@@ -474,22 +669,36 @@ def ompl_record(
     stop: str,
     simplify: bool = False,
     callback: str = "kernel",
+    motion: str = "exact",
 ) -> dict[str, Any]:
-    """Run :func:`~trajopt.bench.ompl_peer.ompl_plan` once; the record (no path)."""
+    """Run :func:`~trajopt.bench.ompl_peer.ompl_plan` once; the record (no path).
+
+    OMPL runs on :attr:`Bench.peer_scene` (moving obstacles frozen at t = 0).
+    """
     out = ompl_plan(
-        bench.scene,
+        bench.peer_scene,
         planner,
         seed=seed,
         budget=budget,
         simplify=simplify,
         stop=stop,
-        problem=bench.problem,
+        problem=bench.peer_problem,
         callback=callback,
+        motion=motion,
     )
     path = out.pop("path")
     out["waypoints"] = None if path is None else len(path)
     out.update(impl="ompl", scene=bench.label, simplify=simplify, callback=callback)
     return out
+
+
+#: The OMPL peer configurations: record tag -> ``ompl_plan(motion=...)``.
+PEERS = {"exact": "exact", "discrete": "discrete"}
+#: Their labels in the table.
+PEER_LABELS = {
+    "exact": "OMPL {p} (exact edge MotionValidator)",
+    "discrete": "OMPL {p} (discrete motion check, former peer)",
+}
 
 
 class Runner:
@@ -528,6 +737,7 @@ class Runner:
         stop: str,
         budget: float,
         simplify: bool = False,
+        motion: str = "exact",
     ) -> list[dict[str, Any]]:
         """The records of seeds ``0 .. seeds-1`` of one configuration.
 
@@ -542,6 +752,8 @@ class Runner:
             Seconds per run.
         simplify : bool
             OMPL only: ``simplifyMax`` after the run.
+        motion : {"exact", "discrete"}
+            OMPL only: the peer configuration (see :data:`PEERS`).
 
         Returns
         -------
@@ -550,48 +762,84 @@ class Runner:
             appended) -- after one unrecorded warm-up run when anything is
             measured.
         """
-        tags = ["simplifyMax"] if simplify else []
-        if impl == "ompl" and self.ompl_callback != "kernel":
-            tags.append(f"callback={self.ompl_callback}")
-        extra = "|".join(tags)
-        keys = [run_key(bench, impl, planner, stop, budget, s, extra) for s in range(self.seeds)]
-        todo = [k for k in keys if k not in self.log]
-        if todo:
-            self._say(
-                f"{bench.label}: {impl} {planner} stop={stop} budget={budget:g}s "
-                f"- {len(todo)} runs ({len(keys) - len(todo)} recorded)"
-            )
-            self._warmup(bench, impl, planner)
+        return self.interleaved(bench, [(impl, planner, stop, budget, simplify, motion)])[0]
 
-        def measure(seed: int) -> dict[str, Any]:
+    def _key(
+        self,
+        bench: Bench,
+        impl: str,
+        planner: str,
+        stop: str,
+        budget: float,
+        simplify: bool,
+        motion: str,
+        seed: int,
+    ) -> str:
+        tags = ["simplifyMax"] if simplify else []
+        if impl == "ompl":
+            tags.append(f"motion={motion}")
+            if motion == "discrete" and self.ompl_callback != "kernel":
+                tags.append(f"callback={self.ompl_callback}")
+        return run_key(bench, impl, planner, stop, budget, seed, "|".join(tags))
+
+    def interleaved(
+        self, bench: Bench, configs: Sequence[tuple[str, str, str, float, bool, str]]
+    ) -> list[list[dict[str, Any]]]:
+        """The records of several configurations, run seed by seed in turn.
+
+        ``configs`` are ``(impl, planner, stop, budget, simplify, motion)``
+        tuples (see :meth:`seeds_of`).  For seed 0 every configuration runs,
+        then seed 1, ...: slow drifts of the machine's load hit every
+        configuration alike.  Returns one list of records per configuration.
+        """
+        keys = [[self._key(bench, *c, s) for s in range(self.seeds)] for c in configs]
+        for c, ks in zip(configs, keys, strict=True):
+            todo = [k for k in ks if k not in self.log]
+            if todo:
+                impl, planner, stop, budget, _simp, motion = c
+                self._say(
+                    f"{bench.label}: {impl} {planner}"
+                    + (f" ({motion})" if impl == "ompl" else "")
+                    + f" stop={stop} budget={budget:g}s - {len(todo)} runs "
+                    f"({len(ks) - len(todo)} recorded)"
+                )
+                self._warmup(bench, impl, planner, motion)
+
+        def measure(c: tuple[str, str, str, float, bool, str], seed: int) -> dict[str, Any]:
+            impl, planner, stop, budget, simplify, motion = c
             if impl == "ompl":
-                return ompl_record(bench, planner, seed, budget, stop, simplify, self.ompl_callback)
+                return ompl_record(
+                    bench, planner, seed, budget, stop, simplify, self.ompl_callback, motion
+                )
             return ours_record(bench, planner, seed, budget, stop)
 
-        out = []
-        for seed, key in enumerate(keys):
-            if key in self.log:
-                self.recalled += 1
-            else:
-                self.ran += 1
-            out.append(self.log.run(key, functools.partial(measure, seed)))
+        out: list[list[dict[str, Any]]] = [[] for _ in configs]
+        for seed in range(self.seeds):
+            for j, c in enumerate(configs):
+                key = keys[j][seed]
+                if key in self.log:
+                    self.recalled += 1
+                else:
+                    self.ran += 1
+                out[j].append(self.log.run(key, functools.partial(measure, c, seed)))
         return out
 
-    def _warmup(self, bench: Bench, impl: str, planner: str) -> None:
+    def _warmup(self, bench: Bench, impl: str, planner: str, motion: str = "exact") -> None:
         """One unrecorded run, so JIT compilation and caches are not timed."""
-        tag = (bench.label, impl, planner)
+        tag = (bench.label, impl, planner + (f"|{motion}" if impl == "ompl" else ""))
         if tag in self._warm:
             return
         self._warm.add(tag)
         seed = 10_000
         if impl == "ompl":
             ompl_plan(
-                bench.scene,
+                bench.peer_scene,
                 "RRTConnect",
                 seed=seed,
                 budget=0.2,
-                problem=bench.problem,
+                problem=bench.peer_problem,
                 callback=self.ompl_callback,
+                motion=motion,
             )
         else:
             ours_record(bench, planner, seed, 0.3, "first")
@@ -679,45 +927,87 @@ COLUMNS = ("scene", "measure", "trajopt", "OMPL / peer", "ratio", "target", "ver
 # --------------------------------------------------------------------------- #
 
 
+def time_target(t_peer: float) -> float:
+    """Target ratio ours / OMPL (strongest peer) for a peer median of ``t_peer`` seconds.
+
+    :data:`TIME_RATIO_TARGET_SLOW` where OMPL needs at least
+    :data:`SLOW_PEER_S`, else :data:`TIME_RATIO_TARGET`.
+    """
+    return TIME_RATIO_TARGET_SLOW if t_peer >= SLOW_PEER_S else TIME_RATIO_TARGET
+
+
 def _time_rows(
-    runner: Runner, bench: Bench, st: Settings, have_ompl: bool
+    runner: Runner, bench: Bench, st: Settings, have_ompl: bool, full: bool = True
 ) -> tuple[list[Row], list[dict[str, Any]]]:
+    """Time-to-first rows of one scene (and, with ``full``, RRT* and path length).
+
+    ``rrt-connect``, ``sat-rrt`` and OMPL ``RRTConnect`` in every peer
+    configuration of ``st.peers`` run interleaved seed by seed.
+    """
     rows: list[Row] = []
     ompl_all: list[dict[str, Any]] = []
-    pairs = (
-        ("rrt-connect", "RRTConnect"),
-        ("sat-rrt", "RRTConnect"),
-        ("improved-rrt-star", "RRTstar"),
-    )
-    ompl_cache: dict[str, list[dict[str, Any]]] = {}
-    for ours, peer in pairs:
-        mine = runner.seeds_of(bench, "trajopt", ours, "first", st.first_budget)
-        t_ours = median_time(mine)
+    ours = ("rrt-connect", "sat-rrt")
+    peers = st.peers if have_ompl else ()
+    configs = [("trajopt", p, "first", st.first_budget, False, "") for p in ours]
+    configs += [("ompl", "RRTConnect", "first", st.first_budget, False, m) for m in peers]
+    recs = runner.interleaved(bench, configs)
+    mine_by = dict(zip(ours, recs[: len(ours)], strict=True))
+    theirs_by = dict(zip(peers, recs[len(ours) :], strict=True))
+    for r in theirs_by.values():
+        ompl_all += r
+    pairs: list[tuple[str, list[dict[str, Any]], str, list[dict[str, Any]] | None, str]] = []
+    for planner in ours:
+        if not peers:
+            pairs.append((planner, mine_by[planner], "RRTConnect", None, ""))
+        for m in peers:
+            pairs.append((planner, mine_by[planner], "RRTConnect", theirs_by[m], m))
+    if full:
+        rs_configs = [("trajopt", "improved-rrt-star", "first", st.first_budget, False, "")]
         if have_ompl:
-            if peer not in ompl_cache:
-                ompl_cache[peer] = runner.seeds_of(bench, "ompl", peer, "first", st.first_budget)
-                ompl_all += ompl_cache[peer]
-            theirs = ompl_cache[peer]
+            rs_configs.append(("ompl", "RRTstar", "first", st.first_budget, False, "exact"))
+        rs = runner.interleaved(bench, rs_configs)
+        if have_ompl:
+            ompl_all += rs[1]
+        pairs.append(("improved-rrt-star", rs[0], "RRTstar", rs[1] if have_ompl else None, "exact"))
+    for planner, mine, peer, theirs, motion in pairs:
+        t_ours = median_time(mine)
+        label = PEER_LABELS.get(motion, "OMPL {p}").format(p=peer)
+        target_text = "<= 0.5 (0.2 if OMPL >= 5 ms)"
+        if theirs is not None:
             t_peer = median_time(theirs)
             ratio = _ratio(t_ours, t_peer)
+            if motion == "exact":
+                target = time_target(t_peer)
+            else:
+                target, target_text = (
+                    TIME_RATIO_TARGET_DISCRETE,
+                    f"<= {TIME_RATIO_TARGET_DISCRETE:g}",
+                )
             peer_text = (
                 f"{_ms(t_peer)} ({_ompl_succ_text(theirs)}; "
                 f"call {_ms(median_of(theirs, 'call_time_s'))})"
             )
-            verdict = _verdict(None if math.isnan(ratio) else ratio <= TIME_RATIO_TARGET)
+            verdict = _verdict(None if math.isnan(ratio) else ratio <= target)
         else:
             peer_text, ratio, verdict = "OMPL not installed", math.nan, "n/a"
+        overhead = median_of(
+            [dict(r, overhead=r["call_time_s"] - r["time_to_first_s"]) for r in mine if _ok(r)],
+            "overhead",
+        )
         rows.append(
             (
                 bench.label,
-                f"time to first solution: {ours} vs OMPL {peer}",
-                f"{_ms(t_ours)} ({_succ_text(mine)}; call {_ms(median_of(mine, 'call_time_s'))})",
+                f"time to first solution: {planner} vs {label}",
+                f"{_ms(t_ours)} ({_succ_text(mine)}; call {_ms(median_of(mine, 'call_time_s'))}; "
+                f"fixed {_us(overhead)})",
                 peer_text,
                 _fmt_ratio(ratio),
-                "<= 0.2",
+                target_text,
                 verdict,
             )
         )
+    if not full:
+        return rows, ompl_all
     # path length: ours 0.2 s pruned vs BIT* 1 s + simplifyMax
     mine = runner.seeds_of(bench, "trajopt", "improved-rrt-star", "budget", st.ours_length_budget)
     l_ours = median_of(mine, "length")
@@ -1054,6 +1344,11 @@ def run(
         r, o = _time_rows(runner, bench, st, have_ompl)
         rows += r
         ompl_recs += o
+    if st.suite_scenes:
+        for bench in suite_benches():
+            r, o = _time_rows(runner, bench, st, have_ompl, full=False)
+            rows += r
+            ompl_recs += o
     r, o = _corridor_rows(runner, corr, st, have_ompl)
     rows += r
     ompl_recs += o
