@@ -40,6 +40,12 @@ class Problem:
         ``vehicle.cruise_speed`` (m/s) used to time states against moving
         obstacles (arrival time = cumulative path length / speed); ``inf``
         when nothing moves, so every time is 0.
+    workspace : dict
+        Per-problem scratch the planners reuse from call to call (trees and
+        buffers of the bidirectional planners, see
+        :func:`sampling.bidirectional.run_bidirectional`), so a repeated
+        ``sampling.plan(..., problem=problem)`` allocates nothing of its own
+        size.  Not part of the problem's identity.
     """
 
     scene: Scene
@@ -49,6 +55,7 @@ class Problem:
     lo: np.ndarray
     hi: np.ndarray
     speed: float
+    workspace: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def dim(self) -> int:

@@ -597,7 +597,11 @@ class BidirConfig:
 
 
 def run_bidirectional(
-    problem: Problem, rng: np.random.Generator, budget: float, cfg: BidirConfig
+    problem: Problem,
+    rng: np.random.Generator,
+    budget: float,
+    cfg: BidirConfig,
+    reuse: bool = False,
 ) -> tuple[PlannerOutput, Tree, Tree]:
     """Grow ``T_s`` and ``T_g`` until they connect or the budget / limits end.
 
@@ -608,6 +612,11 @@ def run_bidirectional(
     budget : float
         Seconds, from the start of the call (a first call's JIT compilation excluded).
     cfg : BidirConfig
+    reuse : bool
+        Take the trees and the path buffer from ``problem.workspace`` (emptied,
+        capacity kept) and leave them there for the next call, instead of
+        allocating them (the registered planners do; the trees returned are
+        then overwritten by the next reusing call on the same problem).
 
     Returns
     -------
@@ -658,19 +667,30 @@ def run_bidirectional(
     prm = np.array(fp)
     iprm = np.array(ip, np.int64)
     if n_obs:
-        amp = np.ones(n_obs)
-        amp_iter = np.zeros(n_obs, np.int64)
-        m = min(n_obs, 64)
-        ibuf = np.empty(m, np.int64)
-        dbuf = np.empty(m)
-        gbuf = np.empty((m, d))
+        apf = problem.workspace.get("bidir_apf") if reuse else None
+        if apf is None or apf[0].shape[0] != n_obs:
+            m = min(n_obs, 64)
+            apf = (np.ones(n_obs), np.zeros(n_obs, np.int64), np.empty(m, np.int64), np.empty(m))
+            apf += (np.empty((m, d)),)
+            if reuse:
+                problem.workspace["bidir_apf"] = apf
+        else:
+            apf[0].fill(1.0)
+            apf[1].fill(0)
+        amp, amp_iter, ibuf, dbuf, gbuf = apf
     else:  # no APF: the compiled loop never touches these
         amp, amp_iter, ibuf, dbuf, gbuf = _NO_APF[d]
     cnt = np.zeros(_N_CNT, np.int64)
 
-    ts = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
-    tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
-    path = np.empty((2 * ts.cap, d))
+    ws = problem.workspace.get("bidir") if reuse else None
+    if ws is not None and ws[0].max_nodes == cfg.max_nodes:
+        ts, tg, path = ws
+        ts.reset()
+        tg.reset()
+    else:
+        ts = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
+        tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
+        path = np.empty((2 * ts.cap, d))
     rs = rng_state(rng)
 
     def chunk(k: int) -> tuple[int, int]:
@@ -722,6 +742,8 @@ def run_bidirectional(
         if status == FOUND:
             found = True
             break
+    if reuse:
+        problem.workspace["bidir"] = (ts, tg, path)
     waypoints = None
     extra: dict[str, Any] = {
         "step": step,
@@ -795,7 +817,7 @@ def plan_birrt(
     cfg = BidirConfig(
         MODE_BRRT, False, params["step"], params["max_nodes"], params["max_iterations"]
     )
-    return run_bidirectional(problem, rng, budget, cfg)[0]
+    return run_bidirectional(problem, rng, budget, cfg, reuse=True)[0]
 
 
 @register_planner(
@@ -815,4 +837,4 @@ def plan_rrt_connect(
     cfg = BidirConfig(
         MODE_CONNECT, True, params["step"], params["max_nodes"], params["max_iterations"]
     )
-    return run_bidirectional(problem, rng, budget, cfg)[0]
+    return run_bidirectional(problem, rng, budget, cfg, reuse=True)[0]

@@ -267,7 +267,7 @@ def plan_sat_rrt(
     -------
     PlannerOutput
     """
-    return run_bidirectional(problem, rng, budget, sat_config(problem, params))[0]
+    return run_bidirectional(problem, rng, budget, sat_config(problem, params), reuse=True)[0]
 
 
 def sat_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:

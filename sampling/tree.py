@@ -830,6 +830,14 @@ class Tree:
         a.meta[META_NGRID] += 1
         return i
 
+    def reset(self) -> None:
+        """Empty the tree, keeping its arrays (capacity and grid) for reuse."""
+        meta = self.arrays.meta
+        meta[META_N] = 0
+        meta[META_NGRID] = 0
+        meta[META_VISITED] = 0
+        self.arrays.grid_head.fill(-1)
+
     def reserve(self, extra: int) -> int:
         """Make room for ``extra`` more nodes, doubling the capacity as needed.
 
