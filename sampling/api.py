@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from sampling.registry import get_planner
+from sampling.seeding import SeededStream
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.core.status import Status
@@ -185,8 +186,9 @@ def plan(
     planner : str
         Registry name (see :func:`sampling.planners`).
     seed : int
-        Seed of the planner's ``numpy.random.Generator``; the same seed gives
-        the same path.
+        Seed of the planner's random stream (a
+        :class:`sampling.seeding.SeededStream`: the compiled loops' xoshiro256**
+        state is SplitMix64 of the seed); the same seed gives the same path.
     budget : float
         Wall-time budget in seconds, > 0.
     stop : {"first", "budget"}
@@ -225,7 +227,7 @@ def plan(
         problem = Problem.from_scene(scene)
     elif problem.scene is not scene:
         raise InvalidParameterError("problem: must be built from the scene passed to plan()")
-    rng = np.random.default_rng(int(seed))
+    rng = SeededStream(int(seed))  # xoshiro words straight from the seed (sampling.seeding)
     out: PlannerOutput = spec.fn(problem, rng, float(budget), stop, resolved)
     elapsed = time.perf_counter() - t0
     path = None

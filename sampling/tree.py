@@ -114,6 +114,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
+from sampling.seeding import SeededStream
+
 #: Indices into :attr:`TreeArrays.meta`.
 META_N, META_NGRID, META_CAP, META_VISITED = 0, 1, 2, 3
 
@@ -228,13 +230,20 @@ def rand_uniform(s: np.ndarray) -> float:
     return float(rand_u64(s) >> _U11) * (1.0 / 9007199254740992.0)
 
 
-def rng_state(rng: np.random.Generator) -> np.ndarray:
+def rng_state(rng: np.random.Generator | SeededStream) -> np.ndarray:
     """A xoshiro256** state (uint64 array of 4) drawn from ``rng``.
+
+    A :class:`sampling.seeding.SeededStream` (what :func:`sampling.plan`
+    passes) gives SplitMix64 words of its seed; a numpy ``Generator`` four
+    ``random_raw`` words.
 
     The planners' compiled loops draw from it with :func:`rand_uniform`;
     the same ``rng`` state gives the same stream.
     """
-    s = rng.bit_generator.random_raw(4)  # a fresh uint64 array
+    if isinstance(rng, SeededStream):  # sampling.plan's seed: no numpy Generator needed
+        s = rng.words(4)
+    else:
+        s = rng.bit_generator.random_raw(4)  # a fresh uint64 array
     if not s.any():  # the one state xoshiro cannot leave
         s[0] = 1
     return s

@@ -55,7 +55,9 @@ def test_ompl_plan_rrtconnect_smoke(tiny):
     from trajopt.bench.ompl_peer import exact_check, ompl_plan
 
     scene, problem = tiny
-    out = ompl_plan(scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem)
+    out = ompl_plan(
+        scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem, motion="discrete"
+    )
     assert out["status"] == "ok"
     path = out["path"]
     assert path.shape[1] == 3 and len(path) >= 2
@@ -71,13 +73,39 @@ def test_ompl_plan_rrtconnect_smoke(tiny):
     rho = scene.inflation
     assert out["min_clearance_m"] >= -(rho - math.sqrt(rho**2 - rho**2 / 4)) - 1e-9
     # the same seed gives the same path
-    again = ompl_plan(scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem)
+    again = ompl_plan(
+        scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem, motion="discrete"
+    )
     np.testing.assert_allclose(again["path"], path)
     # the two callbacks are the same test: the same decisions, the same path
     slow = ompl_plan(
-        scene, "RRTConnect", seed=0, budget=HANG_CAP_S, problem=problem, callback="is_free"
+        scene,
+        "RRTConnect",
+        seed=0,
+        budget=HANG_CAP_S,
+        problem=problem,
+        callback="is_free",
+        motion="discrete",
     )
     np.testing.assert_allclose(slow["path"], path)
+
+
+def test_exact_peer_paths_pass_our_exact_check(tiny):
+    """The strongest peer checks every edge with our exact segment test: its paths are exact."""
+    from trajopt.bench.ompl_peer import exact_check, ompl_plan
+
+    scene, problem = tiny
+    for planner in ("RRTConnect", "RRTstar"):
+        out = ompl_plan(scene, planner, seed=2, budget=HANG_CAP_S, problem=problem, motion="exact")
+        assert out["status"] == "ok" and out["motion"] == "exact"
+        assert out["motion_calls"] > 0
+        assert out["exact_valid"] is True
+        assert exact_check(problem.checker, out["path"]) == 0
+    again = ompl_plan(scene, "RRTConnect", seed=2, budget=HANG_CAP_S, problem=problem)
+    first = ompl_plan(scene, "RRTConnect", seed=2, budget=HANG_CAP_S, problem=problem)
+    np.testing.assert_array_equal(again["path"], first["path"])
+    with pytest.raises(InvalidParameterError, match="motion"):
+        ompl_plan(scene, "RRTConnect", problem=problem, motion="sampled")
 
 
 def test_ompl_plan_optimal_first_and_budget(tiny):
@@ -297,9 +325,17 @@ def test_generated_scenes_are_valid():
         vs_ompl.corridor(),
         vs_ompl.scale_scene(200),
         vs_ompl.box_clutter(sealed_goal=True),
+        vs_ompl.mixed_2d(),
+        vs_ompl.sphere_field(),
+        vs_ompl.moving_scene(),
+        vs_ompl.frozen(vs_ompl.moving_scene())[0],
     ):
         ch = CollisionChecker.from_scene(scene)
         assert ch.is_free(scene.start) and ch.is_free(scene.goal), scene.name
+    assert vs_ompl.frozen(vs_ompl.moving_scene())[1] > 0
+    assert not any(ob.moving for ob in vs_ompl.frozen(vs_ompl.moving_scene())[0].obstacles)
+    kinds = {type(ob).__name__ for ob in vs_ompl.mixed_2d().obstacles}
+    assert kinds == {"Circle", "Rectangle", "Polygon"}
     sealed = vs_ompl.box_clutter(sealed_goal=True)
     ch = CollisionChecker.from_scene(sealed)
     # the goal is enclosed: no straight escape along any axis
@@ -323,6 +359,7 @@ def test_tiny_suite_end_to_end(tmp_path):
         corridor_budget=0.3,
         scale_counts=(5, 40),
         memory_nodes=3000,
+        suite_scenes=False,
     )
     path = tmp_path / "suite.jsonl"
     text = vs_ompl.run(records=path, settings=st)
@@ -334,6 +371,8 @@ def test_tiny_suite_end_to_end(tmp_path):
         "nodes at first",
         "scale:",
         "memory of",
+        "exact edge MotionValidator",
+        "discrete motion check, former peer",
     ):
         assert word in text, word
     n = len(_lines(path))
