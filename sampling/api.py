@@ -7,6 +7,7 @@ ProblemDefinition / Planner / solution path.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -213,7 +214,7 @@ def plan(
         Unknown or out-of-range parameter, budget or stop.
     """
     spec = get_planner(planner)
-    if not (isinstance(budget, (int, float)) and np.isfinite(budget) and budget > 0):
+    if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
         raise InvalidParameterError(
             f"budget: must be a finite number of seconds > 0, got {budget!r}"
         )

@@ -745,35 +745,38 @@ def run_bidirectional(
     if reuse:
         problem.workspace["bidir"] = (ts, tg, path)
     waypoints = None
-    extra: dict[str, Any] = {
-        "step": step,
-        "nodes_start": ts.n,
-        "nodes_goal": tg.n,
-        "joins_tried": int(cnt[C_JOINS]),
-        "st_rejections": int(cnt[C_REJECT]),
-        "grafted": int(cnt[C_GRAFT]),
-        "t_hat_s": t_hat,
-    }
-    if cfg.mode == MODE_SAT:
-        extra["apf_evaluations"] = int(cnt[C_APF])
-        extra["amplifications"] = int(cnt[C_AMP])
-        extra["fallback_steps"] = int(cnt[C_FALLBACK])
-        extra["d0"] = float(prm[P_D0])
-    cost_history: list[tuple[float, float]] = []
     t_first: float | None = None
     if found:
         waypoints = path[: int(cnt[C_PATH])].copy()  # written by the chunk that found it
         # time to the first solution: the path is extracted, as OMPL's solve returns it
         t_first = clock.now()
+    c = cnt.tolist()  # (one conversion instead of one numpy scalar per counter)
+    n_s, n_g = ts.n, tg.n
+    extra: dict[str, Any] = {
+        "step": step,
+        "nodes_start": n_s,
+        "nodes_goal": n_g,
+        "joins_tried": c[C_JOINS],
+        "st_rejections": c[C_REJECT],
+        "grafted": c[C_GRAFT],
+        "t_hat_s": t_hat,
+    }
+    if cfg.mode == MODE_SAT:
+        extra["apf_evaluations"] = c[C_APF]
+        extra["amplifications"] = c[C_AMP]
+        extra["fallback_steps"] = c[C_FALLBACK]
+        extra["d0"] = float(prm[P_D0])
+    cost_history: list[tuple[float, float]] = []
+    if t_first is not None:
         cost_history.append((t_first, float(prm[P_LENGTH])))
     else:
         extra["message"] = f"no path: {message}"
     out = PlannerOutput(
         status=Status.OK if found else Status.TIMEOUT,
         waypoints=waypoints,
-        iterations=int(cnt[C_ITER]),
-        nodes=ts.n + tg.n,
-        collision_checks=int(cnt[C_CHECKS]),
+        iterations=c[C_ITER],
+        nodes=n_s + n_g,
+        collision_checks=c[C_CHECKS],
         time_to_first_s=t_first,
         cost_history=cost_history,
         extra=extra,

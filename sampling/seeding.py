@@ -14,6 +14,7 @@ the same seed (attribute access is forwarded to it).
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,8 @@ __all__ = ["SeededStream", "splitmix64_words"]
 _M64 = (1 << 64) - 1
 
 
-def splitmix64_words(state: int, n: int) -> tuple[list[int], int]:
+@functools.lru_cache(maxsize=4096)
+def splitmix64_words(state: int, n: int) -> tuple[tuple[int, ...], int]:
     """``n`` outputs of SplitMix64 from ``state``; returns ``(words, new_state)``.
 
     ``x += 0x9E3779B97F4A7C15; z = x; z = (z ^ z >> 30) * 0xBF58476D1CE4E5B9;
@@ -37,7 +39,7 @@ def splitmix64_words(state: int, n: int) -> tuple[list[int], int]:
         z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
         z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
         out.append(z ^ (z >> 31))
-    return out, x
+    return tuple(out), x
 
 
 class SeededStream:
