@@ -20,7 +20,13 @@ Set-up (as documented for OMPL's geometric planners):
   ``checker.is_free(point)``, which ``callback="is_free"`` selects); the
   most generous peer a Python user can build, so our ratios are
   conservative;
-* motion validity: OMPL's ``DiscreteMotionValidator``, which checks states
+* motion validity, ``motion="exact"`` (default, the strongest peer): an
+  ``ob.MotionValidator`` subclass checking a whole edge with one compiled call
+  of our exact swept-sphere segment test, the state validity checker one
+  compiled call of our point kernel, both compiled per scene with the
+  collision data frozen in (:func:`exact_kernels`); every path is exact.
+* motion validity, ``motion="discrete"`` (the former peer): OMPL's
+  ``DiscreteMotionValidator``, which checks states
   every ``step`` metres along a motion.  OMPL takes the step as a fraction of
   the space's maximum extent (its bounding-box diagonal ``D``), so we call
   ``setStateValidityCheckingResolution(step / D)``.  The default step is the
@@ -65,11 +71,11 @@ Path length "after the budget" is ``stop="budget"`` with ``simplify=True``:
 the full budget, then ``PathSimplifier.simplifyMax`` (its time is reported
 separately as ``simplify_time_s``).
 
-Known issue: once ``BITstar`` has run in a process, the interpreter prints
-``nanobind: leaked 2 instances ...`` at exit -- the planner (OMPL 2.0.1)
-keeps its ``SpaceInformation`` alive past the end of the run.  It is
-harmless (the process is ending) and not caused by this module, which keeps
-no OMPL object beyond a call.
+Known issue: once ``BITstar`` has run in a process, nanobind reports
+``nanobind: leaked 2 instances ...`` while the interpreter finalises -- the
+planner (OMPL 2.0.1) keeps its ``SpaceInformation`` alive past the end of the
+run.  Harmless; :func:`import_ompl` registers an ``atexit`` handler that
+keeps those lines off the terminal (``TRAJOPT_OMPL_EXIT_STDERR=1`` shows them).
 """
 
 from __future__ import annotations

@@ -1,7 +1,13 @@
 """``trajopt bench vs-ompl``: the sampling planners against OMPL 2.0, same run, same scenes.
 
-The peer is what a Python user would pick instead: OMPL from PyPI with our
-compiled checker as its state-validity callback (:mod:`trajopt.bench.ompl_peer`).
+The peer is what a Python user would pick instead: OMPL from PyPI driven
+from Python (:mod:`trajopt.bench.ompl_peer`), in two configurations (issue 9):
+the strongest a careful user builds -- an exact whole-edge ``MotionValidator``
+making one compiled call of our swept-sphere segment test per edge, our
+compiled point kernel as the state validity checker (:data:`PEERS`
+``"exact"``, used by every OMPL figure) -- and the former peer, OMPL's
+discrete motion check calling Python once per state (``"discrete"``, a second,
+labelled row of each time-to-first figure).
 Every figure is a median over seeds ``0 .. N-1`` (``N = 20``, quick: 3) on
 the same scene and the same wall-time budget, and every comparison is a ratio
 ours / peer measured in the same process.
@@ -18,10 +24,15 @@ generated scenes (:func:`threat_field`, :func:`box_clutter`,
 
 Figures
 -------
-1. **Time to first solution** on the threat field and the cube:
-   ``rrt-connect`` and ``sat-rrt`` against OMPL ``RRTConnect``,
-   ``improved-rrt-star`` against OMPL ``RRTstar`` (stopped at its first
-   solution).  Target: ratio <= 1/5.  Both times run from the start of the
+1. **Time to first solution** on the threat field, the cube and the
+   generated suite scenes (:func:`suite_benches`): ``rrt-connect`` and
+   ``sat-rrt`` against OMPL ``RRTConnect`` in both peer configurations, run
+   interleaved seed by seed (:meth:`Runner.interleaved`), and on the two
+   built-in scenes ``improved-rrt-star`` against OMPL ``RRTstar`` (stopped at
+   its first solution).  Targets (:func:`time_target`): ratio <= 0.5 against
+   the exact peer, <= 0.2 where its median is >= 5 ms; <= 0.2 against the
+   discrete peer.  Our cell also gives the fixed per-call cost (median call
+   wall time minus time to first solution; issue 9 target <= 50 us).  Both times run from the start of the
    solve to the first solution path in hand, and exclude one-off set-up
    (building the collision checker, JIT compilation): ours is the planner's
    own ``time_to_first_s`` -- from the start of the planner function (after
