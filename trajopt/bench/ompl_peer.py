@@ -392,6 +392,10 @@ def ompl_plan(
         )
     if stop not in ("first", "budget"):
         raise InvalidParameterError(f"stop: must be one of ['first', 'budget'], got {stop!r}")
+    if step is not None and not (
+        isinstance(step, (int, float)) and np.isfinite(step) and step > 0
+    ):  # validated whatever the motion check (the exact one does not use it)
+        raise InvalidParameterError(f"step: must be a finite distance > 0 (m), got {step!r}")
     if motion not in ("exact", "discrete"):
         raise InvalidParameterError(f"motion: must be one of ['exact', 'discrete'], got {motion!r}")
     if callback not in ("kernel", "is_free"):
