@@ -153,7 +153,7 @@ def _print_run_verdict(con: Any, result: dict[str, Any]) -> None:
 
     for name, st in result["stages"].items():
         if st.get("status", "ok") != "ok" and name != "certify":
-            message = st.get("message")
+            message = st.get("message") or st.get("reason")
             con.print(f"{name}: {st['status']}" + (f": {escape(message)}" if message else ""))
     if result["certificate"] is None:
         con.print("no certificate: the run stopped before the certify stage")

@@ -91,7 +91,8 @@ class MoverOptions:
     max_delay_s : float or None
         Longest wait at the start (s); ``None``: twice the input's duration.
     delay_steps : int
-        Number of wait times ``w`` tried in ``(0, max_delay_s]`` (evenly spaced), >= 0.
+        Number of wait times ``w`` tried in ``(0, max_delay_s]``, >= 0, spaced
+        quadratically (``w_j = max_delay_s (j / delay_steps)^2``: fine near 0).
     max_certify : int
         At most this many screened candidates are certified in full (>= 1).
     screen_spacing : float or None
@@ -537,7 +538,9 @@ def resolve_movers(
     for b, (_, base) in enumerate(bases):
         delays = [0.0]
         if opts.delay_steps and max_delay > 0.0 and _at_rest(base):
-            delays += [float(w) for w in np.linspace(0.0, max_delay, opts.delay_steps + 1)[1:]]
+            # quadratic spacing: fine near 0 (a short wait often suffices), coarse further on
+            grid = np.linspace(0.0, 1.0, opts.delay_steps + 1)[1:] ** 2
+            delays += [float(w) for w in max_delay * grid]
         candidates += [
             (b, w, float(k)) for w in delays for k in opts.scales if (b, w, k) != (0, 0.0, 1.0)
         ]
@@ -569,9 +572,10 @@ def resolve_movers(
                 continue
             steps = (("bounded", b > 0), ("wait", w > 0.0), ("slow", k > 1.0))
             action = "+".join(a for a, on in steps if on)
+            of = "" if b == 0 else f" of the timing with {name}"
             msg = (
-                f"mover conflict resolved: {name} timing, wait {w:.6g} s at the start, "
-                f"slow-down x{k:.6g} (duration {d_in:.6g} s -> {trial.duration:.6g} s)"
+                f"mover conflict resolved: wait {w:.6g} s at the start, slow-down x{k:.6g}{of} "
+                f"(duration {d_in:.6g} s -> {trial.duration:.6g} s)"
             )
             return MoverResolution(
                 Status.OK,
