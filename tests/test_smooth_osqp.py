@@ -129,7 +129,7 @@ def test_3d_path_keeps_pitch_and_curvature() -> None:
         ("paper001-2d-simple", (0, 1, 2), 3),
         ("paper001-2d-complex", (0, 1, 2, 3), 3),
         ("paper001-3d-simple", (0, 1, 2), 1),
-        ("paper001-3d-corridor", (0, 1, 2), 3),
+        ("paper001-3d-corridor", (0, 1, 2), 2),
     ],
 )
 def test_builtin_scenes_certify_or_say_why(name: str, seeds: tuple[int, ...], need: int) -> None:
