@@ -1,0 +1,558 @@
+"""Fly the followers around the leader: :func:`fly_formation`.
+
+At every control step ``t_k = t_0 + k dt`` each follower (in index order)
+
+1. computes its ideal point one step ahead, ``Tar_i(t_{k+1})``
+   (:func:`~trajopt.formation.forces.ideal_points`), and the APF forces of
+   paper 000 at its position: ``F = F_k + F_c + F_p``
+   (:mod:`trajopt.formation.forces`; threats from
+   :meth:`CollisionChecker.obstacles_near`, moving ones at ``t_k``);
+2. turns ``F`` into a velocity command (:func:`apf_velocity`): direction
+   ``F / |F|``, speed ``|Tar_i(t_{k+1}) - x| / dt`` (what reaches the ideal
+   point in one step), at most ``max_speed``.  The paper's forces are gains
+   times unit vectors and it gives no dynamics; this is the classic
+   fixed-step APF ("move along the force") with the step the ideal point's.
+   With ``m = 1e10`` the repulsion decides the direction wherever it acts;
+3. solves its step QP (:class:`~trajopt.formation.step.FollowerStep`): the
+   acceleration closest to ``(v_APF - v) / max(tau, dt)`` within its limits,
+   separations and clearances, a heavy slack keeping it feasible;
+4. integrates exactly (constant acceleration over the step).
+
+The "before APF" baseline flies the ideal points themselves (the paper's
+comparison): positions ``Tar_i(t_k)``, velocities and accelerations by
+second-order finite differences.
+
+Metrics (:class:`FormationResult.metrics`): minimum signed distance to the
+threat surfaces before and after (m; over every follower and step, exact
+distances from :class:`~trajopt.world.collision.CollisionChecker`), its
+standard deviation over the flight (of the per-step minimum over the
+followers), formation RMS error ``sqrt(mean |x_i - Tar_i|^2)``, minimum
+separation between any two vehicles at the steps, steps that needed slack,
+repaired and fallback steps, and QP solve times.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from trajopt.core.errors import InvalidParameterError
+from trajopt.core.status import Status
+from trajopt.core.trajectory import SampledTrajectory
+from trajopt.formation.forces import ApfParams, attraction, coupling, ideal_points, repulsion
+from trajopt.formation.step import FollowerStep
+
+if TYPE_CHECKING:  # pragma: no cover
+    from trajopt.certificate import Certificate
+    from trajopt.formation.check import SeparationReport
+    from trajopt.world.scene import Scene
+
+__all__ = ["FollowerTrack", "FormationOptions", "FormationResult", "apf_velocity", "fly_formation"]
+
+
+@dataclass(frozen=True)
+class FormationOptions:
+    """Everything of the follower model the paper leaves open (all parameters).
+
+    Attributes
+    ----------
+    attract_threshold, dead_zone, influence : float
+        See :class:`~trajopt.formation.forces.ApfParams` (m).
+    tau : float
+        Velocity time constant of the APF acceleration, s (``max(tau, dt)``).
+    facets : int
+        Facets of the speed/acceleration polytopes (>= 8).
+    max_obstacles : int
+        Nearest obstacles with clearance rows per step.
+    slack_weight : float
+        Linear penalty of the slack (the quadratic one is 1).
+    slack_tol : float
+        A step whose slack exceeds this (m) is flagged.
+    clearance_buffer : float
+        Relative extra clearance the QP asks for beyond ``R + margin``.
+    separation_buffer : float
+        Relative extra separation the QP asks for.
+    certify : bool
+        Certify every follower and the separation (default; the benchmark
+        turns it off).
+    solver_settings : dict
+        Extra settings of the QP solver.
+    backup_solver : str or None
+        qpsolvers solver tried on a step whose first answer fails the
+        residual check (default ``clarabel``, an interior-point method: robust
+        where ADMM stalls on many nearly active facets); ``None``: none, the
+        step is repaired directly.
+    """
+
+    attract_threshold: float = 1.0
+    dead_zone: float = 25.0
+    influence: float = 250.0
+    tau: float = 0.0
+    facets: int = 64
+    max_obstacles: int = 4
+    slack_weight: float = 1e4
+    slack_tol: float = 1e-4
+    clearance_buffer: float = 1e-3
+    separation_buffer: float = 1e-3
+    certify: bool = True
+    solver_settings: dict[str, Any] = field(default_factory=dict)
+    backup_solver: str | None = "clarabel"
+
+    def __post_init__(self) -> None:
+        for name in ("tau", "slack_tol", "clearance_buffer", "separation_buffer"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InvalidParameterError(f"formation.{name}: must be >= 0, got {v!r}")
+        if not (math.isfinite(self.slack_weight) and self.slack_weight > 0):
+            raise InvalidParameterError(
+                f"formation.slack_weight: must be > 0, got {self.slack_weight!r}"
+            )
+        if int(self.facets) < 8:
+            raise InvalidParameterError(f"formation.facets: must be >= 8, got {self.facets!r}")
+        if int(self.max_obstacles) < 0:
+            raise InvalidParameterError(
+                f"formation.max_obstacles: must be >= 0, got {self.max_obstacles!r}"
+            )
+
+
+@dataclass
+class FollowerTrack:
+    """One follower's flight.
+
+    Attributes
+    ----------
+    offset : numpy.ndarray, shape (3,)
+        ``Delta`` in the leader's body frame, m.
+    trajectory : SampledTrajectory
+        After APF (the QP rollout).
+    baseline : SampledTrajectory
+        Before APF: the ideal points ``Tar_i(t_k)``.
+    status : numpy.ndarray of str, shape (K,)
+        Per step: ``solved``, ``slack``, ``repaired`` or ``fallback``.
+    slack : numpy.ndarray, shape (K,)
+    solve_time_s : numpy.ndarray, shape (K,)
+        Wall time of each QP update and solve, s.
+    iterations : numpy.ndarray of int, shape (K,)
+    distance_before, distance_after : numpy.ndarray, shape (K + 1,)
+        Signed distance to the nearest threat surface at each step, m.
+    certificate : Certificate or None
+    """
+
+    offset: np.ndarray
+    trajectory: SampledTrajectory
+    baseline: SampledTrajectory
+    status: np.ndarray
+    slack: np.ndarray
+    solve_time_s: np.ndarray
+    iterations: np.ndarray
+    distance_before: np.ndarray
+    distance_after: np.ndarray
+    certificate: Certificate | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``followers[i]`` object of a formation result file."""
+        counts = {s: int(np.sum(self.status == s)) for s in ("solved", "slack", "repaired", "fallback")}
+        return {
+            "offset": self.offset.tolist(),
+            "trajectory": self.trajectory.to_dict(),
+            "baseline": self.baseline.to_dict(),
+            "steps": counts,
+            "slack_steps": np.flatnonzero(self.status == "slack").tolist(),
+            "max_slack": float(self.slack.max(initial=0.0)),
+            "min_distance_before": float(self.distance_before.min()),
+            "min_distance_after": float(self.distance_after.min()),
+            "certificate": None if self.certificate is None else self.certificate.to_dict(),
+        }
+
+
+@dataclass
+class FormationResult:
+    """What :func:`fly_formation` returns.
+
+    Attributes
+    ----------
+    status : Status
+        ``ok`` when every step solved without slack and (if certified) every
+        follower and the separation are certified; ``approximate`` when some
+        step needed slack or a repair but every certificate holds;
+        ``solver_error`` when a certificate fails.
+    leader : trajectory
+        The leader's trajectory as given.
+    followers : list of FollowerTrack
+    times : numpy.ndarray, shape (K + 1,)
+        Control step times, s.
+    dt : float
+        The step actually used (``duration / ceil(duration / dt)``), s.
+    solver : str
+    metrics : dict
+        See the module docstring.
+    separation : SeparationReport or None
+    time_s : float
+        Wall time of the whole rollout (certificates excluded), s.
+    """
+
+    status: Status
+    leader: Any
+    followers: list[FollowerTrack]
+    times: np.ndarray
+    dt: float
+    solver: str
+    metrics: dict[str, Any]
+    separation: SeparationReport | None
+    time_s: float
+    options: FormationOptions
+
+    def to_dict(self) -> dict[str, Any]:
+        """Stage summary (``stages.formation``) plus the metrics."""
+        return {
+            "status": self.status.value,
+            "time_s": round(self.time_s, 6),
+            "solver": self.solver,
+            "dt": self.dt,
+            "steps": int(self.times.size - 1),
+            "metrics": self.metrics,
+            "separation": None if self.separation is None else self.separation.to_dict(),
+        }
+
+
+def apf_velocity(
+    force: np.ndarray, x: np.ndarray, target_next: np.ndarray, dt: float, max_speed: float | None
+) -> np.ndarray:
+    """Velocity command from the summed APF force.
+
+    ``v = s F / |F|`` with ``s = min(|Tar(t+1) - x| / dt, max_speed)``; when
+    ``F = 0`` (the follower already at its next ideal point) ``v = (Tar(t+1)
+    - x) / dt``.
+    """
+    e = target_next - x
+    s = float(np.sqrt(e @ e)) / dt
+    if max_speed is not None:
+        s = min(s, max_speed)
+    nf = float(np.sqrt(force @ force))
+    if nf == 0.0 or not math.isfinite(nf):
+        return e / dt
+    return s * force / nf
+
+
+def _leader_span(traj: Any) -> tuple[float, float]:
+    t = getattr(traj, "t", None)
+    if t is not None:
+        return float(t[0]), float(t[-1])
+    return 0.0, float(traj.duration)
+
+
+def _project_velocity(v: np.ndarray, step: FollowerStep) -> np.ndarray:
+    """``v`` made to meet the hard rows at the start: pitch wedge, then the speed polytope."""
+    v = np.array(v, float)
+    if step.tan_pitch is not None:
+        vxy = math.hypot(v[0], v[1])
+        lim = step.tan_pitch * vxy * (1 - 1e-9)
+        v[2] = float(np.clip(v[2], -lim, lim))
+    if step.max_speed is not None:
+        worst = float(np.max(step.N @ v))
+        cap = step.rho * step.max_speed
+        if worst > cap:
+            v *= cap / worst * (1 - 1e-9)
+    return v
+
+
+def fly_formation(
+    trajectory: Any,
+    scene: Scene,
+    dt: float = 0.5,
+    solver: str = "osqp",
+    options: FormationOptions | None = None,
+    **kwargs: Any,
+) -> FormationResult:
+    """Fly the scene's followers around ``trajectory`` (the leader).
+
+    Parameters
+    ----------
+    trajectory : SampledTrajectory or any trajectory
+        The leader: ``__call__(t, order)`` (m, m/s) and a time span.
+    scene : Scene
+        3D, with a ``formation`` block (offsets, separation, gains ``k0, c,
+        m``); its vehicle limits, margin, bounds, altitude band and obstacles
+        (moving ones at their place at each time) bind every follower.
+    dt : float
+        Control step, s (> 0); the step used is ``duration / ceil(duration
+        / dt)``.
+    solver : str
+        ``"osqp"`` (warm, default) or a qpsolvers solver name (see
+        :func:`trajopt.formation.qp.available_solvers`).
+    options : FormationOptions, optional
+    **kwargs
+        Fields of :class:`FormationOptions`, as a shortcut.
+
+    Returns
+    -------
+    FormationResult
+
+    Raises
+    ------
+    InvalidParameterError
+        A 2D scene, a scene without a formation, a bad ``dt`` or option.
+    BackendUnavailableError
+        An unknown or missing solver.
+    """
+    from trajopt.world.collision import CollisionChecker
+
+    if options is None:
+        options = FormationOptions(**kwargs)
+    elif kwargs:
+        options = dataclasses.replace(options, **kwargs)
+    if scene.dim != 3:
+        raise InvalidParameterError(f"scene: the formation needs a 3D scene, got {scene.dim}D")
+    if scene.formation is None:
+        raise InvalidParameterError("scene.formation: the scene has no formation block")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise InvalidParameterError(f"dt: must be > 0, got {dt!r}")
+    form = scene.formation
+    gains = form.gains
+    apf = ApfParams(
+        k0=gains.k0,
+        c=gains.c,
+        m=gains.m,
+        attract_threshold=options.attract_threshold,
+        dead_zone=options.dead_zone,
+        influence=options.influence,
+    )
+    t0, t1 = _leader_span(trajectory)
+    K = max(1, int(math.ceil((t1 - t0) / dt - 1e-9)))
+    times = np.linspace(t0, t1, K + 1)
+    h = float((t1 - t0) / K)
+    L = np.asarray(trajectory(times, 0), float)
+    V = np.asarray(trajectory(times, 1), float)
+    # leader control points Q_2, Q_3, Q_4 of each step
+    lead_cp = np.stack(
+        [L[1:] - V[1:] * h / 3.0, L[1:], L[1:] + V[1:] * h / 3.0], axis=1
+    )  # (K, 3, 3)
+    veh = scene.vehicle
+    offsets = [np.asarray(f.offset, float) for f in form.followers]
+    nf = len(offsets)
+    targets = [ideal_points(L, V, o) for o in offsets]
+    desired = [float(np.linalg.norm(o)) for o in offsets]
+
+    checker = CollisionChecker.from_scene(scene, radius=0.0)
+    obs_vel = np.zeros((len(scene.obstacles), 3))
+    for i, ob in enumerate(scene.obstacles):
+        if ob.moving:
+            obs_vel[i] = np.asarray(ob.velocity, float)
+    v_obs = float(np.linalg.norm(obs_vel, axis=1).max(initial=0.0))
+    r_need = scene.inflation * (1.0 + options.clearance_buffer) + 1e-6
+    sep = 0.0 if form.separation is None else form.separation * (1.0 + options.separation_buffer)
+    lo = np.array(scene.bounds_min, float)
+    hi = np.array(scene.bounds_max, float)
+    tiny = 1e-9 * float(np.abs(np.r_[lo, hi]).max(initial=1.0))
+    lo += tiny
+    hi -= tiny
+    if scene.altitude is not None:
+        band = scene.altitude[1] - scene.altitude[0]
+        lo[2] = max(lo[2], scene.altitude[0] + 1e-6 * band)
+        hi[2] = min(hi[2], scene.altitude[1] - 1e-6 * band)
+    vmax = veh.max_speed or float(np.linalg.norm(V, axis=1).max() * 2.0 + 1.0)
+    amax = veh.max_accel or 0.0
+    reach = r_need + 2.0 * (vmax * 4.0 / 3.0 * h + amax * h * h) + v_obs * 4.0 / 3.0 * h
+    r_query = max(apf.influence, reach)
+    steps = [
+        FollowerStep(
+            dt=h,
+            n_others=nf,
+            max_obstacles=options.max_obstacles,
+            max_speed=veh.max_speed,
+            max_accel=veh.max_accel,
+            max_pitch_deg=veh.max_pitch_deg,
+            min_turn_radius=veh.min_turn_radius,
+            box_lo=lo,
+            box_hi=hi,
+            clearance=r_need,
+            separation=sep,
+            facets=int(options.facets),
+            tau=options.tau,
+            slack_weight=options.slack_weight,
+            slack_tol=options.slack_tol,
+            solver=solver,
+            solver_settings=options.solver_settings,
+            backup=options.backup_solver,
+        )
+        for _ in range(nf)
+    ]
+    # states
+    P = np.zeros((nf, K + 1, 3))
+    Vf = np.zeros((nf, K + 1, 3))
+    Af = np.zeros((nf, K + 1, 3))
+    tar_vel = [np.gradient(T, times, axis=0, edge_order=2) if K >= 2 else np.gradient(T, times, axis=0) for T in targets]
+    for i in range(nf):
+        P[i, 0] = targets[i][0]
+        Vf[i, 0] = _project_velocity(tar_vel[i][0], steps[i])
+    status = np.full((nf, K), "solved", dtype=object)
+    slack = np.zeros((nf, K))
+    solve_t = np.zeros((nf, K))
+    iters = np.zeros((nf, K), dtype=np.int64)
+    heading0 = V[0, :2] / max(float(np.hypot(V[0, 0], V[0, 1])), 1e-300)
+    start = time.perf_counter()
+    cps = np.zeros((nf, 3, 3))
+    for k in range(K):
+        t = float(times[k])
+        hk = V[k, :2]
+        nh = float(np.hypot(hk[0], hk[1]))
+        heading = hk / nh if nh > 1e-9 else heading0
+        for i in range(nf):
+            p, v = P[i, k], Vf[i, k]
+            # forces
+            idx, dist, grad = checker.obstacles_near(p, r_query, t)
+            force = attraction(p, targets[i][k + 1], apf) + coupling(p, L[k], desired[i], apf)
+            if idx.size:
+                force = force + repulsion(dist, grad, apf)
+            v_apf = apf_velocity(force, p, targets[i][k + 1], h, veh.max_speed)
+            a_apf = (v_apf - v) / max(options.tau, h)
+            # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
+            others_now = np.empty((nf, 3))
+            others_cp = np.empty((nf, 3, 3))
+            others_now[0] = L[k]
+            others_cp[0] = lead_cp[k]
+            r = 1
+            for j in range(nf):
+                if j == i:
+                    continue
+                others_now[r] = P[j, k]
+                if j < i:
+                    others_cp[r] = cps[j]
+                else:
+                    others_cp[r] = P[j, k][None, :] + np.array([2 / 3, 1.0, 4 / 3])[:, None] * h * Vf[j, k][None, :]
+                r += 1
+            order = np.argsort(dist)[: options.max_obstacles]
+            A, lo_, hi_ = steps[i].build(
+                t, p, v, others_now, others_cp, dist[order], grad[order], obs_vel[idx[order]], heading
+            )
+            res = steps[i].solve(a_apf, A, lo_, hi_)
+            a = res.a
+            status[i, k] = res.status
+            slack[i, k] = res.slack
+            solve_t[i, k] = res.outcome.time_s
+            iters[i, k] = res.outcome.iterations
+            Af[i, k] = a
+            P[i, k + 1] = p + v * h + 0.5 * a * h * h
+            Vf[i, k + 1] = v + a * h
+            cps[i] = np.stack(
+                [
+                    p + (2 / 3) * v * h + a * h * h / 6.0,
+                    P[i, k + 1],
+                    P[i, k + 1] + Vf[i, k + 1] * h / 3.0,
+                ]
+            )
+    rollout_s = time.perf_counter() - start
+    Af[:, K] = Af[:, K - 1]
+    tracks: list[FollowerTrack] = []
+    for i in range(nf):
+        traj = SampledTrajectory(times, P[i], Vf[i], Af[i])
+        tv = tar_vel[i]
+        ta = np.gradient(tv, times, axis=0)
+        base = SampledTrajectory(times, targets[i], tv, ta)
+        before = np.asarray(checker.distance(targets[i], times), float)
+        after = np.asarray(checker.distance(P[i], times), float)
+        tracks.append(
+            FollowerTrack(
+                offset=offsets[i],
+                trajectory=traj,
+                baseline=base,
+                status=status[i].astype(str),
+                slack=slack[i],
+                solve_time_s=solve_t[i],
+                iterations=iters[i],
+                distance_before=before,
+                distance_after=after,
+            )
+        )
+    sep_report = None
+    if options.certify:
+        from trajopt.formation.check import certify_follower, check_separation
+
+        for tr in tracks:
+            tr.certificate = certify_follower(tr.trajectory, scene)
+        spacing = scene.margin / 10.0 if scene.margin > 0 else 1e-3 * float(np.linalg.norm(hi - lo))
+        sep_report = check_separation(
+            [trajectory] + [tr.trajectory for tr in tracks], form.separation, spacing
+        )
+    metrics = _metrics(tracks, L, targets, P, form.separation, solve_t, steps)
+    st = Status.OK
+    flagged = any(np.any(tr.status != "solved") for tr in tracks)
+    if flagged:
+        st = Status.APPROXIMATE
+    if options.certify:
+        from trajopt.core.verdict import certificate_status
+
+        for tr in tracks:
+            if tr.certificate is not None:
+                st = Status.worst(st, certificate_status(tr.certificate.violation_details))
+        if sep_report is not None and not sep_report.ok:
+            st = Status.worst(st, Status.SOLVER_ERROR)
+    return FormationResult(
+        status=st,
+        leader=trajectory,
+        followers=tracks,
+        times=times,
+        dt=h,
+        solver=solver,
+        metrics=metrics,
+        separation=sep_report,
+        time_s=rollout_s,
+        options=options,
+    )
+
+
+def _metrics(
+    tracks: list[FollowerTrack],
+    L: np.ndarray,
+    targets: list[np.ndarray],
+    P: np.ndarray,
+    separation: float | None,
+    solve_t: np.ndarray,
+    steps: list[FollowerStep],
+) -> dict[str, Any]:
+    before = np.min(np.stack([tr.distance_before for tr in tracks]), axis=0)
+    after = np.min(np.stack([tr.distance_after for tr in tracks]), axis=0)
+    err = np.concatenate([np.sum((P[i] - targets[i]) ** 2, axis=1) for i in range(len(tracks))])
+    veh = np.concatenate([L[None], P], axis=0)  # (n, K + 1, 3)
+    min_sep = math.inf
+    for i in range(veh.shape[0]):
+        for j in range(i + 1, veh.shape[0]):
+            min_sep = min(min_sep, float(np.linalg.norm(veh[i] - veh[j], axis=1).min()))
+    stat = np.concatenate([tr.status for tr in tracks])
+    ts = solve_t.reshape(-1)
+    return {
+        "min_distance_before": float(before.min()),
+        "min_distance_after": float(after.min()),
+        "improvement_pct": float(100.0 * (after.min() - before.min()) / abs(before.min()))
+        if before.min() != 0
+        else None,
+        "distance_std_before": float(np.std(before)),
+        "distance_std_after": float(np.std(after)),
+        "formation_rms_error": float(np.sqrt(err.mean())),
+        "min_separation": min_sep,
+        "separation": separation,
+        "separation_violations": int(
+            0 if separation is None else _sep_violations(veh, separation)
+        ),
+        "slack_steps": int(np.sum(stat == "slack")),
+        "repaired_steps": int(np.sum(stat == "repaired")),
+        "fallback_steps": int(np.sum(stat == "fallback")),
+        "steps": int(stat.size),
+        "backup_solves": int(sum(s.qp.backups for s in steps)),
+        "solve_time_median_s": float(np.median(ts)) if ts.size else 0.0,
+        "solve_time_p99_s": float(np.percentile(ts, 99)) if ts.size else 0.0,
+    }
+
+
+def _sep_violations(veh: np.ndarray, separation: float) -> int:
+    """Steps at which some pair of vehicles is closer than ``separation``."""
+    bad = np.zeros(veh.shape[1], bool)
+    for i in range(veh.shape[0]):
+        for j in range(i + 1, veh.shape[0]):
+            bad |= np.linalg.norm(veh[i] - veh[j], axis=1) < separation
+    return int(bad.sum())

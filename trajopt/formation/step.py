@@ -1,0 +1,353 @@
+"""One follower's control step: the QP closest to the APF command.
+
+Dynamics (the paper gives none)
+-------------------------------
+Each follower is a double integrator with a zero-order-hold acceleration:
+over a step ``[t_k, t_k + dt]`` it applies a constant ``a``, so
+
+.. math:: p(t_k + \\tau) = p_k + v_k \\tau + a \\tau^2 / 2, \\qquad v(t_k + \\tau) = v_k + a \\tau.
+
+That motion is a quadratic, hence *exactly* the Hermite cubic a
+:class:`~trajopt.core.trajectory.SampledTrajectory` draws through the
+samples ``(t_k, p_k, v_k, a_k)``; its Bezier control points over the step
+are ``P_0 = p_k``, ``P_1 = p_k + v_k dt / 3``, ``P_2 = p_k + 2/3 v_k dt + a
+dt^2 / 6``, ``P_3 = p_{k+1} = p_k + v_k dt + a dt^2 / 2``, and the next
+step's ``P_1`` is ``P_4 = p_k + 4/3 v_k dt + 5/6 a dt^2`` -- all affine in
+``a``.  A convex constraint that holds at ``P_0 .. P_4`` holds for the whole
+step (convex hull property), so the rows below are imposed on ``P_2, P_3,
+P_4`` (``P_0, P_1`` were imposed one step earlier).
+
+The QP (variables ``z = (a, s)``)
+---------------------------------
+.. math:: \\min_{a, s}\\ |a - a_{APF}|^2 + w_1 s + w_2 s^2
+
+* ``a_APF = (v_APF - v_k) / max(tau, dt)``: the acceleration that turns the
+  velocity into the APF command ``v_APF`` (:func:`apf_velocity`).
+* hard rows, always feasible at ``a = 0`` (by induction from a feasible
+  start): acceleration and speed norm limits as the polyhedral inner
+  approximation ``N x <= rho`` of the ball (``N``: ``facets`` unit vectors
+  of a Fibonacci sphere, ``rho`` chosen so every vertex of the polytope lies
+  inside the ball: 94 % of the limit for 64 facets); the speed rows on
+  ``v_{k+1}`` (``v`` is linear over the step, so both ends inside the convex
+  polytope suffice); the pitch limit as the wedge ``|v_z| <= tan(gamma)
+  u . v_xy`` with ``u`` the follower's current horizontal heading (convex,
+  inside the cone ``|v_z| <= tan(gamma) |v_xy|``, contains ``v_k``); the
+  turn radius as ``|a_perp| <= L^3 / (|v_k| R_min)``, ``L = |v_k| - a_max
+  dt`` (then ``kappa = |v_k x a| / |v|^3 <= 1 / R_min`` over the step), an
+  inscribed octagon in the plane normal to ``v_k``;
+* soft rows ``g a + s >= b``: separation ``n . (P_m - Q_m) >= separation``
+  from the leader and every other follower (``n`` the current unit
+  direction between the two, ``Q_m`` the other vehicle's control points:
+  exact for the leader and for followers already solved this step,
+  constant-velocity for the others); clearance ``n_o . (P_m - v_o t_m -
+  c_o) >= R + margin`` from the ``max_obstacles`` nearest obstacles (``c_o``
+  the nearest surface point, ``n_o`` the unit gradient of the signed
+  distance, both from :meth:`CollisionChecker.obstacles_near`; a supporting
+  half-space of a convex obstacle, so ``phi >= n_o . (x - c_o)``; a moving
+  obstacle in its own frame at the control point's time); the workspace box
+  and the altitude band;
+* ``s >= 0`` is one slack shared by the soft rows, with a heavy penalty: the
+  QP is always feasible, and a step with ``s > slack_tol`` is *flagged*.
+
+The returned point is checked (residual of every row); an inaccurate or
+failed solve is repaired -- the command scaled towards 0 until every hard row
+holds, the slack recomputed -- and flagged, never NaN, never a jump.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from trajopt.formation.qp import QpOutcome, StepQP
+
+__all__ = ["FollowerStep", "StepResult", "ball_polytope"]
+
+_ALPHA = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # v_k dt coefficients of P_2, P_3, P_4
+_BETA = np.array([1.0 / 6.0, 0.5, 5.0 / 6.0])  # a dt^2 coefficients
+_TAU = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # times of P_2, P_3, P_4 (units of dt)
+_OCT = 8
+
+
+@lru_cache(maxsize=8)
+def ball_polytope(facets: int) -> tuple[np.ndarray, float]:
+    """Inner polyhedral approximation of the unit ball: ``N x <= rho``.
+
+    Returns ``N`` (facets, 3) unit normals (a Fibonacci sphere) and ``rho``,
+    the largest value with every vertex of the polytope in the closed unit
+    ball (computed once from the vertices, ``scipy.spatial``), reduced by
+    ``1e-9`` relative.
+    """
+    from scipy.spatial import HalfspaceIntersection
+
+    i = np.arange(facets) + 0.5
+    phi = np.arccos(1.0 - 2.0 * i / facets)
+    th = math.pi * (1.0 + 5.0**0.5) * i
+    N = np.c_[np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)]
+    hs = HalfspaceIntersection(np.hstack([N, -np.ones((facets, 1))]), np.zeros(3))
+    rho = 1.0 / float(np.linalg.norm(hs.intersections, axis=1).max())
+    N.setflags(write=False)
+    return N, rho * (1.0 - 1e-9)
+
+
+@dataclass
+class StepResult:
+    """Outcome of one follower step: the command, its slack, its status."""
+
+    a: np.ndarray
+    slack: float
+    status: str  # "solved", "slack", "repaired", "fallback"
+    outcome: QpOutcome
+
+
+class FollowerStep:
+    """The per-step QP of one follower, its structure built once.
+
+    Parameters
+    ----------
+    dt : float
+        Control step, s.
+    n_others : int
+        Vehicles to keep ``separation`` from (leader plus other followers).
+    max_obstacles : int
+        Obstacles with clearance rows per step (the nearest ones).
+    max_speed, max_accel, max_pitch_deg, min_turn_radius : float or None
+        Vehicle limits (``None``: no rows).
+    box_lo, box_hi : numpy.ndarray, shape (3,)
+        Bounds for the centre (workspace box intersected with the altitude
+        band, already shrunk by the buffers).
+    clearance : float
+        Required signed distance to every obstacle surface, m (``R + margin``
+        plus a buffer).
+    separation : float
+        Required distance between vehicles, m (0: no rows).
+    facets : int
+        Facets of the speed and acceleration polytopes.
+    tau : float
+        Velocity time constant of ``a_APF``, s.
+    slack_weight, slack_tol : float
+    solver : str
+    """
+
+    def __init__(
+        self,
+        *,
+        dt: float,
+        n_others: int,
+        max_obstacles: int,
+        max_speed: float | None,
+        max_accel: float | None,
+        max_pitch_deg: float | None,
+        min_turn_radius: float | None,
+        box_lo: np.ndarray,
+        box_hi: np.ndarray,
+        clearance: float,
+        separation: float,
+        facets: int = 64,
+        tau: float = 0.0,
+        slack_weight: float = 1e4,
+        slack_tol: float = 1e-6,
+        solver: str = "osqp",
+        solver_settings: dict | None = None,
+        backup: str | None = None,
+    ) -> None:
+        self.dt = float(dt)
+        self.tau = max(float(tau), self.dt)
+        N, rho = ball_polytope(int(facets))
+        self.N = N
+        self.rho = rho
+        self.max_speed, self.max_accel = max_speed, max_accel
+        self.tan_pitch = (
+            None if max_pitch_deg is None else math.tan(math.radians(max_pitch_deg)) * (1 - 1e-6)
+        )
+        self.min_turn_radius = min_turn_radius if max_accel is not None else None
+        self.box_lo, self.box_hi = np.asarray(box_lo, float), np.asarray(box_hi, float)
+        self.clearance = float(clearance)
+        self.separation = float(separation)
+        self.n_others = int(n_others) if separation > 0 else 0
+        self.K = int(max_obstacles)
+        self.slack_tol = float(slack_tol)
+        blocks: list[tuple[str, int, bool]] = []
+        if max_accel is not None:
+            blocks.append(("accel", N.shape[0], False))
+        if max_speed is not None:
+            blocks.append(("speed", N.shape[0], False))
+        if self.tan_pitch is not None:
+            blocks.append(("pitch", 2, False))
+        if self.min_turn_radius is not None:
+            blocks.append(("curv", _OCT, False))
+        blocks += [
+            ("sep", 3 * self.n_others, True),
+            ("clear", 3 * self.K, True),
+            ("box", 18, True),
+            ("slack", 1, True),
+        ]
+        self.slices: dict[str, slice] = {}
+        r = 0
+        for name, n, _soft in blocks:
+            self.slices[name] = slice(r, r + n)
+            r += n
+        self.m = r
+        self.n_hard = self.slices["sep"].start
+        mask = np.zeros((r, 4), bool)
+        mask[: r - 1, :3] = True
+        mask[self.n_hard :, 3] = True
+        self._A = np.zeros((r, 4))
+        self._lo = np.full(r, -np.inf)
+        self._hi = np.full(r, np.inf)
+        self._A[self.n_hard :, 3] = 1.0
+        self._lo[self.slices["slack"]] = 0.0
+        if max_accel is not None:
+            self._A[self.slices["accel"], :3] = N
+            self._hi[self.slices["accel"]] = rho * max_accel
+        if max_speed is not None:
+            self._A[self.slices["speed"], :3] = N * self.dt
+        ang = 2.0 * math.pi * np.arange(_OCT) / _OCT
+        self._oct = np.c_[np.cos(ang), np.sin(ang)]
+        self._P = np.array([2.0, 2.0, 2.0, 2.0])
+        self.w1 = float(slack_weight)
+        self.qp = StepQP(self._P, mask, solver=solver, settings=solver_settings, backup=backup)
+
+    # ------------------------------------------------------------------ rows
+    def build(
+        self,
+        t: float,
+        p: np.ndarray,
+        v: np.ndarray,
+        others_now: np.ndarray,
+        others_cp: np.ndarray,
+        obs_dist: np.ndarray,
+        obs_grad: np.ndarray,
+        obs_vel: np.ndarray,
+        heading: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The numbers of this step's rows: ``A`` (m, 4), ``lo``, ``hi``.
+
+        ``others_now`` (n_others, 3): the other vehicles now; ``others_cp``
+        (n_others, 3, 3): their control points ``Q_2, Q_3, Q_4``;
+        ``obs_*``: at most ``max_obstacles`` nearest obstacles (signed
+        distance at ``(p, t)``, unit gradient, velocity); ``heading``: a
+        horizontal unit vector used when the follower has no horizontal
+        velocity.
+        """
+        A, lo, hi = self._A, self._lo, self._hi
+        dt = self.dt
+        if self.max_speed is not None:
+            hi[self.slices["speed"]] = self.rho * self.max_speed - self.N @ v
+        if self.tan_pitch is not None:
+            sl = self.slices["pitch"]
+            vxy = math.hypot(v[0], v[1])
+            u = v[:2] / vxy if vxy > 1e-9 else heading
+            T = self.tan_pitch
+            rows = np.array([[-T * u[0], -T * u[1], 1.0], [-T * u[0], -T * u[1], -1.0]])
+            A[sl, :3] = rows * dt
+            hi[sl] = -(rows @ v)
+        if self.min_turn_radius is not None:
+            sl = self.slices["curv"]
+            sp = float(np.sqrt(v @ v))
+            if sp > 1e-9:
+                vh = v / sp
+                ref = np.array([0.0, 0.0, 1.0]) if abs(vh[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+                e1 = np.cross(vh, ref)
+                e1 /= np.linalg.norm(e1)
+                e2 = np.cross(vh, e1)
+                L = max(sp - float(self.max_accel) * dt, 0.0)
+                cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-6)
+                A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
+                hi[sl] = cmax * math.cos(math.pi / _OCT)
+            else:
+                A[sl, :3] = 0.0
+                hi[sl] = np.inf
+        base = p[None, :] + (_ALPHA * dt)[:, None] * v[None, :]  # (3, 3): P_m at a = 0
+        bcoef = _BETA * dt * dt
+        # separation
+        sl = self.slices["sep"]
+        if self.n_others:
+            d = p[None, :] - others_now
+            nn = np.linalg.norm(d, axis=1)
+            n = d / np.where(nn > 0, nn, 1.0)[:, None]
+            n[nn == 0] = (1.0, 0.0, 0.0)
+            g = (n[:, None, :] * bcoef[None, :, None]).reshape(-1, 3)
+            rhs = self.separation - np.einsum("jd,jmd->jm", n, base[None, :, :] - others_cp)
+            A[sl, :3] = g
+            lo[sl] = rhs.reshape(-1)
+        # clearance
+        sl = self.slices["clear"]
+        k = obs_dist.shape[0]
+        A[sl, :3] = 0.0
+        lo[sl] = -np.inf
+        if k:
+            n = obs_grad
+            g = (n[:, None, :] * bcoef[None, :, None]).reshape(-1, 3)
+            nv = np.einsum("jd,d->j", n, v)
+            nvo = np.einsum("jd,jd->j", n, obs_vel)
+            rhs = (
+                self.clearance
+                - obs_dist[:, None]
+                - (_ALPHA * dt)[None, :] * nv[:, None]
+                + (_TAU * dt)[None, :] * nvo[:, None]
+            )
+            A[sl.start : sl.start + 3 * k, :3] = g
+            lo[sl.start : sl.start + 3 * k] = rhs.reshape(-1)
+        # box (lower rows then upper rows, per control point and axis)
+        sl = self.slices["box"]
+        eye = np.eye(3)
+        gl = (bcoef[:, None, None] * eye[None, :, :]).reshape(-1, 3)
+        A[sl.start : sl.start + 9, :3] = gl
+        A[sl.start + 9 : sl.stop, :3] = -gl
+        lo[sl.start : sl.start + 9] = (self.box_lo[None, :] - base).reshape(-1)
+        lo[sl.start + 9 : sl.stop] = (base - self.box_hi[None, :]).reshape(-1)
+        return A, lo, hi
+
+    # ------------------------------------------------------------------ solve
+    def solve(
+        self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> StepResult:
+        """Solve this step's QP, check it, repair and flag it if needed."""
+        a_apf = np.asarray(a_apf, float)
+        if self.max_accel is not None:  # saturate, keeping the direction (see the module notes)
+            na = float(np.sqrt(a_apf @ a_apf))
+            cap = self.rho * self.max_accel
+            if na > cap:
+                a_apf = a_apf * (cap / na)
+        q = np.array([-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1])
+        out = self.qp.solve(q, A, lo, hi)
+        if out.status == "solved" and out.z is not None:
+            # within the residual tolerance; the hard rows are made exact (a scaling by
+            # 1 - O(tol) at most) so that no limit is exceeded by the solver's rounding
+            a = self._repair(out.z[:3], A, hi)
+            slack = self._slack(a, A, lo)
+            status = "slack" if slack > self.slack_tol else "solved"
+            return StepResult(a, slack, status, out)
+        cand = out.z[:3] if out.z is not None else np.asarray(a_apf, float)
+        a = self._repair(cand, A, hi)
+        return StepResult(
+            a,
+            self._slack(a, A, lo),
+            "repaired" if out.z is not None else "fallback",
+            out,
+        )
+
+    def _slack(self, a: np.ndarray, A: np.ndarray, lo: np.ndarray) -> float:
+        """The smallest slack for which ``a`` meets every soft row."""
+        soft = slice(self.n_hard, self.m - 1)
+        gap = lo[soft] - A[soft, :3] @ a
+        return float(max(np.max(gap, initial=0.0), 0.0))
+
+    def _repair(self, a: np.ndarray, A: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """``alpha a`` with the largest ``alpha`` in [0, 1] meeting every hard row.
+
+        ``a = 0`` meets them (their right-hand sides are >= 0 from a feasible
+        state), and they are convex, so the scaled command is feasible.
+        """
+        H = A[: self.n_hard, :3]
+        h = np.maximum(hi[: self.n_hard], 0.0)
+        Ha = H @ a
+        over = Ha > h
+        alpha = 1.0
+        if np.any(over):
+            alpha = float(np.clip(np.min(h[over] / Ha[over]), 0.0, 1.0)) * (1.0 - 1e-9)
+        return alpha * np.asarray(a, float)
