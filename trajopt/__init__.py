@@ -35,6 +35,8 @@ _EXPORTS: dict[str, str] = {
     "smooth": "trajopt.smoothing.api",
     "SmoothResult": "trajopt.smoothing.result",
     "Certificate": "trajopt.certificate",
+    "fly_formation": "trajopt.formation.rollout",
+    "FormationResult": "trajopt.formation.rollout",
 }
 
 __all__ = [
@@ -42,6 +44,7 @@ __all__ = [
     "BackendUnavailableError",
     "Certificate",
     "CollisionChecker",
+    "FormationResult",
     "InvalidParameterError",
     "Path",
     "SampledTrajectory",
@@ -53,6 +56,7 @@ __all__ = [
     "Vehicle",
     "__version__",
     "certify",
+    "fly_formation",
     "load_scene",
     "scene_from_dict",
     "smooth",
@@ -70,6 +74,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from trajopt.core.path import Path
     from trajopt.core.status import Status
     from trajopt.core.trajectory import SampledTrajectory
+    from trajopt.formation.rollout import FormationResult, fly_formation
     from trajopt.smoothing.api import smooth
     from trajopt.smoothing.result import SmoothResult
     from trajopt.world.collision import CollisionChecker

@@ -87,9 +87,25 @@ def check_cmd(
 
     sc = _load_scene_arg(scene)
     # recomputed from the file's geometry: the certificate stored in the file is not read
-    cert = check_result(sc, read_result(result))
+    data = read_result(result)
+    cert = check_result(sc, data)
     _print_certificate(cert)
-    raise typer.Exit(0 if cert.ok else 1)
+    ok = cert.ok
+    if data.get("followers") is not None:  # a formation result: every follower, and separation
+        from trajopt.results import check_formation
+
+        certs, sep = check_formation(sc, data)
+        con = _console()
+        for i, c in enumerate(certs):
+            con.print(f"follower {i}: certificate {'OK' if c.ok else 'NOT OK'}")
+            if not c.ok:
+                _print_verdict(con, c)
+        con.print(
+            f"separation: {sep.verdict} (>= {sep.lower_bound:.6g} m certified, "
+            f"{sep.min_distance:.6g} m found, limit {sep.separation})"
+        )
+        ok = ok and all(c.ok for c in certs) and sep.ok
+    raise typer.Exit(0 if ok else 1)
 
 
 def _run_exit_code(status: str) -> int:
@@ -295,6 +311,163 @@ def _demo_conclusion(cert: Any, result: dict[str, Any]) -> str:
         f"{cert.clearance_lower_bound:.6g} m, margin {cert.limits['margin']:g} m), but not "
         f"flyable as it is: {rough} (smoothing and retiming stages to come)"
     )
+
+
+def _default_formation(sc: Any) -> Any:
+    """Two followers behind the leader, left and right, for a scene without a ``formation``.
+
+    Offsets ``[-4 r, +-4 r, 0]`` with ``r = max(vehicle.radius + margin, 1e-3
+    of the bounds diagonal)``, separation ``2 r``; the paper's gains.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from trajopt.world.scene import Follower, Formation
+
+    diag = float(np.linalg.norm(np.asarray(sc.bounds_max) - np.asarray(sc.bounds_min)))
+    r = max(sc.inflation, 1e-3 * diag)
+    followers = (Follower([-4 * r, 4 * r, 0.0]), Follower([-4 * r, -4 * r, 0.0]))
+    return dataclasses.replace(sc, formation=Formation(followers=followers, separation=2 * r))
+
+
+def _formation_leader(
+    sc: Any, planner: str, smoother: str, seed: int, budget: float, dt: float
+) -> tuple[dict[str, Any], Any, Any, str]:
+    """The leader: the pipeline's retimed trajectory when it has one, else a stop-gap.
+
+    Until the pipeline retimes (``trajopt.retime``), the leader is the
+    pipeline's pruned polyline planned with an extra margin, its corners
+    filleted with radius ``1.25 min_turn_radius`` and flown at the cruise
+    speed (:func:`trajopt.formation.leader.fillet_trajectory`); the extra
+    margin starts at the deepest corner cut and doubles until the leader's
+    certificate holds (at most three plans).  Returns the pipeline result,
+    the leader trajectory, its certificate and a note on how it was made.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from trajopt.certificate import certify
+    from trajopt.core.trajectory import SampledTrajectory
+    from trajopt.formation.leader import fillet_trajectory, max_corner_cut
+    from trajopt.pipeline import run_pipeline
+
+    result = run_pipeline(sc, planner=planner, seed=seed, budget=budget, smoother=smoother)
+    if result.get("trajectory") is not None:
+        lead = SampledTrajectory.from_dict(result["trajectory"])
+        return result, lead, certify(lead, sc), "pipeline trajectory"
+    veh = sc.vehicle
+    radius = 1.25 * (veh.min_turn_radius or 0.0) or 0.05 * float(
+        np.linalg.norm(np.asarray(sc.bounds_max) - np.asarray(sc.bounds_min))
+    )
+    speed = veh.cruise_speed or (0.8 * veh.max_speed if veh.max_speed else 1.0)
+    extra = 0.0
+    best: tuple[dict[str, Any], Any, Any, str] | None = None
+    for _attempt in range(3):
+        if not result["waypoints"] or len(result["waypoints"]) < 2:
+            break
+        w = np.asarray(result["waypoints"], float)
+        lead = fillet_trajectory(w, radius, speed, dt)
+        cert = certify(lead, sc)
+        note = (
+            f"stop-gap leader: pruned polyline planned with margin + {extra:.6g} m, corners "
+            f"filleted (radius {radius:.6g} m), flown at {speed:.6g} m/s"
+        )
+        best = (result, lead, cert, note)
+        if cert.ok:
+            break
+        extra = max(2.0 * extra, max_corner_cut(w, radius), 1e-3)
+        result = run_pipeline(
+            dataclasses.replace(sc, margin=sc.margin + extra),
+            planner=planner,
+            seed=seed,
+            budget=budget,
+            smoother=smoother,
+        )
+        result["scene"] = sc.name
+    if best is None:
+        return result, None, None, "no leader path"
+    return best
+
+
+@app.command("formation")
+def formation_cmd(
+    scene: Annotated[str, typer.Argument(help="Scene file (YAML/JSON) or built-in name.")],
+    planner: Annotated[str, typer.Option(help="Planner of the leader.")] = "improved-rrt-star",
+    smoother: Annotated[str, typer.Option(help="Smoother of the leader.")] = "none",
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    budget: Annotated[float, typer.Option(help="Planner time budget, s.")] = 5.0,
+    dt: Annotated[float, typer.Option(help="Control step of the followers, s.")] = 0.5,
+    solver: Annotated[str, typer.Option(help="QP solver (osqp or a qpsolvers name).")] = "osqp",
+    out: Annotated[str, typer.Option(help="Result file.")] = "formation.json",
+) -> None:
+    """Plan the leader, fly the followers with the APF-guided QP, write OUT."""
+    from trajopt.core.status import Status
+    from trajopt.core.verdict import certificate_status
+    from trajopt.formation import fly_formation
+    from trajopt.results import write_result
+
+    sc = _load_scene_arg(scene)
+    if sc.dim != 3:
+        raise TrajoptError(f"scene: the formation needs a 3D scene, got {sc.dim}D")
+    con = _console()
+    if sc.formation is None:
+        sc = _default_formation(sc)
+        con.print("scene has no formation block: flying the default formation (2 followers)")
+    _writable_target(out, "--out")
+    result, lead, lead_cert, note = _formation_leader(sc, planner, smoother, seed, budget, dt)
+    con.print(f"leader: {note}")
+    if lead is None:
+        write_result(out, result)
+        con.print(f"{result['status']}: no leader path -> {out}")
+        raise typer.Exit(_run_exit_code(result["status"]))
+    fr = fly_formation(lead, sc, dt=dt, solver=solver)
+    result["curve"] = None
+    result["trajectory"] = lead.to_dict()
+    result["samples"] = lead.position.tolist()
+    result["certificate"] = lead_cert.to_dict()
+    result["stages"]["leader"] = {"time_s": 0.0, "source": note, "certified": lead_cert.ok}
+    result["stages"]["certify"] = {  # the leader that is flown, not the planner's polyline
+        "status": certificate_status(lead_cert.violation_details).value,
+        "time_s": 0.0,
+        "violations": len(lead_cert.violation_details),
+    }
+    result["stages"]["formation"] = fr.to_dict()
+
+    statuses = [certificate_status(lead_cert.violation_details), fr.status]
+    statuses += [st["status"] for st in result["stages"].values() if "status" in st]
+    result["status"] = Status.worst(*statuses).value
+    result["followers"] = [tr.to_dict() for tr in fr.followers]
+    result["formation"] = {
+        "followers": [tr.offset.tolist() for tr in fr.followers],
+        "separation": None if sc.formation is None else sc.formation.separation,
+    }
+    write_result(out, result)
+    m = fr.metrics
+    con.print(
+        f"{result['status']}: {len(fr.followers)} followers, {m['steps']} QP steps "
+        f"(slack {m['slack_steps']}, repaired {m['repaired_steps']}, fallback "
+        f"{m['fallback_steps']}), median solve {1e3 * m['solve_time_median_s']:.3f} ms -> {out}"
+    )
+    con.print(
+        f"min distance to threats: before APF {m['min_distance_before']:.1f} m, after "
+        f"{m['min_distance_after']:.1f} m; formation RMS error {m['formation_rms_error']:.1f} m; "
+        f"min separation {m['min_separation']:.1f} m"
+    )
+    con.print(f"leader certificate: {'ok' if lead_cert.ok else 'NOT ok'}")
+    for i, tr in enumerate(fr.followers):
+        c = tr.certificate
+        verdict = (
+            "ok" if c is not None and c.ok else "NOT ok: " + "; ".join(c.violations if c else [])
+        )
+        con.print(f"follower {i}: certificate {verdict}")
+    if fr.separation is not None:
+        con.print(
+            f"separation: {fr.separation.verdict} (>= {fr.separation.lower_bound:.6g} m "
+            f"certified, {fr.separation.min_distance:.6g} m found)"
+        )
+    raise typer.Exit(_run_exit_code(result["status"]))
 
 
 @app.command("bench")

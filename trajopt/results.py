@@ -77,6 +77,7 @@ __all__ = [
     "REQUIRED_WHEN_OK",
     "RESULT_VERSION",
     "atomic_write_text",
+    "check_formation",
     "check_result",
     "read_result",
     "result_object",
@@ -557,3 +558,48 @@ def check_result(scene: Scene, result: dict[str, Any]) -> Certificate:
             ]
         )
     return cert
+
+
+def check_formation(scene: Scene, result: dict[str, Any]) -> tuple[list[Certificate], Any]:
+    """Certify the ``followers`` of a formation result and the separation over time.
+
+    Each ``followers[i].trajectory`` is certified against ``scene`` with its
+    own first and last points as start and goal
+    (:func:`trajopt.formation.check.certify_follower`); the leader's
+    ``trajectory`` and every follower's are then checked for
+    ``formation.separation`` at every time
+    (:func:`trajopt.formation.check.check_separation`).  Stored certificates
+    are never read.
+
+    Raises
+    ------
+    ResultFileError
+        A missing or malformed follower trajectory, or a result without a
+        leader trajectory.
+    """
+    from trajopt.formation.check import certify_follower, check_separation
+
+    followers = result.get("followers")
+    if not isinstance(followers, list):
+        raise ResultFileError("followers: must be a list of objects")
+    trajs = []
+    for i, f in enumerate(followers):
+        try:
+            trajs.append(SampledTrajectory.from_dict(f["trajectory"]))
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ResultFileError(f"followers[{i}].trajectory: {exc}") from None
+    if result.get("trajectory") is None:
+        raise ResultFileError("trajectory: a formation result needs the leader's trajectory")
+    lead = SampledTrajectory.from_dict(result["trajectory"])
+    certs = [certify_follower(t, scene) for t in trajs]
+    sep = None if scene.formation is None else scene.formation.separation
+    if sep is None:
+        fm = result.get("formation")
+        sep = fm.get("separation") if isinstance(fm, dict) else None
+    spacing = (
+        scene.margin / 10.0
+        if scene.margin > 0
+        else 1e-3
+        * float(np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min)))
+    )
+    return certs, check_separation([lead, *trajs], sep, spacing)

@@ -104,7 +104,7 @@ def check_separation(
     vmax = [_speed_bound(tr, t0, t1) for tr in trajectories]
     w = 2.0 * max(vmax)
     h = spacing / w if w > 0 else (t1 - t0)
-    m = max(2, int(math.ceil((t1 - t0) / h)) + 1)
+    m = max(2, math.ceil((t1 - t0) / h) + 1)
     ts = np.linspace(t0, t1, m)
     h = float(ts[1] - ts[0])
     P = np.stack([np.asarray(tr(ts, 0), float) for tr in trajectories])  # (n, m, d)

@@ -128,9 +128,7 @@ def body_rotation(velocity: np.ndarray, fallback_yaw: float = 0.0) -> np.ndarray
     return R
 
 
-def ideal_points(
-    position: np.ndarray, velocity: np.ndarray, offset: np.ndarray
-) -> np.ndarray:
+def ideal_points(position: np.ndarray, velocity: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """Paper 000 eq. (3.1): ``Tar_i = Path_i + R_i Delta``.
 
     Parameters
@@ -170,9 +168,7 @@ def attraction(x: np.ndarray, target_next: np.ndarray, params: ApfParams) -> np.
     return params.k0 * e / d0
 
 
-def coupling(
-    x: np.ndarray, leader: np.ndarray, desired: float, params: ApfParams
-) -> np.ndarray:
+def coupling(x: np.ndarray, leader: np.ndarray, desired: float, params: ApfParams) -> np.ndarray:
     """Leader-follower coupling ``F_c`` with its dead zone (paper 000, 3.3).
 
     With ``d_x = |x_t - x_c|``, ``d`` the desired distance and ``lambda`` the
@@ -206,9 +202,7 @@ def coupling(
     return sign * params.c * e / dx
 
 
-def repulsion(
-    distance: np.ndarray, gradient: np.ndarray, params: ApfParams
-) -> np.ndarray:
+def repulsion(distance: np.ndarray, gradient: np.ndarray, params: ApfParams) -> np.ndarray:
     """Threat repulsion ``F_p`` summed over the threats (paper 000, 3.4).
 
     The paper writes ``F_p = m (x_c - x_oi) / d_i`` for ``R_r < d_i <= R_r +

@@ -133,7 +133,9 @@ def fillet_trajectory(
             length = r * th
             n = max(2, math.ceil(length / ds))
             phi = np.linspace(0.0, th, n + 1)
-            pts = A[None] + r * (np.sin(phi)[:, None] * da[None] + (1 - np.cos(phi))[:, None] * nvec[None])
+            pts = A[None] + r * (
+                np.sin(phi)[:, None] * da[None] + (1 - np.cos(phi))[:, None] * nvec[None]
+            )
             tang = np.cos(phi)[:, None] * da[None] + np.sin(phi)[:, None] * nvec[None]
             vel = speed * tang
             inward = -np.sin(phi)[:, None] * da[None] + np.cos(phi)[:, None] * nvec[None]

@@ -216,9 +216,7 @@ class StepQP:
         if self._osqp is None:
             # built from the pattern itself, so explicit zeros stay in it
             indptr = np.concatenate([[0], np.cumsum(self.mask.sum(axis=0))])
-            Acsc = sp.csc_matrix(
-                (data.copy(), self._rows.copy(), indptr), shape=(self.m, self.n)
-            )
+            Acsc = sp.csc_matrix((data.copy(), self._rows.copy(), indptr), shape=(self.m, self.n))
             P = sp.csc_matrix(sp.diags(self.P_diag))
             P = sp.triu(P, format="csc")
             solver = osqp.OSQP()

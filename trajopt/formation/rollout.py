@@ -63,6 +63,13 @@ class FormationOptions:
     ----------
     attract_threshold, dead_zone, influence : float
         See :class:`~trajopt.formation.forces.ApfParams` (m).
+    lookahead : float
+        How far ahead (s) the ideal point of ``F_k`` is taken: the paper's
+        ``x_k(t+1)`` is its simulation's next step, whose length it does not
+        state; we use ``t + max(dt, lookahead)`` (default 5 s), which makes
+        the command a pure pursuit of the ideal point (error time constant
+        ``lookahead``) that a vehicle with a turn radius can follow.
+        ``lookahead = 0`` is the literal one-step reading.
     tau : float
         Velocity time constant of the APF acceleration, s (``max(tau, dt)``).
     facets : int
@@ -70,7 +77,11 @@ class FormationOptions:
     max_obstacles : int
         Nearest obstacles with clearance rows per step.
     slack_weight : float
-        Linear penalty of the slack (the quadratic one is 1).
+        Linear penalty of the slack (the quadratic one is 1), per metre.
+    slack_scale : float
+        The QP's slack variable is ``s / slack_scale`` (same problem; keeps
+        the multiplier of ``s >= 0`` near the others', which ADMM needs to
+        converge in tens of iterations instead of thousands).
     slack_tol : float
         A step whose slack exceeds this (m) is flagged.
     clearance_buffer : float
@@ -92,10 +103,12 @@ class FormationOptions:
     attract_threshold: float = 1.0
     dead_zone: float = 25.0
     influence: float = 250.0
+    lookahead: float = 5.0
     tau: float = 0.0
     facets: int = 64
     max_obstacles: int = 4
     slack_weight: float = 1e4
+    slack_scale: float = 1e-3
     slack_tol: float = 1e-4
     clearance_buffer: float = 1e-3
     separation_buffer: float = 1e-3
@@ -104,7 +117,7 @@ class FormationOptions:
     backup_solver: str | None = "clarabel"
 
     def __post_init__(self) -> None:
-        for name in ("tau", "slack_tol", "clearance_buffer", "separation_buffer"):
+        for name in ("lookahead", "tau", "slack_tol", "clearance_buffer", "separation_buffer"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):
                 raise InvalidParameterError(f"formation.{name}: must be >= 0, got {v!r}")
@@ -156,7 +169,9 @@ class FollowerTrack:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``followers[i]`` object of a formation result file."""
-        counts = {s: int(np.sum(self.status == s)) for s in ("solved", "slack", "repaired", "fallback")}
+        counts = {
+            s: int(np.sum(self.status == s)) for s in ("solved", "slack", "repaired", "fallback")
+        }
         return {
             "offset": self.offset.tolist(),
             "trajectory": self.trajectory.to_dict(),
@@ -225,9 +240,9 @@ def apf_velocity(
 ) -> np.ndarray:
     """Velocity command from the summed APF force.
 
-    ``v = s F / |F|`` with ``s = min(|Tar(t+1) - x| / dt, max_speed)``; when
-    ``F = 0`` (the follower already at its next ideal point) ``v = (Tar(t+1)
-    - x) / dt``.
+    ``v = s F / |F|`` with ``s = min(|Tar(t+T) - x| / T, max_speed)`` (``T``
+    the lookahead, passed as ``dt``); when ``F = 0`` (the follower already at
+    that ideal point) ``v = (Tar(t+T) - x) / T``.
     """
     e = target_next - x
     s = float(np.sqrt(e @ e)) / dt
@@ -323,7 +338,7 @@ def fly_formation(
         influence=options.influence,
     )
     t0, t1 = _leader_span(trajectory)
-    K = max(1, int(math.ceil((t1 - t0) / dt - 1e-9)))
+    K = max(1, math.ceil((t1 - t0) / dt - 1e-9))
     times = np.linspace(t0, t1, K + 1)
     h = float((t1 - t0) / K)
     L = np.asarray(trajectory(times, 0), float)
@@ -376,6 +391,7 @@ def fly_formation(
             tau=options.tau,
             slack_weight=options.slack_weight,
             slack_tol=options.slack_tol,
+            slack_scale=options.slack_scale,
             solver=solver,
             solver_settings=options.solver_settings,
             backup=options.backup_solver,
@@ -386,7 +402,10 @@ def fly_formation(
     P = np.zeros((nf, K + 1, 3))
     Vf = np.zeros((nf, K + 1, 3))
     Af = np.zeros((nf, K + 1, 3))
-    tar_vel = [np.gradient(T, times, axis=0, edge_order=2) if K >= 2 else np.gradient(T, times, axis=0) for T in targets]
+    tar_vel = [
+        np.gradient(T, times, axis=0, edge_order=2) if K >= 2 else np.gradient(T, times, axis=0)
+        for T in targets
+    ]
     for i in range(nf):
         P[i, 0] = targets[i][0]
         Vf[i, 0] = _project_velocity(tar_vel[i][0], steps[i])
@@ -395,6 +414,7 @@ def fly_formation(
     solve_t = np.zeros((nf, K))
     iters = np.zeros((nf, K), dtype=np.int64)
     heading0 = V[0, :2] / max(float(np.hypot(V[0, 0], V[0, 1])), 1e-300)
+    ahead = max(1, round(options.lookahead / h))
     start = time.perf_counter()
     cps = np.zeros((nf, 3, 3))
     for k in range(K):
@@ -406,10 +426,12 @@ def fly_formation(
             p, v = P[i, k], Vf[i, k]
             # forces
             idx, dist, grad = checker.obstacles_near(p, r_query, t)
-            force = attraction(p, targets[i][k + 1], apf) + coupling(p, L[k], desired[i], apf)
+            ka = min(k + ahead, K)
+            goal = targets[i][ka]
+            force = attraction(p, goal, apf) + coupling(p, L[k], desired[i], apf)
             if idx.size:
                 force = force + repulsion(dist, grad, apf)
-            v_apf = apf_velocity(force, p, targets[i][k + 1], h, veh.max_speed)
+            v_apf = apf_velocity(force, p, goal, (ka - k) * h, veh.max_speed)
             a_apf = (v_apf - v) / max(options.tau, h)
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
             others_now = np.empty((nf, 3))
@@ -424,11 +446,22 @@ def fly_formation(
                 if j < i:
                     others_cp[r] = cps[j]
                 else:
-                    others_cp[r] = P[j, k][None, :] + np.array([2 / 3, 1.0, 4 / 3])[:, None] * h * Vf[j, k][None, :]
+                    others_cp[r] = (
+                        P[j, k][None, :]
+                        + np.array([2 / 3, 1.0, 4 / 3])[:, None] * h * Vf[j, k][None, :]
+                    )
                 r += 1
             order = np.argsort(dist)[: options.max_obstacles]
             A, lo_, hi_ = steps[i].build(
-                t, p, v, others_now, others_cp, dist[order], grad[order], obs_vel[idx[order]], heading
+                t,
+                p,
+                v,
+                others_now,
+                others_cp,
+                dist[order],
+                grad[order],
+                obs_vel[idx[order]],
+                heading,
             )
             res = steps[i].solve(a_apf, A, lo_, hi_)
             a = res.a
@@ -536,9 +569,7 @@ def _metrics(
         "formation_rms_error": float(np.sqrt(err.mean())),
         "min_separation": min_sep,
         "separation": separation,
-        "separation_violations": int(
-            0 if separation is None else _sep_violations(veh, separation)
-        ),
+        "separation_violations": int(0 if separation is None else _sep_violations(veh, separation)),
         "slack_steps": int(np.sum(stat == "slack")),
         "repaired_steps": int(np.sum(stat == "repaired")),
         "fallback_steps": int(np.sum(stat == "fallback")),

@@ -79,7 +79,9 @@ def ball_polytope(facets: int) -> tuple[np.ndarray, float]:
     Returns ``N`` (facets, 3) unit normals (a Fibonacci sphere) and ``rho``,
     the largest value with every vertex of the polytope in the closed unit
     ball (computed once from the vertices, ``scipy.spatial``), reduced by
-    ``1e-9`` relative.
+    ``1e-5`` relative: a point violating the rows by at most ``1e-6 (1 +
+    limit)`` (the repair's tolerance) still lies inside the ball for any
+    limit >= 0.2.
     """
     from scipy.spatial import HalfspaceIntersection
 
@@ -90,7 +92,7 @@ def ball_polytope(facets: int) -> tuple[np.ndarray, float]:
     hs = HalfspaceIntersection(np.hstack([N, -np.ones((facets, 1))]), np.zeros(3))
     rho = 1.0 / float(np.linalg.norm(hs.intersections, axis=1).max())
     N.setflags(write=False)
-    return N, rho * (1.0 - 1e-9)
+    return N, rho * (1.0 - 1e-5)
 
 
 @dataclass
@@ -150,6 +152,7 @@ class FollowerStep:
         tau: float = 0.0,
         slack_weight: float = 1e4,
         slack_tol: float = 1e-6,
+        slack_scale: float = 1.0,
         solver: str = "osqp",
         solver_settings: dict | None = None,
         backup: str | None = None,
@@ -161,7 +164,7 @@ class FollowerStep:
         self.rho = rho
         self.max_speed, self.max_accel = max_speed, max_accel
         self.tan_pitch = (
-            None if max_pitch_deg is None else math.tan(math.radians(max_pitch_deg)) * (1 - 1e-6)
+            None if max_pitch_deg is None else math.tan(math.radians(max_pitch_deg)) * (1 - 1e-5)
         )
         self.min_turn_radius = min_turn_radius if max_accel is not None else None
         self.box_lo, self.box_hi = np.asarray(box_lo, float), np.asarray(box_hi, float)
@@ -170,6 +173,7 @@ class FollowerStep:
         self.n_others = int(n_others) if separation > 0 else 0
         self.K = int(max_obstacles)
         self.slack_tol = float(slack_tol)
+        self.htol = 1e-6 * (1.0 + max(max_speed or 0.0, max_accel or 0.0))
         blocks: list[tuple[str, int, bool]] = []
         if max_accel is not None:
             blocks.append(("accel", N.shape[0], False))
@@ -198,7 +202,11 @@ class FollowerStep:
         self._A = np.zeros((r, 4))
         self._lo = np.full(r, -np.inf)
         self._hi = np.full(r, np.inf)
-        self._A[self.n_hard :, 3] = 1.0
+        # the slack enters the rows scaled, z_3 = s / slack_scale: its bound's multiplier is
+        # then slack_weight * slack_scale, which keeps ADMM's duals of one magnitude
+        self.slack_scale = float(slack_scale)
+        self._A[self.n_hard :, 3] = self.slack_scale
+        self._A[-1, 3] = 1.0
         self._lo[self.slices["slack"]] = 0.0
         if max_accel is not None:
             self._A[self.slices["accel"], :3] = N
@@ -207,7 +215,7 @@ class FollowerStep:
             self._A[self.slices["speed"], :3] = N * self.dt
         ang = 2.0 * math.pi * np.arange(_OCT) / _OCT
         self._oct = np.c_[np.cos(ang), np.sin(ang)]
-        self._P = np.array([2.0, 2.0, 2.0, 2.0])
+        self._P = np.array([2.0, 2.0, 2.0, 2.0 * self.slack_scale**2])
         self.w1 = float(slack_weight)
         self.qp = StepQP(self._P, mask, solver=solver, settings=solver_settings, backup=backup)
 
@@ -255,7 +263,7 @@ class FollowerStep:
                 e1 /= np.linalg.norm(e1)
                 e2 = np.cross(vh, e1)
                 L = max(sp - float(self.max_accel) * dt, 0.0)
-                cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-6)
+                cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-5)
                 A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
                 hi[sl] = cmax * math.cos(math.pi / _OCT)
             else:
@@ -303,9 +311,7 @@ class FollowerStep:
         return A, lo, hi
 
     # ------------------------------------------------------------------ solve
-    def solve(
-        self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> StepResult:
+    def solve(self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> StepResult:
         """Solve this step's QP, check it, repair and flag it if needed."""
         a_apf = np.asarray(a_apf, float)
         if self.max_accel is not None:  # saturate, keeping the direction (see the module notes)
@@ -313,7 +319,9 @@ class FollowerStep:
             cap = self.rho * self.max_accel
             if na > cap:
                 a_apf = a_apf * (cap / na)
-        q = np.array([-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1])
+        q = np.array(
+            [-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1 * self.slack_scale]
+        )
         out = self.qp.solve(q, A, lo, hi)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
@@ -338,16 +346,33 @@ class FollowerStep:
         return float(max(np.max(gap, initial=0.0), 0.0))
 
     def _repair(self, a: np.ndarray, A: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """``alpha a`` with the largest ``alpha`` in [0, 1] meeting every hard row.
+        """``a`` moved the least needed to meet every hard row (never NaN, never a jump).
 
-        ``a = 0`` meets them (their right-hand sides are >= 0 from a feasible
-        state), and they are convex, so the scaled command is feasible.
+        First a few projections onto the most violated row (what removes a
+        solver's rounding without changing the command visibly); if rows are
+        still violated, ``alpha a`` with the largest ``alpha`` in [0, 1] that
+        meets them all -- ``a = 0`` meets them (their right-hand sides are
+        >= 0 from a feasible state) and they are convex, so that is feasible.
+        A row counts as met within ``htol`` (see ``ball_polytope``: the
+        polytopes keep a relative reserve of 1e-5, which covers it).
         """
         H = A[: self.n_hard, :3]
-        h = np.maximum(hi[: self.n_hard], 0.0)
+        h = hi[: self.n_hard]
+        tol = self.htol
+        x = np.array(a, float)
+        for _ in range(12):
+            viol = H @ x - h
+            j = int(np.argmax(viol)) if viol.size else 0
+            if not viol.size or viol[j] <= tol:
+                return x
+            nj = float(H[j] @ H[j])
+            if nj == 0.0:
+                break
+            x -= (viol[j] + 0.5 * tol) / nj * H[j]
+        hpos = np.maximum(h, 0.0) + tol
         Ha = H @ a
-        over = Ha > h
+        over = Ha > hpos
         alpha = 1.0
         if np.any(over):
-            alpha = float(np.clip(np.min(h[over] / Ha[over]), 0.0, 1.0)) * (1.0 - 1e-9)
+            alpha = float(np.clip(np.min(hpos[over] / Ha[over]), 0.0, 1.0))
         return alpha * np.asarray(a, float)
