@@ -237,7 +237,7 @@ class StepQP:
             self._osqp.update(q=np.asarray(q, float), l=lo, u=hi, Ax=data)
             if self._x is not None:
                 self._osqp.warm_start(x=self._x, y=self._y)
-        res = self._osqp.solve()
+        res = self._osqp.solve(raise_error=False)
         info = res.info
         backend = str(info.status)
         iters = int(info.iter)

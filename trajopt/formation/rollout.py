@@ -52,7 +52,14 @@ if TYPE_CHECKING:  # pragma: no cover
     from trajopt.formation.check import SeparationReport
     from trajopt.world.scene import Scene
 
-__all__ = ["FollowerTrack", "FormationOptions", "FormationResult", "apf_velocity", "fly_formation"]
+__all__ = [
+    "FollowerTrack",
+    "FormationOptions",
+    "FormationResult",
+    "apf_acceleration",
+    "apf_velocity",
+    "fly_formation",
+]
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,9 @@ class FormationOptions:
         the command a pure pursuit of the ideal point (error time constant
         ``lookahead``) that a vehicle with a turn radius can follow.
         ``lookahead = 0`` is the literal one-step reading.
+    min_speed : float or None
+        Lowest speed a follower may slow to (m/s); default half the
+        vehicle's cruise speed (0 without one).
     tau : float
         Velocity time constant of the APF acceleration, s (``max(tau, dt)``).
     facets : int
@@ -104,6 +114,7 @@ class FormationOptions:
     dead_zone: float = 25.0
     influence: float = 250.0
     lookahead: float = 5.0
+    min_speed: float | None = None
     tau: float = 0.0
     facets: int = 64
     max_obstacles: int = 4
@@ -251,7 +262,40 @@ def apf_velocity(
     nf = float(np.sqrt(force @ force))
     if nf == 0.0 or not math.isfinite(nf):
         return e / dt
-    return s * force / nf
+    d = force / nf
+    return s * d
+
+
+def apf_acceleration(v: np.ndarray, v_cmd: np.ndarray, tau: float) -> np.ndarray:
+    """The acceleration that turns ``v`` into the command ``v_cmd`` in about ``tau`` seconds.
+
+    Written in speed and heading, as a fixed-wing vehicle flies: with
+    ``theta`` the angle from ``v`` to ``v_cmd`` and ``w`` the unit normal
+    towards ``v_cmd`` in their plane,
+
+    .. math:: a = \\frac{|v_{cmd}| - |v|}{\\tau} \\hat v + |v| \\frac{\\theta}{\\tau} w,
+
+    equal to ``(v_cmd - v) / tau`` to first order in ``theta``, but a
+    command behind the vehicle (a threat straight ahead, ``theta`` near pi)
+    asks for a turn, not for braking through zero speed (straight behind:
+    ``w`` the horizontal left normal).  At rest: ``(v_cmd - v) / tau``.
+    """
+    sp = float(np.sqrt(v @ v))
+    sc = float(np.sqrt(v_cmd @ v_cmd))
+    if sp <= 1e-9 or sc <= 1e-9:
+        return (v_cmd - v) / tau
+    vh = v / sp
+    d = v_cmd / sc
+    c = float(d @ vh)
+    w = d - c * vh
+    nw = float(np.sqrt(w @ w))
+    theta = math.atan2(nw, c)
+    if nw <= 1e-12:
+        if c > 0:
+            return (sc - sp) / tau * vh
+        w = np.array([-vh[1], vh[0], 0.0])
+        nw = float(np.sqrt(w @ w)) or 1.0
+    return (sc - sp) / tau * vh + sp * theta / tau * (w / nw)
 
 
 def _leader_span(traj: Any) -> tuple[float, float]:
@@ -392,6 +436,11 @@ def fly_formation(
             slack_weight=options.slack_weight,
             slack_tol=options.slack_tol,
             slack_scale=options.slack_scale,
+            min_speed=(
+                options.min_speed
+                if options.min_speed is not None
+                else 0.5 * (veh.cruise_speed or 0.0)
+            ),
             solver=solver,
             solver_settings=options.solver_settings,
             backup=options.backup_solver,
@@ -432,7 +481,7 @@ def fly_formation(
             if idx.size:
                 force = force + repulsion(dist, grad, apf)
             v_apf = apf_velocity(force, p, goal, (ka - k) * h, veh.max_speed)
-            a_apf = (v_apf - v) / max(options.tau, h)
+            a_apf = apf_acceleration(v, v_apf, max(options.tau, h))
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
             others_now = np.empty((nf, 3))
             others_cp = np.empty((nf, 3, 3))
@@ -561,11 +610,9 @@ def _metrics(
     return {
         "min_distance_before": float(before.min()),
         "min_distance_after": float(after.min()),
-        "improvement_pct": float(100.0 * (after.min() - before.min()) / abs(before.min()))
-        if before.min() != 0
-        else None,
-        "distance_std_before": float(np.std(before)),
-        "distance_std_after": float(np.std(after)),
+        "improvement_pct": _improvement(float(before.min()), float(after.min())),
+        "distance_std_before": _finite_std(before),
+        "distance_std_after": _finite_std(after),
         "formation_rms_error": float(np.sqrt(err.mean())),
         "min_separation": min_sep,
         "separation": separation,
@@ -578,6 +625,18 @@ def _metrics(
         "solve_time_median_s": float(np.median(ts)) if ts.size else 0.0,
         "solve_time_p99_s": float(np.percentile(ts, 99)) if ts.size else 0.0,
     }
+
+
+def _improvement(before: float, after: float) -> float | None:
+    """``100 (after - before) / |before|``, or ``None`` without a finite, non-zero before."""
+    if not (math.isfinite(before) and math.isfinite(after)) or before == 0.0:
+        return None
+    return 100.0 * (after - before) / abs(before)
+
+
+def _finite_std(x: np.ndarray) -> float | None:
+    """Standard deviation over the flight (``None`` without obstacles: infinite distances)."""
+    return float(np.std(x)) if np.all(np.isfinite(x)) else None
 
 
 def _sep_violations(veh: np.ndarray, separation: float) -> int:

@@ -34,7 +34,12 @@ The QP (variables ``z = (a, s)``)
   inside the cone ``|v_z| <= tan(gamma) |v_xy|``, contains ``v_k``); the
   turn radius as ``|a_perp| <= L^3 / (|v_k| R_min)``, ``L = |v_k| - a_max
   dt`` (then ``kappa = |v_k x a| / |v|^3 <= 1 / R_min`` over the step), an
-  inscribed octagon in the plane normal to ``v_k``;
+  inscribed octagon in the plane normal to ``v_k``, with ``L = |v_k| - b
+  dt`` where ``b`` bounds the deceleration by the row ``-v_hat_k . a <= b``,
+  ``b = min(a_max, BRAKE_FRACTION |v_k| / dt, (|v_k| - min_speed) / dt)``
+  (so ``|v(t)| >= v_hat_k . v(t) >= L`` over the step, the speed never drops
+  below ``min(min_speed, |v_k|)`` -- a fixed-wing follower neither stops nor
+  reverses, which would be a cusp of infinite curvature);
 * soft rows ``g a + s >= b``: separation ``n . (P_m - Q_m) >= separation``
   from the leader and every other follower (``n`` the current unit
   direction between the two, ``Q_m`` the other vehicle's control points:
@@ -70,6 +75,10 @@ _ALPHA = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # v_k dt coefficients of P_2, P_
 _BETA = np.array([1.0 / 6.0, 0.5, 5.0 / 6.0])  # a dt^2 coefficients
 _TAU = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # times of P_2, P_3, P_4 (units of dt)
 _OCT = 8
+#: Largest speed loss per step, as a fraction of the speed, when the turn radius is limited
+#: (keeps ``L >= 0.8 |v_k|`` in the curvature rows, so they allow ~half the lateral acceleration
+#: ``v^2 / R_min`` instead of vanishing at low speed).
+BRAKE_FRACTION = 0.2
 
 
 @lru_cache(maxsize=8)
@@ -153,6 +162,7 @@ class FollowerStep:
         slack_weight: float = 1e4,
         slack_tol: float = 1e-6,
         slack_scale: float = 1.0,
+        min_speed: float = 0.0,
         solver: str = "osqp",
         solver_settings: dict | None = None,
         backup: str | None = None,
@@ -183,6 +193,9 @@ class FollowerStep:
             blocks.append(("pitch", 2, False))
         if self.min_turn_radius is not None:
             blocks.append(("curv", _OCT, False))
+        self.min_speed = float(min_speed)
+        if self.min_speed > 0 or self.min_turn_radius is not None:
+            blocks.append(("brake", 1, False))
         blocks += [
             ("sep", 3 * self.n_others, True),
             ("clear", 3 * self.K, True),
@@ -253,16 +266,29 @@ class FollowerStep:
             rows = np.array([[-T * u[0], -T * u[1], 1.0], [-T * u[0], -T * u[1], -1.0]])
             A[sl, :3] = rows * dt
             hi[sl] = -(rows @ v)
+        sp = float(np.sqrt(v @ v))
+        brake = np.inf  # largest deceleration along v_hat allowed this step (m/s^2)
+        if "brake" in self.slices:
+            sl = self.slices["brake"]
+            if sp > 1e-9:
+                brake = (sp - self.min_speed) / dt if self.min_speed > 0 else np.inf
+                if self.min_turn_radius is not None:
+                    brake = min(brake, BRAKE_FRACTION * sp / dt, float(self.max_accel))
+                brake = max(brake, 0.0)
+                A[sl, :3] = -(v / sp)
+                hi[sl] = brake
+            else:
+                A[sl, :3] = 0.0
+                hi[sl] = np.inf
         if self.min_turn_radius is not None:
             sl = self.slices["curv"]
-            sp = float(np.sqrt(v @ v))
             if sp > 1e-9:
                 vh = v / sp
                 ref = np.array([0.0, 0.0, 1.0]) if abs(vh[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
                 e1 = np.cross(vh, ref)
                 e1 /= np.linalg.norm(e1)
                 e2 = np.cross(vh, e1)
-                L = max(sp - float(self.max_accel) * dt, 0.0)
+                L = max(sp - min(brake, float(self.max_accel)) * dt, 0.0)
                 cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-5)
                 A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
                 hi[sl] = cmax * math.cos(math.pi / _OCT)
