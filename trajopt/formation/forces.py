@@ -54,8 +54,10 @@ class ApfParams:
         leader distance ``d = |Delta|`` (m); paper: unstated; default 25 m.
     influence : float
         Width ``Delta R`` of the repulsion band beyond the threat surface
-        (m); paper: unstated; default 250 m (Table 2's followers keep at
-        least 200 m from every threat boundary).
+        (m); paper: unstated.  :class:`~trajopt.formation.FormationOptions`
+        defaults it to 1.5 times the clearance the scene requires
+        (``vehicle.radius + margin``): 315 m in the paper 000 scenes, whose
+        Table 2 followers keep at least 200 m from every threat boundary.
     """
 
     k0: float = 5.0
@@ -63,7 +65,7 @@ class ApfParams:
     m: float = 1e10
     attract_threshold: float = 1.0
     dead_zone: float = 25.0
-    influence: float = 250.0
+    influence: float = 315.0
 
     def __post_init__(self) -> None:
         for name in ("k0", "c", "m", "influence"):
@@ -202,7 +204,13 @@ def coupling(x: np.ndarray, leader: np.ndarray, desired: float, params: ApfParam
     return sign * params.c * e / dx
 
 
-def repulsion(distance: np.ndarray, gradient: np.ndarray, params: ApfParams) -> np.ndarray:
+def repulsion(
+    distance: np.ndarray,
+    gradient: np.ndarray,
+    params: ApfParams,
+    rate: np.ndarray | None = None,
+    decel: float | None = None,
+) -> np.ndarray:
     """Threat repulsion ``F_p`` summed over the threats (paper 000, 3.4).
 
     The paper writes ``F_p = m (x_c - x_oi) / d_i`` for ``R_r < d_i <= R_r +
@@ -219,12 +227,24 @@ def repulsion(distance: np.ndarray, gradient: np.ndarray, params: ApfParams) -> 
       ``m (1 + |phi_i| / Delta R) n_i`` -- at least the band's value,
       growing with the depth.
 
+    Predictive band (``rate`` and ``decel`` given): the branch is chosen on
+    the distance the follower would reach before it can stop approaching,
+    ``phi_i - max(0, -dphi_i/dt)^2 / (2 decel)`` instead of ``phi_i`` (the
+    paper applies the band to the position only; a follower closing in at
+    tens of m/s then crosses most of the band before its turn radius lets it
+    turn away, and the distance it keeps depends on how steeply it met the
+    threat).  Without them: the paper's test on ``phi_i``.
+
     Parameters
     ----------
     distance : numpy.ndarray, shape (k,)
         Signed distances ``phi_i`` to the surfaces of the nearby threats, m.
     gradient : numpy.ndarray, shape (k, 3)
         Their unit gradients ``n_i``.
+    rate : numpy.ndarray, shape (k,), optional
+        ``dphi_i / dt = n_i . (v - v_obstacle)``, m/s.
+    decel : float, optional
+        Acceleration available to stop approaching, m/s^2 (> 0).
 
     Returns
     -------
@@ -232,7 +252,11 @@ def repulsion(distance: np.ndarray, gradient: np.ndarray, params: ApfParams) -> 
     """
     f = np.zeros(3)
     dR = params.influence
-    for phi, n in zip(np.asarray(distance, float), np.asarray(gradient, float), strict=True):
+    phis = np.asarray(distance, float)
+    if rate is not None and decel is not None and decel > 0:
+        closing = np.minimum(np.asarray(rate, float), 0.0)
+        phis = phis - closing * closing / (2.0 * decel)
+    for phi, n in zip(phis, np.asarray(gradient, float), strict=True):
         if phi > dR:
             continue
         scale = 1.0 if phi > 0.0 else 1.0 + (-phi) / dR

@@ -68,8 +68,16 @@ class FormationOptions:
 
     Attributes
     ----------
-    attract_threshold, dead_zone, influence : float
+    attract_threshold, dead_zone : float
         See :class:`~trajopt.formation.forces.ApfParams` (m).
+    influence : float or None
+        Width ``Delta R`` of the repulsion band (m); default ``1.5 (R +
+        margin)`` of the scene (1 % of the bounds diagonal when that is 0).
+    predictive : bool
+        Choose the repulsion's branch on the distance the follower reaches
+        before it can stop approaching (see
+        :func:`~trajopt.formation.forces.repulsion`; the deceleration used
+        is half of ``min(max_accel, v^2 / min_turn_radius)``); default on.
     lookahead : float
         How far ahead (s) the ideal point of ``F_k`` is taken: the paper's
         ``x_k(t+1)`` is its simulation's next step, whose length it does not
@@ -112,7 +120,8 @@ class FormationOptions:
 
     attract_threshold: float = 1.0
     dead_zone: float = 25.0
-    influence: float = 250.0
+    influence: float | None = None
+    predictive: bool = True
     lookahead: float = 5.0
     min_speed: float | None = None
     tau: float = 0.0
@@ -373,13 +382,18 @@ def fly_formation(
         raise InvalidParameterError(f"dt: must be > 0, got {dt!r}")
     form = scene.formation
     gains = form.gains
+    influence = options.influence
+    if influence is None:
+        influence = 1.5 * scene.inflation or 0.01 * float(
+            np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min))
+        )
     apf = ApfParams(
         k0=gains.k0,
         c=gains.c,
         m=gains.m,
         attract_threshold=options.attract_threshold,
         dead_zone=options.dead_zone,
-        influence=options.influence,
+        influence=influence,
     )
     t0, t1 = _leader_span(trajectory)
     K = max(1, math.ceil((t1 - t0) / dt - 1e-9))
@@ -418,6 +432,12 @@ def fly_formation(
     amax = veh.max_accel or 0.0
     reach = r_need + 2.0 * (vmax * 4.0 / 3.0 * h + amax * h * h) + v_obs * 4.0 / 3.0 * h
     r_query = max(apf.influence, reach)
+    if options.predictive:  # threats the follower may need to start turning away from
+        dec = veh.max_accel or math.inf
+        if veh.min_turn_radius is not None:
+            dec = min(dec, vmax * vmax / veh.min_turn_radius)
+        if math.isfinite(dec):
+            r_query = max(r_query, apf.influence + (vmax + v_obs) ** 2 / dec)
     steps = [
         FollowerStep(
             dt=h,
@@ -479,7 +499,16 @@ def fly_formation(
             goal = targets[i][ka]
             force = attraction(p, goal, apf) + coupling(p, L[k], desired[i], apf)
             if idx.size:
-                force = force + repulsion(dist, grad, apf)
+                if options.predictive:
+                    rate = grad @ v - np.einsum("jd,jd->j", grad, obs_vel[idx])
+                    dec = veh.max_accel or math.inf
+                    if veh.min_turn_radius is not None:
+                        dec = min(dec, float(v @ v) / veh.min_turn_radius)
+                    force = force + repulsion(
+                        dist, grad, apf, rate, 0.5 * dec if math.isfinite(dec) else None
+                    )
+                else:
+                    force = force + repulsion(dist, grad, apf)
             v_apf = apf_velocity(force, p, goal, (ka - k) * h, veh.max_speed)
             a_apf = apf_acceleration(v, v_apf, max(options.tau, h))
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
