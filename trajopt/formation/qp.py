@@ -225,7 +225,7 @@ class StepQP:
                 "eps_abs": 1e-5,
                 "eps_rel": 1e-5,
                 "polishing": True,
-                "max_iter": 10000,
+                "max_iter": 400,
                 "warm_starting": True,
                 "adaptive_rho": True,
                 "check_termination": 10,

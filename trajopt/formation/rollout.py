@@ -116,6 +116,9 @@ class FormationOptions:
         residual check (default ``clarabel``, an interior-point method: robust
         where ADMM stalls on many nearly active facets); ``None``: none, the
         step is repaired directly.
+    record_qp : bool
+        Keep every step's QP (``FormationResult.qp_log``, per follower a
+        list of ``(q, A, lo, hi)``) for replaying it with other solvers.
     """
 
     attract_threshold: float = 1.0
@@ -135,6 +138,7 @@ class FormationOptions:
     certify: bool = True
     solver_settings: dict[str, Any] = field(default_factory=dict)
     backup_solver: str | None = "clarabel"
+    record_qp: bool = False
 
     def __post_init__(self) -> None:
         for name in ("lookahead", "tau", "slack_tol", "clearance_buffer", "separation_buffer"):
@@ -241,6 +245,7 @@ class FormationResult:
     separation: SeparationReport | None
     time_s: float
     options: FormationOptions
+    qp_log: list[list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Stage summary (``stages.formation``) plus the metrics."""
@@ -467,6 +472,9 @@ def fly_formation(
         )
         for _ in range(nf)
     ]
+    if options.record_qp:
+        for stp in steps:
+            stp.record = []
     # states
     P = np.zeros((nf, K + 1, 3))
     Vf = np.zeros((nf, K + 1, 3))
@@ -614,6 +622,7 @@ def fly_formation(
         separation=sep_report,
         time_s=rollout_s,
         options=options,
+        qp_log=[stp.record for stp in steps] if options.record_qp else None,  # type: ignore[misc]
     )
 
 

@@ -226,10 +226,19 @@ class FollowerStep:
             self._hi[self.slices["accel"]] = rho * max_accel
         if max_speed is not None:
             self._A[self.slices["speed"], :3] = N * self.dt
+        sl = self.slices["box"]
+        gl = ((_BETA * self.dt * self.dt)[:, None, None] * np.eye(3)[None, :, :]).reshape(-1, 3)
+        self._A[sl.start : sl.start + 9, :3] = gl
+        self._A[sl.start + 9 : sl.stop, :3] = -gl
+        self._bcoef = _BETA * self.dt * self.dt
+        self._adt = _ALPHA * self.dt
+        self._tdt = _TAU * self.dt
         ang = 2.0 * math.pi * np.arange(_OCT) / _OCT
         self._oct = np.c_[np.cos(ang), np.sin(ang)]
         self._P = np.array([2.0, 2.0, 2.0, 2.0 * self.slack_scale**2])
         self.w1 = float(slack_weight)
+        #: when a list, every solved QP ``(q, A, lo, hi)`` is appended (benchmarks replay them)
+        self.record: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.qp = StepQP(self._P, mask, solver=solver, settings=solver_settings, backup=backup)
 
     # ------------------------------------------------------------------ rows
@@ -283,11 +292,13 @@ class FollowerStep:
         if self.min_turn_radius is not None:
             sl = self.slices["curv"]
             if sp > 1e-9:
-                vh = v / sp
-                ref = np.array([0.0, 0.0, 1.0]) if abs(vh[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-                e1 = np.cross(vh, ref)
-                e1 /= np.linalg.norm(e1)
-                e2 = np.cross(vh, e1)
+                x, y, z = v[0] / sp, v[1] / sp, v[2] / sp
+                if abs(z) < 0.9:  # e1 = vh x (0, 0, 1), e2 = vh x e1 (no np.cross: small vectors)
+                    e1 = np.array([y, -x, 0.0])
+                else:  # vh x (1, 0, 0)
+                    e1 = np.array([0.0, z, -y])
+                e1 /= math.sqrt(e1 @ e1)
+                e2 = np.array([y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0]])
                 L = max(sp - min(brake, float(self.max_accel)) * dt, 0.0)
                 cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-5)
                 A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
@@ -295,19 +306,18 @@ class FollowerStep:
             else:
                 A[sl, :3] = 0.0
                 hi[sl] = np.inf
-        base = p[None, :] + (_ALPHA * dt)[:, None] * v[None, :]  # (3, 3): P_m at a = 0
-        bcoef = _BETA * dt * dt
+        base = p[None, :] + self._adt[:, None] * v[None, :]  # (3, 3): P_m at a = 0
+        bcoef = self._bcoef
         # separation
         sl = self.slices["sep"]
         if self.n_others:
             d = p[None, :] - others_now
-            nn = np.linalg.norm(d, axis=1)
+            nn = np.sqrt(np.sum(d * d, axis=1))
             n = d / np.where(nn > 0, nn, 1.0)[:, None]
             n[nn == 0] = (1.0, 0.0, 0.0)
-            g = (n[:, None, :] * bcoef[None, :, None]).reshape(-1, 3)
-            rhs = self.separation - np.einsum("jd,jmd->jm", n, base[None, :, :] - others_cp)
-            A[sl, :3] = g
-            lo[sl] = rhs.reshape(-1)
+            A[sl, :3] = (n[:, None, :] * bcoef[None, :, None]).reshape(-1, 3)
+            rel = base[None, :, :] - others_cp  # (j, m, 3)
+            lo[sl] = (self.separation - np.sum(rel * n[:, None, :], axis=2)).reshape(-1)
         # clearance
         sl = self.slices["clear"]
         k = obs_dist.shape[0]
@@ -316,22 +326,18 @@ class FollowerStep:
         if k:
             n = obs_grad
             g = (n[:, None, :] * bcoef[None, :, None]).reshape(-1, 3)
-            nv = np.einsum("jd,d->j", n, v)
-            nvo = np.einsum("jd,jd->j", n, obs_vel)
+            nv = n @ v
+            nvo = np.sum(n * obs_vel, axis=1)
             rhs = (
                 self.clearance
                 - obs_dist[:, None]
-                - (_ALPHA * dt)[None, :] * nv[:, None]
-                + (_TAU * dt)[None, :] * nvo[:, None]
+                - self._adt[None, :] * nv[:, None]
+                + self._tdt[None, :] * nvo[:, None]
             )
             A[sl.start : sl.start + 3 * k, :3] = g
             lo[sl.start : sl.start + 3 * k] = rhs.reshape(-1)
-        # box (lower rows then upper rows, per control point and axis)
+        # box (lower rows then upper rows, per control point and axis); coefficients constant
         sl = self.slices["box"]
-        eye = np.eye(3)
-        gl = (bcoef[:, None, None] * eye[None, :, :]).reshape(-1, 3)
-        A[sl.start : sl.start + 9, :3] = gl
-        A[sl.start + 9 : sl.stop, :3] = -gl
         lo[sl.start : sl.start + 9] = (self.box_lo[None, :] - base).reshape(-1)
         lo[sl.start + 9 : sl.stop] = (base - self.box_hi[None, :]).reshape(-1)
         return A, lo, hi
@@ -348,6 +354,8 @@ class FollowerStep:
         q = np.array(
             [-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1 * self.slack_scale]
         )
+        if self.record is not None:
+            self.record.append((q, A.copy(), lo.copy(), hi.copy()))
         out = self.qp.solve(q, A, lo, hi)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
