@@ -8,5 +8,6 @@ nav:
   - Certificate: certificate.md
   - Scenes: scenes.md
   - Planners: planners.md
+  - Formation: formation.md
   - Command line: cli.md
   - Benchmarks: benchmarks.md

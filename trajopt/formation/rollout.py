@@ -483,14 +483,23 @@ def fly_formation(
         np.gradient(T, times, axis=0, edge_order=2) if K >= 2 else np.gradient(T, times, axis=0)
         for T in targets
     ]
+    inset = 1e-6 * (hi - lo)
     for i in range(nf):
-        P[i, 0] = targets[i][0]
+        # the follower starts at its ideal point, moved into the workspace box and the altitude
+        # band when the ideal point lies outside (a leader starting next to a boundary)
+        P[i, 0] = np.clip(targets[i][0], lo + inset, hi - inset)
         Vf[i, 0] = _project_velocity(tar_vel[i][0], steps[i])
     status = np.full((nf, K), "solved", dtype=object)
     slack = np.zeros((nf, K))
     solve_t = np.zeros((nf, K))
     iters = np.zeros((nf, K), dtype=np.int64)
     heading0 = V[0, :2] / max(float(np.hypot(V[0, 0], V[0, 1])), 1e-300)
+    # the APF pulls towards the ideal points moved into the box shrunk by the stopping distance
+    # (a follower whose ideal point lies outside the workspace, next to a leader flying along a
+    # boundary, would otherwise be pulled into a wall it cannot stop or turn before)
+    stop = vmax * vmax / (2.0 * amax) if amax > 0 else 0.0
+    inset_apf = np.minimum(stop, 0.25 * (hi - lo))
+    pull = [np.clip(T, lo + inset_apf, hi - inset_apf) for T in targets]
     ahead = max(1, round(options.lookahead / h))
     start = time.perf_counter()
     cps = np.zeros((nf, 3, 3))
@@ -504,7 +513,7 @@ def fly_formation(
             # forces
             idx, dist, grad = checker.obstacles_near(p, r_query, t)
             ka = min(k + ahead, K)
-            goal = targets[i][ka]
+            goal = pull[i][ka]
             force = attraction(p, goal, apf) + coupling(p, L[k], desired[i], apf)
             if idx.size:
                 if options.predictive:
