@@ -222,8 +222,8 @@ class StepQP:
             solver = osqp.OSQP()
             settings = {
                 "verbose": False,
-                "eps_abs": 1e-5,
-                "eps_rel": 1e-5,
+                "eps_abs": 1e-4,
+                "eps_rel": 1e-4,
                 "polishing": True,
                 "max_iter": 400,
                 "warm_starting": True,

@@ -85,6 +85,12 @@ class FormationOptions:
         the command a pure pursuit of the ideal point (error time constant
         ``lookahead``) that a vehicle with a turn radius can follow.
         ``lookahead = 0`` is the literal one-step reading.
+    reserve : float
+        The APF command is saturated at ``(1 - reserve)`` of the polytopes'
+        inradius (speed and acceleration), so that tracking at full speed or
+        acceleration does not sit on dozens of nearly active facets (where
+        ADMM needs hundreds of iterations); the QP may still use the full
+        polytope when a constraint asks for it.  Default 0.05.
     min_speed : float or None
         Lowest speed a follower may slow to (m/s); default half the
         vehicle's cruise speed (0 without one).
@@ -126,6 +132,7 @@ class FormationOptions:
     influence: float | None = None
     predictive: bool = True
     lookahead: float = 5.0
+    reserve: float = 0.05
     min_speed: float | None = None
     tau: float = 0.0
     facets: int = 64
@@ -141,7 +148,14 @@ class FormationOptions:
     record_qp: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("lookahead", "tau", "slack_tol", "clearance_buffer", "separation_buffer"):
+        for name in (
+            "lookahead",
+            "reserve",
+            "tau",
+            "slack_tol",
+            "clearance_buffer",
+            "separation_buffer",
+        ):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):
                 raise InvalidParameterError(f"formation.{name}: must be >= 0, got {v!r}")
@@ -461,6 +475,7 @@ def fly_formation(
             slack_weight=options.slack_weight,
             slack_tol=options.slack_tol,
             slack_scale=options.slack_scale,
+            reserve=options.reserve,
             min_speed=(
                 options.min_speed
                 if options.min_speed is not None
@@ -501,6 +516,9 @@ def fly_formation(
     inset_apf = np.minimum(stop, 0.25 * (hi - lo))
     pull = [np.clip(T, lo + inset_apf, hi - inset_apf) for T in targets]
     ahead = max(1, round(options.lookahead / h))
+    v_cap = (
+        None if veh.max_speed is None else veh.max_speed * steps[0].rho * (1.0 - options.reserve)
+    )
     start = time.perf_counter()
     cps = np.zeros((nf, 3, 3))
     for k in range(K):
@@ -526,7 +544,7 @@ def fly_formation(
                     )
                 else:
                     force = force + repulsion(dist, grad, apf)
-            v_apf = apf_velocity(force, p, goal, (ka - k) * h, veh.max_speed)
+            v_apf = apf_velocity(force, p, goal, (ka - k) * h, v_cap)
             a_apf = apf_acceleration(v, v_apf, max(options.tau, h))
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
             others_now = np.empty((nf, 3))

@@ -163,6 +163,7 @@ class FollowerStep:
         slack_tol: float = 1e-6,
         slack_scale: float = 1.0,
         min_speed: float = 0.0,
+        reserve: float = 0.0,
         solver: str = "osqp",
         solver_settings: dict | None = None,
         backup: str | None = None,
@@ -194,6 +195,7 @@ class FollowerStep:
         if self.min_turn_radius is not None:
             blocks.append(("curv", _OCT, False))
         self.min_speed = float(min_speed)
+        self.reserve = float(reserve)
         if self.min_speed > 0 or self.min_turn_radius is not None:
             blocks.append(("brake", 1, False))
         blocks += [
@@ -348,7 +350,7 @@ class FollowerStep:
         a_apf = np.asarray(a_apf, float)
         if self.max_accel is not None:  # saturate, keeping the direction (see the module notes)
             na = float(np.sqrt(a_apf @ a_apf))
-            cap = self.rho * self.max_accel
+            cap = self.rho * self.max_accel * (1.0 - self.reserve)
             if na > cap:
                 a_apf = a_apf * (cap / na)
         q = np.array(
