@@ -9,7 +9,9 @@ Measured in one run, on one deterministic flight:
    :func:`trajopt.fly_formation` with osqp kept warm: total wall and CPU
    time of the rollout (target <= 3 s), the median and p99 of one follower
    step (QP update + solve + residual check, excluding each follower's
-   first, cold step; target median <= 0.3 ms);
+   first, cold step; target median <= 0.3 ms), over all steps and over the
+   steps that called osqp (when the APF command meets every row it is the
+   exact optimum and no solver is called);
 2. every QP of that flight (recorded, in order) replayed by each installed
    solver: ``osqp`` warm (a fresh :class:`~trajopt.formation.qp.StepQP`
    per follower, as the rollout uses it) and every ``qpsolvers`` solver,
@@ -145,6 +147,8 @@ def run(quick: bool = False) -> str:
             first = res
     assert res is not None
     st = np.concatenate([tr.solve_time_s[1:] for tr in first.followers])
+    called = np.concatenate([tr.iterations[1:] > 0 for tr in first.followers])
+    sq = st[called]
     m = first.metrics
     n_steps = int(first.times.size - 1)
     lines = [
@@ -154,8 +158,15 @@ def run(quick: bool = False) -> str:
         "|---|---|---|",
         f"| rollout wall time, median of {repeats} | {np.median(walls):.2f} s | <= 3 s |",
         f"| rollout CPU time, median of {repeats} | {np.median(cpus):.2f} s | |",
-        f"| one follower step (osqp warm), median | {1e3 * np.median(st):.3f} ms | <= 0.3 ms |",
-        f"| one follower step (osqp warm), p99 | {1e3 * np.percentile(st, 99):.3f} ms | |",
+        f"| one follower step, median (all steps) | {1e3 * np.median(st):.3f} ms | <= 0.3 ms |",
+        f"| one follower step, p99 (all steps) | {1e3 * np.percentile(st, 99):.3f} ms | |",
+        f"| steps that called osqp (the APF command infeasible) | {int(called.sum())} of {called.size} | |",
+        f"| one osqp step (warm), median | {1e3 * np.median(sq):.3f} ms | <= 0.3 ms |"
+        if sq.size
+        else "| one osqp step (warm), median | - | |",
+        f"| one osqp step (warm), p99 | {1e3 * np.percentile(sq, 99):.3f} ms | |"
+        if sq.size
+        else "| one osqp step (warm), p99 | - | |",
         f"| steps solved / slack / repaired / fallback | {m['steps'] - m['slack_steps'] - m['repaired_steps'] - m['fallback_steps']} / {m['slack_steps']} / {m['repaired_steps']} / {m['fallback_steps']} | |",
         f"| backup solves (clarabel) | {m['backup_solves']} | |",
         f"| min distance to threats before / after APF | {m['min_distance_before']:.1f} / {m['min_distance_after']:.1f} m | |",

@@ -54,7 +54,9 @@ The QP (variables ``z = (a, s)``)
 * ``s >= 0`` is one slack shared by the soft rows, with a heavy penalty: the
   QP is always feasible, and a step with ``s > slack_tol`` is *flagged*.
 
-The returned point is checked (residual of every row); an inaccurate or
+When the APF command itself meets every row it is the exact optimum (the
+objective vanishes there) and no solver is called.  Otherwise the returned
+point is checked (residual of every row); an inaccurate or
 failed solve is repaired -- the command scaled towards 0 until every hard row
 holds, the slack recomputed -- and flagged, never NaN, never a jump.
 """
@@ -62,12 +64,13 @@ holds, the slack recomputed -- and flagged, never NaN, never a jump.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from trajopt.formation.qp import QpOutcome, StepQP
+from trajopt.formation.qp import INF, QpOutcome, StepQP
 
 __all__ = ["FollowerStep", "StepResult", "ball_polytope"]
 
@@ -239,6 +242,8 @@ class FollowerStep:
         self._oct = np.c_[np.cos(ang), np.sin(ang)]
         self._P = np.array([2.0, 2.0, 2.0, 2.0 * self.slack_scale**2])
         self.w1 = float(slack_weight)
+        #: call the solver even when the APF command itself is feasible (benchmarks)
+        self.always_solve = False
         #: when a list, every solved QP ``(q, A, lo, hi)`` is appended (benchmarks replay them)
         self.record: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.qp = StepQP(self._P, mask, solver=solver, settings=solver_settings, backup=backup)
@@ -358,6 +363,17 @@ class FollowerStep:
         )
         if self.record is not None:
             self.record.append((q, A.copy(), lo.copy(), hi.copy()))
+        # The objective is >= 0 and is 0 at (a_APF, 0): when that point meets every row it is the
+        # QP's exact solution, and no solver is called (straight, unconstrained flight).
+        t0 = time.perf_counter()
+        z0 = np.array([a_apf[0], a_apf[1], a_apf[2], 0.0])
+        st0, res0 = self.qp._check(z0, A, np.maximum(lo, -INF), np.minimum(hi, INF))
+        if st0 == "solved" and not self.always_solve:
+            out = QpOutcome(
+                z0, "solved", "unconstrained optimum", res0, time.perf_counter() - t0, 0
+            )
+            a = self._repair(z0[:3], A, hi)
+            return StepResult(a, self._slack(a, A, lo), "solved", out)
         out = self.qp.solve(q, A, lo, hi)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
