@@ -2,20 +2,23 @@
 
 At every control step ``t_k = t_0 + k dt`` each follower (in index order)
 
-1. computes its ideal point one step ahead, ``Tar_i(t_{k+1})``
-   (:func:`~trajopt.formation.forces.ideal_points`), and the APF forces of
+1. computes its ideal point ``T = max(dt, lookahead)`` ahead, ``Tar_i(t_k +
+   T)`` (:func:`~trajopt.formation.forces.ideal_points`; moved into the
+   workspace box shrunk by the stopping distance), and the APF forces of
    paper 000 at its position: ``F = F_k + F_c + F_p``
    (:mod:`trajopt.formation.forces`; threats from
-   :meth:`CollisionChecker.obstacles_near`, moving ones at ``t_k``);
+   :meth:`CollisionChecker.obstacles_near`, moving ones at ``t_k``, the
+   band tested on the predicted distance when ``predictive``);
 2. turns ``F`` into a velocity command (:func:`apf_velocity`): direction
-   ``F / |F|``, speed ``|Tar_i(t_{k+1}) - x| / dt`` (what reaches the ideal
-   point in one step), at most ``max_speed``.  The paper's forces are gains
-   times unit vectors and it gives no dynamics; this is the classic
-   fixed-step APF ("move along the force") with the step the ideal point's.
-   With ``m = 1e10`` the repulsion decides the direction wherever it acts;
+   ``F / |F|``, speed ``|Tar_i(t_k + T) - x| / T`` (what reaches the ideal
+   point in ``T``), at most ``(1 - reserve)`` of the speed polytope.  The
+   paper's forces are gains times unit vectors and it gives no dynamics;
+   this is the classic fixed-step APF ("move along the force").  With ``m =
+   1e10`` the repulsion decides the direction wherever it acts;
 3. solves its step QP (:class:`~trajopt.formation.step.FollowerStep`): the
-   acceleration closest to ``(v_APF - v) / max(tau, dt)`` within its limits,
-   separations and clearances, a heavy slack keeping it feasible;
+   acceleration closest to the speed-and-heading command
+   :func:`apf_acceleration` within its limits, separations and clearances,
+   a heavy slack keeping it feasible;
 4. integrates exactly (constant acceleration over the step).
 
 The "before APF" baseline flies the ideal points themselves (the paper's
