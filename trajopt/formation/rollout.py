@@ -522,6 +522,14 @@ def fly_formation(
     v_cap = (
         None if veh.max_speed is None else veh.max_speed * steps[0].rho * (1.0 - options.reserve)
     )
+    from trajopt.world.kernels import obstacles_near_batch
+
+    data = checker.data
+    cap = len(scene.obstacles)
+    coef = (np.array([2.0 / 3.0, 1.0, 4.0 / 3.0]) * h)[:, None]
+    others_now = np.empty((nf, 3))
+    others_cp = np.empty((nf, 3, 3))
+    dec_accel = veh.max_accel or math.inf
     start = time.perf_counter()
     cps = np.zeros((nf, 3, 3))
     for k in range(K):
@@ -532,14 +540,15 @@ def fly_formation(
         for i in range(nf):
             p, v = P[i, k], Vf[i, k]
             # forces
-            idx, dist, grad = checker.obstacles_near(p, r_query, t)
+            # the checker's kernel directly (p is a C-contiguous float64 row: no conversion)
+            idx, dist, grad = obstacles_near_batch(data, p, t, r_query, cap, False)
             ka = min(k + ahead, K)
             goal = pull[i][ka]
             force = attraction(p, goal, apf) + coupling(p, L[k], desired[i], apf)
             if idx.size:
                 if options.predictive:
-                    rate = grad @ v - np.einsum("jd,jd->j", grad, obs_vel[idx])
-                    dec = veh.max_accel or math.inf
+                    rate = grad @ v - np.sum(grad * obs_vel[idx], axis=1)
+                    dec = dec_accel
                     if veh.min_turn_radius is not None:
                         dec = min(dec, float(v @ v) / veh.min_turn_radius)
                     force = force + repulsion(
@@ -550,8 +559,6 @@ def fly_formation(
             v_apf = apf_velocity(force, p, goal, (ka - k) * h, v_cap)
             a_apf = apf_acceleration(v, v_apf, max(options.tau, h))
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
-            others_now = np.empty((nf, 3))
-            others_cp = np.empty((nf, 3, 3))
             others_now[0] = L[k]
             others_cp[0] = lead_cp[k]
             r = 1
@@ -562,10 +569,7 @@ def fly_formation(
                 if j < i:
                     others_cp[r] = cps[j]
                 else:
-                    others_cp[r] = (
-                        P[j, k][None, :]
-                        + np.array([2 / 3, 1.0, 4 / 3])[:, None] * h * Vf[j, k][None, :]
-                    )
+                    others_cp[r] = P[j, k][None, :] + coef * Vf[j, k][None, :]
                 r += 1
             order = np.argsort(dist)[: options.max_obstacles]
             A, lo_, hi_ = steps[i].build(
@@ -588,13 +592,9 @@ def fly_formation(
             Af[i, k] = a
             P[i, k + 1] = p + v * h + 0.5 * a * h * h
             Vf[i, k + 1] = v + a * h
-            cps[i] = np.stack(
-                [
-                    p + (2 / 3) * v * h + a * h * h / 6.0,
-                    P[i, k + 1],
-                    P[i, k + 1] + Vf[i, k + 1] * h / 3.0,
-                ]
-            )
+            cps[i, 0] = p + (2 / 3) * v * h + a * h * h / 6.0
+            cps[i, 1] = P[i, k + 1]
+            cps[i, 2] = P[i, k + 1] + Vf[i, k + 1] * h / 3.0
     rollout_s = time.perf_counter() - start
     Af[:, K] = Af[:, K - 1]
     tracks: list[FollowerTrack] = []

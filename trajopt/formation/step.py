@@ -70,7 +70,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from trajopt.formation.qp import INF, QpOutcome, StepQP
+from trajopt.formation.qp import QpOutcome, StepQP
 
 __all__ = ["FollowerStep", "StepResult", "ball_polytope"]
 
@@ -366,14 +366,18 @@ class FollowerStep:
         # The objective is >= 0 and is 0 at (a_APF, 0): when that point meets every row it is the
         # QP's exact solution, and no solver is called (straight, unconstrained flight).
         t0 = time.perf_counter()
-        z0 = np.array([a_apf[0], a_apf[1], a_apf[2], 0.0])
-        st0, res0 = self.qp._check(z0, A, np.maximum(lo, -INF), np.minimum(hi, INF))
-        if st0 == "solved" and not self.always_solve:
-            out = QpOutcome(
-                z0, "solved", "unconstrained optimum", res0, time.perf_counter() - t0, 0
-            )
-            a = self._repair(z0[:3], A, hi)
-            return StepResult(a, self._slack(a, A, lo), "solved", out)
+        if not self.always_solve:
+            Az = A[:, :3] @ a_apf  # the slack at 0: its column does not contribute
+            worst = max(float(np.max(Az - hi)), float(np.max(lo - Az)))
+            if worst <= self.qp.tol:
+                z0 = np.array([a_apf[0], a_apf[1], a_apf[2], 0.0])
+                elapsed = time.perf_counter() - t0
+                out = QpOutcome(z0, "solved", "unconstrained optimum", max(worst, 0.0), elapsed, 0)
+                if worst <= 0.0:  # every row met exactly: no repair, no slack
+                    return StepResult(a_apf.copy(), 0.0, "solved", out)
+                a = self._repair(a_apf, A, hi)
+                slack = self._slack(a, A, lo)
+                return StepResult(a, slack, "slack" if slack > self.slack_tol else "solved", out)
         out = self.qp.solve(q, A, lo, hi)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
