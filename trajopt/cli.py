@@ -455,6 +455,12 @@ def formation_cmd(
         f"{m['min_distance_after']:.1f} m; formation RMS error {m['formation_rms_error']:.1f} m; "
         f"min separation {m['min_separation']:.1f} m"
     )
+    cap = m.get("follower_speed_cap")
+    if cap is not None and m["leader_max_speed"] > cap:
+        con.print(
+            f"warning: the leader flies at up to {m['leader_max_speed']:.1f} m/s, faster than "
+            f"the followers' speed polytope allows ({cap:.1f} m/s): they fall behind"
+        )
     con.print(f"leader certificate: {'ok' if lead_cert.ok else 'NOT ok'}")
     for i, tr in enumerate(fr.followers):
         c = tr.certificate

@@ -98,8 +98,9 @@ def body_rotation(velocity: np.ndarray, fallback_yaw: float = 0.0) -> np.ndarray
     velocity : numpy.ndarray, shape (n, 3)
         Leader velocities (m/s).
     fallback_yaw : float
-        Heading (rad) used where the horizontal speed is zero at the start;
-        later such samples keep the previous heading.
+        Heading (rad) used when the leader never moves horizontally.  Samples
+        at rest before the first motion take the first heading, later ones
+        keep the previous heading.
 
     Returns
     -------
@@ -109,7 +110,8 @@ def body_rotation(velocity: np.ndarray, fallback_yaw: float = 0.0) -> np.ndarray
     vxy = np.hypot(v[:, 0], v[:, 1])
     yaw = np.arctan2(v[:, 1], v[:, 0])
     still = vxy <= 1e-9 * max(float(np.abs(v).max(initial=0.0)), 1e-300)
-    last = fallback_yaw
+    moving = np.flatnonzero(~still)
+    last = float(yaw[moving[0]]) if moving.size else fallback_yaw  # a leader starting at rest
     for i in range(v.shape[0]):  # keep the last heading where the leader has none
         if still[i]:
             yaw[i] = last

@@ -96,7 +96,8 @@ class FormationOptions:
         polytope when a constraint asks for it.  Default 0.05.
     min_speed : float or None
         Lowest speed a follower may slow to (m/s); default half the
-        vehicle's cruise speed (0 without one).
+        vehicle's cruise speed (0 without one); at each step at most half
+        the leader's speed then (a leader starting or stopping at rest).
     tau : float
         Velocity time constant of the APF acceleration, s (``max(tau, dt)``).
     facets : int
@@ -524,6 +525,7 @@ def fly_formation(
     )
     from trajopt.world.kernels import obstacles_near_batch
 
+    lead_speed = np.sqrt(np.sum(V * V, axis=1))
     data = checker.data
     cap = len(scene.obstacles)
     coef = (np.array([2.0 / 3.0, 1.0, 4.0 / 3.0]) * h)[:, None]
@@ -572,6 +574,8 @@ def fly_formation(
                     others_cp[r] = P[j, k][None, :] + coef * Vf[j, k][None, :]
                 r += 1
             order = np.argsort(dist)[: options.max_obstacles]
+            # never faster than needed to follow a leader that slows down (or starts at rest)
+            steps[i].min_speed_now = min(steps[i].min_speed, 0.5 * lead_speed[k])
             A, lo_, hi_ = steps[i].build(
                 t,
                 p,
@@ -629,6 +633,9 @@ def fly_formation(
             [trajectory] + [tr.trajectory for tr in tracks], form.separation, spacing
         )
     metrics = _metrics(tracks, L, targets, P, form.separation, solve_t, steps)
+    # a leader faster than the followers can fly leaves them behind: say so
+    metrics["leader_max_speed"] = float(lead_speed.max())
+    metrics["follower_speed_cap"] = None if v_cap is None else float(v_cap)
     st = Status.OK
     flagged = any(np.any(tr.status != "solved") for tr in tracks)
     if flagged:

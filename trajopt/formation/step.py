@@ -198,6 +198,8 @@ class FollowerStep:
         if self.min_turn_radius is not None:
             blocks.append(("curv", _OCT, False))
         self.min_speed = float(min_speed)
+        #: the minimum speed of the current step (the rollout lowers it with the leader's speed)
+        self.min_speed_now = self.min_speed
         self.reserve = float(reserve)
         if self.min_speed > 0 or self.min_turn_radius is not None:
             blocks.append(("brake", 1, False))
@@ -287,7 +289,8 @@ class FollowerStep:
         if "brake" in self.slices:
             sl = self.slices["brake"]
             if sp > 1e-9:
-                brake = (sp - self.min_speed) / dt if self.min_speed > 0 else np.inf
+                vmin = self.min_speed_now
+                brake = (sp - vmin) / dt if vmin > 0 else np.inf
                 if self.min_turn_radius is not None:
                     brake = min(brake, BRAKE_FRACTION * sp / dt, float(self.max_accel))
                 brake = max(brake, 0.0)
