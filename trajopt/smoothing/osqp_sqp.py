@@ -1,0 +1,1198 @@
+"""``osqp``: safe corridors + sequential convex QP over a piecewise cubic Bezier curve.
+
+Problem
+-------
+The pruned polyline's segments, and its turning waypoints (a short segment
+along the outward bisector), get safe corridors
+(:mod:`trajopt.smoothing.corridors`, convex polytopes free of every obstacle
+inflated by ``r = radius + margin``).  Each segment corridor holds
+``pieces_per_corridor`` cubic Bezier pieces, each corner corridor
+``corner_pieces``; the unknowns are the ``3 n + 1`` control points
+``P_{i,k}`` (``k = 0..3``, joints shared), in coordinates scaled by the
+polyline length.  The QP of one SQP round is
+
+.. math:: \\min_P \\sum_i \\frac{w_L}{h_i} \\int_0^1 |c_i'|^2 du
+          + \\frac{w_A}{h_i^3} \\int_0^1 |c_i''|^2 du
+          + \\frac{w_J}{h_i^5} \\int_0^1 |c_i'''|^2 du
+
+(``h_i`` the width of piece ``i`` in ``s``, i.e. ``int |c'(s)|^2 ds`` -- a
+length proxy, ``>= length^2`` -- plus ``int |c''(s)|^2`` and ``int |c'''(s)|^2``,
+exact quadratic forms by the Bernstein Gram matrices) subject to
+
+- ``P_{0,0}`` = start, ``P_{n-1,3}`` = goal; C0, C1 (and C2 with
+  ``continuity=2``) at the joints, as linear equalities in ``s``;
+- corridor: ``A_k P_{i,j} <= c_k`` for the four control points of every piece
+  of corridor ``k`` -- by the convex-hull property the piece, for every s,
+  stays in the corridor, hence at clearance ``>= r`` from every obstacle, in
+  the workspace and in the altitude band;
+- pitch (3D, SQP rounds >= 1): ``|q_z| <= tan(gamma) (u_i . q_xy)`` for the three hodograph
+  control points ``q`` of piece ``i``, ``u_i`` the horizontal unit direction
+  of the previous iterate's piece.  Since ``u . q_xy <= |q_xy|`` the cone is
+  inside the pitch cone ``|q_z| <= tan(gamma) |q_xy|``, convex, so the whole
+  hodograph (convex combinations of the ``q``) keeps the pitch limit;
+- curvature (SQP rounds >= 1): ``u_i . q >= v_i`` (a speed floor along the
+  previous iterate's chord direction ``u_i``) and the second-derivative
+  control points ``w`` in an inner polytope of the ball of radius
+  ``rho_i = kappa_max v_i^2``.  Then ``|c'| >= u . c' >= v_i`` and
+  ``|c''| <= rho_i`` for every u (convex hull), so
+  ``kappa = |c' x c''| / |c'|^3 <= |c''| / |c'|^2 <= kappa_max``;
+- control-polygon turn (rounds >= 1, ``turn_cone=True``): the three legs of
+  every piece in a polyhedral cone of half-angle ``max_turn / 2`` around
+  ``u_i`` (a diamond inside the circular cone in 3D), so any two legs differ by
+  at most ``max_turn``; across a joint the legs are parallel (C1);
+- trust region (rounds >= 1): ``|P - P_prev|_inf <= trust_region * chord_i``.
+
+Every constraint is an *inner* approximation: any QP solution keeps every
+limit for every s.  Round 0 has only the corridors; when its sampled
+curvature and pitch pass and its curve certifies, it is returned, else pitch
+and curvature are linearised around it, and so on for at most
+``max_iterations`` rounds (a round that only rebuilt mover corridors does not
+linearise).  A QP is solved through qpsolvers (``solver``, osqp by default;
+``fallback_solver`` when it neither solves nor proves infeasibility) and its
+solution checked against the true (un-tightened) constraints: the solver's
+"solved" is never trusted.  The
+inequalities are tightened by ``tol`` (relative to the scale) for the solver,
+so that a solution within the solver's tolerance still meets the true ones.
+
+Moving obstacles
+----------------
+Each corridor sweeps the movers over a time window: the polyline's arrival
+times at cruise speed, widened by ``time_slack`` of the total flight time on
+each side.  After each solve the curve's own times (arc length at cruise
+speed, Gauss-Legendre quadrature) are compared with the windows; a piece that
+leaves its window triggers a rebuild of its corridor around the curve's times
+and another round.  A segment whose swept movers cut it is split (at most
+``max_split`` times in halves) to shorten its window.
+
+Statuses
+--------
+``ok`` when the curve certifies (:func:`trajopt.certify`); ``infeasible``
+when a QP is infeasible -- the message names the limit, found by dropping the
+curvature, turn and pitch constraints in turn (or the corridors / clearance
+when even the bare corridor QP is infeasible); ``solver_error`` for a solver
+failure or a "solved" whose residuals break the constraints; ``timeout`` when
+``max_iterations`` rounds end without a certified curve; ``invalid_input`` for
+moving obstacles without ``vehicle.cruise_speed`` (no time windows).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from trajopt.core.bspline_ops import hodograph
+from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
+from trajopt.core.status import Status
+from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
+from trajopt.smoothing.corridors import Corridor, build_corridor
+from trajopt.smoothing.result import BackendOutput
+
+if TYPE_CHECKING:  # pragma: no cover
+    from trajopt.core.curve import PiecewiseBezier
+    from trajopt.smoothing.problem import SmoothProblem
+
+__all__ = ["OsqpOptions", "QPData", "smooth_osqp"]
+
+#: Solver settings applied by default (high accuracy; qpsolvers passes them through).
+_SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "osqp": {
+        "eps_abs": 1e-4,
+        "eps_rel": 1e-4,
+        "polish": True,
+        "polish_refine_iter": 5,
+        "max_iter": 10000,
+        "verbose": False,
+    },
+    "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
+    "clarabel": {"verbose": False},
+    "highs": {},
+    "daqp": {},
+    "proxqp": {"eps_abs": 1e-10},
+    "piqp": {},
+}
+
+
+def _bad(field: str, rule: str, value: Any) -> InvalidParameterError:
+    return InvalidParameterError(f"osqp.{field}: {rule}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class OsqpOptions:
+    """Options of the ``osqp`` smoother (see the module doc for the QP).
+
+    Attributes
+    ----------
+    solver : str
+        qpsolvers backend name (``qpsolvers.available_solvers``); default ``"osqp"``.
+    fallback_solver : str or None
+        Tried when ``solver`` neither returns a verified solution nor proves the QP
+        infeasible (OSQP at its iteration limit, an "inaccurate" status, residuals
+        that break the QP); used only if installed; ``None``: never.  Rounds it
+        solved are counted in ``info["fallback_rounds"]``.
+    max_iterations : int
+        SQP rounds at most (>= 1; round 0 has no curvature linearisation).
+    continuity : int
+        1 (C1) or 2 (C2) at the joints.
+    pieces_per_corridor : int
+        Cubic pieces per corridor (>= 1).
+    corridor_pad : float
+        Local box of a corridor: the segment's bounding box grown by
+        ``corridor_pad * |b - a| + pad_turn_radii * min_turn_radius`` (>= 0).
+    pad_turn_radii : float
+        See ``corridor_pad`` (>= 0).
+    w_length, w_accel, w_jerk : float
+        Weights of ``int |c'|^2``, ``int |c''|^2`` and ``int |c'''|^2`` (scaled
+        coordinates; >= 0, ``w_length + w_accel + w_jerk > 0``).
+    trust_region : float
+        Trust-region half-width per piece as a fraction of its chord (> 0).
+    corner_corridors : bool
+        Add a corridor at every turning waypoint, grown around a short
+        segment along the outward bisector (room to swing wide of a corner).
+    corner_pieces : int
+        Cubic pieces in each corner corridor (>= 1).
+    refine_layouts : int
+        Retries with one more piece per corridor when a turn, pitch or
+        control-polygon limit cannot be met (>= 0).
+    homotopy : float
+        In [0, 1): a piece whose sampled curvature is ``k`` gets the bound
+        ``max(kappa_max, homotopy * k)`` in the next round (0: the limit at once).
+    speed_floor : float
+        ``v_i = speed_floor * min_k u_i . q_k(previous)`` (0 < value <= 1).
+    turn_cone : bool
+        Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
+    time_slack : float
+        Half-width added to each corridor's time window, as a fraction of the
+        polyline's flight time at cruise speed (>= 0).
+    max_split : int
+        Times a segment may be halved to separate it from swept movers (>= 0).
+    tol : float
+        Tightening of every inequality for the solver, relative to the scale
+        (the polyline length); also the equality residual allowed (> 0).
+    """
+
+    solver: str = "osqp"
+    fallback_solver: str | None = "clarabel"
+    max_iterations: int = 6
+    continuity: int = 2
+    pieces_per_corridor: int = 2
+    corridor_pad: float = 0.5
+    pad_turn_radii: float = 2.0
+    w_length: float = 1.0
+    w_accel: float = 1e-3
+    w_jerk: float = 0.0
+    trust_region: float = 0.5
+    speed_floor: float = 0.85
+    turn_cone: bool = False
+    homotopy: float = 0.0
+    corner_corridors: bool = True
+    corner_pieces: int = 1
+    refine_layouts: int = 1
+    time_slack: float = 0.03
+    max_split: int = 3
+    tol: float = 1e-7
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.solver, str) or not self.solver:
+            raise _bad("solver", "must be a non-empty string", self.solver)
+        if self.fallback_solver is not None and (
+            not isinstance(self.fallback_solver, str) or not self.fallback_solver
+        ):
+            raise _bad(
+                "fallback_solver", "must be a non-empty string or None", self.fallback_solver
+            )
+        for name, lo in (
+            ("max_iterations", 1),
+            ("pieces_per_corridor", 1),
+            ("max_split", 0),
+            ("corner_pieces", 1),
+            ("refine_layouts", 0),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise _bad(name, f"must be an integer >= {lo}", v)
+        if self.continuity not in (1, 2) or isinstance(self.continuity, bool):
+            raise _bad("continuity", "must be 1 or 2", self.continuity)
+        for name in (
+            "corridor_pad",
+            "pad_turn_radii",
+            "w_length",
+            "w_accel",
+            "w_jerk",
+            "time_slack",
+        ):
+            v = getattr(self, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v < 0
+            ):
+                raise _bad(name, "must be a finite number >= 0", v)
+        if self.w_length + self.w_accel + self.w_jerk <= 0:
+            raise _bad("w_length", "w_length + w_accel + w_jerk must be > 0", self.w_length)
+        for name in ("trust_region", "tol"):
+            v = getattr(self, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v <= 0
+            ):
+                raise _bad(name, "must be a finite number > 0", v)
+        v = self.speed_floor
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
+            raise _bad("speed_floor", "must be in (0, 1]", v)
+        v = self.homotopy
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < 1.0:
+            raise _bad("homotopy", "must be in [0, 1)", v)
+        if not isinstance(self.corner_corridors, bool):
+            raise _bad("corner_corridors", "must be a bool", self.corner_corridors)
+        if not isinstance(self.turn_cone, bool):
+            raise _bad("turn_cone", "must be a bool", self.turn_cone)
+
+
+# --------------------------------------------------------------------------- layout
+@dataclass
+class _Layout:
+    """Pieces, their corridors and breaks; scaling of the coordinates."""
+
+    corridors: list[Corridor]
+    owner: np.ndarray  # corridor of each piece (n,)
+    h: np.ndarray  # piece widths in s (n,)
+    init: np.ndarray  # initial control points (n, 4, d), scaled
+    origin: np.ndarray
+    scale: float
+    dim: int
+
+    @property
+    def n(self) -> int:
+        return int(self.owner.shape[0])
+
+
+def _var(i: int, k: int, d: int) -> int:
+    """First column of control point ``k`` of piece ``i``: joints are shared, ``3 i + k``."""
+    return (3 * i + k) * d
+
+
+def _nvar(lay: _Layout) -> int:
+    return (3 * lay.n + 1) * lay.dim
+
+
+@dataclass
+class QPData:
+    """One QP in qpsolvers' form (scaled coordinates): ``min 1/2 x'Px + q'x``, ``Gx <= h``, ``Ax = b``.
+
+    ``h`` is already tightened by ``tol``; ``h_true`` holds the sound bounds the
+    solution is checked against.  ``lb``/``ub`` are the trust region (or ``None``).
+    """
+
+    P: Any
+    q: np.ndarray
+    G: Any
+    h: np.ndarray
+    h_true: np.ndarray
+    A: Any
+    b: np.ndarray
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+    families: dict[str, slice]
+
+
+class _Rows:
+    """Sparse rows collected in chunks of arrays; ``matrix()`` stacks them (CSC)."""
+
+    def __init__(self, nvar: int) -> None:
+        self.r: list[np.ndarray] = []
+        self.c: list[np.ndarray] = []
+        self.v: list[np.ndarray] = []
+        self.rhs: list[np.ndarray] = []
+        self.count = 0
+        self.nvar = nvar
+
+    def add(self, cols: np.ndarray, vals: np.ndarray, rhs: float) -> None:
+        """One row ``vals . x[cols] (<=, =) rhs``."""
+        self.add_bulk(np.asarray(cols)[None, :], np.asarray(vals, float)[None, :], np.array([rhs]))
+
+    def add_bulk(self, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+        """Rows ``vals[j] . x[cols[j]] (<=, =) rhs[j]``; ``cols``, ``vals`` of shape (m, k)."""
+        m, k = cols.shape
+        self.r.append(np.repeat(self.count + np.arange(m), k))
+        self.c.append(cols.ravel())
+        self.v.append(vals.ravel())
+        self.rhs.append(np.asarray(rhs, float).ravel())
+        self.count += m
+
+    def add_block(
+        self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray
+    ) -> None:
+        """Rows given as dense coefficient arrays: ``rows`` local ids (m,), cols/vals (m, k)."""
+        del rows
+        self.add_bulk(cols, vals, rhs)
+
+    def __len__(self) -> int:
+        return self.count
+
+    def rhs_array(self) -> np.ndarray:
+        return np.concatenate(self.rhs) if self.rhs else np.zeros(0)
+
+    def matrix(self) -> Any:
+        from scipy.sparse import csc_matrix
+
+        if not self.r:
+            return csc_matrix((0, self.nvar))
+        v = np.concatenate(self.v)
+        keep = v != 0.0
+        r = np.concatenate(self.r)[keep]
+        c = np.concatenate(self.c)[keep]
+        return csc_matrix((v[keep], (r, c)), shape=(self.count, self.nvar))
+
+
+def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
+    from scipy.sparse import csc_matrix, kron
+    from scipy.sparse import eye as speye
+
+    d, n = lay.dim, lay.n
+    g2, g1 = bernstein_gram(2), bernstein_gram(1)
+    base = np.zeros((3 * n + 1, 3 * n + 1))
+    for i, hi in enumerate(lay.h):
+        m = (
+            opts.w_length / hi * D1.T @ g2 @ D1
+            + opts.w_accel / hi**3 * D2.T @ g1 @ D2
+            + opts.w_jerk / hi**5 * D3.T @ D3
+        )
+        base[3 * i : 3 * i + 4, 3 * i : 3 * i + 4] += m
+    P = kron(csc_matrix(2.0 * base), speye(d), format="csc")  # qpsolvers: 1/2 x'Px
+    return P, np.zeros(P.shape[0])
+
+
+def _equalities(
+    lay: _Layout, start: np.ndarray, goal: np.ndarray, continuity: int
+) -> tuple[Any, np.ndarray]:
+    d, n = lay.dim, lay.n
+    rows = _Rows(_nvar(lay))
+    for j in range(d):
+        rows.add(np.array([_var(0, 0, d) + j]), np.array([1.0]), start[j])
+        rows.add(np.array([_var(n - 1, 3, d) + j]), np.array([1.0]), goal[j])
+    for i in range(n - 1):
+        h0, h1 = lay.h[i], lay.h[i + 1]
+        for j in range(d):
+            p = [_var(i, k, d) + j for k in range(4)]
+            q = [_var(i + 1, k, d) + j for k in range(4)]
+            # (P3 - P2)/h0 = (Q1 - Q0)/h1, scaled by h1
+            rows.add(
+                np.array([p[3], p[2], q[1], q[0]]), np.array([h1 / h0, -h1 / h0, -1.0, 1.0]), 0.0
+            )
+            if continuity >= 2:
+                r2 = (h1 / h0) ** 2
+                rows.add(
+                    np.array([p[3], p[2], p[1], q[2], q[1], q[0]]),
+                    np.array([r2, -2 * r2, r2, -1.0, 2.0, -1.0]),
+                    0.0,
+                )
+    return rows.matrix(), rows.rhs_array()
+
+
+def _inequalities(
+    lay: _Layout,
+    prev: np.ndarray | None,
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    use: dict[str, bool],
+) -> tuple[Any, np.ndarray, np.ndarray, dict[str, slice]]:
+    """G, h (tightened), h_true and the row range of each family."""
+    d, n = lay.dim, lay.n
+    rows = _Rows(_nvar(lay))
+    norms: list[float] = []
+    fam: dict[str, slice] = {}
+    ref = lay.init if prev is None else prev
+
+    def mark(name: str, start: int) -> None:
+        fam[name] = slice(start, len(rows))
+
+    # corridors
+    s0 = len(rows)
+    for kc, cor in enumerate(lay.corridors):
+        idx = np.flatnonzero(lay.owner == kc)
+        A = cor.A
+        c = (cor.c - A @ lay.origin) / lay.scale
+        m = A.shape[0]
+        pts = np.arange(3 * int(idx[0]), 3 * int(idx[-1]) + 4)
+        cols = (pts[:, None, None] * d + np.arange(d)[None, None, :]).repeat(m, axis=1)
+        k = len(pts)
+        rows.add_bulk(cols.reshape(k * m, d), np.tile(A, (k, 1)), np.tile(c, k))
+        norms.extend(np.tile(np.linalg.norm(A, axis=1), k).tolist())
+    mark("corridor", s0)
+
+    pend_i: list[int] = []
+    pend_c: list[np.ndarray] = []
+    pend_v: list[np.ndarray] = []
+    pend_r: list[float] = []
+
+    def add_linear(i: int, coef_pts: np.ndarray, vec: np.ndarray, rhs: float) -> None:
+        """Row sum_k coef_pts[k] * (vec . P_{i,k}) <= rhs (queued; see ``flush``)."""
+        pend_i.append(i)
+        pend_c.append(coef_pts)
+        pend_v.append(vec)
+        pend_r.append(rhs)
+
+    def flush() -> None:
+        if not pend_i:
+            return
+        pi = np.array(pend_i)
+        coef = np.array(pend_c)  # (R, 4)
+        vec = np.array(pend_v)  # (R, d)
+        cols = (3 * pi[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
+        vals = (coef[:, :, None] * vec[:, None, :]).reshape(len(pi), -1)
+        rows.add_bulk(cols.reshape(len(pi), -1), vals, np.array(pend_r))
+        norms.extend(np.linalg.norm(vals, axis=1).tolist())
+        pend_i.clear()
+        pend_c.clear()
+        pend_v.clear()
+        pend_r.clear()
+
+    # pitch (3D)
+    tan_p = None
+    if use.get("pitch", False) and problem.max_pitch_rad is not None and d == 3:
+        tan_p = math.tan(problem.max_pitch_rad)
+    s0 = len(rows)
+    if tan_p is not None:
+        for i in range(n):
+            ch = ref[i, 3] - ref[i, 0]
+            uxy = ch[:2]
+            nu = np.linalg.norm(uxy)
+            if nu <= 1e-12 * max(np.linalg.norm(ch), 1e-300):
+                cor = lay.corridors[lay.owner[i]]
+                uxy = (cor.b - cor.a)[:2]
+                nu = np.linalg.norm(uxy)
+                if nu == 0.0:
+                    uxy, nu = np.array([1.0, 0.0]), 1.0
+            u = np.array([uxy[0] / nu, uxy[1] / nu, 0.0])
+            ti = tan_p
+            if opts.homotopy > 0.0 and prev is not None:
+                q = D1 @ prev[i]
+                along = q @ u
+                if np.all(along > 0.0):
+                    ti = max(tan_p, opts.homotopy * float(np.max(np.abs(q[:, 2]) / along)))
+            for k in range(3):
+                for sgn in (1.0, -1.0):
+                    vec = sgn * np.array([0.0, 0.0, 1.0]) - ti * u
+                    add_linear(i, D1[k], vec, 0.0)
+    flush()
+    mark("pitch", s0)
+
+    # curvature and turn cone around the previous iterate's chord direction
+    kmax = problem.max_curvature * lay.scale
+    s0 = len(rows)
+    if use.get("curvature", False) and math.isfinite(kmax) and prev is not None:
+        mdirs, beta = ball_directions(d)
+        kprev = _piece_curvature_sampled(prev)
+        for i in range(n):
+            # homotopy: a piece far above the limit is first asked for a fraction of its excess
+            ki = max(kmax, opts.homotopy * float(kprev[i]))
+            u = _chord_dir(prev[i])
+            q = D1 @ prev[i]
+            vmin = float(np.min(q @ u))
+            chord = float(np.linalg.norm(prev[i, 3] - prev[i, 0]))
+            v = (
+                opts.speed_floor * vmin
+                if vmin > 0.0
+                else 0.5 * opts.speed_floor * max(chord, 1e-12)
+            )
+            v = max(v, 0.25 * opts.speed_floor * chord)
+            rho = ki * v * v
+            for k in range(3):
+                add_linear(i, D1[k], -u, -v)
+            for k in range(2):
+                for m in mdirs:
+                    add_linear(i, D2[k], m, beta * rho)
+    flush()
+    mark("curvature", s0)
+
+    s0 = len(rows)
+    turn = problem.max_turn_rad
+    if (
+        use.get("turn", False)
+        and opts.turn_cone
+        and turn is not None
+        and prev is not None
+        and turn < math.pi
+    ):
+        t = math.tan(0.5 * turn)
+        for i in range(n):
+            u = _chord_dir(prev[i])
+            basis = _perp_basis(u)
+            legs = np.array([[-1.0, 1.0, 0, 0], [0, -1.0, 1.0, 0], [0, 0, -1.0, 1.0]])
+            for k in range(3):
+                if d == 2:
+                    e = basis[0]
+                    for sg in (1.0, -1.0):
+                        add_linear(i, legs[k], sg * e - t * u, 0.0)
+                else:
+                    for s1 in (1.0, -1.0):
+                        for s2 in (1.0, -1.0):
+                            add_linear(i, legs[k], s1 * basis[0] + s2 * basis[1] - t * u, 0.0)
+    flush()
+    mark("turn", s0)
+
+    G = rows.matrix()
+    h_true = rows.rhs_array()
+    h = h_true - opts.tol * np.array(norms)
+    return G, h, h_true, fam
+
+
+def _chord_dir(ctrl: np.ndarray) -> np.ndarray:
+    ch = ctrl[3] - ctrl[0]
+    nrm = np.linalg.norm(ch)
+    if nrm <= 0.0:
+        ch = np.sum(D1 @ ctrl, axis=0)
+        nrm = np.linalg.norm(ch)
+    return ch / nrm if nrm > 0 else np.eye(ctrl.shape[1])[0]
+
+
+def _perp_basis(u: np.ndarray) -> np.ndarray:
+    if u.shape[0] == 2:
+        return np.array([[-u[1], u[0]]])
+    a = np.eye(3)[int(np.argmin(np.abs(u)))]
+    e1 = np.cross(u, a)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    return np.array([e1, e2])
+
+
+def build_qp(
+    lay: _Layout,
+    prev: np.ndarray | None,
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    use: dict[str, bool],
+    trust: bool,
+) -> QPData:
+    """The QP of one SQP round (scaled coordinates)."""
+    P, q = _objective(lay, opts)
+    start = (problem.waypoints[0] - lay.origin) / lay.scale
+    goal = (problem.waypoints[-1] - lay.origin) / lay.scale
+    A, b = _equalities(lay, start, goal, opts.continuity)
+    G, h, h_true, fam = _inequalities(lay, prev, problem, opts, use)
+    lb = ub = None
+    if trust and prev is not None:
+        chords = np.maximum(
+            np.linalg.norm(prev[:, 3] - prev[:, 0], axis=1),
+            np.linalg.norm(lay.init[:, 3] - lay.init[:, 0], axis=1),
+        )
+        per_pt = np.concatenate([np.repeat(chords, 3), chords[-1:]])
+        per_pt[3:-1:3] = np.minimum(chords[:-1], chords[1:])  # joints: the smaller piece
+        delta = np.repeat(opts.trust_region * per_pt, lay.dim)
+        x0 = _shared(prev).ravel()
+        lb, ub = x0 - delta, x0 + delta
+    return QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
+
+
+# --------------------------------------------------------------------------- solve
+def _solve(
+    qp: QPData, solver: str, x0: np.ndarray | None, precise: bool = False
+) -> tuple[str, np.ndarray | None, str]:
+    """(status, x, raw) with status in {"ok", "infeasible", "unsolved", "solver_error"}."""
+    import qpsolvers
+
+    prob = qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+    settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
+    if precise and solver == "osqp":
+        settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000)
+    try:
+        sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
+    except Exception as exc:  # a solver crash is an outcome, not misuse
+        return "solver_error", None, f"{type(exc).__name__}: {exc}"
+    raw = _raw_status(sol)
+    if not sol.found or sol.x is None:
+        low = raw.lower()
+        if "inaccurate" not in low and ("infeas" in low or ("primal" in low and "inf" in low)):
+            return "infeasible", None, raw
+        return "unsolved", None, raw
+    x = np.asarray(sol.x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        return "solver_error", None, raw
+    return "ok", x, raw
+
+
+def _raw_status(sol: Any) -> str:
+    ext = getattr(sol, "extras", None) or {}
+    info = ext.get("info") if isinstance(ext, dict) else None
+    for attr in ("status", "status_val"):
+        if info is not None and hasattr(info, attr):
+            return str(getattr(info, attr))
+    if isinstance(ext, dict) and "status" in ext:
+        return str(ext["status"])
+    return "solved" if getattr(sol, "found", False) else "not found"
+
+
+def _snap(
+    lay: _Layout, x: np.ndarray, start: np.ndarray, goal: np.ndarray, continuity: int
+) -> np.ndarray:
+    """Control points (n, 4, d) with the endpoints and the C1 joints exact.
+
+    ``P_{i+1,1} = P_{i,3} + (h_{i+1} / h_i) (P_{i,3} - P_{i,2})`` from the solver's own
+    ``P_{i,2}, P_{i,3}`` (never from an already snapped point, so nothing propagates along the
+    chain); the C2 relations are left at the solver's residual (a curvature jump of that size
+    is harmless, whereas a tangent kink of 1e-9 rad is a corner to the certificate).
+    """
+    del continuity
+    g = x.reshape(3 * lay.n + 1, lay.dim)
+    p = np.stack([g[3 * i : 3 * i + 4] for i in range(lay.n)]).copy()
+    p[0, 0] = start
+    p[-1, 3] = goal
+    if lay.n > 1:
+        p[1:, 0] = p[:-1, 3]
+    for i in range(lay.n - 1):
+        r = lay.h[i + 1] / lay.h[i]
+        p[i + 1, 1] = p[i, 3] + r * (p[i, 3] - p[i, 2])
+    return p
+
+
+# --------------------------------------------------------------------------- helpers
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
+_GL_U = 0.5 * (_GL_X + 1.0)
+_GL_W = 0.5 * _GL_W
+
+
+def _piece_lengths(ctrl: np.ndarray) -> np.ndarray:
+    """Arc length of each cubic piece (n, 4, d) by 16-point Gauss-Legendre."""
+    from trajopt.core.curve import bernstein
+
+    b2 = bernstein(2, _GL_U)  # (16, 3)
+    q = hodograph(ctrl, 1)  # (n, 3, d)
+    vel = np.einsum("gk,nkd->ngd", b2, q)
+    return np.asarray(np.linalg.norm(vel, axis=2) @ _GL_W)
+
+
+def _max_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> float:
+    return float(np.max(_piece_curvature_sampled(ctrl, m)))
+
+
+def _piece_curvature_sampled(ctrl: np.ndarray, m: int = 24) -> np.ndarray:
+    """Largest sampled curvature of each piece (n,), scaled units."""
+    from trajopt.core.curve import bernstein
+
+    u = np.linspace(0.0, 1.0, m)
+    q = hodograph(ctrl, 1)
+    w = hodograph(ctrl, 2)
+    v = np.einsum("gk,nkd->ngd", bernstein(2, u), q)
+    a = np.einsum("gk,nkd->ngd", bernstein(1, u), w)
+    sp = np.linalg.norm(v, axis=2)
+    if ctrl.shape[2] == 2:
+        cr = np.abs(v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0])
+    else:
+        cr = np.linalg.norm(np.cross(v, a), axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(sp > 0, cr / sp**3, np.inf)
+    return np.asarray(np.max(k, axis=1))
+
+
+def _legs_turn(ctrl: np.ndarray) -> float:
+    """Largest angle (rad) between successive legs of the control polygon (joints included)."""
+    legs = np.concatenate([ctrl[0, 1:] - ctrl[0, :-1]] + [c[1:] - c[:-1] for c in ctrl[1:]])
+    n = np.linalg.norm(legs, axis=1)
+    legs = legs[n > 0]
+    if len(legs) < 2:
+        return 0.0
+    a, b = legs[:-1], legs[1:]
+    dot = np.einsum("ij,ij->i", a, b)
+    if legs.shape[1] == 2:
+        cr = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    else:
+        cr = np.linalg.norm(np.cross(a, b), axis=1)
+    return float(np.max(np.arctan2(cr, dot)))
+
+
+def _round0_fine(
+    ctrl: np.ndarray, kmax: float, pitch: float | None, turn: float | None = None
+) -> bool:
+    """Sampled curvature and pitch (and the control-polygon turn when asked) within the limits."""
+    if turn is not None and _legs_turn(ctrl) > turn:
+        return False
+    if math.isfinite(kmax) and _max_curvature_sampled(ctrl) > kmax:
+        return False
+    if pitch is not None and ctrl.shape[2] == 3:
+        q = hodograph(ctrl, 1)  # the hodograph hull bounds the pitch
+        tz = np.abs(q[..., 2]) - math.tan(pitch) * np.linalg.norm(q[..., :2], axis=2)
+        if np.any(tz > 0.0):
+            return False
+    return True
+
+
+def _shared(ctrl: np.ndarray) -> np.ndarray:
+    """The ``3 n + 1`` shared control points of pieces (n, 4, d)."""
+    return np.concatenate([ctrl[0], ctrl[1:, 1:].reshape(-1, ctrl.shape[2])])
+
+
+def _windows(
+    problem: SmoothProblem, opts: OsqpOptions, pts: np.ndarray
+) -> tuple[np.ndarray | None, float]:
+    """Cruise-speed arrival times at ``pts`` along the polyline, and the slack (s)."""
+    sc = problem.scene
+    if not any(ob.moving for ob in sc.obstacles):
+        return None, 0.0
+    v = sc.vehicle.cruise_speed
+    if v is None or not v > 0:
+        return None, 0.0
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    times = cum / float(v)
+    return times, opts.time_slack * float(times[-1])
+
+
+@dataclass
+class _Item:
+    """A corridor of the layout: its segment, time span, pieces and their length estimate (m)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    ta: float
+    tb: float
+    pieces: int
+    length: float
+    corner: bool
+    depth: int = 0
+
+
+def _pad(opts: OsqpOptions, problem: SmoothProblem, length: float) -> float:
+    rmin = problem.scene.vehicle.min_turn_radius or 0.0
+    return opts.corridor_pad * length + opts.pad_turn_radii * rmin + 2.0 * problem.clearance
+
+
+def _segments_with_corridors(
+    problem: SmoothProblem, opts: OsqpOptions
+) -> tuple[list[Corridor], list[_Item]]:
+    """Corridors of the polyline segments (halved where swept movers cut them) and corners.
+
+    A corner corridor sits at every interior waypoint ``w`` turning by ``theta > 2`` degrees:
+    the corridor of the short segment from ``w`` along the outward bisector, of length
+    ``min(r_min (1 / cos(theta / 2) - 1), 2 r_min)`` (halved until the segment is free, down
+    to the point ``w`` itself), so that a curve keeping the turn radius may swing wide of a
+    corner that an obstacle hugs.
+    """
+    sc = problem.scene
+    w = problem.waypoints
+    r = problem.clearance
+    rmin = float(sc.vehicle.min_turn_radius or 0.0)
+    times, slack = _windows(problem, opts, w)
+    tol_room = 1e-6 * r + 1e-12
+
+    def win(ta: float, tb: float) -> tuple[float, float] | None:
+        return None if times is None else (ta - slack, tb + slack)
+
+    todo: list[_Item] = []
+    for k in range(len(w) - 1):
+        ta = tb = 0.0
+        if times is not None:
+            ta, tb = float(times[k]), float(times[k + 1])
+        if k > 0 and opts.corner_corridors:
+            e1 = w[k] - w[k - 1]
+            e2 = w[k + 1] - w[k]
+            e1 = e1 / np.linalg.norm(e1)
+            e2 = e2 / np.linalg.norm(e2)
+            theta = math.atan2(float(np.linalg.norm(e1 - e2 * (e1 @ e2))), float(e1 @ e2))
+            if theta > math.radians(2.0):
+                out = e1 - e2
+                out = out / np.linalg.norm(out)
+                half = 0.5 * theta
+                delta = min(rmin * (1.0 / max(math.cos(half), 1e-9) - 1.0), 2.0 * rmin)
+                seg = min(
+                    float(np.linalg.norm(w[k] - w[k - 1])), float(np.linalg.norm(w[k + 1] - w[k]))
+                )
+                est = max(rmin * theta, 0.5 * seg / opts.pieces_per_corridor)
+                todo.append(_Item(w[k], w[k] + delta * out, ta, ta, opts.corner_pieces, est, True))
+        todo.append(_Item(w[k], w[k + 1], ta, tb, opts.pieces_per_corridor, 0.0, False))
+    cors: list[Corridor] = []
+    items: list[_Item] = []
+    while todo:
+        it = todo.pop(0)
+        L = float(np.linalg.norm(it.b - it.a))
+        cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+        if it.corner:
+            for _ in range(3):
+                if cor.room >= -tol_room:
+                    break
+                it.b = it.a + 0.5 * (it.b - it.a)
+                L = float(np.linalg.norm(it.b - it.a))
+                cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+            if cor.room < -tol_room:
+                it.b = it.a.copy()
+                cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, 0.0), win(it.ta, it.tb))
+        elif cor.room < -tol_room and cor.movers and it.depth < opts.max_split:
+            m = 0.5 * (it.a + it.b)
+            tm = 0.5 * (it.ta + it.tb)
+            todo[:0] = [
+                _Item(it.a, m, it.ta, tm, it.pieces, 0.0, False, it.depth + 1),
+                _Item(m, it.b, tm, it.tb, it.pieces, 0.0, False, it.depth + 1),
+            ]
+            continue
+        if not it.corner:
+            it.length = L
+        cors.append(cor)
+        items.append(it)
+    return cors, items
+
+
+def _layout(
+    problem: SmoothProblem, opts: OsqpOptions, cors: list[Corridor], items: list[_Item]
+) -> _Layout:
+    d = problem.dim
+    w = problem.waypoints
+    origin = w[0].copy()
+    scale = max(problem.length, 1e-300)
+    init, owner, lens = [], [], []
+    for k, (cor, it) in enumerate(zip(cors, items, strict=True)):
+        a = (cor.a - origin) / scale
+        b = (cor.b - origin) / scale if not it.corner else a
+        m = it.pieces
+        for j in range(m):
+            p0 = a + (b - a) * (j / m)
+            p1 = a + (b - a) * ((j + 1) / m)
+            init.append(np.stack([p0 + (p1 - p0) * (t / 3.0) for t in range(4)]))
+            owner.append(k)
+            lens.append(it.length / m)
+    lens_a = np.maximum(np.array(lens), 1e-9 * scale)
+    h = lens_a / lens_a.sum()
+    return _Layout(cors, np.array(owner), h, np.array(init), origin, scale, d)
+
+
+def _curve(lay: _Layout, ctrl_scaled: np.ndarray) -> PiecewiseBezier:
+    from trajopt.core.curve import PiecewiseBezier
+
+    pts = lay.origin + lay.scale * ctrl_scaled
+    breaks = np.concatenate([[0.0], np.cumsum(lay.h)])
+    breaks[-1] = 1.0
+    return PiecewiseBezier(pts, breaks=breaks)
+
+
+def _check_residuals(
+    qp: QPData, lay: _Layout, ctrl: np.ndarray, x_raw: np.ndarray, tol: float
+) -> str | None:
+    """None when the snapped solution meets the sound constraints, else a message."""
+    eq = qp.A @ x_raw - qp.b
+    if eq.size and float(np.max(np.abs(eq))) > tol:
+        return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
+    x = _shared(ctrl).ravel()
+    viol = qp.G @ x - qp.h_true
+    if viol.size and float(np.max(viol)) > 1e-12:
+        k = int(np.argmax(viol))
+        fam = next((f for f, s in qp.families.items() if s.start <= k < s.stop), "?")
+        return f"{fam} constraint residual {float(viol[k]):.3g} > 0 (row {k})"
+    return None
+
+
+def _times_ok(lay: _Layout, ctrl: np.ndarray, speed: float) -> list[int]:
+    """Corridors (with movers) whose window misses the curve's own times of their pieces."""
+    lens = _piece_lengths(ctrl) * lay.scale
+    cum = np.concatenate([[0.0], np.cumsum(lens)])
+    bad = []
+    for k, cor in enumerate(lay.corridors):
+        if cor.window is None:
+            continue
+        idx = np.flatnonzero(lay.owner == k)
+        t0, t1 = cum[idx[0]] / speed, cum[idx[-1] + 1] / speed
+        if t0 < cor.window[0] or t1 > cor.window[1]:
+            bad.append(k)
+    return bad
+
+
+def _rewindow(
+    problem: SmoothProblem, opts: OsqpOptions, lay: _Layout, ctrl: np.ndarray, bad: list[int]
+) -> None:
+    """Rebuild the corridors ``bad`` with windows around the curve's own times."""
+    sc = problem.scene
+    speed = float(sc.vehicle.cruise_speed)
+    lens = _piece_lengths(ctrl) * lay.scale
+    cum = np.concatenate([[0.0], np.cumsum(lens)])
+    total = cum[-1] / speed
+    slack = opts.time_slack * total
+    r = problem.clearance
+    for k in bad:
+        cor = lay.corridors[k]
+        idx = np.flatnonzero(lay.owner == k)
+        t0, t1 = cum[idx[0]] / speed, cum[idx[-1] + 1] / speed
+        pad = _pad(opts, problem, float(np.linalg.norm(cor.b - cor.a)))
+        lay.corridors[k] = build_corridor(sc, cor.a, cor.b, r, pad, (t0 - slack, t1 + slack))
+
+
+# --------------------------------------------------------------------------- entry point
+def _acc(wall: dict[str, float], cpu: dict[str, float], key: str, t: float, tc: float) -> None:
+    """Add the wall and CPU seconds since ``t`` / ``tc`` to phase ``key``."""
+    wall[key] = wall.get(key, 0.0) + time.perf_counter() - t
+    cpu[key] = cpu.get(key, 0.0) + time.process_time() - tc
+
+
+def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
+    """Smooth ``problem`` by safe corridors and sequential QP (module doc).
+
+    When a limit cannot be met with the layout of ``options``, the smoothing is
+    repeated up to ``refine_layouts`` times with one more piece per segment and
+    corner corridor (a finer layout has more freedom to turn and climb);
+    ``info["layout_refinements"]`` counts them and the timings add up.
+
+    Raises
+    ------
+    BackendUnavailableError
+        ``options.solver`` is not an installed qpsolvers backend (the message
+        lists the installed ones).
+    """
+    import qpsolvers
+
+    installed = list(qpsolvers.available_solvers)
+    if options.solver not in installed:
+        raise BackendUnavailableError(
+            f"osqp.solver: QP solver {options.solver!r} is not installed "
+            f"(installed qpsolvers backends: {', '.join(installed)})"
+        )
+    opts = options
+    out = _smooth_once(problem, opts)
+    total: dict[str, float] = dict(out.timings)
+    cpu_total: dict[str, float] = dict(out.info.get("cpu_s", {}))
+    iterations = out.iterations
+    for k in range(options.refine_layouts):
+        limit = out.info.get("infeasible_limit")
+        if out.status is not Status.INFEASIBLE or limit not in _REFINABLE:
+            break
+        opts = dataclasses.replace(
+            opts,
+            pieces_per_corridor=opts.pieces_per_corridor + 1,
+            corner_pieces=opts.corner_pieces + 1,
+        )
+        out = _smooth_once(problem, opts)
+        for key, v in out.timings.items():
+            total[key] = total.get(key, 0.0) + v
+        for key, v in out.info.get("cpu_s", {}).items():
+            cpu_total[key] = cpu_total.get(key, 0.0) + v
+        iterations += out.iterations
+        out.info["layout_refinements"] = k + 1
+    out.timings = total
+    out.info["cpu_s"] = cpu_total
+    out.iterations = iterations
+    return out
+
+
+#: Limits a finer layout may meet where a coarse one could not.
+_REFINABLE = ("min_turn_radius", "max_pitch_deg", "max_turn_deg")
+
+
+def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
+    """One smoothing with the layout of ``opts`` (see :func:`smooth_osqp`)."""
+    from trajopt.certificate import certify
+
+    timings = {"corridors": 0.0, "qp_build": 0.0, "solve": 0.0, "certificate": 0.0}
+    cpu = dict(timings)
+    cruise = problem.scene.vehicle.cruise_speed
+    if any(ob.moving for ob in problem.scene.obstacles) and not (cruise is not None and cruise > 0):
+        return BackendOutput(
+            None,
+            Status.INVALID_INPUT,
+            "",
+            0,
+            timings,
+            "moving obstacles need vehicle.cruise_speed: a curve is timed at cruise speed "
+            "(retime it and certify the trajectory instead)",
+        )
+    t, tc = time.perf_counter(), time.process_time()
+    cors, items = _segments_with_corridors(problem, opts)
+    lay = _layout(problem, opts, cors, items)
+    _acc(timings, cpu, "corridors", t, tc)
+    info: dict[str, Any] = {
+        "corridors": len(cors),
+        "pieces": lay.n,
+        "control_points": 3 * lay.n + 1,
+        "corridor_room_min": float(min(c.room for c in cors)),
+        # segments poking out of their own corridor (swept movers cutting them, after splits)
+        "corridors_cut": int(sum(c.room < -1e-6 * problem.clearance for c in cors)),
+        "solver": opts.solver,
+        "continuity": opts.continuity,
+        "cpu_s": cpu,
+    }
+    start = (problem.waypoints[0] - lay.origin) / lay.scale
+    goal = (problem.waypoints[-1] - lay.origin) / lay.scale
+    speed = problem.scene.vehicle.cruise_speed
+    lin_ref: np.ndarray | None = None
+    rounds: list[str] = []
+    info["rounds"] = rounds
+    x_prev: np.ndarray | None = None
+    raw = ""
+    last_cert = None
+    last_curve = None
+    it = 0
+    for it in range(opts.max_iterations):
+        # the limits are linearised once an iterate broke them (a rebuild of the mover
+        # corridors alone does not call for it)
+        linearise = lin_ref is not None
+        use = {"pitch": linearise, "curvature": linearise, "turn": linearise}
+        t, tc = time.perf_counter(), time.process_time()
+        qp = build_qp(lay, lin_ref, problem, opts, use, trust=linearise)
+        _acc(timings, cpu, "qp_build", t, tc)
+        t, tc = time.perf_counter(), time.process_time()
+        status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, x_prev, info)
+        rounds.append(f"{it}:{'lin' if linearise else 'corr'}:{raw}")
+        if status != "ok" and qp.lb is not None:
+            qp = build_qp(lay, lin_ref, problem, opts, use, trust=False)
+            status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, x_prev, info)
+        _acc(timings, cpu, "solve", t, tc)
+        if status in ("infeasible", "unsolved") and lin_ref is None and opts.continuity == 2:
+            # C2 joints may not fit the corridors where C1 ones do: fall back (reported in info)
+            opts = dataclasses.replace(opts, continuity=1)
+            info["continuity"] = 1
+            t, tc = time.perf_counter(), time.process_time()
+            qp = build_qp(lay, lin_ref, problem, opts, use, trust=False)
+            status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, None, info)
+            _acc(timings, cpu, "solve", t, tc)
+        if status == "solver_error":
+            return BackendOutput(None, Status.SOLVER_ERROR, raw, it + 1, timings, msg, info)
+        if status != "ok":
+            return _failure(problem, opts, lay, lin_ref, status, raw, it, timings, info)
+        assert ctrl is not None
+        x_prev = _shared(ctrl).ravel()
+        if lin_ref is not None:
+            lin_ref = ctrl  # a linearised round's iterate keeps the limits: the next centre
+        if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
+            bad = _times_ok(lay, ctrl, float(speed))
+            if bad:
+                t, tc = time.perf_counter(), time.process_time()
+                _rewindow(problem, opts, lay, ctrl, bad)
+                _acc(timings, cpu, "corridors", t, tc)
+                info["rewindowed"] = info.get("rewindowed", 0) + len(bad)
+                continue
+        kmax = problem.max_curvature * lay.scale
+        turn = problem.max_turn_rad if opts.turn_cone else None
+        if not _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn):
+            lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
+            continue
+        t, tc = time.perf_counter(), time.process_time()
+        curve = _curve(lay, ctrl)
+        cert = certify(curve, problem.scene)
+        _acc(timings, cpu, "certificate", t, tc)
+        last_cert, last_curve = cert, curve
+        if cert.ok:
+            xs = _shared(ctrl).ravel()
+            info["objective"] = float(0.5 * xs @ (qp.P @ xs))
+            return BackendOutput(curve, Status.OK, raw, it + 1, timings, "", info, cert)
+    if last_curve is not None:
+        return BackendOutput(
+            last_curve, Status.TIMEOUT, raw, it + 1, timings,
+            f"no certified curve after max_iterations={opts.max_iterations} SQP rounds",
+            info, last_cert,
+        )  # fmt: skip
+    return BackendOutput(
+        None, Status.TIMEOUT, raw, it + 1, timings,
+        f"no certified curve after max_iterations={opts.max_iterations} SQP rounds",
+        info,
+    )  # fmt: skip
+
+
+def _solve_verified(
+    qp: QPData,
+    lay: _Layout,
+    start: np.ndarray,
+    goal: np.ndarray,
+    opts: OsqpOptions,
+    x0: np.ndarray | None,
+    info: dict[str, Any],
+) -> tuple[str, np.ndarray | None, str, str]:
+    """Solve, snap and check the residuals; once more precisely (osqp), then the fallback solver.
+
+    Returns ``(status, control points (n, 4, d) or None, raw status, message)`` with status
+    ``ok`` (verified), ``infeasible`` (the solver proved it), ``unsolved`` or ``solver_error``
+    (a "solved" whose residuals break the QP, or a crash).
+    """
+    import qpsolvers
+
+    solvers = [opts.solver]
+    fb = opts.fallback_solver
+    if fb and fb != opts.solver and fb in qpsolvers.available_solvers:
+        solvers.append(fb)
+    status, raw, msg = "unsolved", "", ""
+    for k, name in enumerate(solvers):
+        status, x, raw = _solve(qp, name, x0)
+        if status == "ok" and x is not None:
+            ctrl = _snap(lay, x, start, goal, opts.continuity)
+            msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
+            if msg_r is not None and name == "osqp":  # unpolished: once more, precisely
+                st2, x2, raw2 = _solve(qp, name, x, precise=True)
+                if st2 == "ok" and x2 is not None:
+                    ctrl = _snap(lay, x2, start, goal, opts.continuity)
+                    msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol)
+                    raw = raw2
+            if msg_r is None:
+                if k:
+                    info["fallback_rounds"] = info.get("fallback_rounds", 0) + 1
+                return "ok", ctrl, raw, ""
+            status = "solver_error"
+            msg = f"QP solver {name!r} reported {raw!r} but the solution breaks the QP: {msg_r}"
+        elif status == "infeasible":
+            return status, None, raw, f"QP solver {name!r}: {raw}"
+        elif status == "solver_error":
+            msg = f"QP solver {name!r} failed: {raw}"
+    return status, None, raw, msg
+
+
+def _failure(
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    lay: _Layout,
+    prev: np.ndarray | None,
+    status: str,
+    raw: str,
+    it: int,
+    timings: dict[str, float],
+    info: dict[str, Any],
+) -> BackendOutput:
+    """Name the limit of an infeasible (or unsolved) QP by dropping constraint families in turn."""
+    if status == "solver_error":
+        return BackendOutput(
+            None,
+            Status.SOLVER_ERROR,
+            raw,
+            it + 1,
+            timings,
+            f"QP solver {opts.solver!r} failed: {raw}",
+            info,
+        )
+    linearise = prev is not None
+    full = {"pitch": linearise, "curvature": linearise, "turn": linearise}
+    names = {
+        "curvature": f"min_turn_radius {problem.scene.vehicle.min_turn_radius} m",
+        "turn": f"max_turn_deg {problem.scene.vehicle.max_turn_deg}",
+        "pitch": f"max_pitch_deg {problem.scene.vehicle.max_pitch_deg}",
+    }
+    t = time.perf_counter()
+    culprit = None
+    use = dict(full)
+    for fam in ("curvature", "turn", "pitch"):
+        if not use.get(fam):
+            continue
+        use[fam] = False
+        qp = build_qp(lay, prev, problem, opts, use, trust=False)
+        start = (problem.waypoints[0] - lay.origin) / lay.scale
+        goal = (problem.waypoints[-1] - lay.origin) / lay.scale
+        st, _, _, _ = _solve_verified(qp, lay, start, goal, opts, None, {})
+        if st == "ok":
+            culprit = fam
+            break
+    timings["solve"] += time.perf_counter() - t
+    if culprit is None:
+        msg = (
+            f"the safe-corridor QP is infeasible (clearance {problem.clearance:g} m: the corridors "
+            f"cannot hold a C{opts.continuity} curve from start to goal; smallest corridor room "
+            f"{info.get('corridor_room_min', float('nan')):.3g} m)"
+        )
+        info["infeasible_limit"] = "clearance"
+    else:
+        limit = {"curvature": "min_turn_radius", "turn": "max_turn_deg", "pitch": "max_pitch_deg"}[
+            culprit
+        ]
+        info["infeasible_limit"] = limit
+        msg = (
+            f"{names[culprit]} cannot be met in the safe corridors: the QP of SQP round {it} is "
+            f"infeasible with the {culprit} constraints and feasible without them"
+        )
+    st_out = Status.INFEASIBLE if status in ("infeasible", "unsolved") else Status.SOLVER_ERROR
+    return BackendOutput(None, st_out, raw, it + 1, timings, msg, info)
