@@ -16,6 +16,7 @@ from trajopt.core.errors import BackendUnavailableError
 SUITES: dict[str, str] = {
     "collision": "trajopt.bench.collision",
     "curves": "trajopt.bench.curves",
+    "formation": "trajopt.bench.formation",
     "startup": "trajopt.bench.startup",
     "vs-ompl": "trajopt.bench.vs_ompl",
 }
