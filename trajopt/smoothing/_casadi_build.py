@@ -1,0 +1,284 @@
+"""The symbolic NLP of the ``casadi`` smoother, built once per size and cached.
+
+Everything that depends on the data (knots, constraint-point locations,
+obstacles, limits, weights) is a *parameter* of one CasADi ``nlpsol``; only
+the sizes are structure.  :func:`get_model` returns the cached
+:class:`Model` of a :class:`ModelKey` and counts the builds
+(:data:`BUILD_COUNT`), so a second solve of the same size pays no build.
+
+Layout (normalised coordinates ``x~ = (x - origin) / scale``; ``P`` the
+``n x d`` control points, row-major in the decision vector):
+
+- grid constraint points, ``Ng = (n - 3) m + 1``: point ``i`` lies in span
+  ``j = min(i // m, n - 4)`` and its value and first two derivatives are
+  ``W_r[i] . P[j : j + 4]`` (``W_r`` parameters of shape ``(Ng, 4)``,
+  the four non-zero B-spline basis values of order ``r``): a sparse row;
+- ``E`` extra (refinement) points with dense rows ``(E, n)``;
+- per constraint point ``K`` obstacle slots
+  (:mod:`trajopt.smoothing.obstacle_bounds`, ``F`` planes each);
+- length quadrature: 4 Gauss points per span (``G1`` rows, weights ``wq``),
+  smoothness ``Q = \\int B''^T B'' ds`` (a parameter ``n x n``).
+
+Constraints ``g``, in order (each a block of :attr:`Model.blocks`):
+
+- ``clearance``: ``ell_beta(c(s_k)) >= clearance`` per slot (lbg from the data);
+- ``max_pitch_deg`` (3D): ``tan^2(p) |c'_xy|^2 - c'_z^2 >= 0``;
+- ``max_curvature``: ``1 - |c' x c''|^2 / (kappa^2 |c'|^6) >= 0`` (the squared
+  curvature relative to its limit: dimensionless, degree 0 in ``P``);
+- ``max_turn_deg``: ``a . b / (|a| |b|) - cos(theta) >= 0`` for successive
+  control-polygon legs ``a, b``.
+
+Objective: ``w_len \\int |c'| ds + w_legs (n - 1) sum |P_{i+1} - P_i|^2 +
+w_smooth \\int |c''|^2 ds``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from trajopt.smoothing.obstacle_bounds import slot_width
+
+__all__ = ["BUILD_COUNT", "Model", "ModelKey", "get_model"]
+
+#: Gauss points per span of the length quadrature.
+N_GAUSS = 4
+#: Scalars at the end of the parameter vector, in order.
+SCALARS = ("beta", "tan2", "invk2", "cos_turn", "w_len", "w_legs", "w_smooth")
+#: Builds made so far, per key (a test counts them).
+BUILD_COUNT: dict[tuple[Any, ...], int] = {}
+_CACHE: dict[tuple[Any, ...], Model] = {}
+_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class ModelKey:
+    """The sizes that make the structure of the NLP (the cache key)."""
+
+    dim: int
+    n: int  # control points
+    m: int  # grid points per span
+    extra: int  # refinement point slots
+    k: int  # obstacle slots per point
+    planes: int  # planes per slot
+    max_iter: int
+    tol: float
+    constr_tol: float
+    ipopt: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def n_grid(self) -> int:
+        """``Ng = (n - 3) m + 1``."""
+        return (self.n - 3) * self.m + 1
+
+    @property
+    def n_quad(self) -> int:
+        """Length quadrature points."""
+        return (self.n - 3) * N_GAUSS
+
+    @property
+    def slot(self) -> int:
+        """Numbers per slot row."""
+        return slot_width(self.dim, self.planes)
+
+    def as_tuple(self) -> tuple[Any, ...]:
+        """Hashable form."""
+        return (
+            self.dim, self.n, self.m, self.extra, self.k, self.planes,
+            self.max_iter, self.tol, self.constr_tol, self.ipopt,
+        )  # fmt: skip
+
+
+@dataclass
+class Model:
+    """A built NLP: the ``nlpsol``, the parameter layout and the constraint blocks.
+
+    Attributes
+    ----------
+    key : ModelKey
+    solver : casadi.Function
+        ``nlpsol('ipopt')`` with inputs ``x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0``.
+    params : dict of str -> (slice, shape)
+        Where each named parameter sits in ``p``.
+    n_params : int
+    blocks : dict of str -> slice
+        Rows of ``g`` per limit name (``clearance``, ``max_pitch_deg``,
+        ``max_curvature``, ``max_turn_deg``).
+    n_g : int
+    g_fun : casadi.Function
+        ``(x, p) -> g`` (to name the violated limit of a failed solve).
+    build_s : float
+        Seconds the build took.
+    """
+
+    key: ModelKey
+    solver: Any
+    params: dict[str, tuple[slice, tuple[int, ...]]]
+    n_params: int
+    blocks: dict[str, slice]
+    n_g: int
+    g_fun: Any
+    build_s: float
+
+
+def get_model(key: ModelKey) -> tuple[Model, bool]:
+    """The cached model of ``key`` (building it on first use); second value: built now."""
+    kt = key.as_tuple()
+    with _LOCK:
+        model = _CACHE.get(kt)
+        if model is not None:
+            return model, False
+        model = _build(key)
+        _CACHE[kt] = model
+        BUILD_COUNT[kt] = BUILD_COUNT.get(kt, 0) + 1
+        return model, True
+
+
+def _build(key: ModelKey) -> Model:
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    d, n, m, E, K, F = key.dim, key.n, key.m, key.extra, key.k, key.planes
+    ng, nq, S = key.n_grid, key.n_quad, key.slot
+    layout: dict[str, tuple[int, ...]] = {
+        "W0g": (ng, 4), "W1g": (ng, 4), "W2g": (ng, 4),
+        "W0e": (E, n), "W1e": (E, n), "W2e": (E, n),
+        "G1": (nq, 4), "wq": (nq,), "Q": (n, n),
+        "SLg": (ng * K, S), "SLe": (E * K, S),
+        "scalars": (len(SCALARS),),
+    }  # fmt: skip
+    params: dict[str, tuple[slice, tuple[int, ...]]] = {}
+    offset = 0
+    for name, shape in layout.items():
+        size = int(np.prod(shape))
+        params[name] = (slice(offset, offset + size), shape)
+        offset += size
+    p = ca.SX.sym("p", offset)
+
+    def mat(name: str) -> Any:
+        sl, shape = params[name]
+        v = p[sl]
+        if len(shape) == 1:
+            return v
+        # row-major numpy layout -> casadi (column-major reshape of the transpose)
+        return ca.reshape(v, shape[1], shape[0]).T
+
+    x = ca.SX.sym("x", n * d)
+    P = ca.reshape(x, d, n).T  # (n, d), row i = control point i
+    W0g, W1g, W2g = mat("W0g"), mat("W1g"), mat("W2g")
+    W0e, W1e, W2e = mat("W0e"), mat("W1e"), mat("W2e")
+    G1, wq, Q = mat("G1"), mat("wq"), mat("Q")
+    SLg, SLe = mat("SLg"), mat("SLe")
+    sc = mat("scalars")
+    beta, tan2, invk2, cos_turn, w_len, w_legs, w_smooth = (sc[i] for i in range(len(SCALARS)))
+
+    def span_rows(i: int) -> Any:
+        j = min(i // m, n - 4)
+        return P[j : j + 4, :]
+
+    def slot_value(xk: Any, row: Any) -> Any:
+        xk = ca.reshape(xk, d, 1)
+        row = ca.reshape(row, S, 1)
+        c, w, r, off = row[0:d], row[d : 2 * d], row[2 * d], row[2 * d + 1]
+        eps = 1e-9
+        ball = ca.sqrt(ca.sum1(w * (xk - c) ** 2) + eps**2) - eps - r
+        terms = [ball]
+        for f in range(F):
+            base = 2 * d + 2 + f * (d + 1)
+            terms.append(ca.dot(row[base : base + d], xk) - row[base + d])
+        tv = ca.vertcat(*terms)
+        mx = ca.mmax(tv)
+        return mx + ca.log(ca.sum1(ca.exp(beta * (tv - mx)))) / beta - off
+
+    pos, d1, d2 = [], [], []
+    for i in range(ng):
+        Pj = span_rows(i)
+        pos.append(W0g[i, :] @ Pj)
+        d1.append(W1g[i, :] @ Pj)
+        d2.append(W2g[i, :] @ Pj)
+    for e in range(E):
+        pos.append(W0e[e, :] @ P)
+        d1.append(W1e[e, :] @ P)
+        d2.append(W2e[e, :] @ P)
+    npts = ng + E
+
+    clr = []
+    for i in range(npts):
+        rows = SLg if i < ng else SLe
+        base = i * K if i < ng else (i - ng) * K
+        for k in range(K):
+            clr.append(slot_value(pos[i], rows[base + k, :]))
+    pitch = []
+    if d == 3:
+        for i in range(npts):
+            v = d1[i]
+            pitch.append(tan2 * (v[0] ** 2 + v[1] ** 2) - v[2] ** 2)
+    curv = []
+    for i in range(npts):
+        v, a = d1[i], d2[i]
+        if d == 3:
+            cr = ca.cross(ca.reshape(v, 3, 1), ca.reshape(a, 3, 1))
+            cr2 = ca.sumsqr(cr)
+        else:
+            cr2 = (v[0] * a[1] - v[1] * a[0]) ** 2
+        curv.append(1.0 - invk2 * cr2 / (ca.sumsqr(v) ** 3 + 1e-12))
+    turn = []
+    eps_leg = 1e-12
+    for i in range(n - 2):
+        a = P[i + 1, :] - P[i, :]
+        b = P[i + 2, :] - P[i + 1, :]
+        na = ca.sqrt(ca.sumsqr(a) + eps_leg)
+        nb = ca.sqrt(ca.sumsqr(b) + eps_leg)
+        turn.append(ca.dot(a, b) / (na * nb) - cos_turn)
+
+    # objective
+    length = 0
+    for q in range(nq):
+        j = q // N_GAUSS
+        v = G1[q, :] @ P[j : j + 4, :]
+        length = length + wq[q] * ca.sqrt(ca.sumsqr(v) + 1e-12)
+    legs = ca.sumsqr(P[1:, :] - P[:-1, :]) * (n - 1)
+    smooth = 0
+    for k in range(d):
+        col = P[:, k]
+        smooth = smooth + ca.dot(col, Q @ col)
+    f = w_len * length + w_legs * legs + w_smooth * smooth
+
+    blocks: dict[str, slice] = {}
+    groups = [("clearance", clr), ("max_pitch_deg", pitch), ("max_curvature", curv), ("max_turn_deg", turn)]
+    g_list: list[Any] = []
+    for name, items in groups:
+        if items:
+            blocks[name] = slice(len(g_list), len(g_list) + len(items))
+            g_list.extend(items)
+    g = ca.vertcat(*g_list)
+    nlp = {"x": x, "p": p, "f": f, "g": g}
+    opts = {
+        "print_time": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": int(key.max_iter),
+        "ipopt.tol": float(key.tol),
+        "ipopt.constr_viol_tol": float(key.constr_tol),
+        "ipopt.acceptable_tol": float(key.tol) * 100.0,
+        "ipopt.acceptable_constr_viol_tol": float(key.constr_tol),
+        "ipopt.mu_strategy": "adaptive",
+        "error_on_fail": False,
+    }
+    opts.update({f"ipopt.{k}": v for k, v in key.ipopt})
+    solver = ca.nlpsol("trajopt_casadi", "ipopt", nlp, opts)
+    g_fun = ca.Function("trajopt_casadi_g", [x, p], [g])
+    return Model(
+        key=key,
+        solver=solver,
+        params=params,
+        n_params=offset,
+        blocks=blocks,
+        n_g=len(g_list),
+        g_fun=g_fun,
+        build_s=time.perf_counter() - t0,
+    )
