@@ -90,11 +90,11 @@ class CasadiOptions:
         Constraint points per knot span ``m`` (default 4).
     extra_per_span : int
         Spare constraint-point slots per knot span for the refinement
-        (default 2): inactive until the refinement places a point there.
+        (default 3): inactive until the refinement places a point there.
     obstacles_per_point : int
         Obstacle slots per constraint point ``K`` (default 3), the nearest ones.
     refine_rounds : int
-        Re-solves after the first one when the certificate fails (default 3).
+        Re-solves after the first one when the certificate fails (default 4).
     max_iter : int
         IPOPT iteration cap per solve (default 200).
     tol, constr_tol : float
@@ -123,9 +123,9 @@ class CasadiOptions:
     min_control: int = 12
     max_control: int = 32
     points_per_span: int = 4
-    extra_per_span: int = 2
+    extra_per_span: int = 3
     obstacles_per_point: int = 3
-    refine_rounds: int = 3
+    refine_rounds: int = 4
     max_iter: int = 200
     tol: float = 1e-6
     constr_tol: float = 1e-8
@@ -463,13 +463,18 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
             cand.append((float(bad[i]), float(fine[i])))
     cand.sort(key=lambda c: -c[0])
     added = 0
-    for _, s in cand:
+    targets = []
+    for _, s0 in cand:
+        j0 = int(_span_of(st.knots, np.array([min(max(s0, 0.0), 1.0)]))[0])
+        h = (st.knots[j0 + 4] - st.knots[j0 + 3]) / st.options.points_per_span
+        targets.extend([s0, s0 - h / 3, s0 + h / 3])
+    for s in targets:
         if not 0.0 < s < 1.0:
             continue
         j = int(_span_of(st.knots, np.array([s]))[0])
         live = st.s_grid[st.active]
         width = st.knots[j + 4] - st.knots[j + 3]
-        if np.min(np.abs(live - s)) < width / (50 * key.m):
+        if np.min(np.abs(live - s)) < width / (20 * st.options.points_per_span):
             continue
         free = np.flatnonzero((st.span_grid == j) & ~st.active)
         if free.size == 0:
@@ -480,34 +485,13 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
     return added
 
 
-def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutput:
-    """Smooth ``problem`` with the CasADi/IPOPT NLP (see the module docstring).
-
-    Parameters
-    ----------
-    problem : SmoothProblem
-    options : CasadiOptions
-
-    Returns
-    -------
-    BackendOutput
-        ``ok`` only with a curve whose certificate (in ``certificate``,
-        computed by :func:`trajopt.certify` on exactly that curve) holds;
-        ``infeasible`` when IPOPT reports infeasibility, ``timeout`` when it
-        stops at ``max_iter`` with an uncertified iterate, ``solver_error``
-        otherwise (no curve for the last two without one to show; the message
-        names the limit the iterate breaks most).  ``backend_status`` is
-        IPOPT's raw return status of the last solve; ``timings`` has
-        ``build`` (0 when the build was cached), ``setup``, ``solve`` and
-        ``certify`` (s); ``iterations`` the IPOPT iterations of all solves;
-        ``info`` the sizes, rounds and per-round statuses.
-    """
-    from trajopt.certificate import certify
+def _prepare(
+    problem: SmoothProblem, opts: CasadiOptions
+) -> tuple[_Setup, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The model (cached), the fixed data, the initial control points (m) and iterate, ``lbx, ubx``."""
     from trajopt.smoothing._casadi_build import ModelKey, get_model
     from trajopt.smoothing.obstacle_bounds import shape_of
 
-    t_start = time.perf_counter()
-    opts = options
     w = problem.waypoints
     scene = problem.scene
     n = opts.control_count(len(w))
@@ -543,6 +527,37 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
     x = ((ctrl - st.origin) / scale).ravel()
     lbx, ubx = _bounds(st)
     x = np.clip(x, lbx, ubx)
+    return st, ctrl, x, lbx, ubx, build_s
+
+
+def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutput:
+    """Smooth ``problem`` with the CasADi/IPOPT NLP (see the module docstring).
+
+    Parameters
+    ----------
+    problem : SmoothProblem
+    options : CasadiOptions
+
+    Returns
+    -------
+    BackendOutput
+        ``ok`` only with a curve whose certificate (in ``certificate``,
+        computed by :func:`trajopt.certify` on exactly that curve) holds;
+        ``infeasible`` when IPOPT reports infeasibility, ``timeout`` when it
+        stops at ``max_iter`` with an uncertified iterate, ``solver_error``
+        otherwise (no curve for the last two without one to show; the message
+        names the limit the iterate breaks most).  ``backend_status`` is
+        IPOPT's raw return status of the last solve; ``timings`` has
+        ``build`` (0 when the build was cached), ``setup``, ``solve`` and
+        ``certify_rounds`` (s); ``iterations`` the IPOPT iterations of all solves;
+        ``info`` the sizes, rounds and per-round statuses.
+    """
+    from trajopt.certificate import certify
+
+    t_start = time.perf_counter()
+    opts = options
+    st, ctrl, x, lbx, ubx, build_s = _prepare(problem, opts)
+    scene = problem.scene
     timings = {"build": build_s, "setup": 0.0, "solve": 0.0, "certify_rounds": 0.0}
     rounds: list[dict[str, Any]] = []
     iterations = 0
@@ -554,9 +569,9 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
         t1 = time.perf_counter()
         pvec, lbg, ubg = _param_vector(st, ctrl)
         t2 = time.perf_counter()
-        sol = model.solver(x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        sol = st.model.solver(x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         t3 = time.perf_counter()
-        stats = model.solver.stats()
+        stats = st.model.solver.stats()
         status_raw = str(stats.get("return_status", ""))
         iters = int(stats.get("iter_count", 0))
         iterations += iters
