@@ -205,7 +205,7 @@ def test_symbolic_clearance_matches_bound_and_its_jacobian_finite_differences(di
             ell = lower_bound(shape, ctrl[[0, 1]])  # grid points: span 0 (u=0), then s = 1 (span 1)
             off = math.log(shape.n_terms) / beta
             assert clr[0] <= ell[0] + 1e-9
-            assert clr[0] >= ell[0] - off - 1e-9
+            assert clr[0] >= ell[0] - off - 1e-8  # (the 1e-9 smoothing of the norm)
             h = 1e-6
             num = np.zeros(x.size)
             for i in range(x.size):

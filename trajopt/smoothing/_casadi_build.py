@@ -267,6 +267,14 @@ def _build(key: ModelKey) -> Model:
         "ipopt.acceptable_tol": float(key.tol) * 100.0,
         "ipopt.acceptable_constr_viol_tol": float(key.constr_tol),
         "ipopt.mu_strategy": "adaptive",
+        # warm starts: the refinement rounds restart from the last iterate and its
+        # multipliers (zeros on the first solve), with a small barrier parameter so that
+        # the barrier does not push a nearly optimal iterate back into the interior
+        "ipopt.warm_start_init_point": "yes",
+        "ipopt.mu_init": 1e-3,
+        "ipopt.warm_start_bound_push": 1e-6,
+        "ipopt.warm_start_mult_bound_push": 1e-6,
+        "ipopt.warm_start_slack_bound_push": 1e-6,
         "error_on_fail": False,
     }
     opts.update({f"ipopt.{k}": v for k, v in key.ipopt})

@@ -90,11 +90,11 @@ class CasadiOptions:
         Constraint points per knot span ``m`` (default 4).
     extra_per_span : int
         Spare constraint-point slots per knot span for the refinement
-        (default 3): inactive until the refinement places a point there.
+        (default 2): inactive until the refinement places a point there.
     obstacles_per_point : int
         Obstacle slots per constraint point ``K`` (default 3), the nearest ones.
     refine_rounds : int
-        Re-solves after the first one when the certificate fails (default 4).
+        Re-solves after the first one when the certificate fails (default 3).
     max_iter : int
         IPOPT iteration cap per solve (default 200).
     tol, constr_tol : float
@@ -123,9 +123,9 @@ class CasadiOptions:
     min_control: int = 12
     max_control: int = 32
     points_per_span: int = 4
-    extra_per_span: int = 3
+    extra_per_span: int = 2
     obstacles_per_point: int = 3
-    refine_rounds: int = 4
+    refine_rounds: int = 3
     max_iter: int = 200
     tol: float = 1e-6
     constr_tol: float = 1e-8
@@ -262,6 +262,7 @@ class _Setup:
     shapes: list[Any]
     beta: float
     clr: float
+    last_near: np.ndarray | None = None
 
 
 def _grid(knots: np.ndarray, m: int, e: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -337,6 +338,7 @@ def _param_vector(st: _Setup, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     reach = st.clr * 2.0 + 0.05 * L
     near = select_near(st.shapes, pts, times, reach, K)
     near[~st.active] = -1
+    st.last_near = near
     rows = np.zeros((ng * K, key.slot))
     lbg = np.full(model.n_g, -np.inf)
     ubg = np.full(model.n_g, np.inf)
@@ -565,11 +567,27 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
     cert = None
     curve = None
     timings["setup"] += time.perf_counter() - t_start - build_s
+    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
+    lbg_prev: np.ndarray | None = None
     for rnd in range(opts.refine_rounds + 1):
         t1 = time.perf_counter()
+        prev_near, prev_lbg = st.last_near, lbg_prev
         pvec, lbg, ubg = _param_vector(st, ctrl)
+        if lam_g is not None and prev_near is not None:
+            # warm start: keep the multipliers of the rows that mean the same as before
+            same = np.isfinite(lbg) & (lbg == prev_lbg)
+            clr_rows = st.model.blocks["clearance"]
+            same[clr_rows] &= (st.last_near.ravel() == prev_near.ravel()) & (prev_near.ravel() >= 0)
+            lam_g = np.where(same, lam_g, 0.0)
+        else:
+            lam_g = np.zeros(st.model.n_g)
+            lam_x = np.zeros(x.size)
+        lbg_prev = lbg
         t2 = time.perf_counter()
-        sol = st.model.solver(x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        sol = st.model.solver(
+            x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g
+        )
         t3 = time.perf_counter()
         stats = st.model.solver.stats()
         status_raw = str(stats.get("return_status", ""))
@@ -578,6 +596,8 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
         timings["setup"] += t2 - t1
         timings["solve"] += t3 - t2
         x_new = np.asarray(sol["x"]).ravel()
+        lam_x = np.asarray(sol["lam_x"]).ravel()
+        lam_g = np.asarray(sol["lam_g"]).ravel()
         info_round: dict[str, Any] = {
             "status": status_raw, "iterations": iters, "active_points": int(st.active.sum()),
             "solve_s": t3 - t2,
