@@ -86,15 +86,17 @@ class CasadiOptions:
         ``clip(control_per_segment * (waypoints - 1) + 4, min_control, max_control)``.
     control_per_segment, min_control, max_control : int
         The rule's factors (defaults 4, 12, 32).
-    points_per_span : int
-        Constraint points per knot span ``m`` (default 4).
+    points_per_span : int or None
+        Regular constraint points per knot span ``m``; ``None`` = the rule
+        ``clip(ceil(L / ((n - 3) 2 (R + margin))), 4, 8)`` (about one point per
+        two clearances of arc, at least 4).
     extra_per_span : int
         Spare constraint-point slots per knot span for the refinement
-        (default 2): inactive until the refinement places a point there.
+        (default 3): inactive until the refinement places a point there.
     obstacles_per_point : int
         Obstacle slots per constraint point ``K`` (default 3), the nearest ones.
     refine_rounds : int
-        Re-solves after the first one when the certificate fails (default 3).
+        Re-solves after the first one when the certificate fails (default 5).
     max_iter : int
         IPOPT iteration cap per solve (default 200).
     tol, constr_tol : float
@@ -116,16 +118,19 @@ class CasadiOptions:
     ipopt_options : dict or tuple of (name, value) pairs
         Extra IPOPT options (``{"mu_strategy": "monotone"}``); part of the
         cache key.
+    jit : bool
+        Compile the NLP's functions to C with casadi's JIT (needs a C
+        compiler; a much longer build, cheaper evaluations).
     """
 
     n_control: int | None = None
     control_per_segment: int = 4
     min_control: int = 12
     max_control: int = 32
-    points_per_span: int = 4
-    extra_per_span: int = 2
+    points_per_span: int | None = None
+    extra_per_span: int = 3
     obstacles_per_point: int = 3
-    refine_rounds: int = 3
+    refine_rounds: int = 5
     max_iter: int = 200
     tol: float = 1e-6
     constr_tol: float = 1e-8
@@ -137,6 +142,7 @@ class CasadiOptions:
     smooth_loss: float = 0.01
     knot_spacing: tuple[float, ...] | None = None
     ipopt_options: Any = ()
+    jit: bool = False
 
     def __post_init__(self) -> None:
         def integer(name: str, lo: int) -> None:
@@ -146,9 +152,11 @@ class CasadiOptions:
 
         if self.n_control is not None:
             integer("n_control", 5)
+        if self.points_per_span is not None:
+            integer("points_per_span", 1)
         for name, lo in (
             ("control_per_segment", 1), ("min_control", 5), ("max_control", 5),
-            ("points_per_span", 1), ("extra_per_span", 0), ("obstacles_per_point", 1),
+            ("extra_per_span", 0), ("obstacles_per_point", 1),
             ("refine_rounds", 0), ("max_iter", 1),
         ):  # fmt: skip
             integer(name, lo)
@@ -262,6 +270,7 @@ class _Setup:
     shapes: list[Any]
     beta: float
     clr: float
+    m_regular: int = 4
     last_near: np.ndarray | None = None
 
 
@@ -465,24 +474,35 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
             cand.append((float(bad[i]), float(fine[i])))
     cand.sort(key=lambda c: -c[0])
     added = 0
-    targets = []
-    for _, s0 in cand:
+    # first the worst point of every candidate, then its neighbours at +-h/4 (h the regular
+    # spacing of its span) while spare slots remain
+    primary = [s0 for _, s0 in cand]
+    secondary = []
+    for s0 in primary:
         j0 = int(_span_of(st.knots, np.array([min(max(s0, 0.0), 1.0)]))[0])
-        h = (st.knots[j0 + 4] - st.knots[j0 + 3]) / st.options.points_per_span
-        targets.extend([s0, s0 - h / 3, s0 + h / 3])
-    for s in targets:
+        h = (st.knots[j0 + 4] - st.knots[j0 + 3]) / st.m_regular
+        secondary.extend([s0 - h / 4, s0 + h / 4])
+    placed: set[int] = set()
+    for s in primary + secondary:
         if not 0.0 < s < 1.0:
             continue
         j = int(_span_of(st.knots, np.array([s]))[0])
-        live = st.s_grid[st.active]
-        width = st.knots[j + 4] - st.knots[j + 3]
-        if np.min(np.abs(live - s)) < width / (20 * st.options.points_per_span):
-            continue
-        free = np.flatnonzero((st.span_grid == j) & ~st.active)
-        if free.size == 0:
-            continue
-        st.s_grid[free[0]] = s
-        st.active[free[0]] = True
+        h = (st.knots[j + 4] - st.knots[j + 3]) / st.m_regular
+        if np.min(np.abs(st.s_grid[st.active] - s)) < h / 8:
+            continue  # a constraint point is already there
+        # the span's spare slots (the last span also holds s = 1, after them)
+        spare = np.flatnonzero(st.span_grid == j)[st.m_regular : st.m_regular + st.options.extra_per_span]
+        free = [i for i in spare if not st.active[i]]
+        if free:
+            slot = free[0]
+        else:  # all spares of the span in use: move the nearest one not placed in this round
+            movable = [i for i in spare if i not in placed]
+            if not movable:
+                continue
+            slot = min(movable, key=lambda i: abs(st.s_grid[i] - s))
+        st.s_grid[slot] = s
+        st.active[slot] = True
+        placed.add(int(slot))
         added += 1
     return added
 
@@ -499,12 +519,16 @@ def _prepare(
     n = opts.control_count(len(w))
     knots = _knots(n, opts.knot_spacing)
     shapes = [shape_of(ob) for ob in scene.obstacles]
+    m_regular = opts.points_per_span
+    if m_regular is None:
+        arc = problem.length / (n - 3)
+        m_regular = int(np.clip(math.ceil(arc / (2.0 * max(problem.clearance, 1e-9))), 4, 8))
     max_planes = max((s.n_planes for s in shapes), default=0)
     planes = 0 if max_planes == 0 else int(2 ** math.ceil(math.log2(max(max_planes, 2))))
     key = ModelKey(
         dim=problem.dim,
         n=n,
-        m=opts.points_per_span + opts.extra_per_span,
+        m=m_regular + opts.extra_per_span,
         extra=0,
         k=opts.obstacles_per_point if shapes else 1,
         planes=planes,
@@ -512,6 +536,7 @@ def _prepare(
         tol=float(opts.tol),
         constr_tol=float(opts.constr_tol),
         ipopt=opts.ipopt_options,
+        jit=bool(opts.jit),
     )
     t0 = time.perf_counter()
     model, built = get_model(key)
@@ -520,10 +545,11 @@ def _prepare(
     clr = problem.clearance
     clr_n = max(clr, 1e-3 * scale) / scale
     beta = math.log(1 + max(planes, 1)) / (opts.smooth_loss * clr_n)
-    s_grid, span_grid, active = _grid(knots, opts.points_per_span, opts.extra_per_span)
+    s_grid, span_grid, active = _grid(knots, m_regular, opts.extra_per_span)
     st = _Setup(
         problem=problem, options=opts, model=model, knots=knots, origin=np.array(w[0], float),
         scale=scale, s_grid=s_grid, span_grid=span_grid, active=active, shapes=shapes, beta=beta, clr=clr,
+        m_regular=m_regular,
     )  # fmt: skip
     ctrl = _initial_controls(w, knots)
     x = ((ctrl - st.origin) / scale).ravel()
@@ -662,7 +688,7 @@ def _out(
     key = st.model.key
     info = {
         "n_control": key.n,
-        "points_per_span": key.m,
+        "points_per_span": st.m_regular,
         "constraint_points": key.n_grid,
         "extra_per_span": st.options.extra_per_span,
         "obstacles_per_point": key.k,
