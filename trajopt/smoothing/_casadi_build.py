@@ -69,7 +69,6 @@ class ModelKey:
     tol: float
     constr_tol: float
     ipopt: tuple[tuple[str, Any], ...] = ()
-    jit: bool = False
 
     @property
     def n_grid(self) -> int:
@@ -90,7 +89,7 @@ class ModelKey:
         """Hashable form."""
         return (
             self.dim, self.n, self.m, self.extra, self.k, self.planes,
-            self.max_iter, self.tol, self.constr_tol, self.ipopt, self.jit,
+            self.max_iter, self.tol, self.constr_tol, self.ipopt,
         )  # fmt: skip
 
 
@@ -279,8 +278,7 @@ def _build(key: ModelKey) -> Model:
         "error_on_fail": False,
     }
     opts.update({f"ipopt.{k}": v for k, v in key.ipopt})
-    if key.jit:  # compile the NLP functions to C (gcc via casadi's "shell" compiler)
-        opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
+
     solver = ca.nlpsol("trajopt_casadi", "ipopt", nlp, opts)
     g_fun = ca.Function("trajopt_casadi_g", [x, p], [g])
     return Model(

@@ -118,9 +118,6 @@ class CasadiOptions:
     ipopt_options : dict or tuple of (name, value) pairs
         Extra IPOPT options (``{"mu_strategy": "monotone"}``); part of the
         cache key.
-    jit : bool
-        Compile the NLP's functions to C with casadi's JIT (needs a C
-        compiler; a much longer build, cheaper evaluations).
     """
 
     n_control: int | None = None
@@ -142,7 +139,6 @@ class CasadiOptions:
     smooth_loss: float = 0.01
     knot_spacing: tuple[float, ...] | None = None
     ipopt_options: Any = ()
-    jit: bool = False
 
     def __post_init__(self) -> None:
         def integer(name: str, lo: int) -> None:
@@ -536,7 +532,6 @@ def _prepare(
         tol=float(opts.tol),
         constr_tol=float(opts.constr_tol),
         ipopt=opts.ipopt_options,
-        jit=bool(opts.jit),
     )
     t0 = time.perf_counter()
     model, built = get_model(key)
