@@ -86,7 +86,12 @@ def test_build_is_cached_for_the_same_size() -> None:
     out = smooth_casadi(problem, opts)
     # another path of the same size (the knots and the data differ, the structure does not)
     other = SmoothProblem.from_path(pruned("demo", 1), scene)
-    out2 = smooth_casadi(other, CasadiOptions(n_control=14, refine_rounds=0, max_iter=30, knot_spacing=tuple(np.linspace(1, 2, 11))))
+    out2 = smooth_casadi(
+        other,
+        CasadiOptions(
+            n_control=14, refine_rounds=0, max_iter=30, knot_spacing=tuple(np.linspace(1, 2, 11))
+        ),
+    )
     assert build.BUILD_COUNT == before
     assert out.timings["build"] == 0.0 and out2.timings["build"] == 0.0
     assert out.info["build_cached"] and out2.info["build_cached"]
@@ -133,7 +138,9 @@ def test_options_are_validated() -> None:
     with pytest.raises(InvalidParameterError, match=r"casadi\.ipopt_options"):
         CasadiOptions(ipopt_options={"mu_init": [1]})
     with pytest.raises(InvalidParameterError, match=r"casadi\.nope: unknown option"):
-        trajopt.smooth(np.array([[1.0, 1, 1], [9, 9, 9]]), load_builtin("demo"), method="casadi", nope=1)
+        trajopt.smooth(
+            np.array([[1.0, 1, 1], [9, 9, 9]]), load_builtin("demo"), method="casadi", nope=1
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -170,7 +177,9 @@ def _slot_function(dim: int, planes: int, beta: float):
     """The clearance expression of the build for one point and one slot, as a casadi Function."""
     import casadi as ca
 
-    key = build.ModelKey(dim=dim, n=5, m=1, extra=0, k=1, planes=planes, max_iter=1, tol=1e-6, constr_tol=1e-8)
+    key = build.ModelKey(
+        dim=dim, n=5, m=1, extra=0, k=1, planes=planes, max_iter=1, tol=1e-6, constr_tol=1e-8
+    )
     model, _ = build.get_model(key)
     x = ca.SX.sym("x", model.key.n * dim)
     p = ca.SX.sym("p", model.n_params)
@@ -193,7 +202,9 @@ def test_symbolic_clearance_matches_bound_and_its_jacobian_finite_differences(di
         p = np.zeros(model.n_params)
         p[sl["W0g"][0]] = np.tile([1.0, 0, 0, 0], model.key.n_grid)  # point = control point j
         p[sl["W1g"][0]] = np.tile([-3.0, 3.0, 0, 0], model.key.n_grid)
-        p[sl["SLg"][0]] = np.tile(slot_row(shape, 0.0, np.zeros(dim), 1.0, beta, planes), model.key.n_grid)
+        p[sl["SLg"][0]] = np.tile(
+            slot_row(shape, 0.0, np.zeros(dim), 1.0, beta, planes), model.key.n_grid
+        )
         scal = np.zeros(len(build.SCALARS))
         scal[build.SCALARS.index("beta")] = beta
         p[sl["scalars"][0]] = scal

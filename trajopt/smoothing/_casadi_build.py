@@ -249,7 +249,12 @@ def _build(key: ModelKey) -> Model:
     f = w_len * length + w_legs * legs + w_smooth * smooth
 
     blocks: dict[str, slice] = {}
-    groups = [("clearance", clr), ("max_pitch_deg", pitch), ("max_curvature", curv), ("max_turn_deg", turn)]
+    groups = [
+        ("clearance", clr),
+        ("max_pitch_deg", pitch),
+        ("max_curvature", curv),
+        ("max_turn_deg", turn),
+    ]
     g_list: list[Any] = []
     for name, items in groups:
         if items:

@@ -95,12 +95,16 @@ class CasadiOptions:
         (default 3): inactive until the refinement places a point there.
     obstacles_per_point : int
         Obstacle slots per constraint point ``K`` (default 3), the nearest ones.
+    planes_per_slot : int
+        Planes per obstacle slot (default 6: every face of a box); a polytope
+        with more faces keeps, per constraint point and round, the faces of
+        largest plane distance at the current iterate (still a lower bound).
     refine_rounds : int
         Re-solves after the first one when the certificate fails (default 5).
     max_iter : int
         IPOPT iteration cap per solve (default 200).
     tol, constr_tol : float
-        IPOPT ``tol`` and ``constr_viol_tol`` (normalised units: lengths
+        IPOPT ``tol`` and ``constr_viol_tol`` (defaults 1e-5, 1e-8) (normalised units: lengths
         divided by the polyline length).
     w_length, w_legs, w_smooth : float
         Objective weights (defaults 1, 0.1, 1e-4), in normalised units.
@@ -127,9 +131,10 @@ class CasadiOptions:
     points_per_span: int | None = None
     extra_per_span: int = 3
     obstacles_per_point: int = 3
+    planes_per_slot: int = 6
     refine_rounds: int = 5
     max_iter: int = 200
-    tol: float = 1e-6
+    tol: float = 1e-5
     constr_tol: float = 1e-8
     w_length: float = 1.0
     w_legs: float = 0.1
@@ -153,11 +158,13 @@ class CasadiOptions:
         for name, lo in (
             ("control_per_segment", 1), ("min_control", 5), ("max_control", 5),
             ("extra_per_span", 0), ("obstacles_per_point", 1),
-            ("refine_rounds", 0), ("max_iter", 1),
+            ("refine_rounds", 0), ("max_iter", 1), ("planes_per_slot", 2),
         ):  # fmt: skip
             integer(name, lo)
         if self.max_control < self.min_control:
-            raise _fail("max_control", f"must be >= min_control ({self.min_control})", self.max_control)
+            raise _fail(
+                "max_control", f"must be >= min_control ({self.min_control})", self.max_control
+            )
         for name in ("tol", "constr_tol"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -176,9 +183,15 @@ class CasadiOptions:
         if self.knot_spacing is not None:
             ks = np.asarray(self.knot_spacing, dtype=float)
             if ks.ndim != 1 or ks.size < 2 or not np.all(np.isfinite(ks)) or np.any(ks <= 0):
-                raise _fail("knot_spacing", "must be a list of >= 2 finite widths > 0", self.knot_spacing)
+                raise _fail(
+                    "knot_spacing", "must be a list of >= 2 finite widths > 0", self.knot_spacing
+                )
             if self.n_control is not None and ks.size != self.n_control - 3:
-                raise _fail("knot_spacing", f"must have n_control - 3 = {self.n_control - 3} widths", ks.size)
+                raise _fail(
+                    "knot_spacing",
+                    f"must have n_control - 3 = {self.n_control - 3} widths",
+                    ks.size,
+                )
             object.__setattr__(self, "knot_spacing", tuple(float(x) for x in ks))
 
         raw = self.ipopt_options
@@ -356,7 +369,8 @@ def _param_vector(st: _Setup, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray,
             if idx < 0:
                 rows[i * K + k] = empty
                 continue
-            rows[i * K + k] = slot_row(st.shapes[idx], float(times[i]), st.origin, L, st.beta, F)
+            shape = st.shapes[idx]
+            rows[i * K + k] = slot_row(shape, float(times[i]), st.origin, L, st.beta, F, pts[i])
             lbg[clr_rows.start + i * K + k] = need
     put("SLg", rows)
     pitch = problem.max_pitch_rad
@@ -432,14 +446,16 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
 
     Candidates: the certificate's worst point of every violated limit, and the
     worst sample of every run of violating samples of a dense scan (16 per
-    grid interval: reference clearance, curvature, pitch).  Each goes to a
-    free spare slot of its knot span (none free: skipped).  Returns the
-    number of points added.
+    grid interval, of the limits the certificate found broken: reference
+    clearance, curvature, pitch).  Each goes to a free spare slot of its knot
+    span; when the span has none, the spare point nearest to it (not placed
+    in this round) moves there.  Returns the number of points placed.
     """
     from trajopt.world.reference import min_signed_distance
 
     key, problem = st.model.key, st.problem
     cand: list[tuple[float, float]] = []  # (badness, s)
+    broken = {v.limit for v in cert.violation_details}
     for v in cert.violation_details:
         where = v.where or {}
         if where.get("param") is not None:
@@ -447,7 +463,7 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
     fine = np.linspace(0.0, 1.0, 16 * (key.n - 3) * key.m + 1)
     bad = np.zeros(fine.size)
     scene = problem.scene
-    if scene.obstacles:
+    if scene.obstacles and "clearance" in broken:
         pts = curve(fine)
         t = _times(curve, fine, scene.vehicle.cruise_speed)
         dist, _ = min_signed_distance(scene.obstacles, pts, t)
@@ -456,10 +472,10 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
     sp = np.linalg.norm(d1, axis=1)
     cr = np.cross(d1, d2)
     crn = np.abs(cr) if cr.ndim == 1 else np.linalg.norm(cr, axis=1)
-    if math.isfinite(problem.max_curvature):
+    if math.isfinite(problem.max_curvature) and "max_curvature" in broken:
         kappa = crn / np.maximum(sp, 1e-300) ** 3
         bad = np.maximum(bad, kappa / problem.max_curvature - 1.0)
-    if problem.max_pitch_rad is not None:
+    if problem.max_pitch_rad is not None and "max_pitch_deg" in broken:
         pitch = np.arctan2(np.abs(d1[:, 2]), np.linalg.norm(d1[:, :2], axis=1))
         bad = np.maximum(bad, pitch / problem.max_pitch_rad - 1.0)
     idx = np.flatnonzero(bad > 0.0)
@@ -487,7 +503,9 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
         if np.min(np.abs(st.s_grid[st.active] - s)) < h / 8:
             continue  # a constraint point is already there
         # the span's spare slots (the last span also holds s = 1, after them)
-        spare = np.flatnonzero(st.span_grid == j)[st.m_regular : st.m_regular + st.options.extra_per_span]
+        spare = np.flatnonzero(st.span_grid == j)[
+            st.m_regular : st.m_regular + st.options.extra_per_span
+        ]
         free = [i for i in spare if not st.active[i]]
         if free:
             slot = free[0]
@@ -521,6 +539,7 @@ def _prepare(
         m_regular = int(np.clip(math.ceil(arc / (2.0 * max(problem.clearance, 1e-9))), 4, 8))
     max_planes = max((s.n_planes for s in shapes), default=0)
     planes = 0 if max_planes == 0 else int(2 ** math.ceil(math.log2(max(max_planes, 2))))
+    planes = min(planes, opts.planes_per_slot)
     key = ModelKey(
         dim=problem.dim,
         n=n,
@@ -641,8 +660,10 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
         timings["certify_rounds"] += time.perf_counter() - t4
         info_round["certified"] = bool(cert.ok)
         if cert.ok:
-            msg = "" if status_raw in ("Solve_Succeeded", "Solved_To_Acceptable_Level") else (
-                f"IPOPT stopped with {status_raw}; its iterate is certified"
+            msg = (
+                ""
+                if status_raw in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+                else (f"IPOPT stopped with {status_raw}; its iterate is certified")
             )
             return _out(curve, Status.OK, status_raw, iterations, timings, st, rounds, cert, msg)
         if rnd == opts.refine_rounds:

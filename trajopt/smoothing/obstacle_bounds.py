@@ -125,7 +125,9 @@ def shape_of(ob: Obstacle) -> ConvexShape:
         c = np.array([ob.center[0], ob.center[1], 0.0])
         normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
         offsets = np.array([float(ob.z[1]), -float(ob.z[0])])
-        return ConvexShape(c, np.array([1.0, 1.0, 0.0]), float(ob.radius), True, normals, offsets, vel)
+        return ConvexShape(
+            c, np.array([1.0, 1.0, 0.0]), float(ob.radius), True, normals, offsets, vel
+        )
     if isinstance(ob, Box):  # also Rectangle
         rot = np.asarray(ob.rotation, float)
         half = np.asarray(ob.size, float) / 2.0
@@ -169,16 +171,21 @@ def slot_row(
     scale: float,
     beta: float,
     n_planes: int,
+    point: np.ndarray | None = None,
 ) -> np.ndarray:
     """One slot row in normalised coordinates ``(x - origin) / scale`` at time ``time``.
 
     ``off = log(J) / beta`` (``beta`` in the normalised unit), unused terms
-    ``-BIG``; ``shape=None`` gives an all-unused row (value ``-BIG``).
+    ``-BIG``; ``shape=None`` gives an all-unused row (value ``-BIG``).  A
+    shape with more planes than the slot keeps the ``n_planes`` planes of
+    largest ``n_f . x - b_f`` at ``point`` (m): the max over a subset of the
+    terms is still a lower bound of the signed distance (a looser one away
+    from ``point``).
 
     Raises
     ------
     ValueError
-        When the shape has more planes than the slot.
+        When the shape has more planes than the slot and no ``point`` is given.
     """
     d = origin.shape[0]
     row = np.zeros(slot_width(d, n_planes))
@@ -187,18 +194,22 @@ def slot_row(
     row[2 * d] = BIG  # unused ball: |0| - BIG
     if shape is None:
         return row
-    if shape.n_planes > n_planes:
-        raise ValueError(f"slot has {n_planes} planes, shape needs {shape.n_planes}")
     shift = shape.velocity * float(time)
+    normals, offsets = shape.normals, shape.offsets + shape.normals @ shift
+    if shape.n_planes > n_planes:
+        if point is None:
+            raise ValueError(f"slot has {n_planes} planes, shape needs {shape.n_planes}")
+        keep = np.argsort(-(normals @ np.asarray(point, float) - offsets), kind="stable")[:n_planes]
+        normals, offsets = normals[keep], offsets[keep]
     if shape.ball:
         row[:d] = (shape.center + shift - origin) / scale
         row[d : 2 * d] = shape.weights
         row[2 * d] = shape.radius / scale
-    row[2 * d + 1] = np.log(max(shape.n_terms, 1)) / beta
-    k = shape.n_planes
+    k = normals.shape[0]
+    row[2 * d + 1] = np.log(max(int(shape.ball) + k, 1)) / beta
     if k:
-        planes[:k, :d] = shape.normals
-        planes[:k, d] = (shape.offsets + shape.normals @ shift - shape.normals @ origin) / scale
+        planes[:k, :d] = normals
+        planes[:k, d] = (offsets - normals @ origin) / scale
     return row
 
 
