@@ -470,8 +470,10 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
         bad = np.maximum(bad, (problem.clearance - dist) / max(problem.clearance, 1e-12))
     d1, d2 = curve(fine, 1), curve(fine, 2)
     sp = np.linalg.norm(d1, axis=1)
-    cr = np.cross(d1, d2)
-    crn = np.abs(cr) if cr.ndim == 1 else np.linalg.norm(cr, axis=1)
+    if d1.shape[1] == 2:
+        crn = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    else:
+        crn = np.linalg.norm(np.cross(d1, d2), axis=1)
     if math.isfinite(problem.max_curvature) and "max_curvature" in broken:
         kappa = crn / np.maximum(sp, 1e-300) ** 3
         bad = np.maximum(bad, kappa / problem.max_curvature - 1.0)
