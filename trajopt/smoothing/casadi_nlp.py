@@ -216,7 +216,7 @@ class CasadiOptions:
 
 
 # ---------------------------------------------------------------------------------------------
-# B-spline linear operators (private until trajopt.core.bspline_ops lands)
+# knots, basis rows, initial guess
 # ---------------------------------------------------------------------------------------------
 def _knots(n: int, spacing: tuple[float, ...] | None) -> np.ndarray:
     """Clamped cubic knots over [0, 1] for ``n`` control points (uniform or given span widths)."""
@@ -230,12 +230,14 @@ def _knots(n: int, spacing: tuple[float, ...] | None) -> np.ndarray:
 
 
 def _basis(knots: np.ndarray, s: np.ndarray, order: int) -> np.ndarray:
-    """Dense basis matrix ``B[k, i] = d^r N_i / ds^r (s_k)``, shape (len(s), n)."""
-    from scipy.interpolate import BSpline
+    """Dense basis matrix ``B[k, i] = d^r N_i / ds^r (s_k)``, shape (len(s), n).
 
-    n = knots.size - 4
-    spl = BSpline(knots, np.eye(n), 3, extrapolate=True)
-    return np.asarray(spl(np.clip(s, 0.0, 1.0), nu=order))
+    :func:`trajopt.core.bspline_ops.basis_matrix`; the knots span [0, 1], so
+    the knot parameter is ``s``.
+    """
+    from trajopt.core.bspline_ops import basis_matrix
+
+    return np.asarray(basis_matrix(knots, 3, np.clip(s, 0.0, 1.0), order))
 
 
 def _span_of(knots: np.ndarray, s: np.ndarray) -> np.ndarray:
