@@ -13,7 +13,10 @@ Layout (normalised coordinates ``x~ = (x - origin) / scale``; ``P`` the
   ``j = min(i // m, n - 4)`` and its value and first two derivatives are
   ``W_r[i] . P[j : j + 4]`` (``W_r`` parameters of shape ``(Ng, 4)``,
   the four non-zero B-spline basis values of order ``r``): a sparse row;
-- ``E`` extra (refinement) points with dense rows ``(E, n)``;
+- ``E`` extra points with dense rows ``(E, n)`` (supported, unused by the
+  smoother: ``E = 0``; dense rows make the Hessian dense, so the refinement
+  uses spare points inside the spans instead, the last ``e`` of the ``m``
+  points of each span, whose rows are parameters like the others);
 - per constraint point ``K`` obstacle slots
   (:mod:`trajopt.smoothing.obstacle_bounds`, ``F`` planes each);
 - length quadrature: 4 Gauss points per span (``G1`` rows, weights ``wq``),
