@@ -99,8 +99,9 @@ __all__ = [
 OPTIMISERS = ("osqp", "casadi")
 #: The papers' heuristics (000 §2.3 Bezier blends, 001 §2.3 B-spline with gradient descent).
 HEURISTICS = ("bezier", "bspline")
-#: Every smoother name the pipeline accepts (``none``: the pruned polyline).
-SMOOTHERS = ("none", *HEURISTICS, *OPTIMISERS)
+#: Every smoother name the pipeline accepts (``none``: the pruned polyline), in the registry's
+#: order (that of ``trajopt compare``'s table).
+SMOOTHERS = ("none", "bezier", "bspline", "casadi", "osqp")
 #: ``trajopt plan``'s default.
 DEFAULT_SMOOTHER = "osqp"
 
