@@ -211,7 +211,9 @@ def test_plan_names_the_violated_limit_and_a_solver_error_exits_1(
     tmp_path: Path, crossing: list[list[float]], capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "r.json"
-    rc, text = _main(capsys, "plan", "demo", "--out", str(out))
+    # without a smoother: the optimisers (casadi here, after osqp refuses the colliding polyline)
+    # would repair the faulty path into a certified curve
+    rc, text = _main(capsys, "plan", "demo", "--smoother", "none", "--out", str(out))
     assert rc == 1, text
     assert "violated clearance: min_clearance -" in text and "(obstacle 1 'tower')" in text
     certified = next(ln for ln in text.splitlines() if ln.startswith("certified:"))
@@ -226,7 +228,7 @@ def test_plan_names_the_violated_limit_and_a_solver_error_exits_1(
 def test_demo_names_the_violated_limit_and_never_claims_collision_free(
     tmp_path: Path, crossing: list[list[float]], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rc, text = _main(capsys, "demo", "--out-dir", str(tmp_path / "demo"))
+    rc, text = _main(capsys, "demo", "--smoother", "none", "--out-dir", str(tmp_path / "demo"))
     assert "collision-free" not in text
     assert "violated clearance:" in text and "NOT certified safe: clearance violated" in text
     assert rc == 1, text

@@ -323,11 +323,21 @@ def _writable_target(path: str | FsPath, option: str) -> FsPath:
 def demo_cmd(
     out_dir: Annotated[str, typer.Option("--out-dir", help="Where outputs go.")] = "trajopt-out",
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    smoother: Annotated[
+        str | None,
+        typer.Option(help="Smoother (default: osqp, else the first installed optimiser)."),
+    ] = None,
 ) -> None:
     """Run the whole pipeline on the built-in `demo` scene and write the outputs."""
     import json
 
-    from trajopt.pipeline import DEFAULT_SMOOTHER, OPTIMISERS, available_smoothers, run
+    from trajopt.pipeline import (
+        DEFAULT_SMOOTHER,
+        OPTIMISERS,
+        available_smoothers,
+        check_smoother,
+        run,
+    )
     from trajopt.results import atomic_write_text, write_result
     from trajopt.scenes import load_builtin
 
@@ -339,11 +349,12 @@ def demo_cmd(
         raise TrajoptError(f"--out-dir: cannot create {out_dir!r}: {exc.strerror or exc}") from None
     con = _console()
     have = available_smoothers()
-    smoother = next(
+    smoother = smoother or next(
         (m for m in (DEFAULT_SMOOTHER, *OPTIMISERS, "bspline", "bezier") if m in have), "none"
     )
     con.print(f"scene [bold]{sc.name}[/bold]: {len(sc.obstacles)} obstacles, {sc.dim}D")
-    if smoother != DEFAULT_SMOOTHER:
+    check_smoother(smoother)
+    if smoother != DEFAULT_SMOOTHER and DEFAULT_SMOOTHER not in have:
         con.print(f"smoother {DEFAULT_SMOOTHER} is not installed: using {smoother}")
     res = run(  # ended by the iteration limit: the same run on any machine
         sc,
