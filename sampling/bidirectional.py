@@ -125,7 +125,8 @@ _N_CNT = 14
 # float64 parameters (``prm``)
 P_STEP, P_SPEED, P_THAT, P_ALPHA, P_D0, P_KS, P_KD, P_RHO, P_LAM, P_CAP, P_GAMMA = range(11)
 P_LENGTH = 11  # output: length of the path written when FOUND (m)
-_N_PRM = 12
+P_TAN_PITCH = 12  # tan(max_pitch_deg) of the pitch-limited extension (inf: off)
+_N_PRM = 13
 
 # int64 parameters (``iprm``)
 I_MODE, I_CONNECT, I_ATTRACT_NEWEST, I_MAX_CHAIN, I_FROM_NEWEST, I_COMBINE, I_FALLBACK = range(7)
@@ -165,6 +166,17 @@ def node_time(is_goal: bool, cost: float, speed: float, t_hat: float) -> float:
 
 
 @_inline
+def pitch_ok(a: np.ndarray, b: np.ndarray, tan_max: float) -> bool:
+    """Edge ``a -> b`` within the pitch limit of paper 001 §1.1: ``|dz| <= tan_max |dxy|``.
+
+    Always true in 2D and with ``tan_max = inf`` (no limit).
+    """
+    if a.shape[0] < 3 or not math.isfinite(tan_max):
+        return True
+    return abs(b[2] - a[2]) <= tan_max * math.hypot(b[0] - a[0], b[1] - a[1])
+
+
+@_inline
 def extend_edge(
     data: Any,
     tr: TreeArrays,
@@ -174,12 +186,16 @@ def extend_edge(
     speed: float,
     t_hat: float,
     cnt: np.ndarray,
+    tan_max: float,
 ) -> int:
     """Add ``x`` under node ``i`` if the state and the edge are free; return its index or -1.
 
     The state is checked at its time stamp (:func:`node_time`), the edge
-    ``pos[i] -> x`` with the times of both ends.
+    ``pos[i] -> x`` with the times of both ends; an edge steeper than
+    ``atan(tan_max)`` is rejected first (:func:`pitch_ok`).
     """
+    if not pitch_ok(tr.pos[i], x, tan_max):
+        return -1
     c = tr.cost[i] + dist(tr.pos[i], x)
     t = node_time(is_goal, c, speed, t_hat)
     # the point test first: it costs a fifth of the edge test and rejects most
@@ -203,8 +219,11 @@ def join_trees(
     speed: float,
     max_chain: int,
     cnt: np.ndarray,
+    tan_max: float,
 ) -> int:
     """Try to connect ``s`` (in ``T_s``) to ``g`` (in ``T_g``), validated at the true times.
+
+    A joining segment steeper than ``atan(tan_max)`` counts as blocked.
 
     Returns
     -------
@@ -222,6 +241,8 @@ def join_trees(
     t0 = ts.time[s]
     t1 = t0 + lj / speed if finite else 0.0
     if lj > 0.0:
+        if not pitch_ok(ps, pg, tan_max):
+            return -1
         cnt[C_CHECKS] += 1
         if not segment_free_nb(data, ps, pg, t0, t1):
             return -1
@@ -271,11 +292,12 @@ def random_extend(
     t_hat: float,
     cnt: np.ndarray,
     x: np.ndarray,
+    tan_max: float,
 ) -> int:
     """RRT's EXTEND: ``x = steer(pos[i], q)`` added under ``i`` if free; index or -1."""
     if steer(tr.pos[i], q, step, x) <= 0.0:
         return -1
-    return extend_edge(data, tr, is_goal, i, x, speed, t_hat, cnt)
+    return extend_edge(data, tr, is_goal, i, x, speed, t_hat, cnt, tan_max)
 
 
 #: :func:`apf_extend`'s answer "take the random step instead".
@@ -360,7 +382,7 @@ def apf_extend(
     for j in range(d):
         x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
     lx = dist(pc, x)
-    if lx > 0.0:
+    if lx > 0.0 and pitch_ok(pc, x, prm[P_TAN_PITCH]):  # too steep: like a blocked step
         c = ta.cost[ic] + lx
         tx = node_time(a_goal, c, speed, t_hat)
         cnt[C_CHECKS] += 1
@@ -452,6 +474,7 @@ def bidir_chunk(
     step = prm[P_STEP]
     speed = prm[P_SPEED]
     t_hat = prm[P_THAT]
+    tan_pitch = prm[P_TAN_PITCH]
     connect = iprm[I_CONNECT] != 0
     max_chain = iprm[I_MAX_CHAIN]
     sat = iprm[I_MODE] == MODE_SAT
@@ -476,7 +499,7 @@ def bidir_chunk(
     found = False
     while True:
         if js >= 0:
-            found = join_trees(data, ts, tg, js, jg, speed, max_chain, cnt) == 1
+            found = join_trees(data, ts, tg, js, jg, speed, max_chain, cnt, tan_pitch) == 1
             js = -1
             if found:
                 break
@@ -523,7 +546,7 @@ def bidir_chunk(
                 fdir,
             )
         if anew == RANDOM_STEP:
-            anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x)
+            anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x, tan_pitch)
         if anew >= 0:
             if a_goal:
                 cnt[C_NEW_G] = anew
@@ -544,7 +567,7 @@ def bidir_chunk(
             if steps == 0:
                 break
             steer(tb.pos[b], tgt, step, x)
-            nb = extend_edge(data, tb, not a_goal, b, x, speed, t_hat, cnt)
+            nb = extend_edge(data, tb, not a_goal, b, x, speed, t_hat, cnt, tan_pitch)
             if nb < 0:
                 break
             if a_goal:
@@ -586,6 +609,10 @@ class BidirConfig:
         :func:`sampling.sat_rrt.sat_config`): ``alpha, d0, kappa_sparse,
         kappa_dense, rho_threshold, lam, cap, gamma`` (floats) and
         ``attract_newest, from_newest, mixture, fallback`` (bools).
+    max_pitch_deg : float or None
+        Pitch limit of every new edge and join (paper 001 §1.1, 3D only):
+        an edge with ``|dz| > tan(max_pitch_deg) |dxy|`` is rejected like a
+        blocked one (not projected into the cone); ``None``: no limit.
     """
 
     mode: int
@@ -594,6 +621,7 @@ class BidirConfig:
     max_nodes: int
     max_iterations: int = 0
     sat: dict[str, Any] = field(default_factory=dict)
+    max_pitch_deg: float | None = None
 
 
 def run_bidirectional(
@@ -635,6 +663,8 @@ def run_bidirectional(
     fp = [0.0] * _N_PRM
     ip = [0] * _N_IPRM
     fp[P_STEP], fp[P_SPEED], fp[P_THAT] = step, speed, t_hat
+    g = cfg.max_pitch_deg
+    fp[P_TAN_PITCH] = math.tan(math.radians(g)) if d == 3 and g is not None and g < 90 else math.inf
     ip[I_MODE], ip[I_CONNECT], ip[I_MAX_CHAIN] = cfg.mode, int(cfg.connect), max_chain
     n_obs = 0
     if cfg.mode == MODE_SAT:

@@ -30,6 +30,25 @@ flown so far, so a shortcut makes every later waypoint *earlier*.  A shortcut
 times; the input being free at its own times, ``j = i + 1`` always passes, so
 the greedy never gets stuck.  With static obstacles (or ``speed = inf``) the
 suffix test is skipped.
+
+Pitch limit (paper 001, §1.1)
+-----------------------------
+With ``max_pitch_deg`` (3D) a shortcut ``i -> j`` must also respect the
+climb/descent limit of paper 001,
+
+.. math::
+
+    \\tan\\gamma_{ij} = \\frac{|z_j - z_i|}{\\sqrt{(x_j - x_i)^2 + (y_j - y_i)^2}}
+    \\le \\tan\\gamma_{max},
+
+or, when the segments it replaces already break the limit, be no steeper
+than the steepest of them, ``gamma_ij <= max_{i <= k < j} gamma_{k,k+1}``:
+pruning never makes the path steeper.  ``j = i + 1`` passes both tests, so
+the greedy still always advances; the pruned path's largest pitch is at most
+the input's, and every pruned segment is within the limit whenever every
+input segment is.  The limit is inclusive (``<=``, no tolerance: a planner
+edge exactly at the limit stays allowed).  Without ``max_pitch_deg``
+(``None``, default) or in 2D the test is off (the old behaviour).
 """
 
 from __future__ import annotations
@@ -60,6 +79,30 @@ def _seg(w: np.ndarray, i: int, j: int) -> float:
         e = w[j, k] - w[i, k]
         s += e * e
     return math.sqrt(s)
+
+
+@_inline
+def _tan_pitch(w: np.ndarray, i: int, j: int) -> float:
+    """``tan`` of the pitch of ``[w_i, w_j]``: ``|dz| / |dxy|`` (inf if vertical, 0 in 2D)."""
+    if w.shape[1] < 3:
+        return 0.0
+    dz = abs(w[j, 2] - w[i, 2])
+    h = math.hypot(w[j, 0] - w[i, 0], w[j, 1] - w[i, 1])
+    if h > 0.0:
+        return dz / h
+    return math.inf if dz > 0.0 else 0.0
+
+
+@_inline
+def _pitch_ok(w: np.ndarray, i: int, j: int, tan_max: float) -> bool:
+    """The shortcut ``i -> j`` keeps the limit, or is no steeper than the steepest replaced leg."""
+    tp = _tan_pitch(w, i, j)
+    if tp <= tan_max:
+        return True
+    for k in range(i, j):
+        if tp <= _tan_pitch(w, k, k + 1):
+            return True
+    return False
 
 
 @_inline
@@ -116,8 +159,11 @@ def _ok(
     t0: float,
     speed: float,
     moving: bool,
+    tan_max: float,
     counter: np.ndarray,
 ) -> bool:
+    if not _pitch_ok(w, i, j, tan_max):
+        return False
     seg = _seg(w, i, j)
     counter[0] += 1
     if not segment_free_nb(data, w[i], w[j], _t(t0, li, speed), _t(t0, li + seg, speed)):
@@ -136,6 +182,7 @@ def _prune_into(
     moving: bool,
     furthest: bool,
     check: bool,
+    tan_max: float,
     counter: np.ndarray,
     keep: np.ndarray,
 ) -> int:
@@ -143,6 +190,7 @@ def _prune_into(
 
     With ``check``, first verifies that ``w`` is free at its own times and
     returns ``-1 - code`` (``code`` as in :func:`_first_bad`) when it is not.
+    ``tan_max`` is ``tan(max_pitch_deg)`` (``inf``: no pitch test).
     Otherwise writes the indices of the kept waypoints to ``keep`` (room for
     ``n``) and returns how many.
     """
@@ -159,12 +207,12 @@ def _prune_into(
         nxt = i + 1  # always feasible (invariant: the suffix from i is free at li)
         if furthest:
             for j in range(n - 1, i + 1, -1):
-                if _ok(data, w, i, j, li, t0, speed, moving, counter):
+                if _ok(data, w, i, j, li, t0, speed, moving, tan_max, counter):
                     nxt = j
                     break
         else:
             for j in range(i + 2, n):
-                if _ok(data, w, i, j, li, t0, speed, moving, counter):
+                if _ok(data, w, i, j, li, t0, speed, moving, tan_max, counter):
                     nxt = j
                 else:
                     break
@@ -183,10 +231,13 @@ def _prune_nb(
     moving: bool,
     furthest: bool,
     counter: np.ndarray,
+    tan_max: float = math.inf,
 ) -> np.ndarray:
     """Indices of the waypoints kept by the greedy pruning of a free path ``w``."""
     keep = np.empty(w.shape[0], np.int64)
-    m = _prune_into(data, w, float(t0), float(speed), moving, furthest, False, counter, keep)
+    m = _prune_into(
+        data, w, float(t0), float(speed), moving, furthest, False, float(tan_max), counter, keep
+    )
     return keep[:m].copy()
 
 
@@ -196,6 +247,7 @@ def prune(
     t0: float = 0.0,
     speed: float | None = None,
     mode: str = "furthest",
+    max_pitch_deg: float | None = None,
 ) -> np.ndarray:
     """Remove redundant waypoints greedily (paper 000, §2.2).
 
@@ -217,13 +269,20 @@ def prune(
         check is at ``t0``.  ``inf`` explicitly evaluates everything at ``t0``.
     mode : {"furthest", "paper"}
         Choice of the next waypoint, see the module docstring.
+    max_pitch_deg : float, optional
+        Pitch limit ``gamma_max`` (degrees, ``0 < . <= 90``;
+        ``vehicle.max_pitch_deg``): a shortcut steeper than it is accepted
+        only if no steeper than the steepest segment it replaces (module
+        docstring).  ``None`` (default), 90 or a 2D path: no pitch test.
 
     Returns
     -------
     numpy.ndarray, shape (k, d), k <= n
         A subsequence of the input containing its first and last waypoints;
         every segment is free (exact swept-sphere check) at the times of the
-        pruned path, and its length is at most the input's.
+        pruned path, and its length is at most the input's.  With
+        ``max_pitch_deg`` its largest pitch is at most the input's, and
+        every segment is within the limit if every input segment is.
 
     Raises
     ------
@@ -256,12 +315,30 @@ def prune(
         raise InvalidParameterError(f"prune.speed: must be > 0, got {speed!r}")
     if not math.isfinite(float(t0)):
         raise InvalidParameterError(f"prune.t0: must be finite, got {t0!r}")
+    tan_max = math.inf
+    if max_pitch_deg is not None:
+        g = float(max_pitch_deg)
+        if not (0.0 < g <= 90.0):
+            raise InvalidParameterError(
+                f"prune.max_pitch_deg: must be in (0, 90], got {max_pitch_deg!r}"
+            )
+        if g < 90.0:
+            tan_max = math.tan(math.radians(g))
     moving = bool(np.any(checker.packed.moving)) and math.isfinite(speed)
     counter = np.zeros(1, np.int64)
     keep = np.empty(w.shape[0], np.int64)
     m = int(
         _prune_into(
-            checker.data, w, float(t0), speed, moving, mode == "furthest", True, counter, keep
+            checker.data,
+            w,
+            float(t0),
+            speed,
+            moving,
+            mode == "furthest",
+            True,
+            tan_max,
+            counter,
+            keep,
         )
     )
     if m < 0:

@@ -123,6 +123,22 @@ paper's axis set (face normals, centre-to-centre axis, edge x that axis) is
 not complete for a sphere: near edges and vertices it reports collisions
 where there are none.
 
+Pitch limit (§1.1)
+------------------
+Paper 001 bounds the pitch ``gamma`` of every leg, ``tan(gamma) = |dz| /
+|dxy| < tan(gamma_max)``, at extension.  With ``pitch_limit=True``
+(default) and a 3D scene whose vehicle has ``max_pitch_deg``, every new
+edge (APF step, random step, the other tree's answer) and every joining
+segment steeper than the limit is **rejected** like a blocked one (a
+rejected APF step falls back to the random step; no amplification: no
+obstacle blocked it).  Rejection rather than projecting the sample into the
+pitch cone around the parent: it keeps the sampling distribution and the
+single-step edges of B-RRT, and the limit is an edge test as cheap as a
+comparison.  The whole raw path is then within the limit (the roots'
+direct join too), and :func:`sampling.prune` with ``max_pitch_deg`` keeps
+it so.  The limit is inclusive (``<=``); ``pitch_limit=False`` is the
+pitch-blind planner.
+
 The other tree answers (``T_b`` towards ``T_a``'s newest node) with B-RRT's
 single step (``connect=False``, default, as in the paper) or with CONNECT.
 Moving obstacles, budget, determinism and statistics: as in
@@ -239,6 +255,12 @@ SAT_PARAMS = (
     ),
     Param("fallback", True, "", doc="a blocked APF step is replaced by the random step"),
     Param("connect", False, "", doc="the other tree answers by CONNECT instead of one step"),
+    Param(
+        "pitch_limit",
+        True,
+        "",
+        doc="reject edges steeper than vehicle.max_pitch_deg (paper 001 §1.1; 3D, if set)",
+    ),
 )
 
 
@@ -294,4 +316,5 @@ def sat_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
         params["max_nodes"],
         params["max_iterations"],
         sat=sat,
+        max_pitch_deg=problem.scene.vehicle.max_pitch_deg if params["pitch_limit"] else None,
     )

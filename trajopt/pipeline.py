@@ -112,7 +112,13 @@ def run_pipeline(
     result["raw_waypoints"] = raw.tolist()
     t0 = time.perf_counter()
     try:
-        pruned = sampling.prune(raw, problem.checker, speed=problem.speed, mode=prune_mode)
+        pruned = sampling.prune(
+            raw,
+            problem.checker,
+            speed=problem.speed,
+            mode=prune_mode,
+            max_pitch_deg=scene.vehicle.max_pitch_deg,  # paper 001: never steepen the path
+        )
     except TrajoptError as exc:
         # prune rejects a path that is not collision-free: a planner fault, so
         # the file is still written, with the status and the reason.
