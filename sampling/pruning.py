@@ -43,10 +43,11 @@ climb/descent limit of paper 001,
 
 or, when the segments it replaces already break the limit, be no steeper
 than the steepest of them, ``gamma_ij <= max_{i <= k < j} gamma_{k,k+1}``:
-pruning never makes the path steeper.  ``j = i + 1`` passes both tests, so
-the greedy still always advances; the pruned path's largest pitch is at most
-the input's, and every pruned segment is within the limit whenever every
-input segment is.  The limit is inclusive (``<=``, no tolerance: a planner
+pruning never makes a violation worse.  ``j = i + 1`` passes both tests,
+so the greedy still always advances; the pruned path's largest pitch is at
+most ``max(gamma_max, largest input pitch)`` (a shortcut may be steeper than
+the legs it replaces while within the limit), so every pruned segment is
+within the limit whenever every input segment is.  The limit is inclusive (``<=``, no tolerance: a planner
 edge exactly at the limit stays allowed).  Without ``max_pitch_deg``
 (``None``, default) or in 2D the test is off (the old behaviour).
 """
@@ -281,8 +282,9 @@ def prune(
         A subsequence of the input containing its first and last waypoints;
         every segment is free (exact swept-sphere check) at the times of the
         pruned path, and its length is at most the input's.  With
-        ``max_pitch_deg`` its largest pitch is at most the input's, and
-        every segment is within the limit if every input segment is.
+        ``max_pitch_deg`` its largest pitch is at most
+        ``max(max_pitch_deg, the input's)``: every segment is within the
+        limit if every input segment is.
 
     Raises
     ------
