@@ -223,7 +223,7 @@ def drrt_chunk(
         inear = nearest(tr, q)
         if steer(tr.pos[inear], q, step, x) <= 0.0:
             continue
-        inew = extend_edge(data, tr, True, inear, x, speed, t_hat[0], cnt)
+        inew = extend_edge(data, tr, True, inear, x, speed, t_hat[0], cnt, math.inf)
         if inew < 0:
             continue
         cnt[D_LIVE] += 1
