@@ -82,6 +82,7 @@ __all__ = [
     "FlatHullError",
     "HullFaces",
     "HullSelfCheckError",
+    "certainly_solid",
     "check_hull_faces",
     "convex_hull_faces",
 ]
@@ -580,6 +581,114 @@ def convex_hull_faces(
     faces_out = HullFaces(normals, offsets, loops, pts[used].copy(), tau)
     check_hull_faces(faces_out, cand)
     return faces_out
+
+
+#: Margin of :func:`certainly_solid`: the width lower bound must be this many
+#: times an upper bound of the flatness threshold.
+SCREEN_MARGIN = 4.0
+
+
+def _seg_argext(vals: np.ndarray, owner: np.ndarray, starts: np.ndarray, top: bool) -> np.ndarray:
+    """Per segment the first index of its maximum (``top``) or minimum of ``vals``."""
+    red = np.maximum if top else np.minimum
+    ext = red.reduceat(vals, starts)
+    pos = np.where(vals == ext[owner], np.arange(vals.size), vals.size)
+    return np.minimum.reduceat(pos, starts)
+
+
+def certainly_solid(
+    point_sets: list[np.ndarray],
+    tol: float = MERGE_TOL_REL,
+    *,
+    min_width: float = MIN_RELATIVE_WIDTH,
+) -> np.ndarray:
+    """Which 3D point sets certainly pass the flatness rule of :func:`convex_hull_faces`.
+
+    A vectorised screen over many point sets at once (the loader's, for big
+    scenes), without qhull: ``True`` means that :func:`convex_hull_faces`
+    would *not* raise :class:`FlatHullError` for this set; ``False`` means
+    only "not settled here" (the full construction decides).
+
+    Method: in the centred coordinates of :func:`convex_hull_faces`, four of
+    the points span a tetrahedron ``T`` (``a``, ``b`` the extremes along the
+    longest bounding-box axis, ``c`` the farthest from the line ``ab``,
+    ``d`` the farthest from the plane ``abc``).  Since ``T`` lies in the hull,
+    the hull's minimum width is at least ``T``'s, which is exactly
+
+    .. math:: w_T = \\frac{|\\det(b - a, c - a, d - a)|}{C_{\\max}},
+
+    ``C_max`` the largest of the norms of the four face cross products and of
+    the three cross products of opposite edges (the minimum width of a
+    polytope is attained along a facet normal or the cross product of two
+    edges; for ``T`` those are the four heights and the three distances
+    between opposite edge lines, each ``|det|`` over the cross product's
+    norm).  The threshold is bounded above with the bounding-box diagonal
+    ``L >= D``: ``t = max(min_width L', 1000 max(tol L', 8 eps M))``,
+    ``L' = (1 + 1e-9) L``.  A set passes when ``w_T >= SCREEN_MARGIN t``
+    (``4 t``) and ``C_max >= 1e-6 L^2`` (the determinant's rounding,
+    ``~20 eps L^3``, is then below ``1e-8 L``, far below the margin).
+
+    Parameters
+    ----------
+    point_sets : list of numpy.ndarray, each shape (k, 3)
+    tol, min_width : float
+        As in :func:`convex_hull_faces`.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (len(point_sets),)
+    """
+    m = len(point_sets)
+    out = np.zeros(m, dtype=bool)
+    sets = [np.asarray(p, dtype=float) for p in point_sets]
+    good = [j for j, p in enumerate(sets) if p.ndim == 2 and p.shape[0] >= 4 and p.shape[1] == 3]
+    if not good:
+        return out
+    lens = np.fromiter((sets[j].shape[0] for j in good), dtype=np.int64, count=len(good))
+    pts = np.concatenate([sets[j] for j in good])
+    starts = np.cumsum(lens) - lens
+    owner = np.repeat(np.arange(len(good)), lens)
+    with np.errstate(all="ignore"):
+        lo = np.minimum.reduceat(pts, starts, axis=0)
+        hi = np.maximum.reduceat(pts, starts, axis=0)
+        x = pts - (0.5 * (lo + hi))[owner]
+        mag = np.maximum.reduceat(np.abs(pts).max(axis=1), starts)
+        ext = hi - lo
+        diag = np.sqrt((ext * ext).sum(axis=1))
+        dub = (1.0 + 1e-9) * diag
+        tau = np.maximum(float(tol) * dub, ULP_FACTOR * _EPS * mag)
+        thr = np.maximum(float(min_width) * dub, WIDTH_OVER_TOL * tau)
+        rows = np.arange(pts.shape[0])
+        along = x[rows, np.argmax(ext, axis=1)[owner]]
+        ia = _seg_argext(along, owner, starts, top=False)
+        ib = _seg_argext(along, owner, starts, top=True)
+        xa, xb = x[ia], x[ib]
+        u = xb - xa
+        u /= np.sqrt((u * u).sum(axis=1))[:, None]
+        w = x - xa[owner]
+        wu = (w * u[owner]).sum(axis=1)
+        ic = _seg_argext((w * w).sum(axis=1) - wu * wu, owner, starts, top=True)
+        xc = x[ic]
+        nrm = _cross(xb - xa, xc - xa)
+        idd = _seg_argext(np.abs((w * nrm[owner]).sum(axis=1)), owner, starts, top=True)
+        xd = x[idd]
+        e1, e2, e3 = xb - xa, xc - xa, xd - xa
+        det = np.abs((e1 * _cross(e2, e3)).sum(axis=1))
+        crosses = [
+            _cross(e1, e2),
+            _cross(e2, e3),
+            _cross(e3, e1),
+            _cross(xc - xb, xd - xb),
+            _cross(e1, xd - xc),
+            _cross(e2, xd - xb),
+            _cross(e3, xc - xb),
+        ]
+        cmax = np.max([np.sqrt((c * c).sum(axis=1)) for c in crosses], axis=0)
+        width = det / cmax
+        solid = (diag > 0.0) & (cmax >= 1e-6 * diag * diag) & (width >= SCREEN_MARGIN * thr)
+        finite = np.logical_and.reduceat(np.isfinite(pts).all(axis=1), starts)
+    out[np.array(good, dtype=np.int64)] = solid & finite & np.isfinite(width)
+    return out
 
 
 def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:

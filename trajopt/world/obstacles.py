@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, NamedTuple, cast
+from typing import Any, ClassVar, NamedTuple, Self, cast
 
 import numpy as np
 
@@ -272,7 +272,10 @@ class Polyhedron(Obstacle):
 
     ``points`` are kept as given; :attr:`hull` holds the merged, strictly
     convex faces of :func:`~trajopt.world.hull.convex_hull_faces` (computed
-    once, self-checked).
+    once, self-checked).  The constructor builds them at once (so it raises
+    as below); :meth:`deferred` -- the scene loader's route for big scenes --
+    builds them on first use of :attr:`hull`, after the caller has settled
+    the flatness rule (:func:`~trajopt.world.hull.certainly_solid`).
 
     Raises
     ------
@@ -298,10 +301,49 @@ class Polyhedron(Obstacle):
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "_hull", convex_hull_faces(pts))
 
+    @classmethod
+    def deferred(
+        cls,
+        points: Any,
+        *,
+        velocity: np.ndarray | None = None,
+        label: str | None = None,
+    ) -> Self:
+        """The obstacle of ``points`` with its faces built on first use of :attr:`hull`.
+
+        For callers that have already established that ``points`` pass the
+        flatness rule (the loader, with
+        :func:`~trajopt.world.hull.certainly_solid`): the faces are then the
+        same :func:`~trajopt.world.hull.convex_hull_faces` builds in the
+        constructor -- the same call on the same points --, built and
+        self-checked later (a :class:`HullSelfCheckError` is then raised by
+        the first :attr:`hull` access, e.g. packing for the checker).
+
+        Raises
+        ------
+        ValueError
+            Wrong shape.
+        """
+        ob = cls.__new__(cls)
+        object.__setattr__(ob, "velocity", velocity)
+        object.__setattr__(ob, "label", label)
+        Obstacle.__post_init__(ob)
+        pts = np.array(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != cls.dim:
+            raise ValueError(f"vertices must have shape (k, {cls.dim})")
+        pts.setflags(write=False)
+        object.__setattr__(ob, "points", pts)
+        object.__setattr__(ob, "_hull", None)
+        return ob
+
     @property
     def hull(self) -> HullFaces:
         """Faces of the hull (merged, strictly convex, oriented); computed once."""
-        return self._hull  # type: ignore[attr-defined,no-any-return]
+        h = self._hull  # type: ignore[attr-defined]
+        if h is None:
+            h = convex_hull_faces(self.points)
+            object.__setattr__(self, "_hull", h)
+        return h  # type: ignore[no-any-return]
 
     def vertices(self) -> np.ndarray:
         return self.hull.vertices

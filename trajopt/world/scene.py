@@ -98,6 +98,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from trajopt.core.errors import SceneError
 from trajopt.core.nesting import MAX_NESTING_DEPTH, depth_rule, json_depth_violation, value_depth
+from trajopt.world.hull import certainly_solid
 from trajopt.world.obstacles import (
     KINDS_2D,
     KINDS_3D,
@@ -683,6 +684,17 @@ BOUNDS_PRECISION = 1e-3
 # --------------------------------------------------------------------------- #
 
 
+@dataclass
+class _PendingHull:
+    """A 3D hull whose points are read and whose construction waits for the batch screen."""
+
+    index: int
+    cls: type[Obstacle]
+    loc: tuple[Any, ...]
+    points: np.ndarray
+    common: dict[str, Any]
+
+
 class _Builder:
     """Checks the rules that span keys and builds the domain objects."""
 
@@ -725,7 +737,7 @@ class _Builder:
         start = self.endpoint("start", doc.start, lo, hi, altitude)
         goal = self.endpoint("goal", doc.goal, lo, hi, altitude)
         vehicle = self.vehicle()
-        obstacles = tuple(self.obstacle(i, item) for i, item in enumerate(doc.obstacles or ()))
+        obstacles = self.obstacles()
         formation = self.formation()
         margin = doc.margin or 0.0
         scene = Scene(
@@ -829,7 +841,46 @@ class _Builder:
             raise self.fail(("vehicle", "cruise_speed"), f"must be <= vehicle.max_speed ({ref})")
         return Vehicle(radius=v.radius or 0.0, **{k: getattr(v, k) for k in _LIMITS})
 
-    def obstacle(self, i: int, item: _ObstacleDoc) -> Obstacle:
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """Every obstacle, in file order; the first broken rule in file order raises.
+
+        3D hulls (polyhedra) are not built one by one: their points are
+        collected, then :func:`~trajopt.world.hull.certainly_solid` screens
+        them all at once for the flatness rule.  Those it settles become
+        :meth:`Polyhedron.deferred` obstacles (faces built on first use);
+        the others are built at once as before, so a flat or near-flat hull
+        is refused here with its one-line message.  When another obstacle
+        breaks a rule, the hulls before it are settled first, so the error
+        reported is still the first one in file order.
+        """
+        items = self.doc.obstacles or ()
+        built: list[Obstacle | None] = []
+        pending: list[_PendingHull] = []
+        try:
+            for i, item in enumerate(items):
+                built.append(self.obstacle(i, item, pending))
+        except SceneError:
+            self.settle(pending, built)
+            raise
+        self.settle(pending, built)
+        return tuple(cast(list[Obstacle], built))
+
+    def settle(self, pending: list[_PendingHull], built: list[Obstacle | None]) -> None:
+        """Build the collected hulls in order (see :meth:`obstacles`)."""
+        if not pending:
+            return
+        solid = certainly_solid([p.points for p in pending])
+        for ok, p in zip(solid.tolist(), pending, strict=True):
+            if ok:
+                built[p.index] = cast(Any, p.cls).deferred(p.points, **p.common)
+            else:
+                built[p.index] = self.build_hull(p.cls, p.loc, p.points, p.common)
+        pending.clear()
+
+    def obstacle(
+        self, i: int, item: _ObstacleDoc, pending: list[_PendingHull] | None = None
+    ) -> Obstacle | None:
+        """Obstacle ``i``; ``None`` for a 3D hull put on ``pending`` (see :meth:`obstacles`)."""
         loc: tuple[Any, ...] = ("obstacles", i)
         kinds, other = (KINDS_3D, KINDS_2D) if self.dim == 3 else (KINDS_2D, KINDS_3D)
         set_keys = item.model_fields_set
@@ -872,11 +923,17 @@ class _Builder:
             size = self.point((*loc, "size"), body.size)
             angle = body.angle_deg or 0.0
             return Rectangle(center=center, size=size, angle_deg=angle, **common)
-        return self.hull(cls, loc, body, common)
+        return self.hull(i, cls, loc, body, common, pending)
 
     def hull(
-        self, cls: type[Obstacle], loc: tuple[Any, ...], body: _HullDoc, common: dict[str, Any]
-    ) -> Obstacle:
+        self,
+        i: int,
+        cls: type[Obstacle],
+        loc: tuple[Any, ...],
+        body: _HullDoc,
+        common: dict[str, Any],
+        pending: list[_PendingHull] | None = None,
+    ) -> Obstacle | None:
         d = self.dim
         vl = (*loc, "vertices")
         pts = np.array([self.point((*vl, j), v) for j, v in enumerate(body.vertices)]).reshape(
@@ -884,6 +941,17 @@ class _Builder:
         )
         if len(pts) < d + 1:
             raise self.fail(vl, f"must have at least {d + 1} vertices")
+        if pending is not None and d == 3:
+            pending.append(_PendingHull(i, cls, loc, pts, common))
+            return None
+        return self.build_hull(cls, loc, pts, common)
+
+    def build_hull(
+        self, cls: type[Obstacle], loc: tuple[Any, ...], pts: np.ndarray, common: dict[str, Any]
+    ) -> Obstacle:
+        """The hull obstacle built at once; its construction errors as one line at ``loc``."""
+        d = self.dim
+        vl = (*loc, "vertices")
         try:
             return cls(points=pts, **common)  # type: ignore[call-arg]
         except FlatHullError as exc:  # flat, or thinner than MIN_RELATIVE_WIDTH x diameter
