@@ -642,7 +642,10 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         else:
             assert isinstance(ob, Polyhedron)
             kind[i] = POLYTOPE
-            h = ob.hull
+            try:
+                h = ob.hull  # built here for a deferred obstacle (Polyhedron.deferred)
+            except HullSelfCheckError as exc:
+                raise HullSelfCheckError(f"obstacle {i} ({ob.kind}): {exc}") from exc
             center[i] = h.vertices.mean(axis=0)
             other_verts.append(h.vertices)
             hulls.append(h)

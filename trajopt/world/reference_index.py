@@ -59,7 +59,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterator, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -130,6 +130,15 @@ def bounding_balls(obstacles: Sequence[Obstacle]) -> tuple[np.ndarray, np.ndarra
         elif issubclass(cls, Box):  # also Rectangle: the half diagonal, any orientation
             centers[ids] = [ob.center for ob in obs]
             radii[ids] = 0.5 * np.linalg.norm(np.array([ob.size for ob in obs], float), axis=1)
+        elif issubclass(cls, Polyhedron):  # also Polygon: the hull of the raw points, all at once
+            sets = [np.asarray(cast(Polyhedron, ob).points, dtype=np.float64) for ob in obs]
+            lens = np.fromiter(map(len, sets), dtype=np.int64, count=len(sets))
+            pts = np.concatenate(sets)
+            starts = np.cumsum(lens) - lens
+            c = 0.5 * (np.minimum.reduceat(pts, starts) + np.maximum.reduceat(pts, starts))
+            dev = ((pts - np.repeat(c, lens, axis=0)) ** 2).sum(axis=1)
+            centers[ids] = c
+            radii[ids] = np.sqrt(np.maximum.reduceat(dev, starts))
         else:
             for j, ob in zip(ids, obs, strict=True):
                 if isinstance(ob, Polyhedron):  # also Polygon: the hull of the raw points

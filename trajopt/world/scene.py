@@ -36,7 +36,11 @@ Defaults and choices where ``spec/scene.md`` is silent
   diameter < 1e-6`` (:data:`trajopt.world.hull.MIN_RELATIVE_WIDTH`; the
   width must also be at least 1000 times the merge tolerance, which only
   matters for hulls far from the origin) is refused with one line naming
-  ``obstacles[i].<kind>.vertices``, the width and the diameter.
+  ``obstacles[i].<kind>.vertices``, the width and the diameter.  The rule
+  is decided at load for every hull; a polyhedron's faces themselves are
+  built on first use (:meth:`~trajopt.world.obstacles.Polyhedron.deferred`,
+  after the batch screen :func:`~trajopt.world.hull.certainly_solid`), so a
+  big file loads without running qhull on each of them.
 * ``name`` must be a non-empty string.  ``margin`` and ``vehicle.radius`` may
   be 0; every other radius, size, limit, gain and ``separation`` must be > 0.
 * Angle ranges: ``0 < vehicle.max_pitch_deg <= 90`` (a climb angle is at most
