@@ -192,3 +192,23 @@ def test_start_inside_a_deferred_polyhedron_is_refused() -> None:
         scene_from_dict(doc)
     scene = scene_from_dict({**doc, "start": [0.5, 0.5, 1.02]})
     assert isinstance(scene.obstacles[1], Sphere)
+
+
+def test_a_deferred_self_check_failure_names_the_obstacle_when_packed(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import trajopt.world.obstacles as obstacles_mod
+    from trajopt.world.hull import HullSelfCheckError
+
+    scene = scene_from_dict(
+        _scene(
+            [{"sphere": {"center": [20, 20, 20], "radius": 1}}, {"polyhedron": {"vertices": CUBE}}]
+        )
+    )
+
+    def broken(points: np.ndarray) -> None:
+        raise HullSelfCheckError("face 0: loop is not strictly convex")
+
+    monkeypatch.setattr(obstacles_mod, "convex_hull_faces", broken)
+    with pytest.raises(HullSelfCheckError, match=r"^obstacle 1 \(polyhedron\): face 0"):
+        pack_obstacles(scene.obstacles, 3)
