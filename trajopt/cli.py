@@ -467,6 +467,39 @@ def _default_formation(sc: Any) -> Any:
     return dataclasses.replace(sc, formation=Formation(followers=followers, separation=2 * r))
 
 
+def _cruise_leader(sc: Any, result: dict[str, Any]) -> tuple[Any, Any, str] | None:
+    """The pipeline's curve retimed with the speed capped at the cruise speed, if it certifies.
+
+    A time-optimal leader flies at ``max_speed``: the followers, held to the
+    same limit by their speed polytope, could never close a gap.  The leader
+    of a formation therefore flies its curve at ``cruise_speed`` (when the
+    scene gives one below ``max_speed``), which leaves the followers the
+    headroom ``max_speed - cruise_speed``.  ``None`` when there is no such cap,
+    or the slower trajectory does not certify (a mover conflict, say): the
+    pipeline's own trajectory is then flown.
+    """
+    import dataclasses
+
+    from trajopt.certificate import certify
+    from trajopt.core.curve import curve_from_dict
+    from trajopt.core.status import Status
+    from trajopt.timing import retime
+
+    veh = sc.vehicle
+    cap = veh.cruise_speed
+    if result.get("curve") is None or cap is None or veh.max_speed is None:
+        return None
+    if cap >= veh.max_speed:
+        return None
+    timed = retime(curve_from_dict(result["curve"]), dataclasses.replace(veh, max_speed=cap))
+    if timed.status is not Status.OK or timed.sampled is None:
+        return None
+    cert = certify(timed.sampled, sc)
+    if not cert.ok:
+        return None
+    return timed.sampled, cert, f"pipeline curve retimed at the cruise speed {cap:g} m/s"
+
+
 def _formation_leader(
     sc: Any, planner: str, smoother: str, seed: int, budget: float, dt: float
 ) -> tuple[dict[str, Any], Any, Any, str]:
@@ -492,7 +525,11 @@ def _formation_leader(
     result = run_pipeline(sc, planner=planner, seed=seed, budget=budget, smoother=smoother)
     if result.get("trajectory") is not None:
         lead = SampledTrajectory.from_dict(result["trajectory"])
-        return result, lead, certify(lead, sc), "pipeline trajectory"
+        cert = certify(lead, sc)
+        slow = _cruise_leader(sc, result)
+        if slow is not None:
+            return result, slow[0], slow[1], slow[2]
+        return result, lead, cert, "pipeline trajectory"
     veh = sc.vehicle
     radius = 1.25 * (veh.min_turn_radius or 0.0) or 0.05 * float(
         np.linalg.norm(np.asarray(sc.bounds_max) - np.asarray(sc.bounds_min))
@@ -531,7 +568,7 @@ def _formation_leader(
 def formation_cmd(
     scene: Annotated[str, typer.Argument(help="Scene file (YAML/JSON) or built-in name.")],
     planner: Annotated[str, typer.Option(help="Planner of the leader.")] = "improved-rrt-star",
-    smoother: Annotated[str, typer.Option(help="Smoother of the leader.")] = "none",
+    smoother: Annotated[str, typer.Option(help="Smoother of the leader.")] = "osqp",
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     budget: Annotated[float, typer.Option(help="Planner time budget, s.")] = 5.0,
     dt: Annotated[float, typer.Option(help="Control step of the followers, s.")] = 0.5,
