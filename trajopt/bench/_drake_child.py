@@ -43,7 +43,10 @@ describes the peer:
   control points (again for every s by the convex hull property):
   ``||r'_i|| <= v_max T`` and ``||r''_i|| <= a_max u`` with an auxiliary
   ``u <= T^2`` (a quadratic constraint; the acceleration of ``r(t / T)`` is
-  ``r''(s) / T^2``);
+  ``r''(s) / T^2``); both limits are given to SNOPT shrunk by the relative
+  ``limit_tolerance = 1e-6`` (SNOPT meets a constraint to its feasibility
+  tolerance, and without the shrink the certificate rejects curves riding
+  the limit by a few 1e-8 relative: 60.000002 m/s against 60);
 * collision: ``MinimumDistanceLowerBoundConstraint`` on ``r(s)`` at
   ``samples = 200`` values of s evenly spaced in [0, 1], bound
   ``margin + buffer * (R + margin)`` on the signed distance between the
@@ -85,6 +88,7 @@ DEFAULTS: dict[str, Any] = {
     "influence_distance_offset": None,  # None: R + margin
     "solver": "snopt",
     "rest_to_rest": True,
+    "limit_tolerance": 1e-6,
 }
 
 
@@ -108,6 +112,10 @@ def merged_options(options: dict[str, Any] | None) -> dict[str, Any]:
         raise ValueError(f"drake peer: samples must be >= 2, got {opts['samples']!r}")
     if not float(opts["buffer"]) >= 0.0:
         raise ValueError(f"drake peer: buffer must be >= 0, got {opts['buffer']!r}")
+    if not 0.0 <= float(opts["limit_tolerance"]) < 0.1:
+        raise ValueError(
+            f"drake peer: limit_tolerance must be in [0, 0.1), got {opts['limit_tolerance']!r}"
+        )
     if opts["solver"] not in ("snopt", "ipopt"):
         raise ValueError(f"drake peer: solver must be 'snopt' or 'ipopt', got {opts['solver']!r}")
     return opts
@@ -421,7 +429,8 @@ def solve(request: dict[str, Any]) -> dict[str, Any]:
     amax = vehicle.get("max_accel")
     if vmax is None or amax is None:
         raise ValueError("drake peer: the scene needs vehicle.max_speed and vehicle.max_accel")
-    vmax, amax = float(vmax), float(amax)
+    shrink = 1.0 - float(opts["limit_tolerance"])
+    vmax, amax = float(vmax) * shrink, float(amax) * shrink
     margin = float(scene.get("margin") or 0.0)
     plant, plant_s = _plant_for(scene)
     dim = plant.dim
