@@ -15,6 +15,7 @@ from trajopt.core.errors import BackendUnavailableError
 #: Suite name -> module implementing ``run(quick) -> str``.
 SUITES: dict[str, str] = {
     "collision": "trajopt.bench.collision",
+    "smoothing": "trajopt.bench.smoothing",
     "startup": "trajopt.bench.startup",
     "vs-ompl": "trajopt.bench.vs_ompl",
 }
