@@ -298,3 +298,19 @@ def test_same_route_measure():
     assert hausdorff(a, a) == 0.0
     assert hausdorff(a, a + np.array([0.0, 0.5])) == pytest.approx(0.5)
     assert hausdorff(a, a[:1]) == pytest.approx(2.0)
+
+
+def test_child_scaling_divides_every_length():
+    assert child.resolve_unit(SCENE_2D, "auto") == pytest.approx(0.5)
+    assert child.resolve_unit(SCENE_2D, 2.0) == 2.0
+    with pytest.raises(ValueError, match="length_unit"):
+        child.resolve_unit(SCENE_2D, 0.0)
+    scaled = child.scaled_scene(SCENE_2D, 2.0)
+    assert scaled["vehicle"]["max_speed"] == 2.5 and scaled["margin"] == 0.25
+    assert scaled["bounds"]["max"] == [25.0, 25.0] and scaled["goal"] == [24.0, 24.0]
+    for a, b in zip(child.shapes(SCENE_2D), child.shapes(scaled), strict=True):
+        np.testing.assert_allclose(np.asarray(b["translation"]) * 2, a["translation"])
+        for key in ("radius", "size", "points"):
+            if key in a:
+                np.testing.assert_allclose(np.asarray(b[key]) * 2, a[key])
+    assert SCENE_2D["bounds"]["max"] == [50, 50]  # the input is not modified

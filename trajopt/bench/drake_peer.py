@@ -100,6 +100,9 @@ class PeerOptions:
         Relative shrink of the speed and acceleration limits given to the
         solver (1e-6: SNOPT's feasibility tolerance; without it curves riding
         a limit break it by a few 1e-8 and the certificate rejects them).
+    length_unit : float or "auto"
+        Metres per solver length unit; ``"auto"``: the bounds' largest extent
+        / 100 (SNOPT fails on most km-scale routes in metres, see the child).
     """
 
     num_control_points: int = 20
@@ -111,6 +114,7 @@ class PeerOptions:
     solver: str = "snopt"
     rest_to_rest: bool = True
     limit_tolerance: float = 1e-6
+    length_unit: float | str = "auto"
 
     def __post_init__(self) -> None:
         if int(self.num_control_points) < 5:
@@ -132,6 +136,14 @@ class PeerOptions:
         if not 0.0 <= float(self.limit_tolerance) < 0.1:
             raise InvalidParameterError(
                 f"kto.limit_tolerance: must be in [0, 0.1), got {self.limit_tolerance!r}"
+            )
+        if self.length_unit != "auto" and not (
+            isinstance(self.length_unit, (int, float))
+            and math.isfinite(float(self.length_unit))
+            and float(self.length_unit) > 0.0
+        ):
+            raise InvalidParameterError(
+                f"kto.length_unit: must be > 0 or 'auto', got {self.length_unit!r}"
             )
         if self.solver not in ("snopt", "ipopt"):
             raise InvalidParameterError(

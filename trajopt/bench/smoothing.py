@@ -299,6 +299,16 @@ def timing_available() -> bool:
     return importlib.util.find_spec("trajopt.timing") is not None
 
 
+def _retime() -> Callable[..., Any]:
+    """``trajopt.retime`` (from :mod:`trajopt.timing`)."""
+    import trajopt
+
+    fn = getattr(trajopt, "retime", None)
+    if fn is None:
+        from trajopt.timing import retime as fn  # type: ignore[no-redef]
+    return fn  # type: ignore[no-any-return]
+
+
 def as_sampled(traj: Any) -> Any:
     """A :class:`SampledTrajectory` of a retimed trajectory (itself, when it is one).
 
@@ -374,7 +384,7 @@ def ours_record(bench: Bench, method: str, path: np.ndarray) -> dict[str, Any]:
         rec.update(judge(res.curve, bench.scene))
         rec["judged"] = "curve"
         return rec
-    timed = trajopt.retime(res.curve, bench.scene.vehicle)  # type: ignore[attr-defined]
+    timed = _retime()(res.curve, bench.scene.vehicle)
     rec["cpu_s"] = time.process_time() - c0
     rec.update(
         retime_status=str(getattr(timed.status, "value", timed.status)),
@@ -520,7 +530,7 @@ class Runner:
                     self.progress(f"{bench.label}: warm-up {method}")
                     try:
                         ours_record(bench, method, path)
-                    except TrajoptError:
+                    except Exception:  # the recorded run below records the failure
                         pass
                 runs[seed] = self._get(key, lambda m=method, p=path: self._ours(bench, m, p))
             out.ours[method] = runs
@@ -542,7 +552,7 @@ class Runner:
         self.progress(f"{bench.label}: {method}")
         try:
             return ours_record(bench, method, path)
-        except TrajoptError as exc:  # misuse inside a backend: recorded, not fatal
+        except Exception as exc:  # a crash inside a backend is recorded, not fatal to the suite
             return {
                 "kind": "ours",
                 "method": method,
