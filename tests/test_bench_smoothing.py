@@ -13,6 +13,7 @@ import json
 import py_compile
 import subprocess
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -314,3 +315,35 @@ def test_child_scaling_divides_every_length():
             if key in a:
                 np.testing.assert_allclose(np.asarray(b[key]) * 2, a[key])
     assert SCENE_2D["bounds"]["max"] == [50, 50]  # the input is not modified
+
+
+@dataclass(frozen=True)
+class FakeOptions:
+    """Options of :func:`fake_backend` (none)."""
+
+
+def fake_backend(problem, options):
+    """A smoother for the harness test: the peer's initial-guess spline on the path."""
+    from trajopt.core.curve import BSplineCurve
+    from trajopt.core.status import Status
+    from trajopt.smoothing.result import BackendOutput
+
+    ctrl, _ = child.initial_guess(problem.waypoints, 12, 1.0, 1.0)
+    return BackendOutput(BSplineCurve(ctrl), Status.OK, backend_status="fake", iterations=1)
+
+
+def test_harness_runs_our_side_through_trajopt_smooth(tmp_path, monkeypatch):
+    from trajopt.bench import smoothing
+    from trajopt.smoothing import registry
+
+    spec = registry.SmootherSpec("fake", __name__, "fake_backend", "FakeOptions")
+    monkeypatch.setitem(registry.SMOOTHERS, "fake", spec)
+    st = smoothing.Settings(
+        scenes=("paper001-2d-simple",), seeds=1, warmup=True, methods=("fake",), peer=False
+    )
+    text = smoothing.run(records=tmp_path / "r.jsonl", settings=st)
+    (ours,) = [r for r in RunLog(tmp_path / "r.jsonl") if r.get("kind") == "ours"]
+    assert ours["method"] == "fake" and ours["smooth_backend_status"] == "fake"
+    assert ours["judged"] in ("curve", "trajectory") and isinstance(ours["ok"], bool)
+    assert ours["length"] > 0 and len(ours["route"]) == smoothing.ROUTE_SAMPLES
+    assert ours["time_s"] >= 0 and "| fake" in text and "switched off" in text

@@ -582,7 +582,8 @@ def _median(values: Sequence[float | None]) -> float | None:
 def _ms(v: float | None) -> str:
     if v is None:
         return "-"
-    return f"{1e3 * v:.3g}" if v < 10 else f"{1e3 * v:.0f}"
+    ms = 1e3 * v
+    return f"{ms:.0f}" if ms >= 100 else f"{ms:.3g}"
 
 
 def _ratio(v: float | None, digits: int = 3) -> str:
@@ -609,6 +610,8 @@ class MethodSummary:
     time_s: float | None
     cpu_s: float | None
     speedup: float | None = None
+    cpu_speedup: float | None = None
+    solved: int | None = None
     duration_ratio: float | None = None
     length_ratio: float | None = None
     worst_duration_ratio: float | None = None
@@ -639,7 +642,8 @@ def summarise(runs: SceneRuns, st: Settings) -> tuple[list[MethodSummary], Metho
             kto_time,
             _median([r.get("cpu_s") for r in recs]),
             violations=_top_violations([r for r in recs if r.get("is_success")]),
-            extra=f"solved {solved}/{len(recs)}; program build {_ms(builds)} ms",
+            solved=solved,
+            extra=f"program build {_ms(builds)} ms",
         )
     rows = []
     for method, by_seed in runs.ours.items():
@@ -656,6 +660,8 @@ def summarise(runs: SceneRuns, st: Settings) -> tuple[list[MethodSummary], Metho
         )
         if kto_time is not None and t:
             row.speedup = kto_time / t
+        if kto_row is not None and kto_row.cpu_s is not None and row.cpu_s:
+            row.cpu_speedup = kto_row.cpu_s / row.cpu_s
         d_ratios, l_ratios = [], []
         for seed, r in by_seed.items():
             k = kto.get(seed)
@@ -682,9 +688,11 @@ COLUMNS = (
     "method",
     "ok",
     "safe",
+    "solved",
     "median time/path ms",
     "KTO / ours",
     "median CPU ms",
+    "KTO / ours (CPU)",
     "duration / KTO",
     "length / KTO",
     "violations (count)",
@@ -699,9 +707,11 @@ def _row_cells(r: MethodSummary, kto: MethodSummary | None) -> list[str]:
         r.method,
         ok,
         f"{r.safe}/{r.n}",
+        "-" if r.solved is None else f"{r.solved}/{r.n}",
         _ms(r.time_s),
         "1" if r is kto else _ratio(r.speedup),
         _ms(r.cpu_s),
+        "1" if r is kto else _ratio(r.cpu_speedup),
         "1" if r is kto else (_ratio(r.duration_ratio, 4) + pair),
         "1" if r is kto else (_ratio(r.length_ratio, 4) + lpair),
         r.violations + (f"; {r.extra}" if r.extra else ""),
