@@ -10,15 +10,15 @@ and seeds ``0 .. N-1`` (``N = 20``; quick: 2 seeds on 2 scenes):
 2. **Ours**, for each installed smoother (``bezier``, ``bspline``,
    ``casadi``, ``osqp``; whatever the registry finds): ``trajopt.smooth(path,
    scene, method)`` then ``trajopt.retime(curve, scene.vehicle)`` (rest to
-   rest).  Time per path = the smoother's ``time_s`` (the backend's wall
-   time; the wrapper's own certification excluded) + the retiming's
-   ``time_s``.  Before the first recorded run of a method on a scene one
+   rest).  Time per path = the smoother's backend function called directly
+   (as ``trajopt.smooth`` calls it, without the wrapper's certification) +
+   the ``trajopt.retime`` call, process CPU and wall.  Before the first recorded run of a method on a scene one
    unrecorded warm-up call is made (JIT compilation, CasADi's symbolic build
    are one-off costs; the issue's casadi guide is "with a cached build").
 3. **Peer**: Drake's ``KinematicTrajectoryOptimization`` on the same pruned
    path and limits (:mod:`trajopt.bench.drake_peer`; the configuration is in
-   ``trajopt/bench/_drake_child.py``).  Time per path = the wall time of
-   ``Solve`` alone (the program's build and the plant, built once per scene,
+   ``trajopt/bench/_drake_child.py``).  Time per path = process CPU and wall
+   time of ``Solve`` alone (the program's build and the plant, built once per scene,
    excluded: the most generous reading for the peer).  ``is_success`` is
    checked: a failed solve is a failure whatever it returned.
 4. **Judge**: trajopt's own certificate, the same call for both sides:
@@ -33,7 +33,8 @@ and seeds ``0 .. N-1`` (``N = 20``; quick: 2 seeds on 2 scenes):
    yet) our curve itself is certified and durations are not compared.
 
 Figures per scene: median time per path of each method, the ratio median
-KTO / median ours (> 1: ours faster), ok counts (ours vs KTO), and on the
+KTO / median ours (> 1: ours faster; the speed targets use CPU time, the
+machine being shared, with the wall ratio beside it), ok counts (ours vs KTO), and on the
 seeds where both succeeded *on the same route* the median ratios of
 duration and length ours / KTO.  Same route: the discrete Hausdorff
 distance of the two curves (65 samples each) is at most
@@ -357,12 +358,38 @@ def hausdorff(a: Any, b: Any) -> float:
     return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
 
 
+def backend_times(method: str, path: np.ndarray, scene: Scene) -> tuple[float, float]:
+    """Wall and process-CPU seconds of the smoother's backend alone on ``path`` (no certificate).
+
+    The registered backend function is called directly, exactly as
+    :func:`trajopt.smooth` calls it, so the time excludes the wrapper's own
+    certification (the peer's time has no certificate either).
+    """
+    from trajopt.smoothing.problem import SmoothProblem
+    from trajopt.smoothing.registry import get_smoother
+
+    spec = get_smoother(method)
+    opts = spec.make_options({})
+    problem = SmoothProblem.from_path(path, scene)
+    fn, _ = spec.load()
+    c0, w0 = time.process_time(), time.perf_counter()
+    fn(problem, opts)
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
 def ours_record(bench: Bench, method: str, path: np.ndarray) -> dict[str, Any]:
-    """Smooth, retime, certify: one run of our side (never raises for a failed stage)."""
+    """Smooth, retime, certify: one run of our side (never raises for a failed stage).
+
+    Times: the backend alone (:func:`backend_times`, wall and CPU) plus the
+    retiming (wall and CPU around ``trajopt.retime``); the certified result is
+    that of :func:`trajopt.smooth` on the same path (a second, deterministic
+    call of the same backend).
+    """
     import trajopt
 
     rec: dict[str, Any] = {"kind": "ours", "method": method, "scene": bench.label}
-    c0 = time.process_time()
+    wall, cpu = backend_times(method, path, bench.scene)
+    rec.update(backend_time_s=wall, backend_cpu_s=cpu, time_s=wall, cpu_s=cpu)
     res = trajopt.smooth(path, bench.scene, method)
     rec.update(
         smooth_status=str(res.status.value),
@@ -372,27 +399,29 @@ def ours_record(bench: Bench, method: str, path: np.ndarray) -> dict[str, Any]:
         smooth_violated=list(res.violated),
         smooth_message=res.message,
     )
-    rec["time_s"] = res.time_s
     if res.curve is None:
-        rec.update(ok=False, safe=False, stage="smooth", cpu_s=time.process_time() - c0)
+        rec.update(ok=False, safe=False, stage="smooth")
         return rec
     rec["length"] = float(res.curve.length())
     rec["route"] = curve_samples(res.curve)
     if not timing_available():
-        rec["cpu_s"] = time.process_time() - c0
         rec["retime_status"] = "unavailable"
         rec.update(judge(res.curve, bench.scene))
         rec["judged"] = "curve"
         return rec
+    c0, w0 = time.process_time(), time.perf_counter()
     timed = _retime()(res.curve, bench.scene.vehicle)
-    rec["cpu_s"] = time.process_time() - c0
+    rwall, rcpu = time.perf_counter() - w0, time.process_time() - c0
     rec.update(
         retime_status=str(getattr(timed.status, "value", timed.status)),
         retime_time_s=float(timed.time_s),
+        retime_call_s=rwall,
+        retime_cpu_s=rcpu,
         retime_backend_status=str(timed.backend_status),
         retime_message=str(timed.message),
+        time_s=wall + rwall,
+        cpu_s=cpu + rcpu,
     )
-    rec["time_s"] = res.time_s + float(timed.time_s)
     if timed.trajectory is None:
         rec.update(ok=False, safe=False, stage="retime")
         return rec
@@ -689,10 +718,10 @@ COLUMNS = (
     "ok",
     "safe",
     "solved",
-    "median time/path ms",
-    "KTO / ours",
-    "median CPU ms",
+    "median CPU ms/path",
     "KTO / ours (CPU)",
+    "median wall ms/path",
+    "KTO / ours (wall)",
     "duration / KTO",
     "length / KTO",
     "violations (count)",
@@ -701,17 +730,25 @@ COLUMNS = (
 
 def _row_cells(r: MethodSummary, kto: MethodSummary | None) -> list[str]:
     ok = f"{r.ok}/{r.n}" + (f" (KTO {kto.ok}/{kto.n})" if kto is not None and r is not kto else "")
-    pair = f" (n={r.pairs}, worst {_ratio(r.worst_duration_ratio)})" if r.pairs else ""
-    lpair = f" (worst {_ratio(r.worst_length_ratio)})" if r.pairs else ""
+    pair = (
+        f" (n={r.pairs}, worst {_ratio(r.worst_duration_ratio, 4)})"
+        if r.duration_ratio is not None
+        else ""
+    )
+    lpair = (
+        f" (n={r.pairs}, worst {_ratio(r.worst_length_ratio, 4)})"
+        if r.length_ratio is not None
+        else ""
+    )
     return [
         r.method,
         ok,
         f"{r.safe}/{r.n}",
         "-" if r.solved is None else f"{r.solved}/{r.n}",
-        _ms(r.time_s),
-        "1" if r is kto else _ratio(r.speedup),
         _ms(r.cpu_s),
         "1" if r is kto else _ratio(r.cpu_speedup),
+        _ms(r.time_s),
+        "1" if r is kto else _ratio(r.speedup),
         "1" if r is kto else (_ratio(r.duration_ratio, 4) + pair),
         "1" if r is kto else (_ratio(r.length_ratio, 4) + lpair),
         r.violations + (f"; {r.extra}" if r.extra else ""),
@@ -738,14 +775,14 @@ def targets(
         )
         tgt = SPEED_TARGETS[m]
         name = f"{m}+retime >= {tgt:g}x faster than KTO"
-        if kto is None or r.speedup is None:
+        if kto is None or r.cpu_speedup is None:
             out.append((name, label, "-", "not measured (no peer)"))
-        elif not retimed:
-            out.append(
-                (name, label, f"{r.speedup:.3g}x (smoothing only)", "not measured (no retime)")
-            )
         else:
-            out.append((name, label, f"{r.speedup:.3g}x", "met" if r.speedup >= tgt else "missed"))
+            val = f"{r.cpu_speedup:.3g}x CPU ({_ratio(r.speedup)}x wall)"
+            if not retimed:
+                out.append((name, label, val + ", smoothing only", "not measured (no retime)"))
+            else:
+                out.append((name, label, val, "met" if r.cpu_speedup >= tgt else "missed"))
         for what, val, lim in (
             ("duration <= KTO + 3 %", r.duration_ratio, DURATION_TARGET),
             ("length <= KTO + 1 %", r.length_ratio, LENGTH_TARGET),
@@ -887,11 +924,12 @@ def run(
         )
         + ".",
         "",
-        "Times: ours = smoother backend + retiming wall time; KTO = `Solve` wall time "
-        "(program build excluded). CPU: ours = process CPU of `trajopt.smooth` (its "
-        "certification included) + `retime`; KTO = process CPU of `Solve`. "
-        "Ratios use the wall-time medians. duration / length: median ratio ours / KTO over "
-        "the seeds where both succeeded on the same route (n), with the worst.",
+        "Time per path: ours = the smoother's backend (called directly, no certificate) + "
+        "`trajopt.retime`; KTO = `Solve` alone (program build and plant excluded). Process "
+        "CPU time is the primary figure (the machine is shared) and the speed targets are "
+        "judged on the ratio of CPU medians; wall medians beside it. duration / length: "
+        "median ratio ours / KTO over the seeds where both succeeded on the same route "
+        "(n), with the worst.",
     ]
     text = render(all_runs, st, header, notes)
     print(text, flush=True)
