@@ -107,6 +107,10 @@ DURATION_TARGET = 1.03
 LENGTH_TARGET = 1.01
 #: Limits whose violation makes a curve unsafe (the rest are flyability limits).
 SAFETY_LIMITS = frozenset({"min_clearance", "clearance", "bounds", "altitude", "start", "goal"})
+#: Version of what a record of our side holds and how it is measured; part of
+#: :func:`code_fingerprint` (bump it when :func:`ours_record` changes; the table's
+#: code can change without invalidating records).
+RECORD_VERSION = 2
 #: Samples of each curve kept in its record (route comparison).
 ROUTE_SAMPLES = 65
 
@@ -174,12 +178,12 @@ def _hash_files(files: Sequence[FsPath], extra: str = "") -> str:
 
 @functools.cache
 def code_fingerprint() -> str:
-    """Hash of our side's code: trajopt.smoothing, trajopt.timing, trajopt.core, the certificate."""
+    """Hash of our side's code: smoothing, timing, core, world, the certificate, :data:`RECORD_VERSION`."""
     root = FsPath(__file__).resolve().parents[1]
-    files = [root / "certificate.py", FsPath(__file__)]
+    files = [root / "certificate.py", root / "figure_bounds.py"]
     for sub in ("smoothing", "timing", "core", "world"):
         files += sorted((root / sub).glob("*.py"))
-    return _hash_files(files)
+    return _hash_files(files, f"record-version={RECORD_VERSION}")
 
 
 def peer_fingerprint(options: PeerOptions, drake_version: str) -> str:
@@ -521,7 +525,7 @@ class Runner:
             try:
                 self._peer = self._peer_factory()
                 self.peer_info = dict(getattr(self._peer, "info", {}) or {})
-            except BackendUnavailableError as exc:
+            except (BackendUnavailableError, OSError) as exc:
                 self.peer_error = str(exc)
         return self._peer
 
@@ -663,6 +667,9 @@ def summarise(runs: SceneRuns, st: Settings) -> tuple[list[MethodSummary], Metho
         kto_time = _median([r.get("time_s") for r in recs])
         solved = sum(1 for r in recs if r.get("is_success"))
         builds = _median([r.get("build_time_s") for r in recs])
+        unsafe_failed = sum(
+            1 for r in recs if not r.get("is_success") and not r.get("certificate_safe", False)
+        )
         kto_row = MethodSummary(
             "KTO (" + (next((r["solver"] for r in recs if r.get("solver")), "?")) + ")",
             len(recs),
@@ -672,7 +679,12 @@ def summarise(runs: SceneRuns, st: Settings) -> tuple[list[MethodSummary], Metho
             _median([r.get("cpu_s") for r in recs]),
             violations=_top_violations([r for r in recs if r.get("is_success")]),
             solved=solved,
-            extra=f"program build {_ms(builds)} ms",
+            extra=f"program build {_ms(builds)} ms"
+            + (
+                f"; failed solves' last iterates unsafe {unsafe_failed}/{len(recs) - solved}"
+                if solved < len(recs)
+                else ""
+            ),
         )
     rows = []
     for method, by_seed in runs.ours.items():
