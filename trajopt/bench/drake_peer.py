@@ -21,7 +21,8 @@ spline (a cubic on each span), so nothing is lost in the conversion.
 
 Which interpreter: ``$TRAJOPT_DRAKE_PYTHON`` when set, otherwise
 ``.venv-drake/bin/python`` in the project root (the directory holding the
-``trajopt`` package) or in the current directory.
+``trajopt`` package) or in the current directory, otherwise this
+interpreter when it can import pydrake (a project venv moved to 3.12).
 """
 
 from __future__ import annotations
@@ -363,6 +364,11 @@ def drake_python() -> Path | None:
         cand = base / ".venv-drake" / "bin" / "python"
         if cand.exists():
             return cand
+    import importlib.util
+    import sys
+
+    if importlib.util.find_spec("pydrake") is not None:  # a project venv on 3.12 with drake
+        return Path(sys.executable)
     return None
 
 
