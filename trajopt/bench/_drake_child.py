@@ -392,11 +392,14 @@ class _Plant:
     """A plant + scene graph for one scene (built once, reused for every path of the scene)."""
 
     def __init__(self, scene: dict[str, Any]) -> None:
-        from pydrake.geometry import Box, Convex, Cylinder, Sphere
-        from pydrake.math import RigidTransform, RotationMatrix
-        from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
-        from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
-        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.geometry import Box, Convex, Cylinder, Sphere  # type: ignore[import-not-found]
+        from pydrake.math import RigidTransform, RotationMatrix  # type: ignore[import-not-found]
+        from pydrake.multibody.plant import (  # type: ignore[import-not-found]
+            AddMultibodyPlantSceneGraph,
+            CoulombFriction,
+        )
+        from pydrake.multibody.tree import PrismaticJoint, SpatialInertia  # type: ignore[import-not-found]
+        from pydrake.systems.framework import DiagramBuilder  # type: ignore[import-not-found]
 
         dim = len(scene["bounds"]["min"])
         vehicle = scene.get("vehicle") or {}
@@ -476,9 +479,11 @@ def solve(request: dict[str, Any]) -> dict[str, Any]:
     ``cost``, and the ``options`` used (defaults filled in).  A failed
     solve still returns Drake's last iterate (never to be used unchecked).
     """
-    from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
-    from pydrake.planning import KinematicTrajectoryOptimization
-    from pydrake.solvers import IpoptSolver, SnoptSolver
+    from pydrake.multibody.inverse_kinematics import (  # type: ignore[import-not-found]
+        MinimumDistanceLowerBoundConstraint,
+    )
+    from pydrake.planning import KinematicTrajectoryOptimization  # type: ignore[import-not-found]
+    from pydrake.solvers import IpoptSolver, SnoptSolver  # type: ignore[import-not-found]
 
     opts = merged_options(request.get("options"))
     unit = resolve_unit(request["scene"], opts["length_unit"])
@@ -583,8 +588,8 @@ def solve(request: dict[str, Any]) -> dict[str, Any]:
 
 def hello() -> dict[str, Any]:
     """What the child has: protocol, Python, Drake's version, the solvers the wheel ships."""
-    import pydrake
-    from pydrake.solvers import IpoptSolver, SnoptSolver
+    import pydrake  # type: ignore[import-not-found]
+    from pydrake.solvers import IpoptSolver, SnoptSolver  # type: ignore[import-not-found]
 
     version = getattr(pydrake, "__version__", None)
     if version is None:

@@ -446,9 +446,9 @@ class DrakePeer:
             proc.stdin.write(json.dumps(json_safe(request), allow_nan=False) + "\n")
             proc.stdin.flush()
             ready, _, _ = select.select([proc.stdout], [], [], timeout or self.timeout)
-            line = proc.stdout.readline() if ready else None
+            line: str | None = proc.stdout.readline() if ready else None
         except (BrokenPipeError, OSError) as exc:
-            line, ready = "", True
+            line = ""
             err = str(exc)
         else:
             err = ""

@@ -308,10 +308,13 @@ def _retime() -> Callable[..., Any]:
     """``trajopt.retime`` (from :mod:`trajopt.timing`)."""
     import trajopt
 
-    fn = getattr(trajopt, "retime", None)
+    fn: Callable[..., Any] | None = getattr(trajopt, "retime", None)
     if fn is None:
-        from trajopt.timing import retime as fn  # type: ignore[no-redef]
-    return fn  # type: ignore[no-any-return]
+        import importlib
+
+        fn = importlib.import_module("trajopt.timing").retime
+    assert fn is not None
+    return fn
 
 
 def as_sampled(traj: Any) -> Any:
@@ -545,7 +548,7 @@ class Runner:
                 f"|budget={st.plan_budget:g}|seed={seed}"
             )
             out.routes[seed] = self._get(
-                key, lambda s=seed: route_record(bench, st.planner, s, st.plan_budget)
+                key, functools.partial(route_record, bench, st.planner, seed, st.plan_budget)
             )
         code = code_fingerprint()
         for method in methods:
@@ -565,7 +568,7 @@ class Runner:
                         ours_record(bench, method, path)
                     except Exception:  # the recorded run below records the failure
                         pass
-                runs[seed] = self._get(key, lambda m=method, p=path: self._ours(bench, m, p))
+                runs[seed] = self._get(key, functools.partial(self._ours, bench, method, path))
             out.ours[method] = runs
         if st.peer and self.peer is not None:
             version = str(self.peer_info.get("drake", "?"))
@@ -578,7 +581,7 @@ class Runner:
                     f"{SUITE}|kto={pfp}|{bench.label}@{bench.fp}"
                     f"|route={route_hash(path)}|seed={seed}"
                 )
-                out.kto[seed] = self._get(key, lambda p=path, s=seed: self._kto(bench, p, s))
+                out.kto[seed] = self._get(key, functools.partial(self._kto, bench, path, seed))
         return out
 
     def _ours(self, bench: Bench, method: str, path: np.ndarray) -> dict[str, Any]:
@@ -795,21 +798,21 @@ def targets(
                 out.append((name, label, val + ", smoothing only", "not measured (no retime)"))
             else:
                 out.append((name, label, val, "met" if r.cpu_speedup >= tgt else "missed"))
-        for what, val, lim in (
+        for what, ratio, lim in (
             ("duration <= KTO + 3 %", r.duration_ratio, DURATION_TARGET),
             ("length <= KTO + 1 %", r.length_ratio, LENGTH_TARGET),
         ):
             if kto is None:
                 out.append((f"{m} {what}", label, "-", "not measured (no peer)"))
-            elif val is None:
+            elif ratio is None:
                 out.append((f"{m} {what}", label, "no same-route pair", "not measured"))
             else:
                 out.append(
                     (
                         f"{m} {what}",
                         label,
-                        f"{val:.4g} (n={r.pairs})",
-                        "met" if val <= lim else "missed",
+                        f"{ratio:.4g} (n={r.pairs})",
+                        "met" if ratio <= lim else "missed",
                     )
                 )
     return out
