@@ -168,10 +168,16 @@ class Settings:
 
 
 def _hash_files(files: Sequence[FsPath], extra: str = "") -> str:
+    """Hash of the files' syntax trees (comments and layout do not count) and ``extra``."""
+    import ast
+
     h = hashlib.sha1()
     for f in files:
         h.update(f.name.encode())
-        h.update(f.read_bytes())
+        try:
+            h.update(ast.dump(ast.parse(f.read_text(encoding="utf-8"))).encode())
+        except (SyntaxError, UnicodeDecodeError):
+            h.update(f.read_bytes())
     h.update(extra.encode())
     return h.hexdigest()[:8]
 
