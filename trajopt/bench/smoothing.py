@@ -326,12 +326,16 @@ def _retime() -> Callable[..., Any]:
 def as_sampled(traj: Any) -> Any:
     """A :class:`SampledTrajectory` of a retimed trajectory (itself, when it is one).
 
-    Otherwise ``traj.sample(dt)`` with ``dt = duration / 2000``.
+    The timing back end's own ``to_sampled()`` when it has one (samples at its
+    grid and between, the form it certifies and writes to result files),
+    otherwise ``traj.sample(dt)`` with ``dt = duration / 2000``.
     """
     from trajopt.core.trajectory import SampledTrajectory
 
     if isinstance(traj, SampledTrajectory):
         return traj
+    if hasattr(traj, "to_sampled"):
+        return traj.to_sampled()
     return traj.sample(float(traj.duration) / 2000.0)
 
 
