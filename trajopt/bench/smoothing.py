@@ -641,6 +641,11 @@ def _top_violations(recs: Sequence[dict[str, Any]], n: int = 3) -> str:
     for r in recs:
         for lim in r.get("violated") or []:
             counts[lim] = counts.get(lim, 0) + 1
+        stage = r.get("stage")
+        if stage:  # no curve or no trajectory: say which stage stopped, with its status
+            status = r.get(f"{stage}_status") or r.get("message", "")[:40]
+            name = f"{stage} {status}".strip()
+            counts[name] = counts.get(name, 0) + 1
     top = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:n]
     return ", ".join(f"{k} {v}" for k, v in top) or "-"
 
