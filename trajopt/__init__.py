@@ -37,6 +37,8 @@ _EXPORTS: dict[str, str] = {
     "retime": "trajopt.timing.api",
     "TimedResult": "trajopt.timing.result",
     "Certificate": "trajopt.certificate",
+    "fly_formation": "trajopt.formation.rollout",
+    "FormationResult": "trajopt.formation.rollout",
 }
 
 __all__ = [
@@ -44,6 +46,7 @@ __all__ = [
     "BackendUnavailableError",
     "Certificate",
     "CollisionChecker",
+    "FormationResult",
     "InvalidParameterError",
     "Path",
     "SampledTrajectory",
@@ -56,6 +59,7 @@ __all__ = [
     "Vehicle",
     "__version__",
     "certify",
+    "fly_formation",
     "load_scene",
     "retime",
     "scene_from_dict",
@@ -74,6 +78,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from trajopt.core.path import Path
     from trajopt.core.status import Status
     from trajopt.core.trajectory import SampledTrajectory
+    from trajopt.formation.rollout import FormationResult, fly_formation
     from trajopt.smoothing.api import smooth
     from trajopt.smoothing.result import SmoothResult
     from trajopt.timing.api import retime
