@@ -182,6 +182,67 @@ def _hash_files(files: Sequence[FsPath], extra: str = "") -> str:
     return h.hexdigest()[:8]
 
 
+def _module_file(name: str) -> FsPath | None:
+    """The source file of the trajopt module ``name`` (package ``__init__`` or module)."""
+    root = FsPath(__file__).resolve().parents[2]
+    base = root.joinpath(*name.split("."))
+    for cand in (base.with_suffix(".py"), base / "__init__.py"):
+        if cand.exists():
+            return cand
+    return None
+
+
+def _trajopt_imports(path: FsPath) -> set[str]:
+    """Names of the trajopt modules ``path`` imports anywhere (functions included)."""
+    import ast
+
+    out: set[str] = set()
+    try:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+    except (SyntaxError, UnicodeDecodeError):
+        return out
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("trajopt")}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("trajopt"):
+            mod = node.module or ""
+            out.add(mod)
+            out |= {f"{mod}.{a.name}" for a in node.names}  # submodules imported by name
+    return out
+
+
+def method_files(method: str) -> list[FsPath]:
+    """Every trajopt source a run of ``method`` depends on, by static import closure.
+
+    Roots: the method's backend module, :func:`trajopt.smooth`'s module,
+    :mod:`trajopt.timing` and the certificate; every ``trajopt.*`` import
+    found in them (inside functions too) is followed.  So a change in
+    another smoother's module does not invalidate this method's records.
+    """
+    from trajopt.smoothing.registry import SMOOTHERS
+
+    roots = ["trajopt.smoothing.api", "trajopt.timing", "trajopt.certificate"]
+    spec = SMOOTHERS.get(method)
+    if spec is not None:
+        roots.append(spec.module)
+    seen: dict[str, FsPath] = {}
+    todo = list(roots)
+    while todo:
+        name = todo.pop()
+        f = _module_file(name)
+        if f is None or str(f) in {str(v) for v in seen.values()}:
+            continue
+        seen[name] = f
+        todo += sorted(_trajopt_imports(f))
+    return sorted(set(seen.values()))
+
+
+@functools.cache
+def method_fingerprint(method: str) -> str:
+    """Hash of the code one method's records depend on (:func:`method_files`, RECORD_VERSION)."""
+    return _hash_files(method_files(method), f"record-version={RECORD_VERSION}|{method}")
+
+
 @functools.cache
 def code_fingerprint() -> str:
     """Hash of our side's code: smoothing, timing, core, world, the certificate, :data:`RECORD_VERSION`."""
@@ -560,8 +621,8 @@ class Runner:
             out.routes[seed] = self._get(
                 key, functools.partial(route_record, bench, st.planner, seed, st.plan_budget)
             )
-        code = code_fingerprint()
         for method in methods:
+            code = method_fingerprint(method)
             runs: dict[int, dict[str, Any]] = {}
             for seed, route in out.routes.items():
                 if route.get("path") is None:
