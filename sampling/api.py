@@ -7,6 +7,7 @@ ProblemDefinition / Planner / solution path.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -14,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from sampling.registry import get_planner
+from sampling.seeding import SeededStream
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.core.status import Status
@@ -40,6 +42,12 @@ class Problem:
         ``vehicle.cruise_speed`` (m/s) used to time states against moving
         obstacles (arrival time = cumulative path length / speed); ``inf``
         when nothing moves, so every time is 0.
+    workspace : dict
+        Per-problem scratch the planners reuse from call to call (trees and
+        buffers of the bidirectional planners, see
+        :func:`sampling.bidirectional.run_bidirectional`), so a repeated
+        ``sampling.plan(..., problem=problem)`` allocates nothing of its own
+        size.  Not part of the problem's identity.
     """
 
     scene: Scene
@@ -49,6 +57,7 @@ class Problem:
     lo: np.ndarray
     hi: np.ndarray
     speed: float
+    workspace: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def dim(self) -> int:
@@ -178,8 +187,9 @@ def plan(
     planner : str
         Registry name (see :func:`sampling.planners`).
     seed : int
-        Seed of the planner's ``numpy.random.Generator``; the same seed gives
-        the same path.
+        Seed of the planner's random stream (a
+        :class:`sampling.seeding.SeededStream`: the compiled loops' xoshiro256**
+        state is SplitMix64 of the seed); the same seed gives the same path.
     budget : float
         Wall-time budget in seconds, > 0.
     stop : {"first", "budget"}
@@ -204,7 +214,7 @@ def plan(
         Unknown or out-of-range parameter, budget or stop.
     """
     spec = get_planner(planner)
-    if not (isinstance(budget, (int, float)) and np.isfinite(budget) and budget > 0):
+    if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
         raise InvalidParameterError(
             f"budget: must be a finite number of seconds > 0, got {budget!r}"
         )
@@ -218,7 +228,7 @@ def plan(
         problem = Problem.from_scene(scene)
     elif problem.scene is not scene:
         raise InvalidParameterError("problem: must be built from the scene passed to plan()")
-    rng = np.random.default_rng(int(seed))
+    rng = SeededStream(int(seed))  # xoshiro words straight from the seed (sampling.seeding)
     out: PlannerOutput = spec.fn(problem, rng, float(budget), stop, resolved)
     elapsed = time.perf_counter() - t0
     path = None
