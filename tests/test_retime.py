@@ -214,12 +214,13 @@ def test_duration_within_2_percent_of_the_fine_grid_optimum(name: str) -> None:
     res = trajopt.retime(curve, scene.vehicle)
     assert res.ok, res.message
     n = res.grid_points - 1
-    # TOPPRA's own time-optimal profile on a grid 10x finer, at the vehicle's exact
-    # limits (no safety factor) and a 64-face polygon (0.03 % inside the disc)
+    # TOPPRA's own time-optimal profile on a grid 10x finer, within 0.1 % of the vehicle's
+    # limits ((1 - safety)(1 + grid_tol) <= 1 must hold) and a 64-face polygon (0.03 % inside)
     fine = trajopt.retime(
         curve,
         scene.vehicle,
-        safety=0.0,
+        safety=1e-3,
+        grid_tol=1e-3,
         faces=64,
         min_points=10 * n,
         points_per_piece=10 * max(1, n // len(np.unique(curve.knots))),
@@ -436,6 +437,7 @@ def test_no_limits_uses_cruise_speed_or_raises() -> None:
     ("kw", "match"),
     [
         ({"safety": 0.7}, r"retime\.safety: must lie in"),
+        ({"safety": 0.0}, r"retime\.grid_tol: must keep \(1 - safety\) \(1 \+ grid_tol\) <= 1"),
         ({"faces": 1}, r"retime\.faces: must be an integer >= 2"),
         ({"accel_model": "box"}, r"retime\.accel_model"),
         ({"solver": "gurobi"}, r"retime\.solver"),

@@ -169,7 +169,7 @@ def test_impossible_turn_radius_is_infeasible_and_named() -> None:
     assert r.status is Status.INFEASIBLE
     assert r.curve is None
     assert "min_turn_radius" in r.message
-    assert r.info["infeasible_limit"] == "min_turn_radius"
+    assert r.info["infeasible_limit"] == "max_curvature"  # the verdict vocabulary
 
 
 def test_impossible_pitch_is_infeasible_and_named() -> None:

@@ -624,11 +624,12 @@ def fly_formation(
         )
     sep_report = None
     if options.certify:
+        from trajopt.certificate import default_spacing
         from trajopt.formation.check import certify_follower, check_separation
 
         for tr in tracks:
             tr.certificate = certify_follower(tr.trajectory, scene)
-        spacing = scene.margin / 10.0 if scene.margin > 0 else 1e-3 * float(np.linalg.norm(hi - lo))
+        spacing = default_spacing(scene)
         sep_report = check_separation(
             [trajectory] + [tr.trajectory for tr in tracks], form.separation, spacing
         )
@@ -638,8 +639,8 @@ def fly_formation(
     metrics["follower_speed_cap"] = None if v_cap is None else float(v_cap)
     st = Status.OK
     flagged = any(np.any(tr.status != "solved") for tr in tracks)
-    if flagged:
-        st = Status.APPROXIMATE
+    if flagged or not options.certify:
+        st = Status.APPROXIMATE  # flagged steps, or nothing certified: never `ok`
     if options.certify:
         from trajopt.core.verdict import certificate_status
 

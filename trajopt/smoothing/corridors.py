@@ -504,7 +504,9 @@ def build_corridor(
     cc = np.array(rows_c)
     room = float(np.min(cc[None, :] - np.stack([a, b]) @ A.T))
     return Corridor(
-        A=A, c=cc, a=a, b=b, window=window if movers else None,
+        # keep the window whenever one was given: movers filtered out above as "not near" were
+        # judged over it, so the curve's times must still be checked against it
+        A=A, c=cc, a=a, b=b, window=window,
         rows=np.array(rows_i, dtype=np.int64), room=room, movers=movers,
     )  # fmt: skip
 

@@ -711,13 +711,16 @@ def _legs_turn(ctrl: np.ndarray) -> float:
 def _round0_fine(
     ctrl: np.ndarray, kmax: float, pitch: float | None, turn: float | None = None
 ) -> bool:
-    """Sampled curvature and pitch (and the control-polygon turn when asked) within the limits."""
+    """A cheap gate before the certificate: sampled curvature, pitch at the hodograph's control
+    points (and the control-polygon turn when asked) within the limits.  Not a proof."""
     if turn is not None and _legs_turn(ctrl) > turn:
         return False
     if math.isfinite(kmax) and _max_curvature_sampled(ctrl) > kmax:
         return False
     if pitch is not None and ctrl.shape[2] == 3:
-        q = hodograph(ctrl, 1)  # the hodograph hull bounds the pitch
+        # a quick gate at the hodograph's control points only: the pitch cone is not convex, so
+        # this proves nothing between them (the certificate decides)
+        q = hodograph(ctrl, 1)
         tz = np.abs(q[..., 2]) - math.tan(pitch) * np.linalg.norm(q[..., :2], axis=2)
         if np.any(tz > 0.0):
             return False
@@ -976,7 +979,7 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
 
 
 #: Limits a finer layout may meet where a coarse one could not.
-_REFINABLE = ("min_turn_radius", "max_pitch_deg", "max_turn_deg")
+_REFINABLE = ("max_curvature", "max_pitch_deg", "max_turn_deg")
 
 
 def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
@@ -1075,6 +1078,9 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             xs = _shared(ctrl).ravel()
             info["objective"] = float(0.5 * xs @ (qp.P @ xs))
             return BackendOutput(curve, Status.OK, raw, it + 1, timings, "", info, cert)
+        # The sampled gate passed but the certificate did not (a pitch or curvature spike between
+        # samples): linearise around this iterate, or the next round would repeat the same QP.
+        lin_ref = ctrl
     if last_curve is not None:
         return BackendOutput(
             last_curve, Status.TIMEOUT, raw, it + 1, timings,
@@ -1186,7 +1192,7 @@ def _failure(
         )
         info["infeasible_limit"] = "clearance"
     else:
-        limit = {"curvature": "min_turn_radius", "turn": "max_turn_deg", "pitch": "max_pitch_deg"}[
+        limit = {"curvature": "max_curvature", "turn": "max_turn_deg", "pitch": "max_pitch_deg"}[
             culprit
         ]
         info["infeasible_limit"] = limit
@@ -1194,5 +1200,8 @@ def _failure(
             f"{names[culprit]} cannot be met in the safe corridors: the QP of SQP round {it} is "
             f"infeasible with the {culprit} constraints and feasible without them"
         )
-    st_out = Status.INFEASIBLE if status in ("infeasible", "unsolved") else Status.SOLVER_ERROR
+    # only a QP the solver proved infeasible is `infeasible`; one it gave up on is a solver error
+    st_out = Status.INFEASIBLE if status == "infeasible" else Status.SOLVER_ERROR
+    if status == "unsolved":
+        msg = f"the QP solver gave up (no verified solution): {msg}"
     return BackendOutput(None, st_out, raw, it + 1, timings, msg, info)

@@ -139,6 +139,13 @@ class RetimeOptions:
         num("safety", 0.0, 0.5)
         num("max_turn", 0.0, math.pi, lo_open=True)
         num("grid_tol", 0.0, 1.0, lo_open=True)
+        if (1.0 - self.safety) * (1.0 + self.grid_tol) > 1.0 + 1e-12:
+            raise _bad(
+                "grid_tol",
+                f"must keep (1 - safety) (1 + grid_tol) <= 1 (safety {self.safety:g}), so the "
+                "limits hold between grid points",
+                self.grid_tol,
+            )
         integer("check_factor", 2)
         integer("points_per_piece", 1)
         integer("min_points", 2)
