@@ -117,3 +117,17 @@ def scene_moving() -> Scene:
             ],
         }
     )
+
+
+def clock_jumps(monkeypatch: Any, step: float = 1.0) -> None:
+    """Make every ``time.perf_counter()`` read ``step`` seconds later than the last one.
+
+    A wall-time budget then runs out at the planners' first clock check on any
+    machine, however fast or loaded: a test of the budget gives one verdict everywhere.
+    """
+    import itertools
+    import time as time_mod
+
+    ticks = itertools.count()
+    origin = time_mod.perf_counter()
+    monkeypatch.setattr(time_mod, "perf_counter", lambda: origin + step * next(ticks))

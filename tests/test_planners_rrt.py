@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from pathcheck import (
     certify_path,
+    clock_jumps,
     densify,
     path_times,
     plan_fixed,
@@ -207,9 +208,11 @@ def test_enclosed_goal_times_out(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", PLANNERS)
-def test_wall_time_budget_ends_a_hopeless_run(name: str) -> None:
-    """The budget works: with no iteration limit a hopeless run ends on the budget (the default
-    node limit, 200,000, is far out of reach in 0.02 s).  Nothing about the time is asserted."""
+def test_wall_time_budget_ends_a_hopeless_run(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The budget works: with no iteration limit a hopeless run ends on the budget.  The clock
+    jumps 1 s per read (:func:`pathcheck.clock_jumps`), so the 0.02 s budget is spent at the
+    first check on any machine, long before the default node limit (200,000)."""
+    clock_jumps(monkeypatch)
     res = plan(scene_enclosed(), name, seed=1, budget=0.02)
     assert res.status == Status.TIMEOUT and res.path is None
     assert res.message == "no path: time budget spent"

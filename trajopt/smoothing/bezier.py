@@ -100,6 +100,7 @@ import numpy as np
 from trajopt.core.curve import PiecewiseBezier, bernstein
 from trajopt.core.status import Status
 from trajopt.smoothing.clearance import (
+    REPAIRABLE,
     check_int,
     check_real,
     cruise_timing,
@@ -120,8 +121,6 @@ _GOLD = 0.5 * (math.sqrt(5.0) - 1.0)
 _STRAIGHT_RAD = 1e-9
 #: Turn angles above this (rad) are reversals: no blend exists, the corner stays sharp.
 _REVERSAL_RAD = math.pi - 1e-6
-#: Certificate limits a smaller blend can repair (the others do not depend on the blends).
-_REPAIRABLE = ("clearance", "bounds", "altitude")
 
 
 @dataclass(frozen=True)
@@ -546,7 +545,7 @@ def smooth_bezier(problem: SmoothProblem, options: BezierOptions) -> BackendOutp
         t0 = time.perf_counter()
         cert = certify(curve, scene)
         t_cert += time.perf_counter() - t0
-        bad = [v for v in cert.violation_details if v.limit in _REPAIRABLE]
+        bad = [v for v in cert.violation_details if v.limit in REPAIRABLE]
         if not bad or not np.any(sizes > 0.0):
             break
         if rounds >= options.max_rounds:

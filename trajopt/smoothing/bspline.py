@@ -97,7 +97,13 @@ from trajopt.certificate import CURVE_CLEARANCE_RTOL
 from trajopt.core.bspline_ops import basis_matrix, derivative_matrix
 from trajopt.core.curve import BSplineCurve, PiecewiseBezier
 from trajopt.core.status import Status
-from trajopt.smoothing.clearance import check_int, check_real, cruise_timing, obstacle_speed
+from trajopt.smoothing.clearance import (
+    REPAIRABLE,
+    check_int,
+    check_real,
+    cruise_timing,
+    obstacle_speed,
+)
 from trajopt.smoothing.result import BackendOutput
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -114,8 +120,6 @@ __all__ = [
 ]
 
 _DEGREE = 3
-#: Certificate limits that a denser polygon can repair.
-_REPAIRABLE = ("clearance", "bounds", "altitude")
 #: Bisection levels of a failing sample interval.
 _REFINE_LEVELS = 12
 #: Distance evaluations of one check (samples plus bisection points) before it gives up.
@@ -600,7 +604,7 @@ def smooth_bspline(problem: SmoothProblem, options: BSplineOptions) -> BackendOu
         if len(bad) == 0:
             cert = certify(curve, scene)
             t_cert += time.perf_counter() - t2
-            unsafe = [v for v in cert.violation_details if v.limit in _REPAIRABLE]
+            unsafe = [v for v in cert.violation_details if v.limit in REPAIRABLE]
             info["certificate_unsafe"] = len(unsafe)
             if not unsafe:
                 break

@@ -36,12 +36,16 @@ if TYPE_CHECKING:  # pragma: no cover
     from trajopt.world.scene import Scene
 
 __all__ = [
+    "REPAIRABLE",
     "check_int",
     "check_real",
     "cruise_timing",
     "interval_bounds",
     "obstacle_speed",
 ]
+
+#: Certificate limits a heuristic repairs by shrinking its curve toward the (safe) polyline.
+REPAIRABLE = ("clearance", "bounds", "altitude")
 
 
 def obstacle_speed(scene: Scene) -> float:
