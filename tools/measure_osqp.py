@@ -57,7 +57,12 @@ def main() -> None:
             res = plan(sc, "sat-rrt", seed=seed, budget=120.0, max_iterations=20_000)
             if res.path is None:
                 continue
-            w = sampling.prune(np.asarray(res.path.waypoints), prob.checker, speed=prob.speed)
+            w = sampling.prune(
+                np.asarray(res.path.waypoints),
+                prob.checker,
+                speed=prob.speed,
+                max_pitch_deg=sc.vehicle.max_pitch_deg,  # as the pipeline prunes
+            )
             r = trajopt.smooth(w, sc, "osqp", **opts)
             if not r.ok:
                 continue

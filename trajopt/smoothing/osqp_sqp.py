@@ -105,7 +105,10 @@ _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
         "eps_rel": 1e-4,
         "polish": True,
         "polish_refine_iter": 5,
-        "max_iter": 10000,
+        # ADMM either converges on these QPs in a few hundred iterations or stalls for
+        # thousands (measured: 24 of 48 SQP QPs solved, all within 4,000, most within 600):
+        # a stalled one goes to the fallback solver instead of costing 0.3-3 s
+        "max_iter": 1000,
         "verbose": False,
     },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
@@ -163,6 +166,14 @@ class OsqpOptions:
         ``max(kappa_max, homotopy * k)`` in the next round (0: the limit at once).
     speed_floor : float
         ``v_i = speed_floor * min_k u_i . q_k(previous)`` (0 < value <= 1).
+    knot_splits : int
+        Times a linearised QP found infeasible is retried after halving the pieces that turn
+        most (:func:`_split_pieces`: adaptive knot insertion where a piece cannot bend or climb
+        enough under its inner bounds); these rounds come on top of ``max_iterations`` (>= 0).
+    reparametrise : bool
+        Before every linearised round, set the piece widths in ``s`` proportional to the
+        previous iterate's piece lengths (nearly constant speed, so the joints ask for no
+        tangential acceleration and the curvature bound on ``|c''|`` is spent on turning).
     turn_cone : bool
         Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
     time_slack : float
@@ -192,6 +203,8 @@ class OsqpOptions:
     corner_corridors: bool = True
     corner_pieces: int = 1
     refine_layouts: int = 1
+    reparametrise: bool = True
+    knot_splits: int = 3
     time_slack: float = 0.03
     max_split: int = 3
     tol: float = 1e-7
@@ -211,6 +224,7 @@ class OsqpOptions:
             ("max_split", 0),
             ("corner_pieces", 1),
             ("refine_layouts", 0),
+            ("knot_splits", 0),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -252,6 +266,8 @@ class OsqpOptions:
             raise _bad("homotopy", "must be in [0, 1)", v)
         if not isinstance(self.corner_corridors, bool):
             raise _bad("corner_corridors", "must be a bool", self.corner_corridors)
+        if not isinstance(self.reparametrise, bool):
+            raise _bad("reparametrise", "must be a bool", self.reparametrise)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
 
@@ -545,6 +561,70 @@ def _inequalities(
     return G, h, h_true, fam
 
 
+def _piece_turns(ctrl: np.ndarray) -> np.ndarray:
+    """Angle (rad) between the end tangents of each piece, and in 3D the larger of it and the
+    horizontal one (a piece turning in plan loses pitch room under its one-direction cone)."""
+    q = hodograph(ctrl, 1)
+    a, b = q[:, 0], q[:, 2]
+
+    def ang(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        nx = np.linalg.norm(x, axis=1)
+        ny = np.linalg.norm(y, axis=1)
+        c = np.einsum("ij,ij->i", x, y) / np.maximum(nx * ny, 1e-300)
+        return np.asarray(np.arccos(np.clip(c, -1.0, 1.0)))
+
+    t = ang(a, b)
+    if ctrl.shape[2] == 3:
+        t = np.maximum(t, ang(a[:, :2], b[:, :2]))
+    return t
+
+
+def _split_pieces(lay: _Layout, ctrl: np.ndarray, share: float = 0.3) -> np.ndarray:
+    """Halve (de Casteljau at u = 1/2) the pieces that turn most; update ``lay`` in place.
+
+    A piece is split when its turn (:func:`_piece_turns`) is at least ``share`` of the largest
+    and above 5 degrees (the largest is always split).  The halves are the same curve, in the
+    same corridor (their control points are convex combinations of the piece's), so the
+    iterate stays feasible for the corridors and its continuity.  Returns the new iterate.
+    """
+    t = _piece_turns(ctrl)
+    mask = (t >= share * float(np.max(t))) & (t > math.radians(5.0))
+    mask[int(np.argmax(t))] = True
+    new_c, new_i, owner, h = [], [], [], []
+    for i in range(lay.n):
+        if not mask[i]:
+            new_c.append(ctrl[i])
+            new_i.append(lay.init[i])
+            owner.append(lay.owner[i])
+            h.append(lay.h[i])
+            continue
+        for src, dst in ((ctrl[i], new_c), (lay.init[i], new_i)):
+            p01, p12, p23 = 0.5 * (src[0] + src[1]), 0.5 * (src[1] + src[2]), 0.5 * (src[2] + src[3])
+            p012, p123 = 0.5 * (p01 + p12), 0.5 * (p12 + p23)
+            mid = 0.5 * (p012 + p123)
+            dst.append(np.stack([src[0], p01, p012, mid]))
+            dst.append(np.stack([mid, p123, p23, src[3]]))
+        owner += [lay.owner[i], lay.owner[i]]
+        h += [0.5 * lay.h[i], 0.5 * lay.h[i]]
+    lay.owner = np.array(owner)
+    lay.h = np.array(h)
+    lay.init = np.array(new_i)
+    return np.array(new_c)
+
+
+def _arc_widths(ctrl: np.ndarray, floor: float = 0.05) -> np.ndarray:
+    """Piece widths ``h_i`` in ``s`` proportional to the pieces' arc lengths (sum 1).
+
+    With these widths the curve of ``ctrl`` re-expressed in ``s`` has a nearly constant speed
+    ``|c'(s)|``: the C1/C2 joints then ask for no tangential acceleration, so the bound on
+    ``|c''|`` (curvature) is spent on turning only, and ``int |c'|^2 ds`` tracks the length
+    squared (equality at constant speed).  Each width is at least ``floor`` times the mean.
+    """
+    lens = _piece_lengths(ctrl)
+    lens = np.maximum(lens, floor * max(float(np.mean(lens)), 1e-300))
+    return np.asarray(lens / lens.sum())
+
+
 def _chord_dir(ctrl: np.ndarray) -> np.ndarray:
     ch = ctrl[3] - ctrl[0]
     nrm = np.linalg.norm(ch)
@@ -602,7 +682,7 @@ def _solve(
     prob = qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
     settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
     if precise and solver == "osqp":
-        settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000)
+        settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=2000)
     try:
         sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
     except Exception as exc:  # a solver crash is an outcome, not misuse
@@ -1025,11 +1105,15 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     last_cert = None
     last_curve = None
     it = 0
-    for it in range(opts.max_iterations):
+    splits = 0
+    for it in range(opts.max_iterations + opts.knot_splits):
         # the limits are linearised once an iterate broke them (a rebuild of the mover
         # corridors alone does not call for it)
         linearise = lin_ref is not None
         use = {"pitch": linearise, "curvature": linearise, "turn": linearise}
+        if linearise and opts.reparametrise:
+            assert lin_ref is not None
+            lay.h = _arc_widths(lin_ref)
         t, tc = time.perf_counter(), time.process_time()
         qp = build_qp(lay, lin_ref, problem, opts, use, trust=linearise)
         _acc(timings, cpu, "qp_build", t, tc)
@@ -1050,6 +1134,16 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             _acc(timings, cpu, "solve", t, tc)
         if status == "solver_error":
             return BackendOutput(None, Status.SOLVER_ERROR, raw, it + 1, timings, msg, info)
+        if status == "infeasible" and lin_ref is not None and splits < opts.knot_splits:
+            # a linearised round is infeasible: the pieces that turn most cannot bend (or climb
+            # while turning) enough under their inner bounds; halve them and try again
+            lin_ref = _split_pieces(lay, lin_ref)
+            x_prev = _shared(lin_ref).ravel()
+            splits += 1
+            info["knot_splits"] = splits
+            info["control_points"] = 3 * lay.n + 1
+            info["pieces"] = lay.n
+            continue
         if status != "ok":
             return _failure(problem, opts, lay, lin_ref, status, raw, it, timings, info)
         assert ctrl is not None
@@ -1115,6 +1209,10 @@ def _solve_verified(
     fb = opts.fallback_solver
     if fb and fb != opts.solver and fb in qpsolvers.available_solvers:
         solvers.append(fb)
+        if info.get("sticky_fallback"):
+            # ``solver`` already gave up on a linearised QP of this smoothing: its successors
+            # are as hard, so the fallback goes first
+            solvers.reverse()
     status, raw, msg = "unsolved", "", ""
     for k, name in enumerate(solvers):
         status, x, raw = _solve(qp, name, x0)
@@ -1128,16 +1226,25 @@ def _solve_verified(
                     msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol)
                     raw = raw2
             if msg_r is None:
-                if k:
+                if name != opts.solver:
                     info["fallback_rounds"] = info.get("fallback_rounds", 0) + 1
                 return "ok", ctrl, raw, ""
             status = "solver_error"
             msg = f"QP solver {name!r} reported {raw!r} but the solution breaks the QP: {msg_r}"
         elif status == "infeasible":
             return status, None, raw, f"QP solver {name!r}: {raw}"
+        if name == opts.solver and len(solvers) > 1 and _linearised(qp):
+            info["sticky_fallback"] = True
         elif status == "solver_error":
             msg = f"QP solver {name!r} failed: {raw}"
     return status, None, raw, msg
+
+
+def _linearised(qp: QPData) -> bool:
+    """True when the QP holds linearised limit rows (pitch, curvature or turn)."""
+    return any(
+        sl.stop > sl.start for f, sl in qp.families.items() if f in ("pitch", "curvature", "turn")
+    )
 
 
 def _failure(
@@ -1179,7 +1286,9 @@ def _failure(
         qp = build_qp(lay, prev, problem, opts, use, trust=False)
         start = (problem.waypoints[0] - lay.origin) / lay.scale
         goal = (problem.waypoints[-1] - lay.origin) / lay.scale
-        st, _, _, _ = _solve_verified(qp, lay, start, goal, opts, None, {})
+        st, _, _, _ = _solve_verified(
+            qp, lay, start, goal, opts, None, {"sticky_fallback": info.get("sticky_fallback")}
+        )
         if st == "ok":
             culprit = fam
             break
