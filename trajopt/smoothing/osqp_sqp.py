@@ -1098,6 +1098,7 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
     speed = problem.scene.vehicle.cruise_speed
     lin_ref: np.ndarray | None = None
+    ref_feasible = False  # lin_ref is the iterate of a linearised round (keeps the limits)
     rounds: list[str] = []
     info["rounds"] = rounds
     x_prev: np.ndarray | None = None
@@ -1115,7 +1116,9 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             assert lin_ref is not None
             lay.h = _arc_widths(lin_ref)
         t, tc = time.perf_counter(), time.process_time()
-        qp = build_qp(lay, lin_ref, problem, opts, use, trust=linearise)
+        # no trust region around an iterate of the bare corridor QP: it breaks the limits, and a
+        # box around it mostly makes the first linearised QP infeasible (a wasted solve)
+        qp = build_qp(lay, lin_ref, problem, opts, use, trust=linearise and ref_feasible)
         _acc(timings, cpu, "qp_build", t, tc)
         t, tc = time.perf_counter(), time.process_time()
         status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, x_prev, info)
@@ -1150,6 +1153,7 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
         x_prev = _shared(ctrl).ravel()
         if lin_ref is not None:
             lin_ref = ctrl  # a linearised round's iterate keeps the limits: the next centre
+            ref_feasible = True
         if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
             bad = _times_ok(lay, ctrl, float(speed))
             if bad:
@@ -1214,7 +1218,7 @@ def _solve_verified(
             # are as hard, so the fallback goes first
             solvers.reverse()
     status, raw, msg = "unsolved", "", ""
-    for k, name in enumerate(solvers):
+    for name in solvers:
         status, x, raw = _solve(qp, name, x0)
         if status == "ok" and x is not None:
             ctrl = _snap(lay, x, start, goal, opts.continuity)
