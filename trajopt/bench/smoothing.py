@@ -349,7 +349,10 @@ def route_record(bench: Bench, planner: str, seed: int, budget: float) -> dict[s
         return rec
     try:
         pruned = sampling.prune(
-            np.asarray(res.path.waypoints), bench.problem.checker, speed=bench.problem.speed
+            np.asarray(res.path.waypoints),
+            bench.problem.checker,
+            speed=bench.problem.speed,
+            max_pitch_deg=bench.scene.vehicle.max_pitch_deg,  # as the pipeline prunes
         )
     except TrajoptError as exc:
         rec["message"] = f"prune: {exc}"
