@@ -82,6 +82,54 @@ def test_options_validate_with_the_field_name() -> None:
         OsqpOptions(speed_floor=1.5)
     with pytest.raises(InvalidParameterError, match=r"osqp\.trust_region"):
         OsqpOptions(trust_region=-1.0)
+    with pytest.raises(InvalidParameterError, match=r"osqp\.knot_splits"):
+        OsqpOptions(knot_splits=-1)
+    with pytest.raises(InvalidParameterError, match=r"osqp\.reparametrise"):
+        OsqpOptions(reparametrise=1)  # type: ignore[arg-type]
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(1, 5),
+    st.sampled_from([2, 3]),
+)
+def test_split_pieces_is_the_same_curve_in_the_same_corridors(seed: int, n: int, d: int) -> None:
+    """Knot insertion (:func:`_split_pieces`): same points for every s, halves in the parent's
+    hull (so in its corridor), widths summing as before, the most-turning piece split."""
+    from trajopt.core.curve import PiecewiseBezier
+    from trajopt.smoothing import osqp_sqp as m
+
+    rng = np.random.default_rng(seed)
+    ctrl = rng.normal(size=(n, 4, d))
+    ctrl[1:, 0] = ctrl[:-1, 3]
+    h = rng.uniform(0.5, 2.0, n)
+    h /= h.sum()
+    lay = m._Layout([], np.arange(n), h.copy(), ctrl.copy(), np.zeros(d), 1.0, d)
+    turns = m._piece_turns(ctrl)
+    new = m._split_pieces(lay, ctrl)
+    assert lay.n == new.shape[0] > n
+    assert math.isclose(float(lay.h.sum()), 1.0)
+    # every new piece comes from one parent and lies in the parent's bounding box (hull)
+    for piece, par in zip(new, lay.owner, strict=True):  # owner: here the parent piece
+        lo, hi = ctrl[par].min(axis=0), ctrl[par].max(axis=0)
+        assert np.all(piece >= lo - 1e-12) and np.all(piece <= hi + 1e-12)
+    assert np.bincount(lay.owner)[int(np.argmax(turns))] == 2
+    s = np.linspace(0.0, 1.0, 101)
+    b0 = np.concatenate([[0.0], np.cumsum(h)])
+    b1 = np.concatenate([[0.0], np.cumsum(lay.h)])
+    b0[-1] = b1[-1] = 1.0
+    np.testing.assert_allclose(
+        PiecewiseBezier(new, breaks=b1)(s), PiecewiseBezier(ctrl, breaks=b0)(s), atol=1e-9
+    )
+
+
+def test_arc_widths_follow_the_piece_lengths() -> None:
+    from trajopt.smoothing import osqp_sqp as m
+
+    seg = np.linspace(0.0, 1.0, 4)[:, None] * np.array([1.0, 0.0])
+    ctrl = np.stack([seg, 3.0 * seg + np.array([1.0, 0.0])])  # lengths 1 and 3
+    np.testing.assert_allclose(m._arc_widths(ctrl), [0.25, 0.75])
 
 
 def test_unknown_solver_lists_the_installed_ones() -> None:
@@ -128,7 +176,7 @@ def test_3d_path_keeps_pitch_and_curvature() -> None:
         ("paper000-env3", (0, 1), 2),
         ("paper001-2d-simple", (0, 1, 2), 3),
         ("paper001-2d-complex", (0, 1, 2, 3), 3),
-        ("paper001-3d-simple", (0, 1, 2), 1),
+        ("paper001-3d-simple", (0, 1, 2), 2),
         ("paper001-3d-corridor", (0, 1, 2), 2),
     ],
 )
@@ -136,9 +184,9 @@ def test_builtin_scenes_certify_or_say_why(name: str, seeds: tuple[int, ...], ne
     """Pruned sat-rrt paths (iteration-limited): ok, or a failure status without an uncertified ok.
 
     The first seeds of each scene; the counts are those measured on 20 seeds (docs/smoothing.md)
-    with a margin.  paper001-3d-simple's pruned paths mostly climb far steeper than its
-    45-degree pitch limit (the planners ignore pitch): the corridors around them often cannot
-    hold a curve that keeps it, and the result is then ``infeasible`` naming the limit.
+    with a margin.  The paths are pruned with the pitch limit, as the pipeline prunes them;
+    where the corridors cannot hold a curve that keeps a limit the result is ``infeasible``
+    naming it.
     """
     from pathcheck import plan_fixed
 
@@ -151,7 +199,12 @@ def test_builtin_scenes_certify_or_say_why(name: str, seeds: tuple[int, ...], ne
     for seed in seeds:
         plan = plan_fixed(sc, "sat-rrt", seed=seed)
         assert plan.path is not None
-        w = sampling.prune(np.asarray(plan.path.waypoints), prob.checker, speed=prob.speed)
+        w = sampling.prune(
+            np.asarray(plan.path.waypoints),
+            prob.checker,
+            speed=prob.speed,
+            max_pitch_deg=sc.vehicle.max_pitch_deg,
+        )
         r = trajopt.smooth(w, sc, "osqp")
         if r.ok:
             ok += 1
