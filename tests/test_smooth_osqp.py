@@ -276,11 +276,13 @@ def test_qp_matches_cvxpy(round_: int) -> None:
     cons = [qp.G.toarray() @ z <= qp.h, qp.A.toarray() @ z == qp.b]
     if qp.lb is not None:
         cons += [z >= qp.lb, z <= qp.ub]
-    pr = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(P))), cons)
+    if round_ == 1:
+        assert qp.n_slack > 0  # elastic mode: slack columns after the control points
+    pr = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(P)) + qp.q @ z), cons)
     pr.solve()
     assert pr.status == "optimal"
     ref = float(pr.value)
-    ours = float(0.5 * x @ P @ x)
+    ours = float(0.5 * x @ P @ x + qp.q @ x)
     assert abs(ours - ref) <= 1e-6 * abs(ref) + 1e-9
     assert np.max(np.abs(x - z.value)) <= 1e-4
 

@@ -170,6 +170,10 @@ class OsqpOptions:
         Times a linearised QP found infeasible is retried after halving the pieces that turn
         most (:func:`_split_pieces`: adaptive knot insertion where a piece cannot bend or climb
         enough under its inner bounds); these rounds come on top of ``max_iterations`` (>= 0).
+    elastic : float
+        Weight of the elastic slacks of the linearised pitch and curvature bounds
+        (:func:`_add_slacks`; scaled units, >= 0; 0: hard bounds, a linearised QP may then be
+        infeasible around a poor iterate).
     reparametrise : bool
         Before every linearised round, set the piece widths in ``s`` proportional to the
         previous iterate's piece lengths (nearly constant speed, so the joints ask for no
@@ -205,6 +209,7 @@ class OsqpOptions:
     refine_layouts: int = 1
     reparametrise: bool = True
     knot_splits: int = 3
+    elastic: float = 100.0
     time_slack: float = 0.03
     max_split: int = 3
     tol: float = 1e-7
@@ -238,6 +243,7 @@ class OsqpOptions:
             "w_accel",
             "w_jerk",
             "time_slack",
+            "elastic",
         ):
             v = getattr(self, name)
             if (
@@ -317,6 +323,14 @@ class QPData:
     lb: np.ndarray | None
     ub: np.ndarray | None
     families: dict[str, slice]
+    #: elastic slacks appended after the control points: family name -> columns (one per piece)
+    slack_cols: dict[str, slice] = dataclasses.field(default_factory=dict)
+    #: the verified solution's slacks (set by :func:`_solve_verified`), by family
+    slack_value: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+    @property
+    def n_slack(self) -> int:
+        return sum(sl.stop - sl.start for sl in self.slack_cols.values())
 
 
 class _Rows:
@@ -579,17 +593,21 @@ def _piece_turns(ctrl: np.ndarray) -> np.ndarray:
     return t
 
 
-def _split_pieces(lay: _Layout, ctrl: np.ndarray, share: float = 0.3) -> np.ndarray:
+def _split_pieces(
+    lay: _Layout, ctrl: np.ndarray, share: float = 0.3, mask: np.ndarray | None = None
+) -> np.ndarray:
     """Halve (de Casteljau at u = 1/2) the pieces that turn most; update ``lay`` in place.
 
     A piece is split when its turn (:func:`_piece_turns`) is at least ``share`` of the largest
     and above 5 degrees (the largest is always split).  The halves are the same curve, in the
     same corridor (their control points are convex combinations of the piece's), so the
-    iterate stays feasible for the corridors and its continuity.  Returns the new iterate.
+    iterate stays feasible for the corridors and its continuity.  ``mask`` (n,) bool, when
+    given, names the pieces to split instead.  Returns the new iterate.
     """
-    t = _piece_turns(ctrl)
-    mask = (t >= share * float(np.max(t))) & (t > math.radians(5.0))
-    mask[int(np.argmax(t))] = True
+    if mask is None:
+        t = _piece_turns(ctrl)
+        mask = (t >= share * float(np.max(t))) & (t > math.radians(5.0))
+        mask[int(np.argmax(t))] = True
     new_c, new_i, owner, h = [], [], [], []
     for i in range(lay.n):
         if not mask[i]:
@@ -651,8 +669,9 @@ def build_qp(
     opts: OsqpOptions,
     use: dict[str, bool],
     trust: bool,
+    strict: bool = False,
 ) -> QPData:
-    """The QP of one SQP round (scaled coordinates)."""
+    """The QP of one SQP round (scaled coordinates); ``strict``: no elastic slacks."""
     P, q = _objective(lay, opts)
     start = (problem.waypoints[0] - lay.origin) / lay.scale
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
@@ -669,7 +688,73 @@ def build_qp(
         delta = np.repeat(opts.trust_region * per_pt, lay.dim)
         x0 = _shared(prev).ravel()
         lb, ub = x0 - delta, x0 + delta
-    return QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
+    qp = QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
+    if opts.elastic > 0.0 and not strict:
+        _add_slacks(qp, lay, opts, problem.dim)
+    return qp
+
+
+def _add_slacks(qp: QPData, lay: _Layout, opts: OsqpOptions, d: int) -> None:
+    """Elastic mode: one slack ``sigma_i >= 0`` per piece and family (pitch, curvature ball).
+
+    The pitch rows of piece ``i`` become ``+-q_z - tan(gamma) u . q_xy <= sigma_i`` and its
+    curvature-ball rows ``m_l . w_k <= beta rho_i + sigma_i``; the objective gains
+    ``elastic * sum sigma`` (an exact l1 penalty: for a large enough weight the slacks are 0
+    whenever the linearised QP is feasible).  A QP that would be infeasible around a poor
+    iterate (the bare corridor curve hugging the corners) thus still returns the least
+    violating curve, around which the next round linearises.  A curve whose slacks are not 0
+    keeps the limits only if the certificate says so.
+    """
+    from scipy.sparse import csc_matrix, hstack, vstack
+
+    nx = qp.P.shape[0]
+    n = lay.n
+    ndir = ball_directions(d)[0].shape[0]
+    cols: dict[str, slice] = {}
+    r_idx: list[np.ndarray] = []
+    c_idx: list[np.ndarray] = []
+    k = nx
+    for fam, per, skip in (("pitch", 6, 0), ("curvature", 3 + 2 * ndir, 3)):
+        sl = qp.families.get(fam)
+        if sl is None or sl.stop - sl.start != n * per:
+            continue
+        rows = sl.start + np.arange(n * per).reshape(n, per)[:, skip:]
+        r_idx.append(rows.ravel())
+        c_idx.append(np.repeat(k + np.arange(n), per - skip))
+        cols[fam] = slice(k, k + n)
+        k += n
+    ns = k - nx
+    if ns == 0:
+        return
+    m = qp.G.shape[0]
+    r = np.concatenate(r_idx)
+    c = np.concatenate(c_idx) - nx
+    S = csc_matrix((-np.ones(len(r)), (r, c)), shape=(m, ns))
+    G = hstack([qp.G, S], format="csc")
+    nonneg = hstack([csc_matrix((ns, nx)), -_speye(ns)], format="csc")
+    qp.G = vstack([G, nonneg], format="csc")
+    qp.h = np.concatenate([qp.h, np.zeros(ns)])
+    qp.h_true = np.concatenate([qp.h_true, np.zeros(ns)])
+    qp.families["slack"] = slice(m, m + ns)
+    qp.P = _block_diag_zero(qp.P, ns)
+    qp.q = np.concatenate([qp.q, np.full(ns, opts.elastic)])
+    qp.A = hstack([qp.A, csc_matrix((qp.A.shape[0], ns))], format="csc")
+    if qp.lb is not None and qp.ub is not None:
+        qp.lb = np.concatenate([qp.lb, np.zeros(ns)])
+        qp.ub = np.concatenate([qp.ub, np.full(ns, 1e6)])
+    qp.slack_cols = cols
+
+
+def _speye(n: int) -> Any:
+    from scipy.sparse import eye
+
+    return eye(n, format="csc")
+
+
+def _block_diag_zero(P: Any, ns: int) -> Any:
+    from scipy.sparse import block_diag, csc_matrix
+
+    return block_diag([P, csc_matrix((ns, ns))], format="csc")
 
 
 # --------------------------------------------------------------------------- solve
@@ -721,7 +806,7 @@ def _snap(
     is harmless, whereas a tangent kink of 1e-9 rad is a corner to the certificate).
     """
     del continuity
-    g = x.reshape(3 * lay.n + 1, lay.dim)
+    g = x[: (3 * lay.n + 1) * lay.dim].reshape(3 * lay.n + 1, lay.dim)  # slacks (if any) after
     p = np.stack([g[3 * i : 3 * i + 4] for i in range(lay.n)]).copy()
     p[0, 0] = start
     p[-1, 3] = goal
@@ -960,6 +1045,8 @@ def _check_residuals(
     if eq.size and float(np.max(np.abs(eq))) > tol:
         return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
     x = _shared(ctrl).ravel()
+    if qp.n_slack:
+        x = np.concatenate([x, np.maximum(x_raw[len(x) :], 0.0)])  # more slack only loosens
     viol = qp.G @ x - qp.h_true
     if viol.size and float(np.max(viol)) > 1e-12:
         k = int(np.argmax(viol))
@@ -1107,6 +1194,7 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     last_curve = None
     it = 0
     splits = 0
+    last_slack_family: str | None = None
     for it in range(opts.max_iterations + opts.knot_splits):
         # the limits are linearised once an iterate broke them (a rebuild of the mover
         # corridors alone does not call for it)
@@ -1151,9 +1239,16 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             return _failure(problem, opts, lay, lin_ref, status, raw, it, timings, info)
         assert ctrl is not None
         x_prev = _shared(ctrl).ravel()
+        slack = _slack_by_piece(qp, lay.n)
         if lin_ref is not None:
-            lin_ref = ctrl  # a linearised round's iterate keeps the limits: the next centre
-            ref_feasible = True
+            # a linearised round's iterate keeps the limits (when its elastic slacks are 0):
+            # the next centre
+            lin_ref = ctrl
+            ref_feasible = not np.any(slack > 0.0)
+            if not ref_feasible:
+                info["elastic_rounds"] = info.get("elastic_rounds", 0) + 1
+                worst = max(qp.slack_value, key=lambda f: float(np.sum(qp.slack_value[f])))
+                last_slack_family = worst
         if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
             bad = _times_ok(lay, ctrl, float(speed))
             if bad:
@@ -1166,6 +1261,15 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
         turn = problem.max_turn_rad if opts.turn_cone else None
         if not _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn):
             lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
+            if np.any(slack > 0.0) and splits < opts.knot_splits:
+                # knot insertion at the violation: the pieces whose slack is not 0 cannot bend
+                # (or climb while turning) enough under their inner bounds
+                lin_ref = _split_pieces(lay, ctrl, mask=slack > 0.0)
+                x_prev = _shared(lin_ref).ravel()
+                splits += 1
+                info["knot_splits"] = splits
+                info["control_points"] = 3 * lay.n + 1
+                info["pieces"] = lay.n
             continue
         t, tc = time.perf_counter(), time.process_time()
         curve = _curve(lay, ctrl)
@@ -1174,11 +1278,26 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
         last_cert, last_curve = cert, curve
         if cert.ok:
             xs = _shared(ctrl).ravel()
-            info["objective"] = float(0.5 * xs @ (qp.P @ xs))
+            nx = len(xs)
+            info["objective"] = float(0.5 * xs @ (qp.P[:nx, :nx] @ xs))
             return BackendOutput(curve, Status.OK, raw, it + 1, timings, "", info, cert)
         # The sampled gate passed but the certificate did not (a pitch or curvature spike between
         # samples): linearise around this iterate, or the next round would repeat the same QP.
         lin_ref = ctrl
+    if last_slack_family is not None and not ref_feasible:
+        limit = {"pitch": "max_pitch_deg", "curvature": "max_curvature"}[last_slack_family]
+        name = {
+            "pitch": f"max_pitch_deg {problem.scene.vehicle.max_pitch_deg}",
+            "curvature": f"min_turn_radius {problem.scene.vehicle.min_turn_radius} m",
+        }[last_slack_family]
+        info["infeasible_limit"] = limit
+        return BackendOutput(
+            None, Status.INFEASIBLE, raw, it + 1, timings,
+            f"{name} cannot be met in the safe corridors: after {it + 1} SQP rounds and "
+            f"{splits} knot insertions the elastic slack of the {last_slack_family} bounds "
+            "is still > 0",
+            info,
+        )  # fmt: skip
     if last_curve is not None:
         return BackendOutput(
             last_curve, Status.TIMEOUT, raw, it + 1, timings,
@@ -1219,16 +1338,19 @@ def _solve_verified(
             solvers.reverse()
     status, raw, msg = "unsolved", "", ""
     for name in solvers:
-        status, x, raw = _solve(qp, name, x0)
+        status, x, raw = _solve(qp, name, _fit_len(x0, qp.P.shape[0]))
         if status == "ok" and x is not None:
             ctrl = _snap(lay, x, start, goal, opts.continuity)
             msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
             if msg_r is not None and name == "osqp":  # unpolished: once more, precisely
                 st2, x2, raw2 = _solve(qp, name, x, precise=True)
                 if st2 == "ok" and x2 is not None:
+                    x = x2
                     ctrl = _snap(lay, x2, start, goal, opts.continuity)
                     msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol)
                     raw = raw2
+            if msg_r is None:
+                qp.slack_value = {f: np.maximum(x[sl], 0.0) for f, sl in qp.slack_cols.items()}
             if msg_r is None:
                 if name != opts.solver:
                     info["fallback_rounds"] = info.get("fallback_rounds", 0) + 1
@@ -1242,6 +1364,22 @@ def _solve_verified(
         elif status == "solver_error":
             msg = f"QP solver {name!r} failed: {raw}"
     return status, None, raw, msg
+
+
+def _slack_by_piece(qp: QPData, n: int) -> np.ndarray:
+    """Largest elastic slack of each piece over the families (n,); zeros without slacks."""
+    out = np.zeros(n)
+    for v in qp.slack_value.values():
+        if len(v) == n:
+            out = np.maximum(out, np.where(v > 1e-9, v, 0.0))
+    return out
+
+
+def _fit_len(x0: np.ndarray | None, n: int) -> np.ndarray | None:
+    """A warm start of length ``n``: cut, or padded with zeros (slacks)."""
+    if x0 is None or len(x0) == n:
+        return x0
+    return np.concatenate([x0, np.zeros(n - len(x0))]) if len(x0) < n else x0[:n]
 
 
 def _linearised(qp: QPData) -> bool:
