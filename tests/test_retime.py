@@ -226,6 +226,7 @@ def test_duration_within_2_percent_of_the_fine_grid_optimum(name: str) -> None:
         points_per_piece=10 * max(1, n // len(np.unique(curve.knots))),
         max_points=40 * n,
         sample=False,
+        solver="seidel",  # toppra's own LPs: the reference for the default native passes
     )
     assert fine.ok, fine.message
     assert fine.grid_points - 1 >= 10 * n
@@ -355,6 +356,69 @@ def test_robustness_suite(case: str) -> None:
         assert v <= 1.01 * vehicle.max_speed
     if vehicle.max_accel:
         assert a <= 1.01 * vehicle.max_accel
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_native_passes_agree_with_toppra(case: str) -> None:
+    """The default solver (numpy passes) against toppra's seidel LPs on the same problem."""
+    curve, vehicle, kw = CASES[case]
+    ours = trajopt.retime(curve, vehicle, sample=False, **kw)
+    ref = trajopt.retime(curve, vehicle, sample=False, solver="seidel", **kw)
+    assert ours.status is ref.status, (ours.message, ref.message)
+    assert ours.grid_points == ref.grid_points
+    assert ours.duration_s == pytest.approx(ref.duration_s, rel=1e-6)
+    tr, rt = ours.trajectory, ref.trajectory
+    np.testing.assert_allclose(
+        tr.grid_speed, rt.grid_speed, rtol=1e-6, atol=1e-9 * rt.grid_speed.max()
+    )
+
+
+@pytest.mark.parametrize("name", sorted(PRUNED))
+@pytest.mark.parametrize("kw", [{}, {"v_end": 1.0}], ids=["rest", "end-speed"])
+def test_native_controllable_sets_equal_toppras(name: str, kw: dict) -> None:
+    from trajopt.timing import toppra_backend
+
+    seen: list = []
+    real = toppra_backend.solve_profile
+
+    def spy(*args, **kwargs):
+        seen.append((args, kwargs))
+        return real(*args, **kwargs)
+
+    scene = load_builtin(name)
+    import trajopt.timing.api as api
+
+    api_solve, api.solve_profile = api.solve_profile, spy
+    try:
+        trajopt.retime(polyline_curve(PRUNED[name]), scene.vehicle, sample=False, **kw)
+    finally:
+        api.solve_profile = api_solve
+    args, kwargs = seen[-1]
+    kwargs = {k: v for k, v in kwargs.items() if k != "solver"}
+    ours = real(*args, solver="native", **kwargs)
+    ref = real(*args, solver="seidel", **kwargs)
+    assert ours.status == ref.status == "ok"
+    scale = float(np.nanmax(ref.K))
+    np.testing.assert_allclose(ours.K, ref.K, rtol=1e-9, atol=1e-12 * scale)
+    np.testing.assert_allclose(ours.x, ref.x, rtol=1e-6, atol=1e-12 * scale)
+
+
+def test_default_retime_does_not_import_toppra() -> None:
+    """toppra (and the matplotlib and scipy.interpolate it imports) stays out of the process."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np, trajopt\n"
+        "from trajopt.core.curve import BSplineCurve\n"
+        "from trajopt.world.scene import Vehicle\n"
+        "c = BSplineCurve(np.array([[0, 0], [10, 0], [10, 10], [20, 10.0]]))\n"
+        "r = trajopt.retime(c, Vehicle(max_speed=5.0, max_accel=2.0))\n"
+        "assert r.ok, r.message\n"
+        "print(sorted(m for m in ('toppra', 'matplotlib', 'scipy.interpolate') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
 @pytest.mark.parametrize(

@@ -13,10 +13,12 @@ __all__ = ["ACCEL_MODELS", "SOLVERS", "RetimeOptions"]
 
 #: Polyhedral models of the acceleration ball (see :mod:`trajopt.timing.constraints`).
 ACCEL_MODELS = ("plane", "ball")
-#: toppra solver wrappers that can be asked for: ``seidel``, toppra's exact 2-variable LP
-#: (its cvxpy wrapper was tried: its inexact LPs fail the exact forward pass; qpOASES is
-#: not installed).
-SOLVERS = ("seidel",)
+#: Stage solvers: ``native`` (default), TOPP-RA's passes in numpy by Fourier-Motzkin
+#: elimination (:mod:`trajopt.timing.reachability`, no toppra import: ~0.6-1.2 s less per
+#: process), or ``seidel``, toppra's exact 2-variable LP (the independent reference of the
+#: tests; its cvxpy wrapper was tried: its inexact LPs fail the exact forward pass; qpOASES
+#: is not installed).
+SOLVERS = ("native", "seidel")
 
 
 def _bad(field: str, rule: str, value: Any) -> InvalidParameterError:
@@ -69,8 +71,10 @@ class RetimeOptions:
         ``"ball"``: number of unit directions (>= 2 d, default 64; 2D: a
         regular polygon, 3D: a Fibonacci sphere).
     solver : str
-        toppra solver wrapper: ``"seidel"`` (the only one supported; see
-        :data:`SOLVERS`).
+        Stage solver (see :data:`SOLVERS`): ``"native"`` (default), the
+        controllable sets by Fourier-Motzkin elimination of ``u`` and the
+        greedy forward pass in numpy, without importing toppra; ``"seidel"``,
+        toppra's seidel LP wrapper on the same constraints.
     discretization : {"interpolation", "collocation"}
         toppra's scheme: ``"interpolation"`` (default) constrains the
         acceleration of every interval at both of its ends (so the norm holds
@@ -113,7 +117,7 @@ class RetimeOptions:
     accel_model: str = "plane"
     faces: int = 16
     directions: int = 64
-    solver: str = "seidel"
+    solver: str = "native"
     discretization: str = "interpolation"
     samples_per_interval: int = 2
     pre_refine: bool = True

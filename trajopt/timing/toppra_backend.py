@@ -155,6 +155,53 @@ def _controllable_sets(sw: Any, n: int, x_end: float) -> np.ndarray:
     return K
 
 
+def _toppra_sets(
+    grid: np.ndarray,
+    accel: tuple[np.ndarray, ...] | None,
+    xbound: np.ndarray,
+    x_end: float,
+    solver: str,
+) -> tuple[np.ndarray, Any]:
+    """toppra's controllable sets and its stage solver ``(i, x, lo, hi) -> u`` (NaN: infeasible)."""
+    if not _CLASS:
+        _CLASS.append(_constraint_class())
+    cls = _CLASS[0]
+    n = grid.shape[0] - 1
+    cons = [cls((None, None, None, None, None, None, xbound), False, 1)]
+    if accel is not None:
+        a, b, F, g = accel
+        cons.append(cls((a, b, np.zeros_like(a), F, g, None, None), True, 1))
+    sw = _solver_wrapper(cons, grid, solver)
+    K = _controllable_sets(sw, n, x_end)
+    deltas = np.diff(grid)
+    gvec = np.zeros(2)
+    gvec[1] = -1.0
+
+    def stage(i: int, x: float, lo: float, hi: float) -> float:
+        gvec[0] = -2.0 * deltas[i]
+        return float(sw.solve_stagewise_optim(i, None, gvec, x, x, lo, hi)[0])
+
+    return K, stage
+
+
+def _native_sets(
+    grid: np.ndarray,
+    accel: tuple[np.ndarray, ...] | None,
+    xbound: np.ndarray,
+    x_end: float,
+) -> tuple[np.ndarray, Any]:
+    """The same two passes without toppra (:mod:`trajopt.timing.reachability`)."""
+    from trajopt.timing.reachability import Forward, backward, stage_rows
+
+    n = grid.shape[0] - 1
+    deltas = np.diff(grid)
+    a, b, F, g = accel if accel is not None else (None, None, None, None)
+    alpha, beta, gamma = stage_rows(a, b, F, g, n + 1)
+    K = backward(alpha, beta, gamma, xbound, deltas, x_end)
+    fw = Forward(alpha, beta, gamma, xbound, deltas)
+    return K, fw.step
+
+
 def solve_profile(
     grid: np.ndarray,
     accel: tuple[np.ndarray, ...] | None,
@@ -162,10 +209,10 @@ def solve_profile(
     x_start: float,
     x_end: float,
     *,
-    solver: str = "seidel",
+    solver: str = "native",
     interpolation: bool = True,
 ) -> SolveOutcome:
-    """Solve the time-optimal profile on ``grid`` (scaled arc length) with toppra.
+    """Solve the time-optimal profile on ``grid`` (scaled arc length).
 
     Parameters
     ----------
@@ -176,22 +223,24 @@ def solve_profile(
     xbound : numpy.ndarray, shape (N + 1, 2)
     x_start, x_end : float
         Squared boundary speeds.
+    solver : {"native", "seidel"}
+        ``"native"``: the passes of :mod:`trajopt.timing.reachability` (no
+        toppra import); ``"seidel"``: toppra's seidel wrapper.
     """
-    if not _CLASS:
-        _CLASS.append(_constraint_class())
-    cls = _CLASS[0]
     n = grid.shape[0] - 1
-    cons = [cls((None, None, None, None, None, None, xbound), False, 1)]
+    arrays = None
     if accel is not None:
         a, b, bl, F, g = accel
         if interpolation:
             a, b, F, g = _interpolation(a, b, bl, F, g, np.diff(grid))
-        cons.append(cls((a, b, np.zeros_like(a), F, g, None, None), True, 1))
+        arrays = (a, b, F, g)
     try:
-        sw = _solver_wrapper(cons, grid, solver)
-        K = _controllable_sets(sw, n, x_end)
+        if solver == "native":
+            K, stage = _native_sets(grid, arrays, xbound, x_end)
+        else:
+            K, stage = _toppra_sets(grid, arrays, xbound, x_end, solver)
     except Exception as exc:  # toppra raises assorted types on bad numerics
-        return SolveOutcome("solver_error", type(exc).__name__, f"toppra: {exc}")
+        return SolveOutcome("solver_error", type(exc).__name__, f"{solver}: {exc}")
     bad = np.flatnonzero(~np.all(np.isfinite(K), axis=1))
     if bad.size:
         i = int(bad[-1])
@@ -217,30 +266,23 @@ def solve_profile(
     xs = np.empty(n + 1)
     us = np.empty(n)
     xs[0] = min(max(x_start, K[0, 0]), K[0, 1])
-    gvec = np.zeros(2)
-    gvec[1] = -1.0
-    sw.setup_solver()
-    try:
-        for i in range(n):
-            gvec[0] = -2.0 * deltas[i]
-            lo, hi = K[i + 1, 0], K[i + 1, 1]
-            res = sw.solve_stagewise_optim(i, None, gvec, xs[i], xs[i], lo, hi)
-            shave = 1e-9
-            while not np.isfinite(res[0]) and shave < 1e-3:
-                xs[i] = xs[i] * (1.0 - shave)
-                res = sw.solve_stagewise_optim(i, None, gvec, xs[i], xs[i], lo, hi)
-                shave *= 10.0
-            if not np.isfinite(res[0]):
-                return SolveOutcome(
-                    "solver_error",
-                    "ErrForwardPassFail",
-                    f"toppra's forward pass failed at grid point {i} of {n}",
-                    K=K,
-                    index=i,
-                )
-            x_next = min(max(xs[i] + 2.0 * deltas[i] * float(res[0]), lo), hi)
-            xs[i + 1] = max(x_next, 0.0)
-    finally:
-        sw.close_solver()
+    for i in range(n):
+        lo, hi = float(K[i + 1, 0]), float(K[i + 1, 1])
+        u = stage(i, float(xs[i]), lo, hi)
+        shave = 1e-9
+        while not np.isfinite(u) and shave < 1e-3:
+            xs[i] = xs[i] * (1.0 - shave)
+            u = stage(i, float(xs[i]), lo, hi)
+            shave *= 10.0
+        if not np.isfinite(u):
+            return SolveOutcome(
+                "solver_error",
+                "ErrForwardPassFail",
+                f"the forward pass failed at grid point {i} of {n}",
+                K=K,
+                index=i,
+            )
+        x_next = min(max(xs[i] + 2.0 * deltas[i] * u, lo), hi)
+        xs[i + 1] = max(x_next, 0.0)
     us[:] = (xs[1:] - xs[:-1]) / (2.0 * deltas)
     return SolveOutcome("ok", "Ok", x=xs, u=us, K=K)
