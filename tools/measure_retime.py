@@ -1,6 +1,6 @@
 """Time trajopt.retime on ~20-control-point curves (median CPU and wall of repeated runs).
 
-    PYTHONPATH=$PWD python tools/measure_retime.py [--repeat 30]
+    PYTHONPATH=$PWD python tools/measure_retime.py [--repeat 30] [--solver native|seidel]
 
 Curves: cubic B-splines whose ~20 control points are the densified pruned
 sat-rrt paths (seed 0) of the built-in scenes, as in tests/test_retime.py;
@@ -64,7 +64,9 @@ def main() -> None:
         "--points", type=int, default=17, help="polyline points -> about points + 3 control points"
     )
     ap.add_argument("--peer", action="store_true", help="also toppra with per-axis limits")
+    ap.add_argument("--solver", default="native", help="stage solver: native (default), seidel")
     args = ap.parse_args()
+    kw = {"solver": args.solver}
     if args.peer:
         print(
             "scene                 per-axis toppra: duration_s  max|v|/v_max  max|a|/a_max   ours: duration_s"
@@ -83,16 +85,16 @@ def main() -> None:
     for name in sorted(PRUNED):
         scene = load_builtin(name)
         curve = BSplineCurve(dense_polyline(PRUNED[name], args.points), degree=3)
-        trajopt.retime(curve, scene.vehicle)  # warm: imports, caches
+        trajopt.retime(curve, scene.vehicle, **kw)  # warm: imports, caches
         cpu, wall, cpu_ns, phases = [], [], [], []
         for _ in range(args.repeat):
             c0, w0 = time.process_time(), time.perf_counter()
-            res = trajopt.retime(curve, scene.vehicle)
+            res = trajopt.retime(curve, scene.vehicle, **kw)
             cpu.append(time.process_time() - c0)
             wall.append(time.perf_counter() - w0)
             phases.append(res.timings)
             c0 = time.process_time()
-            trajopt.retime(curve, scene.vehicle, sample=False)
+            trajopt.retime(curve, scene.vehicle, sample=False, **kw)
             cpu_ns.append(time.process_time() - c0)
         ph = {k: 1e3 * statistics.median(p[k] for p in phases) for k in phases[0]}
         print(

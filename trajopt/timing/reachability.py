@@ -236,12 +236,22 @@ def backward(
     two_d = 2.0 * deltas
     up = _Coupling(a, b, g, two_d, +1.0)
     down = _Coupling(a, b, g, two_d, -1.0)
+    # ending at rest, rest (u = 0, x = 0) is feasible at every stage, so every K_i is
+    # [0, max] and the pairs with the lower row of K_{i+1} (k_0 = 0) are evaluated at once
+    rest = x_end == 0.0
+    if rest:
+        r_lo = (down.lo_a).max(axis=1)
+        r_hi = (down.hi_a).min(axis=1)
+        r_bad = ~((down.kmin <= 0.0) & (0.0 <= down.kmax))
     k0, k1 = float(x_end), float(x_end)
     for i in range(n - 1, -1, -1):
         if sbad[i] or k0 > k1:
             break
         lo1, hi1, bad1 = up.at(i, k1)
-        lo0, hi0, bad0 = down.at(i, k0)
+        if rest:
+            lo0, hi0, bad0 = float(r_lo[i]), float(r_hi[i]), bool(r_bad[i])
+        else:
+            lo0, hi0, bad0 = down.at(i, k0)
         if bad1 or bad0:
             break
         lo = max(float(slo[i]), lo1, lo0, 0.0)
@@ -278,9 +288,9 @@ class Forward:
         self.z_b = np.where(zero, b, 0.0)
         self.z_g = np.where(zero, g, np.inf)
         self.z_s = np.where(zero, np.abs(g), 0.0)
-        self.has_zero = zero.any(axis=1)
-        self.xbound = xbound
-        self.two_d = 2.0 * deltas
+        self.has_zero = zero.any(axis=1).tolist()
+        self.xbound = xbound.tolist()
+        self.two_d = (2.0 * deltas).tolist()
 
     def step(self, i: int, x: float, k0: float, k1: float) -> float:
         """Largest ``u`` with ``(u, x)`` feasible at stage ``i`` and ``x + 2 Delta_i u in [k0, k1]``."""
@@ -292,7 +302,7 @@ class Forward:
             zb = self.z_b[i] * x
             if np.any(zb > self.z_g[i] + _SLACK * (np.abs(zb) + self.z_s[i])):
                 return math.nan
-        td = float(self.two_d[i])
+        td = self.two_d[i]
         hi = min(float((self.up_g[i] - self.up_b[i] * x).min()), (k1 - x) / td)
         lo = max(float((self.dn_g[i] - self.dn_b[i] * x).max()), (k0 - x) / td)
         if lo > hi + _SLACK * max(1.0, abs(hi), abs(x) / td):

@@ -1,25 +1,36 @@
-"""The TOPPRA solve: toppra's controllable sets, then an exact greedy forward pass.
+"""The TOPPRA solve: controllable sets, then an exact greedy forward pass.
 
-toppra (Pham & Pham 2018) discretises the path at grid points ``s_0 < ... <
+TOPP-RA (Pham & Pham 2018) discretises the path at grid points ``s_0 < ... <
 s_N`` with ``x_i = sdot_i^2`` and a constant ``u_i = sddot`` on every interval,
 ``x_{i+1} = x_i + 2 Delta_i u_i``.  Its backward pass computes the
 *controllable sets* ``K_i`` (the ``x_i`` from which ``x_N = x_end`` can be
-reached), each by two 2-variable LPs; the forward pass then picks, stage by
-stage, the largest ``x_{i+1}`` in ``K_{i+1}`` -- the time-optimal profile.
+reached); the forward pass then picks, stage by stage, the largest
+``x_{i+1}`` in ``K_{i+1}`` -- the time-optimal profile.
 
-The backward pass is toppra's (``ReachabilityAlgorithm.compute_controllable_sets``,
-the same two LPs per stage, written out here so that the seidel wrapper is
-built directly -- toppra's algorithm class probes every solver package with
-``importlib`` on each construction, about 1 ms) on a constraint that hands
-toppra precomputed arrays (:mod:`trajopt.timing.constraints`).  The forward pass uses the same
-toppra solver wrapper but keeps ``x_{i+1} = x_i + 2 Delta_i u_i`` exact:
+Two stage solvers, on the same constraint arrays (:mod:`trajopt.timing.constraints`,
+toppra's interpolation scheme below):
+
+``"native"`` (default)
+    :mod:`trajopt.timing.reachability`: both ends of ``K_i`` by one
+    Fourier-Motzkin elimination of ``u``, the forward step in closed form;
+    numpy only, so a process that retimes never imports toppra (which
+    imports ``scipy.interpolate`` and ``matplotlib.pyplot`` at module level,
+    0.6-1.2 s and ~40 MB per process here).
+``"seidel"``
+    toppra's backward pass (``ReachabilityAlgorithm.compute_controllable_sets``,
+    the same LPs per stage, written out here so that the seidel wrapper is
+    built directly -- toppra's algorithm class probes every solver package
+    with ``importlib`` on each construction, about 1 ms) and its seidel LP in
+    the forward pass.  The tests use it as the independent reference.
+
+Either way the forward pass keeps ``x_{i+1} = x_i + 2 Delta_i u_i`` exact:
 toppra's own forward pass shaves ``1e-4 x`` off every step, which changes the
 acceleration of the step by ``1e-4 x / (2 Delta)`` -- several percent on fine
-grids, more than the tolerance of the norm limits.  Only when an LP fails
+grids, more than the tolerance of the norm limits.  Only when a stage fails
 (numerically, the start of a stage just outside its feasible set) is
 ``x_i`` lowered, by ``1e-9`` relative at first.
 
-toppra is imported here, inside the functions.
+toppra is imported only inside the functions of the ``"seidel"`` route.
 """
 
 from __future__ import annotations
