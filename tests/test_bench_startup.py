@@ -22,6 +22,7 @@ def report() -> dict[str, list[str]]:
         demo=False,
         warm_scenes=("paper000-env1",),
         many=0,
+        full_scenes=("paper000-env1",),
         repeats=1,
         isolated=False,
     )
@@ -43,6 +44,7 @@ def test_rows(report: dict[str, list[str]]) -> None:
     assert "floor: `import numba` + one cached function" in report
     assert "warm `trajopt plan paper000-env1 --smoother none`" in report
     assert "first `run_pipeline` call above its stages (warm runs above)" in report
+    assert "warm `trajopt plan paper000-env1` (osqp, retime, certify)" in report
 
 
 def test_cells_have_units_and_consistent_verdicts(report: dict[str, list[str]]) -> None:
@@ -55,6 +57,9 @@ def test_cells_have_units_and_consistent_verdicts(report: dict[str, list[str]]) 
     assert 10 < rss < 10_000
     wall = float(warm[1].split()[0])
     assert warm[6] == ("met" if wall <= 1.5 and rss <= 200 else "NOT met")
+    full = report["warm `trajopt plan paper000-env1` (osqp, retime, certify)"]
+    wall, rss = float(full[1].split()[0]), float(full[3].split()[0])
+    assert full[6] == ("met" if wall <= 2.0 and rss <= 200 else "NOT met")
 
 
 def test_sphere_field_is_a_valid_scene() -> None:

@@ -668,16 +668,23 @@ def bench_cmd(
 
 
 def _usage_error_types() -> tuple[type[BaseException], ...]:
-    """Usage-error classes of click and of the click copy typer may vendor."""
-    import click
+    """Usage-error classes of click and of the click copy typer may vendor.
 
-    types: list[type[BaseException]] = [click.UsageError]
+    The real ``click`` is imported only when typer does not vendor its own
+    copy or something already imported it (typer >= 0.29 raises the vendored
+    class; importing ``click`` only to name its class cost ~15 ms a process).
+    """
+    types: list[type[BaseException]] = []
     try:
         from typer._click.exceptions import UsageError as VendoredUsageError
 
         types.append(VendoredUsageError)
     except ImportError:  # pragma: no cover - typer without a vendored click
         pass
+    if not types or "click" in sys.modules:
+        import click
+
+        types.append(click.UsageError)
     return tuple(types)
 
 

@@ -154,6 +154,10 @@ def to_jsonable(value: Any, key: str = "") -> Any:
             return x
         return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
     if isinstance(value, np.ndarray):
+        if value.ndim and (
+            value.dtype.kind in "iu" or (value.dtype.kind == "f" and np.isfinite(value).all())
+        ):
+            return value.tolist()  # plain ints / finite floats already: no per-item pass
         return (
             [to_jsonable(v, key) for v in value.tolist()]
             if value.ndim

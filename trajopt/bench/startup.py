@@ -24,6 +24,9 @@ Figures (targets of issue 6):
    stages.
 6. Warm ``trajopt plan`` on a generated scene of 2,000 spheres: at most
    300 MB peak RSS.
+7. Warm ``trajopt plan SCENE`` with the default smoother (osqp, then
+   retime and certify: the whole pipeline) on ``full_scenes``: at most
+   2 s wall (issue 7's guide) and 200 MB peak RSS.
 
 The suite never touches the user's numba cache: every run uses a temporary
 ``NUMBA_CACHE_DIR`` (removed afterwards).  The machine's load changes wall
@@ -50,6 +53,7 @@ import numpy as np
 COLD_PLAN_S = 15.0
 COLD_DEMO_S = 20.0
 WARM_PLAN_S = 1.5
+WARM_FULL_S = 2.0
 FIRST_CALL_S = 0.5
 RSS_BUILTIN_MB = 200.0
 RSS_MANY_MB = 300.0
@@ -82,6 +86,9 @@ class Settings:
         Built-in scenes of the warm ``trajopt plan`` runs (planner ``sat-rrt``).
     many : int
         Spheres of the generated scene (0: skip figure 6).
+    full_scenes : tuple of str
+        Built-in scenes of the warm ``trajopt plan`` runs with the default
+        smoother, retiming and certificate (figure 7; empty: skip).
     repeats : int
         Runs per warm figure (the median is reported) and of figure 1.
     timeout : float
@@ -115,6 +122,7 @@ class Settings:
         "paper001-3d-corridor",
     )
     many: int = 2000
+    full_scenes: tuple[str, ...] = ("demo", "paper001-3d-simple")
     repeats: int = 3
     timeout: float = 900.0
     isolated: bool = True
@@ -126,6 +134,7 @@ QUICK = Settings(
     demo=False,
     warm_scenes=("demo",),
     many=0,
+    full_scenes=("demo",),
     repeats=1,
 )
 
@@ -384,6 +393,20 @@ def collect(st: Settings, work: Path, console: Any = None) -> list[Row]:
                 "",
                 f"<= {FIRST_CALL_S:g} s",
                 _verdict(extra <= FIRST_CALL_S),
+            )
+        )
+    # 7. the whole pipeline: default smoother, retiming, certificate
+    for scene in st.full_scenes:
+        args = ["plan", scene, *_out_args(work)]
+        run.trajopt(args, run.warm_cache)  # fills the cache (not recorded)
+        ms = [run.trajopt(args, run.warm_cache) for _ in range(st.repeats)]
+        ok = _median(ms, "wall_s") <= WARM_FULL_S and _median(ms, "rss_mb") <= RSS_BUILTIN_MB
+        rows.append(
+            _row(
+                f"warm `trajopt plan {scene}` (osqp, retime, certify)",
+                ms,
+                f"<= {WARM_FULL_S:g} s, <= {RSS_BUILTIN_MB:g} MB",
+                ok,
             )
         )
     if st.demo:
