@@ -15,9 +15,10 @@ script does and writes to ``REPORT.json``:
     counted twice; loading from numba's cache is not a compile) and how many
     functions were compiled;
 ``pipeline_s``, ``stages_s``
-    for commands that call :func:`trajopt.pipeline.run_pipeline` (``plan``,
-    ``demo``): the wall time of its first call and the sum of the ``time_s``
-    of the stages it reports.  The difference is the one-off cost of that
+    for commands that run the pipeline (``plan``, ``demo``: they call
+    :func:`trajopt.pipeline.run`, which :func:`~trajopt.pipeline.run_pipeline`
+    wraps): the wall time of its first call and the sum of the ``time_s`` of
+    the stages it reports.  The difference is the one-off cost of that
     call: imports, numba cache loads, building the collision checker, result
     assembly.
 
@@ -57,20 +58,21 @@ def _install_compile_timer(rec: dict[str, Any]) -> None:
 
 
 def _wrap_pipeline(rec: dict[str, Any]) -> None:
+    """Time the first :func:`trajopt.pipeline.run` (the CLI's entry; ``run_pipeline`` calls it)."""
     import trajopt.pipeline as pipeline
 
-    original = pipeline.run_pipeline
+    original = pipeline.run
 
     def timed(*args: Any, **kwargs: Any) -> Any:
         t0 = time.perf_counter()
         result = original(*args, **kwargs)
         if "pipeline_s" not in rec:  # the first call of the process
             rec["pipeline_s"] = time.perf_counter() - t0
-            stages = result.get("stages", {})
+            stages = result.to_dict().get("stages", {})  # after the clock: not counted
             rec["stages_s"] = float(sum(st.get("time_s", 0.0) for st in stages.values()))
         return result
 
-    pipeline.run_pipeline = timed  # type: ignore[assignment]
+    pipeline.run = timed  # type: ignore[assignment]
 
 
 def main(argv: list[str]) -> int:

@@ -5,7 +5,7 @@ subprocess, the way a user runs it, and measured from outside with
 :func:`os.wait4`: wall time (from spawn to exit), CPU time (user + system of
 that process) and peak resident set (``ru_maxrss``).  Inside the child
 (:mod:`trajopt.bench._startup_child`) numba's compile events give the time
-spent compiling, and a wrapper of :func:`trajopt.pipeline.run_pipeline`
+spent compiling, and a wrapper of :func:`trajopt.pipeline.run` (which ``run_pipeline`` calls)
 gives the cost of its first call above the stages it reports.
 
 Figures (targets of issue 6):
