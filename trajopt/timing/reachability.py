@@ -292,6 +292,29 @@ class Forward:
         self.xbound = xbound.tolist()
         self.two_d = (2.0 * deltas).tolist()
 
+    def on_upper(self, K: np.ndarray) -> np.ndarray:
+        """:meth:`step` at every stage for ``x_i = K_i[1]`` and ``[k0, k1] = K_{i+1}``, at once.
+
+        The same arithmetic as :meth:`step`, vectorised over the stages (NaN
+        where it would return NaN): where the profile rides the upper end of
+        the controllable sets -- the cruise and the braking phases -- the
+        forward pass reads its step from here instead of one call per stage.
+        """
+        n = len(self.two_d)
+        x = K[:n, 1]
+        k0, k1 = K[1 : n + 1, 0], K[1 : n + 1, 1]
+        td = np.asarray(self.two_d)
+        xb = np.asarray(self.xbound)[:n]
+        tol = _SLACK * np.maximum(1.0, np.abs(x))
+        bad = ~((xb[:, 0] - tol <= x) & (x <= xb[:, 1] + tol))
+        zb = self.z_b * x[:, None]
+        bad |= (zb > self.z_g + _SLACK * (np.abs(zb) + self.z_s)).any(axis=1)
+        hi = np.minimum((self.up_g - self.up_b * x[:, None]).min(axis=1), (k1 - x) / td)
+        lo = np.maximum((self.dn_g - self.dn_b * x[:, None]).max(axis=1), (k0 - x) / td)
+        bad |= lo > hi + _SLACK * np.maximum(np.maximum(1.0, np.abs(hi)), np.abs(x) / td)
+        bad |= ~np.isfinite(x)
+        return np.where(bad, np.nan, hi)
+
     def step(self, i: int, x: float, k0: float, k1: float) -> float:
         """Largest ``u`` with ``(u, x)`` feasible at stage ``i`` and ``x + 2 Delta_i u in [k0, k1]``."""
         tol = _SLACK * max(1.0, abs(x))

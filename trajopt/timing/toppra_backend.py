@@ -210,7 +210,17 @@ def _native_sets(
     alpha, beta, gamma = stage_rows(a, b, F, g, n + 1)
     K = backward(alpha, beta, gamma, xbound, deltas, x_end)
     fw = Forward(alpha, beta, gamma, xbound, deltas)
-    return K, fw.step
+    if not np.all(np.isfinite(K)):
+        return K, fw.step
+    ride = fw.on_upper(K).tolist()
+    upper = K[:, 1].tolist()
+
+    def stage(i: int, x: float, lo: float, hi: float) -> float:
+        if x == upper[i]:  # on the upper end of K_i: the step computed for all stages at once
+            return ride[i]
+        return fw.step(i, x, lo, hi)
+
+    return K, stage
 
 
 def solve_profile(
