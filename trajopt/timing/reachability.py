@@ -58,7 +58,7 @@ _ZERO = 1e-12
 #: Relative slack of a row whose coefficient vanished, and of the forward pass's test.
 _SLACK = 1e-9
 #: Stage-row pairs formed at once by the vectorised elimination (bounds its memory).
-_BLOCK = 1 << 20
+_BLOCK = 1 << 17
 
 
 def stage_rows(
