@@ -780,6 +780,13 @@ def plan_rrt_star(
             choices=("furthest", "paper"),
             doc="furthest free later waypoint, or the one before the first blocked",
         ),
+        Param(
+            "shortcut",
+            True,
+            "",
+            doc="after pruning, partial shortcuts through points inside segments "
+            "(sampling.shortcut; not in paper 000)",
+        ),
     ),
     summary="improved RRT* (paper 000): dynamic goal bias p0 + greedy pruning",
 )
@@ -797,6 +804,7 @@ def plan_improved_rrt_star(
     p = dict(params)
     do_prune = bool(p.pop("prune"))
     mode = str(p.pop("prune_mode"))
+    do_shortcut = bool(p.pop("shortcut"))
     out = _out_only(problem, rng, budget, stop, **p, star=True)
     if do_prune and out.waypoints is not None:
         w = out.waypoints
@@ -804,6 +812,10 @@ def plan_improved_rrt_star(
         out.extra["unpruned_waypoints"] = int(w.shape[0])
         t_prune = time.perf_counter()
         pruned = prune(w, problem.checker, t0=0.0, speed=problem.speed, mode=mode)
+        if do_shortcut:
+            from sampling.shortcut import shorten
+
+            pruned = shorten(pruned, problem.checker, t0=0.0, speed=problem.speed)
         # post-processing of the first (tree) solution, like OMPL's PathSimplifier
         # after solve: not part of time_to_first_s
         out.extra["prune_time_s"] = time.perf_counter() - t_prune
