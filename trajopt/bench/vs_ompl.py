@@ -56,7 +56,15 @@ Figures
    its path pruned (paper 000 §2.2, the planner's default), against OMPL
    ``BITstar`` after 1 s plus ``PathSimplifier.simplifyMax``.  Target: ours
    no longer (ratio <= 1).  When some OMPL paths fail our exact check, the
-   median of the valid ones is shown too.
+   median of the valid ones is shown too.  Issue 9's stronger form
+   (:func:`_bit_rows`): the same 0.2 s run against ``BITstar`` after
+   ``Settings.bit_budget`` (10 s) + ``simplifyMax`` with the exact peer,
+   exact-valid paths only, interleaved seed by seed over
+   ``Settings.bit_seeds`` seeds (5 in the full suite: 10 s runs), on every
+   static scene of the suite (the moving scene is left out: OMPL would plan
+   through frozen movers).  Target: ratio <= 1.005.  And
+   (:func:`_corridor_first_rows`) ``improved-rrt-star`` successes within
+   0.2 s (``stop="first"``) in both narrow corridors over all seeds.
 3. **Narrow corridor**: success counts of ``sat-rrt`` and
    ``improved-rrt-star`` within 1 s against OMPL ``RRTstar`` within 1 s.
    Target: at least OMPL's count.
@@ -168,6 +176,17 @@ class Settings:
         ``"exact"``.
     suite_scenes : bool
         Also measure the generated suite scenes (:func:`suite_benches`).
+    bit_budget : float
+        Budget (s) of OMPL BIT* in the issue-9 length figure (:func:`_bit_rows`):
+        ours pruned after ``ours_length_budget`` against BIT* after
+        ``bit_budget`` + ``simplifyMax`` (exact peer).  Issue 9: 10 s.
+    bit_seeds : int
+        Seeds ``0 .. bit_seeds - 1`` of that figure (both sides, interleaved):
+        BIT* at 10 s x 20 seeds x 7 scenes would take 23 minutes, so the full
+        suite runs 5 seeds (a smaller, stated sample).
+    corridor_first_budget : float
+        Budget (s) of the issue-9 corridor figure: ``improved-rrt-star``
+        ``stop="first"`` successes over ``seeds`` seeds (target: all).
     """
 
     seeds: int = 20
@@ -180,11 +199,14 @@ class Settings:
     ompl_callback: str = "kernel"
     peers: tuple[str, ...] = ("exact", "discrete")
     suite_scenes: bool = True
+    bit_budget: float = 10.0
+    bit_seeds: int = 5
+    corridor_first_budget: float = 0.2
 
     @classmethod
     def quick(cls) -> Settings:
-        """The ``--quick`` sizes: 3 seeds, 1 s first-solution budget."""
-        return cls(seeds=3, first_budget=1.0)
+        """The ``--quick`` sizes: 3 seeds, 1 s first-solution budget, BIT* for 1 s."""
+        return cls(seeds=3, first_budget=1.0, bit_budget=1.0, bit_seeds=3)
 
 
 # --------------------------------------------------------------------------- #
@@ -589,6 +611,11 @@ class Bench:
 
     def __post_init__(self) -> None:
         self.fp = fingerprint(self.scene)
+
+    @property
+    def scene_has_movers(self) -> bool:
+        """True when an obstacle of :attr:`scene` moves."""
+        return any(ob.moving for ob in self.scene.obstacles)
 
     @property
     def peer_scene(self) -> Scene:
@@ -1055,6 +1082,8 @@ def _time_rows(
 def _len(x: float) -> str:
     if math.isnan(x):
         return "n/a"
+    if math.isinf(x):
+        return "no solution"
     return f"{x / 1000:.2f} km" if x >= 1000 else f"{x:.2f} m"
 
 
@@ -1109,6 +1138,103 @@ def _corridor_rows(
             )
         )
     return rows, theirs
+
+
+#: Target of the issue-9 length figure: ours pruned at 0.2 s / BIT* at 10 s + simplifyMax.
+BIT_LENGTH_TARGET = 1.005
+
+
+def _corridor_first_rows(runner: Runner, benches: Sequence[Bench], st: Settings) -> list[Row]:
+    """``improved-rrt-star``, ``stop="first"``: successes within ``corridor_first_budget``."""
+    rows: list[Row] = []
+    for bench in benches:
+        mine = runner.seeds_of(
+            bench, "trajopt", "improved-rrt-star", "first", st.corridor_first_budget
+        )
+        n = successes(mine)
+        worst = max(
+            (float(r["time_to_first_s"]) for r in mine if _ok(r) and r.get("time_to_first_s")),
+            default=math.nan,
+        )
+        its = [int(r["iterations"]) for r in mine if r.get("iterations") is not None]
+        rows.append(
+            (
+                bench.label,
+                f"successes within {st.corridor_first_budget:g} s: improved-rrt-star "
+                "(stop at first solution)",
+                f"{n}/{len(mine)} (median {_ms(median_time(mine))}, slowest {_ms(worst)}; "
+                f"iterations median {_num(statistics.median(its) if its else math.nan)}, "
+                f"max {max(its, default=0)})",
+                "",
+                "",
+                "all seeds",
+                _verdict(n == len(mine)),
+            )
+        )
+    return rows
+
+
+def _bit_rows(
+    log: RunLog, benches: Sequence[Bench], st: Settings, have_ompl: bool, console: Any
+) -> tuple[list[Row], list[dict[str, Any]]]:
+    """Issue 9's length figure: ours pruned at 0.2 s against BIT* at 10 s + ``simplifyMax``.
+
+    ``improved-rrt-star`` (``stop="budget"``, ``ours_length_budget``, pruned)
+    and OMPL ``BITstar`` with the exact peer (``bit_budget``, then
+    ``simplifyMax``), interleaved seed by seed over ``bit_seeds`` seeds.  The
+    ratio is median(ours) / median(BIT*, exact-valid paths only); a seed
+    without a path counts as ``+inf`` length.  Target
+    :data:`BIT_LENGTH_TARGET`.
+    """
+    runner = Runner(log, st.bit_seeds, console)
+    rows: list[Row] = []
+    ompl_all: list[dict[str, Any]] = []
+    for bench in benches:
+        configs = [("trajopt", "improved-rrt-star", "budget", st.ours_length_budget, False, "")]
+        if have_ompl:
+            configs.append(("ompl", "BITstar", "budget", st.bit_budget, True, "exact"))
+        recs = runner.interleaved(bench, configs)
+        mine = recs[0]
+        lengths = [float(r["length"]) if _ok(r) and r.get("length") else math.inf for r in mine]
+        l_ours = statistics.median(lengths) if lengths else math.nan
+        unpruned = median_of(mine, "unpruned_length")
+        its = median_of(mine, "iterations")
+        measure = (
+            f"path length: improved-rrt-star {st.ours_length_budget:g} s pruned vs OMPL BITstar "
+            f"{st.bit_budget:g} s + simplifyMax (exact peer, {st.bit_seeds} seeds)"
+        )
+        ours_text = (
+            f"{_len(l_ours)} ({_succ_text(mine)}; unpruned {_len(unpruned)}; "
+            f"{_num(its)} iterations)"
+        )
+        if not have_ompl:
+            rows.append((bench.label, measure, ours_text, "OMPL not installed", "n/a", "", "n/a"))
+            continue
+        theirs = recs[1]
+        ompl_all += theirs
+        valid = [
+            float(r["length"]) if _ok(r) and r.get("exact_valid") and r.get("length") else math.inf
+            for r in theirs
+        ]
+        l_peer = statistics.median(valid) if valid else math.nan
+        ratio = _ratio(l_ours, l_peer)
+        paired = [a / b for a, b in zip(lengths, valid, strict=True) if math.isfinite(a + b)]
+        peer_text = (
+            f"{_len(l_peer)} ({_ompl_succ_text(theirs)}; exact-valid only; "
+            f"per-seed ratio max {_fmt_ratio(max(paired, default=math.nan))})"
+        )
+        rows.append(
+            (
+                bench.label,
+                measure,
+                ours_text,
+                peer_text,
+                f"{ratio:.4f}" if math.isfinite(ratio) else _fmt_ratio(ratio),
+                f"<= {BIT_LENGTH_TARGET:g}",
+                _verdict(None if math.isnan(ratio) else ratio <= BIT_LENGTH_TARGET),
+            )
+        )
+    return rows, ompl_all
 
 
 def _per_iteration(recs: Sequence[dict[str, Any]]) -> float:
@@ -1361,6 +1487,14 @@ def run(
             rows += r
             ompl_recs += o
     r, o = _corridor_rows(runner, corr, st, have_ompl)
+    rows += r
+    ompl_recs += o
+    gen_corr = [b for b in suite_benches() if b.label.startswith("gen: narrow corridor")]
+    rows += _corridor_first_rows(runner, [*gen_corr, corr], st)
+    length_benches = [threat, cube]
+    if st.suite_scenes:  # (not the moving scene: OMPL would plan through frozen movers)
+        length_benches += [b for b in suite_benches() if not b.scene_has_movers]
+    r, o = _bit_rows(log, length_benches, st, have_ompl, con)
     rows += r
     ompl_recs += o
     for bench in (cube, corr):
