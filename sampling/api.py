@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sampling import seeding as _seeding
 from sampling.registry import get_planner
 from sampling.seeding import SeededStream
 from trajopt.core.errors import InvalidParameterError
@@ -228,19 +229,24 @@ def plan(
         problem = Problem.from_scene(scene)
     elif problem.scene is not scene:
         raise InvalidParameterError("problem: must be built from the scene passed to plan()")
+    if not _seeding.WARMED[0]:
+        _seeding.warm()  # compile / load the seeding kernel once, outside any planner clock
     rng = SeededStream(int(seed))  # xoshiro words straight from the seed (sampling.seeding)
     out: PlannerOutput = spec.fn(problem, rng, float(budget), stop, resolved)
     elapsed = time.perf_counter() - t0
     path = None
-    if out.status == Status.OK and out.waypoints is not None:
-        path = Path(
+    status = out.status if type(out.status) is Status else Status(out.status)
+    if status is Status.OK and out.waypoints is not None:
+        path = _make_path(
             out.waypoints,
-            planner=planner,
-            seed=int(seed),
-            info={"nodes": out.nodes, "iterations": out.iterations, "time_s": elapsed},
+            planner,
+            int(seed),
+            {"nodes": out.nodes, "iterations": out.iterations, "time_s": elapsed},
         )
-    return PlanResult(
-        status=Status(out.status),
+    hist = out.cost_history
+    return _make_frozen(
+        PlanResult,
+        status=status,
         path=path,
         planner=planner,
         seed=int(seed),
@@ -250,7 +256,59 @@ def plan(
         collision_checks=out.collision_checks,
         time_s=elapsed,
         time_to_first_s=out.time_to_first_s,
-        cost_history=np.array(out.cost_history, dtype=float).reshape(-1, 2),
+        cost_history=np.array(hist, dtype=float).reshape(-1, 2) if hist else np.zeros((0, 2)),
         extra=out.extra,
         message=str(out.extra.get("message", "")),
     )
+
+
+# Building the result without the frozen dataclasses' ``__init__`` (issue 9).
+# A frozen dataclass assigns each field through ``object.__setattr__``: 8 us
+# for PlanResult's 13 fields and about as much for a Path on a loaded machine,
+# a third of sampling.plan's fixed cost on an easy query.  These helpers write
+# the same attributes straight into the instance ``__dict__`` (the objects stay
+# frozen for their users) and fall back to the constructor when a class's
+# fields are not the ones expected here.
+
+_PLAN_FIELDS = tuple(f.name for f in fields(PlanResult))
+_PATH_FIELDS = ("waypoints", "planner", "seed", "info")
+
+
+def _make_frozen(cls: type, **values: Any) -> Any:
+    """``cls(**values)`` for a frozen dataclass whose every field is in ``values``."""
+    if tuple(values) != _PLAN_FIELDS or cls is not PlanResult:
+        return cls(**values)
+    obj = object.__new__(cls)
+    obj.__dict__.update(values)
+    return obj
+
+
+def _path_fields_ok() -> bool:
+    return tuple(f.name for f in fields(Path)) == _PATH_FIELDS and not hasattr(Path, "__slots__")
+
+
+_FAST_PATH = _path_fields_ok()
+
+
+def _make_path(waypoints: np.ndarray, planner: str, seed: int, info: dict[str, Any]) -> Path:
+    """``Path(waypoints, planner, seed, info)``, its validation kept, faster (see above).
+
+    The planner's waypoints are its own fresh array: it becomes the path's
+    (read-only) array instead of being copied again, unless it is not a
+    float64 array it owns.
+    """
+    w = waypoints
+    if (
+        not _FAST_PATH
+        or type(w) is not np.ndarray
+        or w.dtype != np.float64
+        or w.base is not None
+        or w.ndim != 2
+        or w.shape[0] < 1
+        or w.shape[1] not in (2, 3)
+    ):
+        return Path(waypoints, planner=planner, seed=seed, info=info)
+    w.setflags(write=False)
+    obj = object.__new__(Path)
+    obj.__dict__.update(waypoints=w, planner=planner, seed=seed, info=info)
+    return obj

@@ -116,7 +116,27 @@ class PlannerSpec:
     summary: str = ""
 
     def resolve(self, given: dict[str, Any]) -> dict[str, Any]:
-        """Validate ``given`` against the declaration and fill defaults."""
+        """Validate ``given`` against the declaration and fill defaults.
+
+        Returns a new dict every call.  The result for a given set of
+        (hashable) values is cached (:data:`_RESOLVED`): validation costs
+        5-15 us per call, most of :func:`sampling.plan`'s fixed cost on an easy
+        query (issue 9); a failing set is never cached, so it raises every time.
+        """
+        try:
+            # (the type is part of the key: 1 == 1.0 == True, but they validate differently)
+            key = (self.name, id(self), tuple(sorted((k, type(v), v) for k, v in given.items())))
+            hit = _RESOLVED.get(key)
+        except TypeError:  # an unhashable value: validate it every time
+            return self._resolve(given)
+        if hit is None:
+            hit = self._resolve(given)
+            if len(_RESOLVED) >= 1024:
+                _RESOLVED.clear()
+            _RESOLVED[key] = hit
+        return dict(hit)
+
+    def _resolve(self, given: dict[str, Any]) -> dict[str, Any]:
         known = {p.name: p for p in self.params}
         unknown = sorted(set(given) - set(known))
         if unknown:
@@ -131,6 +151,8 @@ class PlannerSpec:
 
 
 _PLANNERS: dict[str, PlannerSpec] = {}
+#: ``(planner, id(spec), sorted (name, type, value))`` -> resolved parameters (see ``resolve``).
+_RESOLVED: dict[tuple[Any, ...], dict[str, Any]] = {}
 
 
 def register_planner(

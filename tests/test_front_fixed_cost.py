@@ -1,0 +1,128 @@
+"""Issue 9's front-end helpers: compiled SplitMix64 seeding, the parameter cache, the fast
+result construction of ``sampling.plan`` and the partial shortcuts (``sampling.shortcut``).
+
+No timing is asserted (timings belong to ``trajopt bench vs-ompl``): each test checks that a
+fast path gives exactly what the slow, reference path gives.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
+from pathcheck import certify_path, plan_fixed, scene_moving
+
+from sampling import seeding
+from sampling.api import PlanResult, plan
+from sampling.registry import get_planner
+from sampling.shortcut import densify, shorten
+from trajopt.core.errors import InvalidParameterError
+from trajopt.core.path import Path
+from trajopt.world.collision import CollisionChecker
+from trajopt.world.scene import scene_from_dict
+
+
+@given(hst.integers(min_value=0, max_value=2**80), hst.integers(min_value=1, max_value=9))
+@settings(max_examples=200, deadline=None)
+def test_compiled_splitmix_is_the_reference(seed: int, n: int) -> None:
+    seeding.warm()
+    s = seeding.SeededStream(seed)
+    got = np.concatenate([s.words(n), s.words(3)])
+    ref, state = seeding.splitmix64_words(seed, n + 3)
+    assert got.dtype == np.uint64 and got.tolist() == list(ref)
+    assert s._state == state
+
+
+def test_resolve_cache_keeps_validation_by_type() -> None:
+    spec = get_planner("improved-rrt-star")
+    assert spec.resolve({"prune": True})["prune"] is True
+    with pytest.raises(InvalidParameterError, match="true or false"):
+        spec.resolve({"prune": 1})  # 1 == True, but not a boolean
+    with pytest.raises(InvalidParameterError, match="true or false"):
+        spec.resolve({"prune": 1})  # a failure is never cached
+    a = spec.resolve({"step": 2})
+    a["step"] = -1.0  # the caller's copy
+    assert spec.resolve({"step": 2})["step"] == 2.0
+    assert spec.resolve({"max_iterations": 3.0})["max_iterations"] == 3
+    with pytest.raises(InvalidParameterError, match="integer"):
+        spec.resolve({"max_iterations": 3.5})
+    assert spec.resolve({}) == spec._resolve({})
+
+
+def _open_scene():
+    return scene_from_dict(
+        {
+            "version": 1,
+            "name": "two-walls",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [5, 5],
+            "goal": [95, 95],
+            "vehicle": {"radius": 0.5},
+            "obstacles": [
+                {"rectangle": {"center": [35, 40], "size": [6, 70]}},
+                {"rectangle": {"center": [65, 60], "size": [6, 70]}},
+            ],
+        }
+    )
+
+
+def test_plan_result_is_what_the_constructors_build() -> None:
+    scene = _open_scene()
+    res = plan_fixed(scene, "rrt-connect", seed=4)
+    assert isinstance(res, PlanResult) and isinstance(res.path, Path)
+    again = PlanResult(**{f.name: getattr(res, f.name) for f in dataclasses.fields(PlanResult)})
+    assert vars(again).keys() == vars(res).keys()
+    for name in vars(res):
+        assert getattr(again, name) is getattr(res, name)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.seed = 3  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.path.planner = "x"  # type: ignore[misc]
+    assert not res.path.waypoints.flags.writeable
+    ref = Path(res.path.waypoints, planner="rrt-connect", seed=4, info=res.path.info)
+    assert vars(ref).keys() == vars(res.path).keys()
+    np.testing.assert_array_equal(ref.waypoints, res.path.waypoints)
+    assert (ref.planner, ref.seed, ref.info) == (res.path.planner, res.path.seed, res.path.info)
+    assert res.cost_history.shape == (1, 2)
+    # the same seed, the same path (the compiled seeding included)
+    again_path = plan_fixed(scene, "rrt-connect", seed=4).path.waypoints
+    np.testing.assert_array_equal(again_path, res.path.waypoints)
+    fail = plan(scene, "rrt", seed=0, budget=60.0, max_iterations=1)
+    assert fail.path is None and fail.cost_history.shape == (0, 2)
+
+
+def test_densify_keeps_shape_and_timing() -> None:
+    w = np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 10.0]])
+    d = densify(w, 4)
+    assert d.shape == (9, 2)
+    np.testing.assert_allclose(d[::4], w)
+    seg = np.linalg.norm(np.diff(d, axis=0), axis=1)
+    np.testing.assert_allclose(seg, [1.25] * 4 + [1.5] * 4)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_shorten_is_free_shorter_and_deterministic(seed: int) -> None:
+    scene = _open_scene()
+    checker = CollisionChecker.from_scene(scene)
+    raw = plan_fixed(scene, "improved-rrt-star", seed=seed, shortcut=False)
+    w = raw.path.waypoints
+    s = shorten(w, checker)
+    length = lambda x: float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum())  # noqa: E731
+    assert length(s) <= length(w) + 1e-12
+    np.testing.assert_array_equal(s[0], w[0])
+    np.testing.assert_array_equal(s[-1], w[-1])
+    certify_path(scene, s)
+    np.testing.assert_array_equal(shorten(w, checker), s)
+    full = plan_fixed(scene, "improved-rrt-star", seed=seed)
+    np.testing.assert_allclose(full.path.waypoints, s)
+
+
+def test_shorten_with_movers_is_free_at_its_times() -> None:
+    scene = scene_moving()
+    for seed in range(3):
+        res = plan_fixed(scene, "improved-rrt-star", seed=seed)
+        assert res.length <= res.extra["unpruned_length"] + 1e-9
+        certify_path(scene, res.path.waypoints)
