@@ -360,6 +360,9 @@ def test_tiny_suite_end_to_end(tmp_path):
         scale_counts=(5, 40),
         memory_nodes=3000,
         suite_scenes=False,
+        bit_budget=0.1,
+        bit_seeds=1,
+        corridor_first_budget=0.3,
     )
     path = tmp_path / "suite.jsonl"
     text = vs_ompl.run(records=path, settings=st)
@@ -373,6 +376,8 @@ def test_tiny_suite_end_to_end(tmp_path):
         "memory of",
         "exact edge MotionValidator",
         "discrete motion check, former peer",
+        "OMPL BITstar 0.1 s + simplifyMax (exact peer, 1 seeds)",
+        "improved-rrt-star (stop at first solution)",
     ):
         assert word in text, word
     n = len(_lines(path))
