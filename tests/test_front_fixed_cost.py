@@ -126,3 +126,37 @@ def test_shorten_with_movers_is_free_at_its_times() -> None:
         res = plan_fixed(scene, "improved-rrt-star", seed=seed)
         assert res.length <= res.extra["unpruned_length"] + 1e-9
         certify_path(scene, res.path.waypoints)
+
+
+def test_bound_chunk_calls_the_same_overload() -> None:
+    from numba import njit
+
+    from sampling.fastcall import BoundChunk
+
+    @njit
+    def add_into(a, k, out):  # type: ignore[no-untyped-def]
+        for i in range(a.shape[0]):
+            out[i] = a[i] + k
+        return out.sum()
+
+    call = BoundChunk(add_into)
+    a, out = np.arange(4.0), np.empty(4)
+    assert call(a, 2, out) == add_into(a, 2, np.empty(4)) == 14.0  # via the dispatcher
+    assert call._call is not add_into  # then the entry point
+    assert call(a, 3, out) == 18.0
+    np.testing.assert_array_equal(out, a + 3)
+    plain = BoundChunk(lambda x: x + 1)  # not a numba function: stays the callable itself
+    assert plain(1) == 2 and plain(2) == 3
+
+
+def test_reused_problem_gives_fresh_results() -> None:
+    from sampling.api import Problem
+
+    scene = _open_scene()
+    problem = Problem.from_scene(scene)
+    for planner in ("rrt-connect", "sat-rrt", "birrt"):
+        for seed in (0, 5, 0):
+            a = plan(scene, planner, seed=seed, budget=60.0, problem=problem, max_iterations=5000)
+            b = plan(scene, planner, seed=seed, budget=60.0, max_iterations=5000)
+            np.testing.assert_array_equal(a.path.waypoints, b.path.waypoints)
+            assert (a.iterations, a.nodes) == (b.iterations, b.nodes)

@@ -1,0 +1,69 @@
+"""Calling a planner's compiled chunk without numba's per-call type dispatch.
+
+A numba ``Dispatcher`` call first computes the type of every argument and
+looks the signature up among its overloads, then unboxes the arguments and
+runs the machine code.  A bidirectional chunk takes 18 arguments holding 72
+arrays (two trees of 14, the checker's 29, the buffers), and the typing
+alone costs more than the unboxing: measured on ``paper000-env1``, a
+zero-iteration ``bidir_chunk`` call takes 10-17 us through the dispatcher and
+about 3 us through the overload's ``entry_point`` (the CPython wrapper numba
+compiled for that signature, which unboxes and runs), and 46-73 us against
+29 us right after an OMPL run has evicted the caches (issue 9: most easy
+queries end in that one call).
+
+:class:`BoundChunk` resolves the overload once per argument *layout* -- the
+arrays the caller builds with fixed dtypes and dimensions for the lifetime
+of one :class:`sampling.api.Problem` -- and calls its entry point from then
+on.  The caller promises that layout: the entry point does not check types,
+so it must only ever see arguments of the signature it was resolved for.
+Resolution happens after an ordinary dispatcher call (which compiles or
+loads the overload when needed), so results are bit for bit the dispatcher's.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["BoundChunk"]
+
+
+class BoundChunk:
+    """A compiled function called through the entry point of one overload.
+
+    Parameters
+    ----------
+    dispatcher : numba Dispatcher
+        The ``@njit`` function.
+
+    Notes
+    -----
+    The first call goes through ``dispatcher`` and then looks up the overload
+    of the arguments' types (``dispatcher.typeof_pyval`` per argument, tens of
+    microseconds, once); every later call uses its ``entry_point``.  Keep one
+    instance per argument layout (e.g. in ``Problem.workspace``).  When the
+    overload cannot be found (another numba version, object mode), every
+    call goes through the dispatcher.
+    """
+
+    __slots__ = ("_call", "dispatcher")
+
+    def __init__(self, dispatcher: Any) -> None:
+        self.dispatcher = dispatcher
+        self._call: Any = None
+
+    def __call__(self, *args: Any) -> Any:
+        call = self._call
+        if call is not None:
+            return call(*args)
+        out = self.dispatcher(*args)
+        self._call = self._resolve(args)
+        return out
+
+    def _resolve(self, args: tuple[Any, ...]) -> Any:
+        d = self.dispatcher
+        try:
+            sig = tuple(d.typeof_pyval(a) for a in args)
+            entry = d.overloads[sig].entry_point
+        except (AttributeError, KeyError, TypeError):
+            return d
+        return entry if callable(entry) else d
