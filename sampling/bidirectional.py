@@ -88,6 +88,7 @@ from numba import njit
 
 from sampling.apf import amplify_nb, apf_direction_nb, blocking_obstacle_nb
 from sampling.api import PlannerOutput, Problem
+from sampling.fastcall import BoundChunk
 from sampling.registry import Param, register_planner
 from sampling.rrt import default_step
 from sampling.tree import (
@@ -722,9 +723,16 @@ def run_bidirectional(
         tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
         path = np.empty((2 * ts.cap, d))
     rs = rng_state(rng)
+    # bidir_chunk through its overload's entry point (sampling.fastcall): the
+    # argument layout is fixed per problem, so the types are resolved once
+    call = problem.workspace.get("bidir_call") if reuse else None
+    if call is None:
+        call = BoundChunk(bidir_chunk)
+        if reuse:
+            problem.workspace["bidir_call"] = call
 
     def chunk(k: int) -> tuple[int, int]:
-        return bidir_chunk(
+        return call(  # type: ignore[no-any-return]
             ts.arrays,
             tg.arrays,
             data,
