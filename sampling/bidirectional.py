@@ -725,11 +725,12 @@ def run_bidirectional(
     rs = rng_state(rng)
     # bidir_chunk through its overload's entry point (sampling.fastcall): the
     # argument layout is fixed per problem, so the types are resolved once
-    call = problem.workspace.get("bidir_call") if reuse else None
-    if call is None:
-        call = BoundChunk(bidir_chunk)
-        if reuse:
-            problem.workspace["bidir_call"] = call
+    # (without reuse the plain dispatcher: resolving a layout used once would cost more)
+    call: Any = bidir_chunk
+    if reuse:
+        call = problem.workspace.get("bidir_call")
+        if call is None:
+            call = problem.workspace["bidir_call"] = BoundChunk(bidir_chunk)
 
     def chunk(k: int) -> tuple[int, int]:
         return call(  # type: ignore[no-any-return]
