@@ -135,7 +135,7 @@ class FormationOptions:
     dead_zone: float = 25.0
     influence: float | None = None
     predictive: bool = True
-    lookahead: float = 5.0
+    lookahead: float | None = None
     reserve: float = 0.05
     min_speed: float | None = None
     tau: float = 0.0
@@ -146,14 +146,25 @@ class FormationOptions:
     slack_tol: float = 1e-4
     clearance_buffer: float = 1e-3
     separation_buffer: float = 1e-3
+    reshape: bool = True
+    turn_brake: bool = True
+    reshape_buffer: float = 0.5
+    trail_spacing: float = 2.0
+    reshape_lead: float = 4.0
     certify: bool = True
     solver_settings: dict[str, Any] = field(default_factory=dict)
     backup_solver: str | None = "clarabel"
     record_qp: bool = False
 
     def __post_init__(self) -> None:
+        if self.lookahead is not None and not (
+            math.isfinite(self.lookahead) and self.lookahead >= 0.0
+        ):
+            raise InvalidParameterError(
+                f"formation.lookahead: must be >= 0, got {self.lookahead!r}"
+            )
         for name in (
-            "lookahead",
+            "reshape_buffer",
             "reserve",
             "tau",
             "slack_tol",
@@ -166,6 +177,10 @@ class FormationOptions:
         if not (math.isfinite(self.slack_weight) and self.slack_weight > 0):
             raise InvalidParameterError(
                 f"formation.slack_weight: must be > 0, got {self.slack_weight!r}"
+            )
+        if not (math.isfinite(self.trail_spacing) and self.trail_spacing >= 1.0):
+            raise InvalidParameterError(
+                f"formation.trail_spacing: must be >= 1, got {self.trail_spacing!r}"
             )
         if int(self.facets) < 8:
             raise InvalidParameterError(f"formation.facets: must be >= 8, got {self.facets!r}")
@@ -352,6 +367,9 @@ def _project_velocity(v: np.ndarray, step: FollowerStep) -> np.ndarray:
     return v
 
 
+_DEBUG: dict[str, Any] = {}
+
+
 def fly_formation(
     trajectory: Any,
     scene: Scene,
@@ -502,12 +520,6 @@ def fly_formation(
         np.gradient(T, times, axis=0, edge_order=2) if K >= 2 else np.gradient(T, times, axis=0)
         for T in targets
     ]
-    inset = 1e-6 * (hi - lo)
-    for i in range(nf):
-        # the follower starts at its ideal point, moved into the workspace box and the altitude
-        # band when the ideal point lies outside (a leader starting next to a boundary)
-        P[i, 0] = np.clip(targets[i][0], lo + inset, hi - inset)
-        Vf[i, 0] = _project_velocity(tar_vel[i][0], steps[i])
     status = np.full((nf, K), "solved", dtype=object)
     slack = np.zeros((nf, K))
     solve_t = np.zeros((nf, K))
@@ -518,8 +530,33 @@ def fly_formation(
     # boundary, would otherwise be pulled into a wall it cannot stop or turn before)
     stop = vmax * vmax / (2.0 * amax) if amax > 0 else 0.0
     inset_apf = np.minimum(stop, 0.25 * (hi - lo))
-    pull = [np.clip(T, lo + inset_apf, hi - inset_apf) for T in targets]
-    ahead = max(1, round(options.lookahead / h))
+    goals = targets
+    alphas = [np.ones(K + 1) for _ in range(nf)]
+    if options.reshape and nf:
+        from trajopt.formation.reshape import reshaped_goals, trail_lags
+
+        v_ref = float(np.median(np.sqrt(np.sum(V * V, axis=1)))) or vmax
+        lags = trail_lags(offsets, form.separation or 0.0, v_ref, options.trail_spacing)
+        need = r_need * (1.0 + options.reshape_buffer)
+        goals, alphas = [], []
+        for i in range(nf):
+            rate = v_ref / max(options.reshape_lead * desired[i], 1e-9)
+            g, al = reshaped_goals(
+                trajectory, times, targets[i], float(lags[i]), checker, need, rate, lo, hi
+            )
+            goals.append(g)
+            alphas.append(al)
+    pull = [np.clip(T, lo + inset_apf, hi - inset_apf) for T in goals]
+    inset = 1e-6 * (hi - lo)
+    for i in range(nf):
+        # the follower starts at its ideal point, moved into the workspace box and the altitude
+        # band when the ideal point lies outside (a leader starting next to a boundary)
+        P[i, 0] = np.clip(goals[i][0], lo + inset, hi - inset)
+        # the leader's own velocity: the formation translating rigidly (the ideal points'
+        # finite differences include the heading the leader picks as it starts from rest)
+        Vf[i, 0] = _project_velocity(V[0], steps[i])
+    lookahead = 5.0 if options.lookahead is None else options.lookahead
+    ahead = max(1, round(lookahead / h))
     v_cap = (
         None if veh.max_speed is None else veh.max_speed * steps[0].rho * (1.0 - options.reserve)
     )
@@ -576,6 +613,9 @@ def fly_formation(
             order = np.argsort(dist)[: options.max_obstacles]
             # never faster than needed to follow a leader that slows down (or starts at rest)
             steps[i].min_speed_now = min(steps[i].min_speed, 0.5 * lead_speed[k])
+            if options.turn_brake:
+                sv = float(np.sqrt(v @ v))
+                steps[i].brake_hint = max(0.0, -float(a_apf @ v) / sv) if sv > 1e-9 else None
             A, lo_, hi_ = steps[i].build(
                 t,
                 p,
@@ -636,6 +676,8 @@ def fly_formation(
     metrics = _metrics(tracks, L, targets, P, form.separation, solve_t, steps)
     # a leader faster than the followers can fly leaves them behind: say so
     metrics["leader_max_speed"] = float(lead_speed.max())
+    metrics["reshaped_steps"] = int(sum(int(np.sum(al[:-1] < 1.0)) for al in alphas))
+    _DEBUG.update(goals=goals, alphas=alphas, pull=pull)
     metrics["follower_speed_cap"] = None if v_cap is None else float(v_cap)
     st = Status.OK
     flagged = any(np.any(tr.status != "solved") for tr in tracks)

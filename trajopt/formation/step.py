@@ -77,11 +77,14 @@ __all__ = ["FollowerStep", "StepResult", "ball_polytope"]
 _ALPHA = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # v_k dt coefficients of P_2, P_3, P_4
 _BETA = np.array([1.0 / 6.0, 0.5, 5.0 / 6.0])  # a dt^2 coefficients
 _TAU = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # times of P_2, P_3, P_4 (units of dt)
-_OCT = 8
+_OCT = 16
 #: Largest speed loss per step, as a fraction of the speed, when the turn radius is limited
 #: (keeps ``L >= 0.8 |v_k|`` in the curvature rows, so they allow ~half the lateral acceleration
 #: ``v^2 / R_min`` instead of vanishing at low speed).
 BRAKE_FRACTION = 0.2
+#: Deceleration allowed on a turning step (fraction of ``a_max``) beyond what the APF command
+#: asks for; the step is solved again with the full brake when it needed slack.
+TURN_BRAKE = 0.1
 
 
 @lru_cache(maxsize=8)
@@ -200,6 +203,10 @@ class FollowerStep:
         self.min_speed = float(min_speed)
         #: the minimum speed of the current step (the rollout lowers it with the leader's speed)
         self.min_speed_now = self.min_speed
+        #: deceleration the APF command asks for (set by the rollout before ``build``); None: full
+        self.brake_hint: float | None = None
+        self.brake_full = np.inf
+        self._v = np.zeros(3)
         self.reserve = float(reserve)
         if self.min_speed > 0 or self.min_turn_radius is not None:
             blocks.append(("brake", 1, False))
@@ -284,38 +291,8 @@ class FollowerStep:
             rows = np.array([[-T * u[0], -T * u[1], 1.0], [-T * u[0], -T * u[1], -1.0]])
             A[sl, :3] = rows * dt
             hi[sl] = -(rows @ v)
-        sp = float(np.sqrt(v @ v))
-        brake = np.inf  # largest deceleration along v_hat allowed this step (m/s^2)
-        if "brake" in self.slices:
-            sl = self.slices["brake"]
-            if sp > 1e-9:
-                vmin = self.min_speed_now
-                brake = (sp - vmin) / dt if vmin > 0 else np.inf
-                if self.min_turn_radius is not None:
-                    brake = min(brake, BRAKE_FRACTION * sp / dt, float(self.max_accel))
-                brake = max(brake, 0.0)
-                A[sl, :3] = -(v / sp)
-                hi[sl] = brake
-            else:
-                A[sl, :3] = 0.0
-                hi[sl] = np.inf
-        if self.min_turn_radius is not None:
-            sl = self.slices["curv"]
-            if sp > 1e-9:
-                x, y, z = v[0] / sp, v[1] / sp, v[2] / sp
-                if abs(z) < 0.9:  # e1 = vh x (0, 0, 1), e2 = vh x e1 (no np.cross: small vectors)
-                    e1 = np.array([y, -x, 0.0])
-                else:  # vh x (1, 0, 0)
-                    e1 = np.array([0.0, z, -y])
-                e1 /= math.sqrt(e1 @ e1)
-                e2 = np.array([y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0]])
-                L = max(sp - min(brake, float(self.max_accel)) * dt, 0.0)
-                cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-5)
-                A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
-                hi[sl] = cmax * math.cos(math.pi / _OCT)
-            else:
-                A[sl, :3] = 0.0
-                hi[sl] = np.inf
+        self._v = v
+        self.brake_full = self._turn_rows(v, self.brake_hint)
         base = p[None, :] + self._adt[:, None] * v[None, :]  # (3, 3): P_m at a = 0
         bcoef = self._bcoef
         # separation
@@ -352,9 +329,81 @@ class FollowerStep:
         lo[sl.start + 9 : sl.stop] = (base - self.box_hi[None, :]).reshape(-1)
         return A, lo, hi
 
+    def _turn_rows(self, v: np.ndarray, hint: float | None) -> float:
+        """Brake and turn-radius rows for the velocity ``v``; returns the full brake level.
+
+        ``b`` (the largest deceleration along ``v_hat`` this step) trades
+        braking for turning: the turn rows allow ``|a_perp| <= L^3 / (|v|
+        R_min)`` with ``L = |v| - b dt``.  With ``hint`` (the deceleration the
+        APF command asks for) ``b = min(b_full, hint + TURN_BRAKE a_max)``;
+        without it ``b = b_full = min(a_max, BRAKE_FRACTION |v| / dt, (|v| -
+        v_min) / dt)``.
+        """
+        A, hi = self._A, self._hi
+        dt = self.dt
+        sp = float(np.sqrt(v @ v))
+        brake = np.inf  # largest deceleration along v_hat allowed this step (m/s^2)
+        full = np.inf
+        if "brake" in self.slices:
+            sl = self.slices["brake"]
+            if sp > 1e-9:
+                vmin = self.min_speed_now
+                brake = (sp - vmin) / dt if vmin > 0 else np.inf
+                if self.min_turn_radius is not None:
+                    brake = min(brake, BRAKE_FRACTION * sp / dt, float(self.max_accel))
+                brake = max(brake, 0.0)
+                full = brake
+                if hint is not None and self.max_accel is not None:
+                    brake = min(brake, max(hint, 0.0) + TURN_BRAKE * float(self.max_accel))
+                A[sl, :3] = -(v / sp)
+                hi[sl] = brake
+            else:
+                A[sl, :3] = 0.0
+                hi[sl] = np.inf
+        if self.min_turn_radius is not None:
+            sl = self.slices["curv"]
+            if sp > 1e-9:
+                x, y, z = v[0] / sp, v[1] / sp, v[2] / sp
+                if abs(z) < 0.9:  # e1 = vh x (0, 0, 1), e2 = vh x e1 (no np.cross: small vectors)
+                    e1 = np.array([y, -x, 0.0])
+                else:  # vh x (1, 0, 0)
+                    e1 = np.array([0.0, z, -y])
+                e1 /= math.sqrt(e1 @ e1)
+                e2 = np.array([y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0]])
+                L = max(sp - min(brake, float(self.max_accel)) * dt, 0.0)
+                cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-5)
+                A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
+                hi[sl] = cmax * math.cos(math.pi / _OCT)
+            else:
+                A[sl, :3] = 0.0
+                hi[sl] = np.inf
+        return full
+
     # ------------------------------------------------------------------ solve
     def solve(self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> StepResult:
-        """Solve this step's QP, check it, repair and flag it if needed."""
+        """Solve this step's QP, check it, repair and flag it if needed.
+
+        A step built with a turn brake (``brake_hint``) that needs slack or a
+        repair is solved again with the full brake, and the better of the two
+        (least slack) is kept.
+        """
+        res = self._solve_once(a_apf, A, lo, hi)
+        if res.status == "solved" or self.brake_hint is None or "brake" not in self.slices:
+            return res
+        if not (self.brake_full > float(hi[self.slices["brake"]][0]) + 1e-12):
+            return res
+        self._turn_rows(self._v, None)
+        res2 = self._solve_once(a_apf, A, lo, hi)
+        res2.outcome.time_s += res.outcome.time_s
+        rank = {"solved": 0, "slack": 1, "repaired": 2, "fallback": 3}
+        if (rank[res2.status], res2.slack) <= (rank[res.status], res.slack):
+            return res2
+        self._turn_rows(self._v, self.brake_hint)  # the rows of the result kept
+        return res
+
+    def _solve_once(
+        self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> StepResult:
         a_apf = np.asarray(a_apf, float)
         if self.max_accel is not None:  # saturate, keeping the direction (see the module notes)
             na = float(np.sqrt(a_apf @ a_apf))
