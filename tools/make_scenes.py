@@ -461,6 +461,14 @@ def _solid_3d(rng: np.random.Generator, center: np.ndarray, size: float) -> dict
     return {"polyhedron": {"vertices": _r(_hull_vertices(pts), 2)}}
 
 
+#: Formation of paper001-3d-simple (it flies certified, without slack; docs/formation.md).
+P001_3D_FORMATION = {
+    "followers": [{"offset": [-1.2, 1.2, 0]}, {"offset": [-1.2, -1.2, 0]}],
+    "separation": 0.6,
+    "gains": {"k0": 5.0, "c": 0.1, "m": 1.0e10},
+}
+
+
 def paper001_3d_simple(name: str, seed: int) -> dict[str, Any]:
     """The simple 3D cube of paper 001: 20 convex solids, 3 slow movers.
 
@@ -511,7 +519,9 @@ def paper001_3d_simple(name: str, seed: int) -> dict[str, Any]:
             }
         },
     ]
-    return _assemble(name, P001_3D, obstacles)
+    # the formation flown by `trajopt formation` (docs/formation.md): two followers behind the
+    # leader, left and right, 4 (R + margin) out, separation 2 (R + margin)
+    return _assemble(name, {**P001_3D, "formation": P001_3D_FORMATION}, obstacles)
 
 
 #: The narrow corridor: wall across the cube at x in [9.5, 10.5], square hole.

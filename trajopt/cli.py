@@ -571,7 +571,12 @@ def formation_cmd(
     smoother: Annotated[str, typer.Option(help="Smoother of the leader.")] = "osqp",
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     budget: Annotated[float, typer.Option(help="Planner time budget, s.")] = 5.0,
-    dt: Annotated[float, typer.Option(help="Control step of the followers, s.")] = 0.5,
+    dt: Annotated[
+        float | None,
+        typer.Option(
+            help="Control step of the followers, s [default: min(0.5, (R + margin) / 2v)]."
+        ),
+    ] = None,
     solver: Annotated[str, typer.Option(help="QP solver (osqp or a qpsolvers name).")] = "osqp",
     out: Annotated[str, typer.Option(help="Result file.")] = "formation.json",
 ) -> None:
@@ -589,7 +594,9 @@ def formation_cmd(
         sc = _default_formation(sc)
         con.print("scene has no formation block: flying the default formation (2 followers)")
     _writable_target(out, "--out")
-    result, lead, lead_cert, note = _formation_leader(sc, planner, smoother, seed, budget, dt)
+    result, lead, lead_cert, note = _formation_leader(
+        sc, planner, smoother, seed, budget, dt or 0.5
+    )
     con.print(f"leader: {note}")
     if lead is None:
         write_result(out, result)

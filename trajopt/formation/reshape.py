@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["trail_lags", "reshaped_goals"]
+__all__ = ["reshaped_goals", "trail_lags"]
 
 #: Samples along each segment from the trail point to the ideal point.
 SEGMENT_SAMPLES = 9
@@ -62,8 +62,8 @@ def trail_lags(
     order = sorted(range(n), key=lambda i: (float(np.linalg.norm(offsets[i])), i))
     unit = spacing * max(separation, 0.0) / max(v_ref, 1e-9)
     if unit <= 0.0:  # no separation: half a body-frame offset behind
-        unit = 0.5 * max((float(np.linalg.norm(o)) for o in offsets), default=0.0) / max(
-            v_ref, 1e-9
+        unit = (
+            0.5 * max((float(np.linalg.norm(o)) for o in offsets), default=0.0) / max(v_ref, 1e-9)
         )
     lags = np.zeros(n)
     for r, i in enumerate(order):

@@ -61,6 +61,8 @@ __all__ = [
     "FormationResult",
     "apf_acceleration",
     "apf_velocity",
+    "auto_dt",
+    "auto_lookahead",
     "fly_formation",
 ]
 
@@ -81,13 +83,34 @@ class FormationOptions:
         before it can stop approaching (see
         :func:`~trajopt.formation.forces.repulsion`; the deceleration used
         is half of ``min(max_accel, v^2 / min_turn_radius)``); default on.
-    lookahead : float
+    lookahead : float or None
         How far ahead (s) the ideal point of ``F_k`` is taken: the paper's
         ``x_k(t+1)`` is its simulation's next step, whose length it does not
-        state; we use ``t + max(dt, lookahead)`` (default 5 s), which makes
-        the command a pure pursuit of the ideal point (error time constant
-        ``lookahead``) that a vehicle with a turn radius can follow.
-        ``lookahead = 0`` is the literal one-step reading.
+        state; we use ``t + max(dt, lookahead)``, which makes the command a
+        pure pursuit of the ideal point (error time constant ``lookahead``)
+        that a vehicle with a turn radius can follow.  Default
+        (:func:`auto_lookahead`): ``min(5 s, 1.25 R_min / v_cruise)``, 5 s in
+        the paper-000 scenes.  ``lookahead = 0`` is the literal one-step
+        reading.
+    reshape : bool
+        Let the formation change shape where an ideal point is not free: the
+        APF pulls towards the ideal point projected along the segment to the
+        follower's trail point (the leader's position ``ell_i`` earlier), see
+        :mod:`trajopt.formation.reshape`.  Default on.
+    turn_brake : bool
+        Size the brake row of each step from the deceleration the APF command
+        asks for (plus ``TURN_BRAKE a_max``) instead of the full brake, which
+        loosens the turn-radius rows; a step that then needs slack is solved
+        again with the full brake.  Default on.
+    reshape_buffer : float
+        A goal point must keep ``(1 + reshape_buffer) (R + margin)`` from every
+        obstacle (default 0.5).
+    trail_spacing : float
+        Followers in single file are ``trail_spacing * separation`` apart
+        along the leader's track (>= 1; default 2).
+    reshape_lead : float
+        The goal moves between the ideal point and the trail within
+        ``reshape_lead |Delta_i| / v`` seconds (default 4).
     reserve : float
         The APF command is saturated at ``(1 - reserve)`` of the polytopes'
         inradius (speed and acceleration), so that tracking at full speed or
@@ -367,13 +390,40 @@ def _project_velocity(v: np.ndarray, step: FollowerStep) -> np.ndarray:
     return v
 
 
-_DEBUG: dict[str, Any] = {}
+def auto_dt(scene: Scene) -> float:
+    """Default control step: ``min(0.5, (R + margin) / (2 v))`` s, ``v`` the cruise speed.
+
+    ``v`` falls back to ``max_speed`` (then 0.5 s).  Over one step a
+    follower then moves at most half the clearance it must keep, so the
+    linearised clearance rows and the repulsion see a wall before they are
+    at it.
+    """
+    veh = scene.vehicle
+    v = veh.cruise_speed or veh.max_speed
+    if not v or scene.inflation <= 0:
+        return 0.5
+    return float(min(0.5, scene.inflation / (2.0 * v)))
+
+
+def auto_lookahead(scene: Scene) -> float:
+    """Default lookahead of ``F_k``: ``min(5 s, 1.25 R_min / v)`` (5 s without a turn radius).
+
+    A pure pursuit of a point ``T`` ahead turns with a radius of the order of
+    ``v T``; ``1.25 R_min / v`` keeps it near the vehicle's own turn radius
+    (5 s in the paper-000 scenes, 0.625 s in the paper-001 cubes, 1.67 s in
+    ``demo``), so a follower does not cut the corners of a small scene.
+    """
+    veh = scene.vehicle
+    v = veh.cruise_speed or veh.max_speed
+    if veh.min_turn_radius is None or not v:
+        return 5.0
+    return float(min(5.0, 1.25 * veh.min_turn_radius / v))
 
 
 def fly_formation(
     trajectory: Any,
     scene: Scene,
-    dt: float = 0.5,
+    dt: float | None = None,
     solver: str = "osqp",
     options: FormationOptions | None = None,
     **kwargs: Any,
@@ -388,9 +438,12 @@ def fly_formation(
         3D, with a ``formation`` block (offsets, separation, gains ``k0, c,
         m``); its vehicle limits, margin, bounds, altitude band and obstacles
         (moving ones at their place at each time) bind every follower.
-    dt : float
+    dt : float, optional
         Control step, s (> 0); the step used is ``duration / ceil(duration
-        / dt)``.
+        / dt)``.  Default (:func:`auto_dt`): ``min(0.5 s, (R + margin) / (2
+        v_cruise))``, a step over which a follower moves at most half the
+        required clearance (0.5 s in the paper-000 scenes, 0.075 s in the
+        20 m paper-001 cubes).
     solver : str
         ``"osqp"`` (warm, default) or a qpsolvers solver name (see
         :func:`trajopt.formation.qp.available_solvers`).
@@ -419,6 +472,8 @@ def fly_formation(
         raise InvalidParameterError(f"scene: the formation needs a 3D scene, got {scene.dim}D")
     if scene.formation is None:
         raise InvalidParameterError("scene.formation: the scene has no formation block")
+    if dt is None:
+        dt = auto_dt(scene)
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise InvalidParameterError(f"dt: must be > 0, got {dt!r}")
     form = scene.formation
@@ -555,7 +610,7 @@ def fly_formation(
         # the leader's own velocity: the formation translating rigidly (the ideal points'
         # finite differences include the heading the leader picks as it starts from rest)
         Vf[i, 0] = _project_velocity(V[0], steps[i])
-    lookahead = 5.0 if options.lookahead is None else options.lookahead
+    lookahead = auto_lookahead(scene) if options.lookahead is None else options.lookahead
     ahead = max(1, round(lookahead / h))
     v_cap = (
         None if veh.max_speed is None else veh.max_speed * steps[0].rho * (1.0 - options.reserve)
@@ -677,7 +732,6 @@ def fly_formation(
     # a leader faster than the followers can fly leaves them behind: say so
     metrics["leader_max_speed"] = float(lead_speed.max())
     metrics["reshaped_steps"] = int(sum(int(np.sum(al[:-1] < 1.0)) for al in alphas))
-    _DEBUG.update(goals=goals, alphas=alphas, pull=pull)
     metrics["follower_speed_cap"] = None if v_cap is None else float(v_cap)
     st = Status.OK
     flagged = any(np.any(tr.status != "solved") for tr in tracks)

@@ -44,3 +44,9 @@ obstacles:
   - box: {center: [6, 14, 8], size: [1.5, 1.5, 1.5], rpy_deg: [0, 0, 0], velocity: [0, -0.3, 0], label: mover-1}
   - box: {center: [14, 6, 12], size: [2, 1, 1], rpy_deg: [0, 0, 45], velocity: [0, 0, -0.2], label: mover-2}
   - polyhedron: {vertices: [[9, 9, 15], [11, 9, 15], [10, 11, 15], [10, 10, 17]], velocity: [0.25, 0, 0], label: mover-3}
+formation:
+  followers:
+    - offset: [-1.2, 1.2, 0]
+    - offset: [-1.2, -1.2, 0]
+  separation: 0.6
+  gains: {k0: 5, c: 0.1, m: 1.0e+10}
