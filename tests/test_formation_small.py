@@ -72,7 +72,9 @@ def test_reshaped_goals_stay_on_the_segment_and_move_continuously() -> None:
     assert np.all((alpha >= 0.0) & (alpha <= 1.0))
     assert np.all(np.abs(np.diff(alpha)) <= rate * np.diff(t) + 1e-12)  # rate limited
     assert np.any(alpha < 1.0)  # the cube is cluttered: the formation does reshape somewhere
-    trail = g - alpha[:, None] * (tar - 0.0)  # g = c + alpha (tar - c)  =>  c = (g - alpha tar)/(1 - alpha)
+    trail = g - alpha[:, None] * (
+        tar - 0.0
+    )  # g = c + alpha (tar - c)  =>  c = (g - alpha tar)/(1 - alpha)
     ok = alpha < 1.0 - 1e-9
     c = trail[ok] / (1.0 - alpha[ok])[:, None]
     # the implied trail point is free of the obstacles where the goal left the ideal point

@@ -47,7 +47,7 @@ import numpy as np
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.core.trajectory import SampledTrajectory
-from trajopt.formation.forces import ApfParams, attraction, coupling, ideal_points, repulsion
+from trajopt.formation.forces import ApfParams, ideal_points
 from trajopt.formation.step import FollowerStep
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -92,11 +92,16 @@ class FormationOptions:
         (:func:`auto_lookahead`): ``min(5 s, 1.25 R_min / v_cruise)``, 5 s in
         the paper-000 scenes.  ``lookahead = 0`` is the literal one-step
         reading.
-    reshape : bool
+    reshape : bool or None
         Let the formation change shape where an ideal point is not free: the
         APF pulls towards the ideal point projected along the segment to the
         follower's trail point (the leader's position ``ell_i`` earlier), see
-        :mod:`trajopt.formation.reshape`.  Default on.
+        :mod:`trajopt.formation.reshape`.  Default (``None``): on when the
+        formation is wider than the repulsion band, ``max |Delta_i| >
+        Delta R`` -- then an obstacle can lie between a follower and the
+        leader, where the repulsion cannot push the follower around it (the
+        paper-001 cubes, ``demo``); off otherwise (paper 000: ``|Delta| = 260
+        m < Delta R = 315 m``, the paper's model unchanged).
     turn_brake : bool
         Size the brake row of each step from the deceleration the APF command
         asks for (plus ``TURN_BRAKE a_max``) instead of the full brake, which
@@ -169,7 +174,7 @@ class FormationOptions:
     slack_tol: float = 1e-4
     clearance_buffer: float = 1e-3
     separation_buffer: float = 1e-3
-    reshape: bool = True
+    reshape: bool | None = None
     turn_brake: bool = True
     reshape_buffer: float = 0.5
     trail_spacing: float = 2.0
@@ -587,7 +592,10 @@ def fly_formation(
     inset_apf = np.minimum(stop, 0.25 * (hi - lo))
     goals = targets
     alphas = [np.ones(K + 1) for _ in range(nf)]
-    if options.reshape and nf:
+    reshape = options.reshape
+    if reshape is None:
+        reshape = max(desired, default=0.0) > apf.influence
+    if reshape and nf:
         from trajopt.formation.reshape import reshaped_goals, trail_lags
 
         v_ref = float(np.median(np.sqrt(np.sum(V * V, axis=1)))) or vmax
@@ -624,6 +632,12 @@ def fly_formation(
     others_now = np.empty((nf, 3))
     others_cp = np.empty((nf, 3, 3))
     dec_accel = veh.max_accel or math.inf
+    from trajopt.formation._rows import apf_command
+
+    gains_arr = np.array(
+        [apf.k0, apf.c, apf.m, apf.attract_threshold, apf.dead_zone, apf.influence]
+    )
+    tau_h = max(options.tau, h)
     start = time.perf_counter()
     cps = np.zeros((nf, 3, 3))
     for k in range(K):
@@ -638,20 +652,31 @@ def fly_formation(
             idx, dist, grad = obstacles_near_batch(data, p, t, r_query, cap, False)
             ka = min(k + ahead, K)
             goal = pull[i][ka]
-            force = attraction(p, goal, apf) + coupling(p, L[k], desired[i], apf)
-            if idx.size:
-                if options.predictive:
-                    rate = grad @ v - np.sum(grad * obs_vel[idx], axis=1)
-                    dec = dec_accel
-                    if veh.min_turn_radius is not None:
-                        dec = min(dec, float(v @ v) / veh.min_turn_radius)
-                    force = force + repulsion(
-                        dist, grad, apf, rate, 0.5 * dec if math.isfinite(dec) else None
-                    )
-                else:
-                    force = force + repulsion(dist, grad, apf)
-            v_apf = apf_velocity(force, p, goal, (ka - k) * h, v_cap)
-            a_apf = apf_acceleration(v, v_apf, max(options.tau, h))
+            # F = F_k + F_c + F_p, the velocity command and its acceleration, in one compiled
+            # call (the same numbers as attraction, coupling, repulsion, apf_velocity and
+            # apf_acceleration; tests/test_formation_rows.py)
+            decel = -1.0
+            if options.predictive:
+                dec = dec_accel
+                if veh.min_turn_radius is not None:
+                    dec = min(dec, float(v @ v) / veh.min_turn_radius)
+                if math.isfinite(dec):
+                    decel = 0.5 * dec
+            a_apf = apf_command(
+                p,
+                v,
+                goal,
+                L[k],
+                desired[i],
+                dist,
+                grad,
+                obs_vel[idx],
+                gains_arr,
+                decel,
+                (ka - k) * h,
+                -1.0 if v_cap is None else v_cap,
+                tau_h,
+            )
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
             others_now[0] = L[k]
             others_cp[0] = lead_cp[k]
@@ -665,7 +690,11 @@ def fly_formation(
                 else:
                     others_cp[r] = P[j, k][None, :] + coef * Vf[j, k][None, :]
                 r += 1
-            order = np.argsort(dist)[: options.max_obstacles]
+            if idx.size > options.max_obstacles:
+                order = np.argsort(dist)[: options.max_obstacles]
+                od, og, ov = dist[order], grad[order], obs_vel[idx[order]]
+            else:
+                od, og, ov = dist, grad, obs_vel[idx]
             # never faster than needed to follow a leader that slows down (or starts at rest)
             steps[i].min_speed_now = min(steps[i].min_speed, 0.5 * lead_speed[k])
             if options.turn_brake:
@@ -677,9 +706,9 @@ def fly_formation(
                 v,
                 others_now,
                 others_cp,
-                dist[order],
-                grad[order],
-                obs_vel[idx[order]],
+                od,
+                og,
+                ov,
                 heading,
             )
             res = steps[i].solve(a_apf, A, lo_, hi_)
@@ -731,6 +760,7 @@ def fly_formation(
     metrics = _metrics(tracks, L, targets, P, form.separation, solve_t, steps)
     # a leader faster than the followers can fly leaves them behind: say so
     metrics["leader_max_speed"] = float(lead_speed.max())
+    metrics["reshape"] = bool(reshape)
     metrics["reshaped_steps"] = int(sum(int(np.sum(al[:-1] < 1.0)) for al in alphas))
     metrics["follower_speed_cap"] = None if v_cap is None else float(v_cap)
     st = Status.OK

@@ -256,9 +256,113 @@ class FollowerStep:
         #: when a list, every solved QP ``(q, A, lo, hi)`` is appended (benchmarks replay them)
         self.record: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.qp = StepQP(self._P, mask, solver=solver, settings=solver_settings, backup=backup)
+        from trajopt.formation._rows import build_rows, turn_rows, worst_violation
 
-    # ------------------------------------------------------------------ rows
+        self._build_rows, self._turn_rows_nb, self._worst = build_rows, turn_rows, worst_violation
+        self._acap = np.inf if max_accel is None else self.rho * max_accel * (1.0 - self.reserve)
+        # the compiled row builder's layout (see trajopt.formation._rows.build_rows)
+        sl = self.slices
+        self._rowidx = np.array(
+            [
+                sl["speed"].start if "speed" in sl else -1,
+                sl["pitch"].start if "pitch" in sl else -1,
+                sl["curv"].start if "curv" in sl else -1,
+                sl["brake"].start if "brake" in sl else -1,
+                sl["sep"].start,
+                sl["clear"].start,
+                sl["box"].start,
+                self.n_others,
+                self.K,
+            ],
+            dtype=np.int64,
+        )
+        self._coef = np.ascontiguousarray(np.stack([self._adt, self._bcoef, self._tdt]))
+        self._box = np.ascontiguousarray(np.stack([self.box_lo, self.box_hi]))
+        self._lim = np.array(
+            [
+                -1.0 if max_speed is None else self.rho * max_speed,
+                -1.0 if self.tan_pitch is None else self.tan_pitch,
+                self.dt,
+                -1.0 if self.min_turn_radius is None else float(self.min_turn_radius),
+                -1.0 if max_accel is None else float(max_accel),
+                self.min_speed,
+                BRAKE_FRACTION,
+                TURN_BRAKE,
+                self.separation,
+                self.clearance,
+            ]
+        )
+        self._oct = np.ascontiguousarray(self._oct)
+
     def build(
+        self,
+        t: float,
+        p: np.ndarray,
+        v: np.ndarray,
+        others_now: np.ndarray,
+        others_cp: np.ndarray,
+        obs_dist: np.ndarray,
+        obs_grad: np.ndarray,
+        obs_vel: np.ndarray,
+        heading: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The numbers of this step's rows: ``A`` (m, 4), ``lo``, ``hi`` (compiled).
+
+        ``others_now`` (n_others, 3): the other vehicles now; ``others_cp``
+        (n_others, 3, 3): their control points ``Q_2, Q_3, Q_4``;
+        ``obs_*``: at most ``max_obstacles`` nearest obstacles (signed
+        distance at ``(p, t)``, unit gradient, velocity); ``heading``: a
+        horizontal unit vector used when the follower has no horizontal
+        velocity.  The same numbers as :meth:`build_reference` (numpy).
+        """
+        self._v = v
+        self._lim[5] = self.min_speed_now
+        hint = -1.0 if self.brake_hint is None else max(float(self.brake_hint), 0.0)
+        self.brake_full = self._build_rows(
+            self._A,
+            self._lo,
+            self._hi,
+            self._rowidx,
+            self.N,
+            self._oct,
+            self._coef,
+            self._box,
+            self._lim,
+            p,
+            v,
+            others_now,
+            others_cp,
+            obs_dist,
+            obs_grad,
+            obs_vel,
+            heading,
+            hint,
+        )
+        return self._A, self._lo, self._hi
+
+    def _turn_rows(self, v: np.ndarray, hint: float | None) -> float:
+        """Brake and turn-radius rows for ``v`` (compiled; see :meth:`_turn_rows_reference`)."""
+        self._lim[5] = self.min_speed_now
+        r = self._rowidx
+        lim = self._lim
+        return self._turn_rows_nb(
+            self._A,
+            self._hi,
+            v,
+            self.dt,
+            int(r[3]),
+            int(r[2]),
+            self._oct,
+            lim[3],
+            lim[4],
+            lim[5],
+            BRAKE_FRACTION,
+            TURN_BRAKE,
+            -1.0 if hint is None else max(float(hint), 0.0),
+        )
+
+    # ------------------------------------------------------------------ rows (numpy reference)
+    def build_reference(
         self,
         t: float,
         p: np.ndarray,
@@ -292,7 +396,7 @@ class FollowerStep:
             A[sl, :3] = rows * dt
             hi[sl] = -(rows @ v)
         self._v = v
-        self.brake_full = self._turn_rows(v, self.brake_hint)
+        self.brake_full = self._turn_rows_reference(v, self.brake_hint)
         base = p[None, :] + self._adt[:, None] * v[None, :]  # (3, 3): P_m at a = 0
         bcoef = self._bcoef
         # separation
@@ -329,7 +433,7 @@ class FollowerStep:
         lo[sl.start + 9 : sl.stop] = (base - self.box_hi[None, :]).reshape(-1)
         return A, lo, hi
 
-    def _turn_rows(self, v: np.ndarray, hint: float | None) -> float:
+    def _turn_rows_reference(self, v: np.ndarray, hint: float | None) -> float:
         """Brake and turn-radius rows for the velocity ``v``; returns the full brake level.
 
         ``b`` (the largest deceleration along ``v_hat`` this step) trades
@@ -406,21 +510,18 @@ class FollowerStep:
     ) -> StepResult:
         a_apf = np.asarray(a_apf, float)
         if self.max_accel is not None:  # saturate, keeping the direction (see the module notes)
-            na = float(np.sqrt(a_apf @ a_apf))
-            cap = self.rho * self.max_accel * (1.0 - self.reserve)
+            na = math.sqrt(a_apf[0] * a_apf[0] + a_apf[1] * a_apf[1] + a_apf[2] * a_apf[2])
+            cap = self._acap
             if na > cap:
                 a_apf = a_apf * (cap / na)
-        q = np.array(
-            [-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1 * self.slack_scale]
-        )
         if self.record is not None:
-            self.record.append((q, A.copy(), lo.copy(), hi.copy()))
+            self.record.append((self._q(a_apf), A.copy(), lo.copy(), hi.copy()))
         # The objective is >= 0 and is 0 at (a_APF, 0): when that point meets every row it is the
         # QP's exact solution, and no solver is called (straight, unconstrained flight).
         t0 = time.perf_counter()
         if not self.always_solve:
-            Az = A[:, :3] @ a_apf  # the slack at 0: its column does not contribute
-            worst = max(float(np.max(Az - hi)), float(np.max(lo - Az)))
+            # the slack at 0: its column does not contribute
+            worst = self._worst(A, lo, hi, a_apf)
             if worst <= self.qp.tol:
                 z0 = np.array([a_apf[0], a_apf[1], a_apf[2], 0.0])
                 elapsed = time.perf_counter() - t0
@@ -430,7 +531,7 @@ class FollowerStep:
                 a = self._repair(a_apf, A, hi)
                 slack = self._slack(a, A, lo)
                 return StepResult(a, slack, "slack" if slack > self.slack_tol else "solved", out)
-        out = self.qp.solve(q, A, lo, hi)
+        out = self.qp.solve(self._q(a_apf), A, lo, hi)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
             # 1 - O(tol) at most) so that no limit is exceeded by the solver's rounding
@@ -445,6 +546,12 @@ class FollowerStep:
             self._slack(a, A, lo),
             "repaired" if out.z is not None else "fallback",
             out,
+        )
+
+    def _q(self, a_apf: np.ndarray) -> np.ndarray:
+        """Linear term of ``|a - a_APF|^2 + w_1 s`` (the slack scaled)."""
+        return np.array(
+            [-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1 * self.slack_scale]
         )
 
     def _slack(self, a: np.ndarray, A: np.ndarray, lo: np.ndarray) -> float:
