@@ -77,7 +77,8 @@ class FormationOptions:
         See :class:`~trajopt.formation.forces.ApfParams` (m).
     influence : float or None
         Width ``Delta R`` of the repulsion band (m); default ``1.5 (R +
-        margin)`` of the scene (1 % of the bounds diagonal when that is 0).
+        margin)`` of the scene (1 % of the bounds diagonal when that is 0),
+        and ``R + margin`` when the formation reshapes (see ``reshape``).
     predictive : bool
         Choose the repulsion's branch on the distance the follower reaches
         before it can stop approaching (see
@@ -97,8 +98,8 @@ class FormationOptions:
         APF pulls towards the ideal point projected along the segment to the
         follower's trail point (the leader's position ``ell_i`` earlier), see
         :mod:`trajopt.formation.reshape`.  Default (``None``): on when the
-        formation is wider than the repulsion band, ``max |Delta_i| >
-        Delta R`` -- then an obstacle can lie between a follower and the
+        formation is wider than the default repulsion band, ``max |Delta_i| >
+        1.5 (R + margin)`` -- then an obstacle can lie between a follower and the
         leader, where the repulsion cannot push the follower around it (the
         paper-001 cubes, ``demo``); off otherwise (paper 000: ``|Delta| = 260
         m < Delta R = 315 m``, the paper's model unchanged).
@@ -483,11 +484,19 @@ def fly_formation(
         raise InvalidParameterError(f"dt: must be > 0, got {dt!r}")
     form = scene.formation
     gains = form.gains
+    band = 1.5 * scene.inflation or 0.01 * float(
+        np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min))
+    )
+    # reshaping (see FormationOptions.reshape): on when the formation is wider than the band
+    reshape = options.reshape
+    if reshape is None:
+        reshape = max((float(np.linalg.norm(f.offset)) for f in form.followers), default=0.0) > band
     influence = options.influence
     if influence is None:
-        influence = 1.5 * scene.inflation or 0.01 * float(
-            np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min))
-        )
+        # the band is R + margin when the formation reshapes: the followers then fly the leader's
+        # trail through passages barely wider than the clearance, where a band of 1.5 (R + margin)
+        # covers the whole cross-section and the repulsion (m = 1e10) pushes them rim to rim
+        influence = scene.inflation if (reshape and scene.inflation > 0) else band
     apf = ApfParams(
         k0=gains.k0,
         c=gains.c,
@@ -592,9 +601,6 @@ def fly_formation(
     inset_apf = np.minimum(stop, 0.25 * (hi - lo))
     goals = targets
     alphas = [np.ones(K + 1) for _ in range(nf)]
-    reshape = options.reshape
-    if reshape is None:
-        reshape = max(desired, default=0.0) > apf.influence
     if reshape and nf:
         from trajopt.formation.reshape import reshaped_goals, trail_lags
 
