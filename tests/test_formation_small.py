@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from trajopt.certificate import certify
 from trajopt.core.trajectory import SampledTrajectory
@@ -25,18 +26,21 @@ from trajopt.world.collision import CollisionChecker
 DATA = Path(__file__).parent / "data"
 
 
-def _leader() -> SampledTrajectory:
-    d = json.loads((DATA / "formation_leader_3d_simple.json").read_text())
+def _leader(scene: str = "paper001-3d-simple") -> SampledTrajectory:
+    name = scene.removeprefix("paper001-").replace("-", "_")
+    d = json.loads((DATA / f"formation_leader_{name}.json").read_text())
     return SampledTrajectory.from_dict(d["trajectory"])
 
 
-def test_paper001_3d_simple_formation_is_certified_without_slack() -> None:
-    sc = load_builtin("paper001-3d-simple")
+@pytest.mark.parametrize("scene", ["paper001-3d-simple", "paper001-3d-corridor"])
+def test_small_3d_scene_formation_is_certified_without_slack(scene: str) -> None:
+    sc = load_builtin(scene)
     assert sc.formation is not None and len(sc.formation.followers) == 2
-    lead = _leader()
+    lead = _leader(scene)
     assert certify(lead, sc).ok
     res = fly_formation(lead, sc)  # the defaults: auto dt and lookahead, reshaping on
     assert res.dt <= auto_dt(sc) + 1e-12
+    assert res.metrics["reshape"] and res.metrics["reshaped_steps"] > 0
     assert res.metrics["slack_steps"] == 0
     assert res.metrics["repaired_steps"] == 0 and res.metrics["fallback_steps"] == 0
     for tr in res.followers:
@@ -45,6 +49,14 @@ def test_paper001_3d_simple_formation_is_certified_without_slack() -> None:
     assert res.separation is not None and res.separation.ok
     assert res.separation.lower_bound >= sc.formation.separation
     assert res.status.value == "ok"
+
+
+def test_the_paper_000_formation_does_not_reshape() -> None:
+    from trajopt.formation.rollout import FormationOptions  # noqa: F401  (documented option)
+
+    sc = load_builtin("paper000-env1")
+    # |Delta| = 260 m is inside the band 1.5 (R + margin) = 315 m: the paper's model, unchanged
+    assert float(np.linalg.norm(sc.formation.followers[0].offset)) < 1.5 * sc.inflation
 
 
 def test_auto_step_and_lookahead_follow_the_scene_scale() -> None:

@@ -461,7 +461,9 @@ def _solid_3d(rng: np.random.Generator, center: np.ndarray, size: float) -> dict
     return {"polyhedron": {"vertices": _r(_hull_vertices(pts), 2)}}
 
 
-#: Formation of paper001-3d-simple (it flies certified, without slack; docs/formation.md).
+#: Formation of paper001-3d-simple and -3d-corridor: two followers behind the leader, left and
+#: right, 4 (R + margin) out, separation 2 (R + margin); both fly it certified without slack, the
+#: formation reshaping into single file where it does not fit (docs/formation.md).
 P001_3D_FORMATION = {
     "followers": [{"offset": [-1.2, 1.2, 0]}, {"offset": [-1.2, -1.2, 0]}],
     "separation": 0.6,
@@ -620,7 +622,8 @@ def paper001_3d_corridor(name: str, seed: int | None = None) -> dict[str, Any]:
             }
         },
     ]
-    return _assemble(name, P001_3D, obstacles)
+    # its formation (docs/formation.md): two abreast, which falls into single file at the hole
+    return _assemble(name, {**P001_3D, "formation": P001_3D_FORMATION}, obstacles)
 
 
 # --- demo -----------------------------------------------------------------------

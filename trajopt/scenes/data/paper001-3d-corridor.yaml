@@ -32,3 +32,9 @@ obstacles:
   - box: {center: [5, 10, 16], size: [1.5, 1.5, 1.5], rpy_deg: [0, 0, 0], velocity: [0, -0.25, 0], label: mover-1}
   - box: {center: [15, 9, 16], size: [1.5, 1.5, 1.5], rpy_deg: [0, 0, 0], velocity: [0, 0, -0.2], label: mover-2}
   - polyhedron: {vertices: [[3, 15, 3], [5, 15, 3], [4, 17, 3], [4, 16, 5]], velocity: [0, -0.2, 0], label: mover-3}
+formation:
+  followers:
+    - offset: [-1.2, 1.2, 0]
+    - offset: [-1.2, -1.2, 0]
+  separation: 0.6
+  gains: {k0: 5, c: 0.1, m: 1.0e+10}
