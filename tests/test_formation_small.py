@@ -52,11 +52,16 @@ def test_small_3d_scene_formation_is_certified_without_slack(scene: str) -> None
 
 
 def test_the_paper_000_formation_does_not_reshape() -> None:
-    from trajopt.formation.rollout import FormationOptions  # noqa: F401  (documented option)
-
     sc = load_builtin("paper000-env1")
     # |Delta| = 260 m is inside the band 1.5 (R + margin) = 315 m: the paper's model, unchanged
-    assert float(np.linalg.norm(sc.formation.followers[0].offset)) < 1.5 * sc.inflation
+    p0, g = np.asarray(sc.start, float), np.asarray(sc.goal, float)
+    d = (g - p0) / np.linalg.norm(g - p0)
+    t = np.linspace(0.0, 20.0, 41)
+    v = np.tile(50.0 * d, (41, 1))
+    lead = SampledTrajectory(t, p0 + 50.0 * t[:, None] * d, v, np.zeros_like(v))
+    res = fly_formation(lead, sc, certify=False)
+    assert res.metrics["reshape"] is False and res.metrics["reshaped_steps"] == 0
+    assert res.dt == 0.5
 
 
 def test_auto_step_and_lookahead_follow_the_scene_scale() -> None:
