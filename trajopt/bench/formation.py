@@ -19,8 +19,10 @@ Measured in one run, on one deterministic flight:
    median and p99 per solve, failures (a point failing the residual check,
    or none), and the largest difference of the command from osqp's.
 
-Timings are ``time.perf_counter`` per call on a shared machine; the
-rollout is repeated (3 times, 1 with ``--quick``) and its median reported.
+Timings are ``time.perf_counter`` per call on a shared machine, and the
+CPU time (``time.process_time``) beside them, which does not depend on the
+load; the rollout is repeated (3 times, 1 with ``--quick``) and its median
+reported.
 """
 
 from __future__ import annotations
@@ -149,6 +151,8 @@ def run(quick: bool = False) -> str:
     st = np.concatenate([tr.solve_time_s[1:] for tr in first.followers])
     called = np.concatenate([tr.iterations[1:] > 0 for tr in first.followers])
     sq = st[called]
+    sc_ = np.concatenate([tr.solve_cpu_s[1:] for tr in first.followers])
+    cq = sc_[called]
     m = first.metrics
     n_steps = int(first.times.size - 1)
     lines = [
@@ -167,6 +171,10 @@ def run(quick: bool = False) -> str:
         f"| one osqp step (warm), p99 | {1e3 * np.percentile(sq, 99):.3f} ms | |"
         if sq.size
         else "| one osqp step (warm), p99 | - | |",
+        f"| one osqp step (warm), CPU time, median / p99 | {1e3 * np.median(cq):.3f} / "
+        f"{1e3 * np.percentile(cq, 99):.3f} ms | <= 0.3 ms |"
+        if cq.size
+        else "| one osqp step (warm), CPU time | - | |",
         f"| steps solved / slack / repaired / fallback | {m['steps'] - m['slack_steps'] - m['repaired_steps'] - m['fallback_steps']} / {m['slack_steps']} / {m['repaired_steps']} / {m['fallback_steps']} | |",
         f"| backup solves (clarabel) | {m['backup_solves']} | |",
         f"| min distance to threats before / after APF | {m['min_distance_before']:.1f} / {m['min_distance_after']:.1f} m | |",

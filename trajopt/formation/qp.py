@@ -80,6 +80,9 @@ class QpOutcome:
     time_s : float
         Wall time of the update and solve, s.
     iterations : int
+    cpu_s : float
+        CPU time (``time.process_time``) of the update and solve, s: the
+        figure that does not depend on the load of a shared machine.
     """
 
     z: np.ndarray | None
@@ -88,6 +91,7 @@ class QpOutcome:
     residual: float
     time_s: float
     iterations: int
+    cpu_s: float = 0.0
 
 
 class StepQP:
@@ -178,7 +182,7 @@ class StepQP:
 
         ``lo``/``hi`` use ``-inf``/``inf`` (or beyond ``+-1e30``) for no bound.
         """
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         lo = np.maximum(np.asarray(lo, float), -INF)
         hi = np.minimum(np.asarray(hi, float), INF)
         if self.kind == "osqp":
@@ -194,7 +198,10 @@ class StepQP:
                 backend = f"{backend}; backup {self.backup.name}: {bb}"
                 self.backups += 1
         elapsed = time.perf_counter() - t0
-        return QpOutcome(z if status != "failed" else None, status, backend, res, elapsed, iters)
+        cpu = time.process_time() - c0
+        return QpOutcome(
+            z if status != "failed" else None, status, backend, res, elapsed, iters, cpu
+        )
 
     def _check(
         self, z: np.ndarray | None, A: np.ndarray, lo: np.ndarray, hi: np.ndarray

@@ -236,6 +236,8 @@ class FollowerTrack:
     slack : numpy.ndarray, shape (K,)
     solve_time_s : numpy.ndarray, shape (K,)
         Wall time of each QP update and solve, s.
+    solve_cpu_s : numpy.ndarray, shape (K,)
+        Its CPU time (``time.process_time``), s.
     iterations : numpy.ndarray of int, shape (K,)
     distance_before, distance_after : numpy.ndarray, shape (K + 1,)
         Signed distance to the nearest threat surface at each step, m.
@@ -252,6 +254,7 @@ class FollowerTrack:
     distance_before: np.ndarray
     distance_after: np.ndarray
     certificate: Certificate | None = None
+    solve_cpu_s: np.ndarray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``followers[i]`` object of a formation result file."""
@@ -592,6 +595,7 @@ def fly_formation(
     status = np.full((nf, K), "solved", dtype=object)
     slack = np.zeros((nf, K))
     solve_t = np.zeros((nf, K))
+    solve_c = np.zeros((nf, K))
     iters = np.zeros((nf, K), dtype=np.int64)
     heading0 = V[0, :2] / max(float(np.hypot(V[0, 0], V[0, 1])), 1e-300)
     # the APF pulls towards the ideal points moved into the box shrunk by the stopping distance
@@ -722,6 +726,7 @@ def fly_formation(
             status[i, k] = res.status
             slack[i, k] = res.slack
             solve_t[i, k] = res.outcome.time_s
+            solve_c[i, k] = res.outcome.cpu_s
             iters[i, k] = res.outcome.iterations
             Af[i, k] = a
             P[i, k + 1] = p + v * h + 0.5 * a * h * h
@@ -747,6 +752,7 @@ def fly_formation(
                 status=status[i].astype(str),
                 slack=slack[i],
                 solve_time_s=solve_t[i],
+                solve_cpu_s=solve_c[i],
                 iterations=iters[i],
                 distance_before=before,
                 distance_after=after,

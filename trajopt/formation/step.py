@@ -34,9 +34,12 @@ The QP (variables ``z = (a, s)``)
   inside the cone ``|v_z| <= tan(gamma) |v_xy|``, contains ``v_k``); the
   turn radius as ``|a_perp| <= L^3 / (|v_k| R_min)``, ``L = |v_k| - a_max
   dt`` (then ``kappa = |v_k x a| / |v|^3 <= 1 / R_min`` over the step), an
-  inscribed octagon in the plane normal to ``v_k``, with ``L = |v_k| - b
+  inscribed 16-gon in the plane normal to ``v_k``, with ``L = |v_k| - b
   dt`` where ``b`` bounds the deceleration by the row ``-v_hat_k . a <= b``,
-  ``b = min(a_max, BRAKE_FRACTION |v_k| / dt, (|v_k| - min_speed) / dt)``
+  ``b = min(b_full, b_APF + TURN_BRAKE a_max)`` with ``b_full = min(a_max,
+  BRAKE_FRACTION |v_k| / dt, (|v_k| - min_speed) / dt)`` and ``b_APF`` the
+  deceleration the APF command asks for (``brake_hint``; a step that then
+  needs slack is solved again with ``b_full``)
   (so ``|v(t)| >= v_hat_k . v(t) >= L`` over the step, the speed never drops
   below ``min(min_speed, |v_k|)`` -- a fixed-wing follower neither stops nor
   reverses, which would be a cusp of infinite curvature);
@@ -499,6 +502,7 @@ class FollowerStep:
         self._turn_rows(self._v, None)
         res2 = self._solve_once(a_apf, A, lo, hi)
         res2.outcome.time_s += res.outcome.time_s
+        res2.outcome.cpu_s += res.outcome.cpu_s
         rank = {"solved": 0, "slack": 1, "repaired": 2, "fallback": 3}
         if (rank[res2.status], res2.slack) <= (rank[res.status], res.slack):
             return res2
@@ -518,14 +522,22 @@ class FollowerStep:
             self.record.append((self._q(a_apf), A.copy(), lo.copy(), hi.copy()))
         # The objective is >= 0 and is 0 at (a_APF, 0): when that point meets every row it is the
         # QP's exact solution, and no solver is called (straight, unconstrained flight).
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if not self.always_solve:
             # the slack at 0: its column does not contribute
             worst = self._worst(A, lo, hi, a_apf)
             if worst <= self.qp.tol:
                 z0 = np.array([a_apf[0], a_apf[1], a_apf[2], 0.0])
                 elapsed = time.perf_counter() - t0
-                out = QpOutcome(z0, "solved", "unconstrained optimum", max(worst, 0.0), elapsed, 0)
+                out = QpOutcome(
+                    z0,
+                    "solved",
+                    "unconstrained optimum",
+                    max(worst, 0.0),
+                    elapsed,
+                    0,
+                    time.process_time() - c0,
+                )
                 if worst <= 0.0:  # every row met exactly: no repair, no slack
                     return StepResult(a_apf.copy(), 0.0, "solved", out)
                 a = self._repair(a_apf, A, hi)
