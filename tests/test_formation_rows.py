@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -91,3 +92,34 @@ def test_compiled_apf_command_equals_the_forces(p, v, goal, leader, k, predictiv
     gains = np.array([5.0, 0.1, 1e10, 1.0, 5.0, 20.0])
     got = apf_command(p, v, goal, leader, 12.0, d, g, ov, gains, decel, 2.5, 50.0, 0.5)
     assert np.allclose(got, ref, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("az", [1.0, 2.0, 4.0])
+def test_one_violated_row_is_solved_by_its_projection_as_a_qp_solver_does(az: float) -> None:
+    # climbing at the pitch limit: a vertical command violates the pitch wedge alone
+    s = _step(400.0, 20.0)
+    s.min_speed_now = 20.0
+    v = np.array([50.0, 0.0, 18.0])
+    far = np.full((3, 3), 1e4)
+    A, lo, hi = s.build(
+        0.0,
+        np.array([0.0, 0.0, 500.0]),
+        v,
+        far,
+        np.repeat(far[:, None, :], 3, axis=1),
+        np.zeros(0),
+        np.zeros((0, 3)),
+        np.zeros((0, 3)),
+        np.array([1.0, 0.0]),
+    )
+    a_apf = np.array([0.0, 0.0, az])
+    a = s._single_row_optimum(a_apf, A, lo, hi)
+    assert a is not None
+    res = s.solve(a_apf, A, lo, hi)
+    assert res.outcome.iterations == 0 and res.outcome.backend_status.startswith("one active")
+    from trajopt.formation.qp import StepQP
+
+    ref = StepQP(s._P, s.qp.mask, solver="clarabel").solve(s._q(a_apf), A, lo, hi)
+    assert ref.status == "solved" and ref.z is not None
+    assert np.allclose(res.a, ref.z[:3], atol=1e-5)
+    assert float(np.max(A[:-1, :3] @ res.a - hi[:-1])) <= 0.0

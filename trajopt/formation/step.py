@@ -254,6 +254,8 @@ class FollowerStep:
         self._oct = np.c_[np.cos(ang), np.sin(ang)]
         self._P = np.array([2.0, 2.0, 2.0, 2.0 * self.slack_scale**2])
         self.w1 = float(slack_weight)
+        #: solve a step with one violated row by its exact projection (no solver call)
+        self.project_shortcut = True
         #: call the solver even when the APF command itself is feasible (benchmarks)
         self.always_solve = False
         #: when a list, every solved QP ``(q, A, lo, hi)`` is appended (benchmarks replay them)
@@ -543,6 +545,19 @@ class FollowerStep:
                 a = self._repair(a_apf, A, hi)
                 slack = self._slack(a, A, lo)
                 return StepResult(a, slack, "slack" if slack > self.slack_tol else "solved", out)
+            if self.project_shortcut:
+                hit = self._single_row_optimum(a_apf, A, lo, hi)
+                if hit is not None:
+                    out = QpOutcome(
+                        np.array([hit[0], hit[1], hit[2], 0.0]),
+                        "solved",
+                        "one active row (projection)",
+                        0.0,
+                        time.perf_counter() - t0,
+                        0,
+                        time.process_time() - c0,
+                    )
+                    return StepResult(hit, 0.0, "solved", out)
         out = self.qp.solve(self._q(a_apf), A, lo, hi)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
@@ -559,6 +574,42 @@ class FollowerStep:
             "repaired" if out.z is not None else "fallback",
             out,
         )
+
+    def _single_row_optimum(
+        self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> np.ndarray | None:
+        """The QP's exact optimum when one row alone is violated by ``a_APF``, else ``None``.
+
+        With a single violated row ``g a <= h`` (or ``g a >= b``), the
+        projection ``a* = a_APF - ((g a_APF - h) / |g|^2) g`` with ``s = 0``
+        meets the KKT conditions of the QP when it meets every other row: one
+        active row with multiplier ``lambda = 2 (g a_APF - h) / |g|^2 > 0``, and
+        for a soft row ``lambda <= w_1`` (the slack's marginal cost), so that
+        ``s = 0`` is optimal.  The point is checked against every row (the
+        rows' own tolerance 0: no residual at all) before it is returned.
+        """
+        G = A[: self.m - 1, :3]
+        Az = G @ a_apf
+        up = Az - hi[: self.m - 1]
+        dn = lo[: self.m - 1] - Az
+        viol = np.maximum(up, dn)
+        bad = np.flatnonzero(viol > 0.0)
+        if bad.size != 1:
+            return None
+        r = int(bad[0])
+        g = G[r]
+        gg = float(g @ g)
+        if gg == 0.0:
+            return None
+        v = float(viol[r])
+        sign = 1.0 if up[r] > 0.0 else -1.0  # move against g for an upper row, along it for a lower
+        lam = 2.0 * v / gg
+        if r >= self.n_hard and lam > self.w1:
+            return None
+        a = a_apf - sign * (v * (1.0 + 1e-9) + 1e-12) / gg * g
+        if self._worst(A, lo, hi, a) > 0.0:
+            return None
+        return a
 
     def _q(self, a_apf: np.ndarray) -> np.ndarray:
         """Linear term of ``|a - a_APF|^2 + w_1 s`` (the slack scaled)."""
