@@ -496,19 +496,32 @@ class FollowerStep:
         repair is solved again with the full brake, and the better of the two
         (least slack) is kept.
         """
-        res = self._solve_once(a_apf, A, lo, hi)
-        if res.status == "solved" or self.brake_hint is None or "brake" not in self.slices:
-            return res
-        if not (self.brake_full > float(hi[self.slices["brake"]][0]) + 1e-12):
-            return res
-        self._turn_rows(self._v, None)
-        res2 = self._solve_once(a_apf, A, lo, hi)
-        res2.outcome.time_s += res.outcome.time_s
-        res2.outcome.cpu_s += res.outcome.cpu_s
-        rank = {"solved": 0, "slack": 1, "repaired": 2, "fallback": 3}
-        if (rank[res2.status], res2.slack) <= (rank[res.status], res.slack):
-            return res2
-        self._turn_rows(self._v, self.brake_hint)  # the rows of the result kept
+        rec, self.record = self.record, None  # one record per step: the rows of the result kept
+        try:
+            res = self._solve_once(a_apf, A, lo, hi)
+            if (
+                not (
+                    res.status == "solved" or self.brake_hint is None or "brake" not in self.slices
+                )
+                and self.brake_full > float(hi[self.slices["brake"]][0]) + 1e-12
+            ):
+                self._turn_rows(self._v, None)
+                res2 = self._solve_once(a_apf, A, lo, hi)
+                res2.outcome.time_s += res.outcome.time_s
+                res2.outcome.cpu_s += res.outcome.cpu_s
+                rank = {"solved": 0, "slack": 1, "repaired": 2, "fallback": 3}
+                if (rank[res2.status], res2.slack) <= (rank[res.status], res.slack):
+                    res = res2
+                else:
+                    self._turn_rows(self._v, self.brake_hint)  # the rows of the result kept
+        finally:
+            self.record = rec
+        if rec is not None:
+            a = np.asarray(a_apf, float)
+            na = math.sqrt(float(a @ a))
+            if na > self._acap:
+                a = a * (self._acap / na)
+            rec.append((self._q(a), A.copy(), lo.copy(), hi.copy()))
         return res
 
     def _solve_once(
@@ -520,8 +533,6 @@ class FollowerStep:
             cap = self._acap
             if na > cap:
                 a_apf = a_apf * (cap / na)
-        if self.record is not None:
-            self.record.append((self._q(a_apf), A.copy(), lo.copy(), hi.copy()))
         # The objective is >= 0 and is 0 at (a_APF, 0): when that point meets every row it is the
         # QP's exact solution, and no solver is called (straight, unconstrained flight).
         t0, c0 = time.perf_counter(), time.process_time()
