@@ -34,9 +34,12 @@ The QP (variables ``z = (a, s)``)
   inside the cone ``|v_z| <= tan(gamma) |v_xy|``, contains ``v_k``); the
   turn radius as ``|a_perp| <= L^3 / (|v_k| R_min)``, ``L = |v_k| - a_max
   dt`` (then ``kappa = |v_k x a| / |v|^3 <= 1 / R_min`` over the step), an
-  inscribed octagon in the plane normal to ``v_k``, with ``L = |v_k| - b
+  inscribed 16-gon in the plane normal to ``v_k``, with ``L = |v_k| - b
   dt`` where ``b`` bounds the deceleration by the row ``-v_hat_k . a <= b``,
-  ``b = min(a_max, BRAKE_FRACTION |v_k| / dt, (|v_k| - min_speed) / dt)``
+  ``b = min(b_full, b_APF + TURN_BRAKE a_max)`` with ``b_full = min(a_max,
+  BRAKE_FRACTION |v_k| / dt, (|v_k| - min_speed) / dt)`` and ``b_APF`` the
+  deceleration the APF command asks for (``brake_hint``; a step that then
+  needs slack is solved again with ``b_full``)
   (so ``|v(t)| >= v_hat_k . v(t) >= L`` over the step, the speed never drops
   below ``min(min_speed, |v_k|)`` -- a fixed-wing follower neither stops nor
   reverses, which would be a cusp of infinite curvature);
@@ -77,11 +80,14 @@ __all__ = ["FollowerStep", "StepResult", "ball_polytope"]
 _ALPHA = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # v_k dt coefficients of P_2, P_3, P_4
 _BETA = np.array([1.0 / 6.0, 0.5, 5.0 / 6.0])  # a dt^2 coefficients
 _TAU = np.array([2.0 / 3.0, 1.0, 4.0 / 3.0])  # times of P_2, P_3, P_4 (units of dt)
-_OCT = 8
+_OCT = 16
 #: Largest speed loss per step, as a fraction of the speed, when the turn radius is limited
 #: (keeps ``L >= 0.8 |v_k|`` in the curvature rows, so they allow ~half the lateral acceleration
 #: ``v^2 / R_min`` instead of vanishing at low speed).
 BRAKE_FRACTION = 0.2
+#: Deceleration allowed on a turning step (fraction of ``a_max``) beyond what the APF command
+#: asks for; the step is solved again with the full brake when it needed slack.
+TURN_BRAKE = 0.1
 
 
 @lru_cache(maxsize=8)
@@ -200,6 +206,10 @@ class FollowerStep:
         self.min_speed = float(min_speed)
         #: the minimum speed of the current step (the rollout lowers it with the leader's speed)
         self.min_speed_now = self.min_speed
+        #: deceleration the APF command asks for (set by the rollout before ``build``); None: full
+        self.brake_hint: float | None = None
+        self.brake_full = np.inf
+        self._v = np.zeros(3)
         self.reserve = float(reserve)
         if self.min_speed > 0 or self.min_turn_radius is not None:
             blocks.append(("brake", 1, False))
@@ -244,14 +254,120 @@ class FollowerStep:
         self._oct = np.c_[np.cos(ang), np.sin(ang)]
         self._P = np.array([2.0, 2.0, 2.0, 2.0 * self.slack_scale**2])
         self.w1 = float(slack_weight)
+        #: solve a step with one violated row by its exact projection (no solver call)
+        self.project_shortcut = True
         #: call the solver even when the APF command itself is feasible (benchmarks)
         self.always_solve = False
         #: when a list, every solved QP ``(q, A, lo, hi)`` is appended (benchmarks replay them)
         self.record: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.qp = StepQP(self._P, mask, solver=solver, settings=solver_settings, backup=backup)
+        from trajopt.formation._rows import build_rows, turn_rows, worst_violation
 
-    # ------------------------------------------------------------------ rows
+        self._build_rows, self._turn_rows_nb, self._worst = build_rows, turn_rows, worst_violation
+        self._acap = np.inf if max_accel is None else self.rho * max_accel * (1.0 - self.reserve)
+        # the compiled row builder's layout (see trajopt.formation._rows.build_rows)
+        sl = self.slices
+        self._rowidx = np.array(
+            [
+                sl["speed"].start if "speed" in sl else -1,
+                sl["pitch"].start if "pitch" in sl else -1,
+                sl["curv"].start if "curv" in sl else -1,
+                sl["brake"].start if "brake" in sl else -1,
+                sl["sep"].start,
+                sl["clear"].start,
+                sl["box"].start,
+                self.n_others,
+                self.K,
+            ],
+            dtype=np.int64,
+        )
+        self._coef = np.ascontiguousarray(np.stack([self._adt, self._bcoef, self._tdt]))
+        self._box = np.ascontiguousarray(np.stack([self.box_lo, self.box_hi]))
+        self._lim = np.array(
+            [
+                -1.0 if max_speed is None else self.rho * max_speed,
+                -1.0 if self.tan_pitch is None else self.tan_pitch,
+                self.dt,
+                -1.0 if self.min_turn_radius is None else float(self.min_turn_radius),
+                -1.0 if max_accel is None else float(max_accel),
+                self.min_speed,
+                BRAKE_FRACTION,
+                TURN_BRAKE,
+                self.separation,
+                self.clearance,
+            ]
+        )
+        self._oct = np.ascontiguousarray(self._oct)
+
     def build(
+        self,
+        t: float,
+        p: np.ndarray,
+        v: np.ndarray,
+        others_now: np.ndarray,
+        others_cp: np.ndarray,
+        obs_dist: np.ndarray,
+        obs_grad: np.ndarray,
+        obs_vel: np.ndarray,
+        heading: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The numbers of this step's rows: ``A`` (m, 4), ``lo``, ``hi`` (compiled).
+
+        ``others_now`` (n_others, 3): the other vehicles now; ``others_cp``
+        (n_others, 3, 3): their control points ``Q_2, Q_3, Q_4``;
+        ``obs_*``: at most ``max_obstacles`` nearest obstacles (signed
+        distance at ``(p, t)``, unit gradient, velocity); ``heading``: a
+        horizontal unit vector used when the follower has no horizontal
+        velocity.  The same numbers as :meth:`build_reference` (numpy).
+        """
+        self._v = v
+        self._lim[5] = self.min_speed_now
+        hint = -1.0 if self.brake_hint is None else max(float(self.brake_hint), 0.0)
+        self.brake_full = self._build_rows(
+            self._A,
+            self._lo,
+            self._hi,
+            self._rowidx,
+            self.N,
+            self._oct,
+            self._coef,
+            self._box,
+            self._lim,
+            p,
+            v,
+            others_now,
+            others_cp,
+            obs_dist,
+            obs_grad,
+            obs_vel,
+            heading,
+            hint,
+        )
+        return self._A, self._lo, self._hi
+
+    def _turn_rows(self, v: np.ndarray, hint: float | None) -> float:
+        """Brake and turn-radius rows for ``v`` (compiled; see :meth:`_turn_rows_reference`)."""
+        self._lim[5] = self.min_speed_now
+        r = self._rowidx
+        lim = self._lim
+        return self._turn_rows_nb(
+            self._A,
+            self._hi,
+            v,
+            self.dt,
+            int(r[3]),
+            int(r[2]),
+            self._oct,
+            lim[3],
+            lim[4],
+            lim[5],
+            BRAKE_FRACTION,
+            TURN_BRAKE,
+            -1.0 if hint is None else max(float(hint), 0.0),
+        )
+
+    # ------------------------------------------------------------------ rows (numpy reference)
+    def build_reference(
         self,
         t: float,
         p: np.ndarray,
@@ -284,38 +400,8 @@ class FollowerStep:
             rows = np.array([[-T * u[0], -T * u[1], 1.0], [-T * u[0], -T * u[1], -1.0]])
             A[sl, :3] = rows * dt
             hi[sl] = -(rows @ v)
-        sp = float(np.sqrt(v @ v))
-        brake = np.inf  # largest deceleration along v_hat allowed this step (m/s^2)
-        if "brake" in self.slices:
-            sl = self.slices["brake"]
-            if sp > 1e-9:
-                vmin = self.min_speed_now
-                brake = (sp - vmin) / dt if vmin > 0 else np.inf
-                if self.min_turn_radius is not None:
-                    brake = min(brake, BRAKE_FRACTION * sp / dt, float(self.max_accel))
-                brake = max(brake, 0.0)
-                A[sl, :3] = -(v / sp)
-                hi[sl] = brake
-            else:
-                A[sl, :3] = 0.0
-                hi[sl] = np.inf
-        if self.min_turn_radius is not None:
-            sl = self.slices["curv"]
-            if sp > 1e-9:
-                x, y, z = v[0] / sp, v[1] / sp, v[2] / sp
-                if abs(z) < 0.9:  # e1 = vh x (0, 0, 1), e2 = vh x e1 (no np.cross: small vectors)
-                    e1 = np.array([y, -x, 0.0])
-                else:  # vh x (1, 0, 0)
-                    e1 = np.array([0.0, z, -y])
-                e1 /= math.sqrt(e1 @ e1)
-                e2 = np.array([y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0]])
-                L = max(sp - min(brake, float(self.max_accel)) * dt, 0.0)
-                cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-5)
-                A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
-                hi[sl] = cmax * math.cos(math.pi / _OCT)
-            else:
-                A[sl, :3] = 0.0
-                hi[sl] = np.inf
+        self._v = v
+        self.brake_full = self._turn_rows_reference(v, self.brake_hint)
         base = p[None, :] + self._adt[:, None] * v[None, :]  # (3, 3): P_m at a = 0
         bcoef = self._bcoef
         # separation
@@ -352,36 +438,138 @@ class FollowerStep:
         lo[sl.start + 9 : sl.stop] = (base - self.box_hi[None, :]).reshape(-1)
         return A, lo, hi
 
+    def _turn_rows_reference(self, v: np.ndarray, hint: float | None) -> float:
+        """Brake and turn-radius rows for the velocity ``v``; returns the full brake level.
+
+        ``b`` (the largest deceleration along ``v_hat`` this step) trades
+        braking for turning: the turn rows allow ``|a_perp| <= L^3 / (|v|
+        R_min)`` with ``L = |v| - b dt``.  With ``hint`` (the deceleration the
+        APF command asks for) ``b = min(b_full, hint + TURN_BRAKE a_max)``;
+        without it ``b = b_full = min(a_max, BRAKE_FRACTION |v| / dt, (|v| -
+        v_min) / dt)``.
+        """
+        A, hi = self._A, self._hi
+        dt = self.dt
+        sp = float(np.sqrt(v @ v))
+        brake = np.inf  # largest deceleration along v_hat allowed this step (m/s^2)
+        full = np.inf
+        if "brake" in self.slices:
+            sl = self.slices["brake"]
+            if sp > 1e-9:
+                vmin = self.min_speed_now
+                brake = (sp - vmin) / dt if vmin > 0 else np.inf
+                if self.min_turn_radius is not None:
+                    brake = min(brake, BRAKE_FRACTION * sp / dt, float(self.max_accel))
+                brake = max(brake, 0.0)
+                full = brake
+                if hint is not None and self.max_accel is not None:
+                    brake = min(brake, max(hint, 0.0) + TURN_BRAKE * float(self.max_accel))
+                A[sl, :3] = -(v / sp)
+                hi[sl] = brake
+            else:
+                A[sl, :3] = 0.0
+                hi[sl] = np.inf
+        if self.min_turn_radius is not None:
+            sl = self.slices["curv"]
+            if sp > 1e-9:
+                x, y, z = v[0] / sp, v[1] / sp, v[2] / sp
+                if abs(z) < 0.9:  # e1 = vh x (0, 0, 1), e2 = vh x e1 (no np.cross: small vectors)
+                    e1 = np.array([y, -x, 0.0])
+                else:  # vh x (1, 0, 0)
+                    e1 = np.array([0.0, z, -y])
+                e1 /= math.sqrt(e1 @ e1)
+                e2 = np.array([y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0]])
+                L = max(sp - min(brake, float(self.max_accel)) * dt, 0.0)
+                cmax = L**3 / (sp * self.min_turn_radius) * (1.0 - 1e-5)
+                A[sl, :3] = self._oct[:, :1] * e1 + self._oct[:, 1:] * e2
+                hi[sl] = cmax * math.cos(math.pi / _OCT)
+            else:
+                A[sl, :3] = 0.0
+                hi[sl] = np.inf
+        return full
+
     # ------------------------------------------------------------------ solve
     def solve(self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> StepResult:
-        """Solve this step's QP, check it, repair and flag it if needed."""
+        """Solve this step's QP, check it, repair and flag it if needed.
+
+        A step built with a turn brake (``brake_hint``) that needs slack or a
+        repair is solved again with the full brake, and the better of the two
+        (least slack) is kept.
+        """
+        rec, self.record = self.record, None  # one record per step: the rows of the result kept
+        try:
+            res = self._solve_once(a_apf, A, lo, hi)
+            if (
+                not (
+                    res.status == "solved" or self.brake_hint is None or "brake" not in self.slices
+                )
+                and self.brake_full > float(hi[self.slices["brake"]][0]) + 1e-12
+            ):
+                self._turn_rows(self._v, None)
+                res2 = self._solve_once(a_apf, A, lo, hi)
+                res2.outcome.time_s += res.outcome.time_s
+                res2.outcome.cpu_s += res.outcome.cpu_s
+                rank = {"solved": 0, "slack": 1, "repaired": 2, "fallback": 3}
+                if (rank[res2.status], res2.slack) <= (rank[res.status], res.slack):
+                    res = res2
+                else:
+                    self._turn_rows(self._v, self.brake_hint)  # the rows of the result kept
+        finally:
+            self.record = rec
+        if rec is not None:
+            a = np.asarray(a_apf, float)
+            na = math.sqrt(float(a @ a))
+            if na > self._acap:
+                a = a * (self._acap / na)
+            rec.append((self._q(a), A.copy(), lo.copy(), hi.copy()))
+        return res
+
+    def _solve_once(
+        self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> StepResult:
         a_apf = np.asarray(a_apf, float)
         if self.max_accel is not None:  # saturate, keeping the direction (see the module notes)
-            na = float(np.sqrt(a_apf @ a_apf))
-            cap = self.rho * self.max_accel * (1.0 - self.reserve)
+            na = math.sqrt(a_apf[0] * a_apf[0] + a_apf[1] * a_apf[1] + a_apf[2] * a_apf[2])
+            cap = self._acap
             if na > cap:
                 a_apf = a_apf * (cap / na)
-        q = np.array(
-            [-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1 * self.slack_scale]
-        )
-        if self.record is not None:
-            self.record.append((q, A.copy(), lo.copy(), hi.copy()))
         # The objective is >= 0 and is 0 at (a_APF, 0): when that point meets every row it is the
         # QP's exact solution, and no solver is called (straight, unconstrained flight).
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if not self.always_solve:
-            Az = A[:, :3] @ a_apf  # the slack at 0: its column does not contribute
-            worst = max(float(np.max(Az - hi)), float(np.max(lo - Az)))
+            # the slack at 0: its column does not contribute
+            worst = self._worst(A, lo, hi, a_apf)
             if worst <= self.qp.tol:
                 z0 = np.array([a_apf[0], a_apf[1], a_apf[2], 0.0])
                 elapsed = time.perf_counter() - t0
-                out = QpOutcome(z0, "solved", "unconstrained optimum", max(worst, 0.0), elapsed, 0)
+                out = QpOutcome(
+                    z0,
+                    "solved",
+                    "unconstrained optimum",
+                    max(worst, 0.0),
+                    elapsed,
+                    0,
+                    time.process_time() - c0,
+                )
                 if worst <= 0.0:  # every row met exactly: no repair, no slack
                     return StepResult(a_apf.copy(), 0.0, "solved", out)
                 a = self._repair(a_apf, A, hi)
                 slack = self._slack(a, A, lo)
                 return StepResult(a, slack, "slack" if slack > self.slack_tol else "solved", out)
-        out = self.qp.solve(q, A, lo, hi)
+            if self.project_shortcut:
+                hit = self._single_row_optimum(a_apf, A, lo, hi)
+                if hit is not None:
+                    out = QpOutcome(
+                        np.array([hit[0], hit[1], hit[2], 0.0]),
+                        "solved",
+                        "one active row (projection)",
+                        0.0,
+                        time.perf_counter() - t0,
+                        0,
+                        time.process_time() - c0,
+                    )
+                    return StepResult(hit, 0.0, "solved", out)
+        out = self.qp.solve(self._q(a_apf), A, lo, hi)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
             # 1 - O(tol) at most) so that no limit is exceeded by the solver's rounding
@@ -396,6 +584,48 @@ class FollowerStep:
             self._slack(a, A, lo),
             "repaired" if out.z is not None else "fallback",
             out,
+        )
+
+    def _single_row_optimum(
+        self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> np.ndarray | None:
+        """The QP's exact optimum when one row alone is violated by ``a_APF``, else ``None``.
+
+        With a single violated row ``g a <= h`` (or ``g a >= b``), the
+        projection ``a* = a_APF - ((g a_APF - h) / |g|^2) g`` with ``s = 0``
+        meets the KKT conditions of the QP when it meets every other row: one
+        active row with multiplier ``lambda = 2 (g a_APF - h) / |g|^2 > 0``, and
+        for a soft row ``lambda <= w_1`` (the slack's marginal cost), so that
+        ``s = 0`` is optimal.  The point is checked against every row (the
+        rows' own tolerance 0: no residual at all) before it is returned.
+        """
+        G = A[: self.m - 1, :3]
+        Az = G @ a_apf
+        up = Az - hi[: self.m - 1]
+        dn = lo[: self.m - 1] - Az
+        viol = np.maximum(up, dn)
+        bad = np.flatnonzero(viol > 0.0)
+        if bad.size != 1:
+            return None
+        r = int(bad[0])
+        g = G[r]
+        gg = float(g @ g)
+        if gg == 0.0:
+            return None
+        v = float(viol[r])
+        sign = 1.0 if up[r] > 0.0 else -1.0  # move against g for an upper row, along it for a lower
+        lam = 2.0 * v / gg
+        if r >= self.n_hard and lam > self.w1:
+            return None
+        a = a_apf - sign * (v * (1.0 + 1e-9) + 1e-12) / gg * g
+        if self._worst(A, lo, hi, a) > 0.0:
+            return None
+        return a
+
+    def _q(self, a_apf: np.ndarray) -> np.ndarray:
+        """Linear term of ``|a - a_APF|^2 + w_1 s`` (the slack scaled)."""
+        return np.array(
+            [-2.0 * a_apf[0], -2.0 * a_apf[1], -2.0 * a_apf[2], self.w1 * self.slack_scale]
         )
 
     def _slack(self, a: np.ndarray, A: np.ndarray, lo: np.ndarray) -> float:
