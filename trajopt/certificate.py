@@ -125,11 +125,23 @@ Figures
     ``max_curvature = inf``.  Parts of the object where ``|c'| <= 1e-9 max
     |c'|`` (a stationary point of the parameterisation, a trajectory at
     rest) have no tangent and are skipped for pitch and curvature.  For a
-    trajectory, the Hermite pieces with an end at rest (stored speed ``<=
-    1e-9`` of the largest) are left out of the curvature: next to a rest
-    point the cubic's curvature grows like ``kappa h / t`` whatever the path
-    (an artefact of the interpolant; the heading change over it tends to 0);
-    corners at rest samples still count.
+    trajectory, every Hermite piece is judged, including those with an end
+    at rest (read from the polynomial: the hodograph's end coefficient
+    within the noise floor).  Such a piece traces ``c(u) - P_0 = 3u^2(1-u) d +
+    u^3 e`` (``d = P_2 - P_0``, ``e = P_3 - P_0``), whose curvature grows like
+    ``1/u`` at the rest end unless the piece is straight, even when the
+    samples come from a smooth path (an artefact of the interpolant, not of
+    the path).  So the *rest-end neighbourhood* ``[0, u_d]``, where the path
+    stays within ``delta = max(tol_clearance, REST_RTOL |e|)`` of its tangent
+    line at the rest point (exactly ``u^3 |e_perp| <= delta``), is judged by
+    its exact turn ``theta = angle(d, c'(u_d))``: its curvature figure is
+    ``max(0, theta - theta_delta) / |c(u_d) - P_0|``, with ``theta_delta = 2
+    arccos(1 / (1 + K delta))`` the corner a radius-``1/K`` arc rounds within
+    ``delta``; a hook or a turn at rest (``theta`` up to ``pi`` at a cusp) is
+    a violation, the interpolant's ``1/u`` is not.  The rest ``[u_d, 1]`` of
+    the piece is certified pointwise like any piece (:func:`_rest_end`).
+    The pitch of the tangent at a rest end (its limit ``d``) counts as a
+    value found; corners at rest samples count as corners.
 ``max_speed``, ``max_accel`` (trajectories only, else ``None``)
     The Hermite interpolant's own: ``max |p'(t)|`` certified for every ``t``,
     and ``max |p''(t)|``, exact (``p''`` is linear on each cubic piece).  The
@@ -201,7 +213,7 @@ from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
 from trajopt.core.trajectory import SampledTrajectory
 from trajopt.core.verdict import Violation
-from trajopt.figure_bounds import FigureBound, max_curvature, max_pitch
+from trajopt.figure_bounds import FigureBound, max_curvature, max_pitch, noise_floor
 from trajopt.figure_bounds import max_accel as fb_max_accel
 from trajopt.figure_bounds import max_speed as fb_max_speed
 from trajopt.world.obstacles import Sphere
@@ -234,6 +246,9 @@ MAX_REFINE = 200_000
 CLEARANCE_RTOL = 1e-9
 #: ... for the clearance of curved pieces and trajectories (sampling with adaptive refinement),
 CURVE_CLEARANCE_RTOL = 1e-4
+#: Rest-end neighbourhood of a trajectory piece: where its path stays within
+#: ``max(tol_clearance, REST_RTOL |P_3 - P_0|)`` of the tangent line at the rest point.
+REST_RTOL = 1e-3
 #: ... for the start and goal errors;
 ENDPOINT_RTOL = 1e-6
 #: plus, for every length compared, this many ulps of the largest |coordinate| involved.
@@ -1520,58 +1535,238 @@ def _max_turn(
     return float(ang[j])
 
 
-def _rest_pieces(tr: SampledTrajectory) -> np.ndarray:
-    """Hermite pieces with an end at rest: stored speed ``<= 1e-9`` of the largest one."""
-    speed = np.linalg.norm(tr.velocity, axis=1)
-    rest = speed <= 1e-9 * float(speed.max())
-    return rest[:-1] | rest[1:]
+def _rest_ends(ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ends of cubic pieces ``(P, 4, d)`` at rest, read from the polynomial itself.
+
+    An end is at rest when the hodograph's end coefficient (``3 (P_1 - P_0)``,
+    resp. ``3 (P_3 - P_2)``) is within the noise floor ``nu`` of the piece
+    (:func:`trajopt.figure_bounds.noise_floor`): its control points coincide
+    to rounding.  Returns ``(at u = 0, at u = 1)``, bool (P,) each.
+    """
+    nu = noise_floor(ctrl)
+    q = 3.0 * np.diff(ctrl, axis=1)
+    return np.linalg.norm(q[:, 0], axis=1) <= nu, np.linalg.norm(q[:, -1], axis=1) <= nu
+
+
+class _RestEnd(NamedTuple):
+    u: float  # extent of the neighbourhood [0, u] (in the piece's parameter, from the rest end)
+    turn: float  # heading change across it (rad)
+    chord: float  # |c(u) - c(0)| (m), a lower bound of its arc length
+    deviation: float  # largest distance from the rest tangent line (m): u^3 |e_perp|
+    point: np.ndarray  # c(0), the rest point
+
+
+def _rest_end(c: np.ndarray, delta: float, nu: float) -> _RestEnd:
+    """The rest-end neighbourhood of a cubic ``c`` (4, d) at rest at ``u = 0`` (module docstring).
+
+    With ``P_1 = P_0`` (to rounding), ``d = P_2 - P_0`` and ``e = P_3 - P_0``,
+
+    .. math:: c(u) - P_0 = 3u^2(1-u)\\,d + u^3 e, \\qquad
+              c'(u) = 3u\\,g(u),\\ g(u) = 2(1-u)\\,d + u\\,(e - d),
+
+    so the distance of ``c(u)`` from the tangent line ``P_0 + R d`` is exactly
+    ``u^3 |e_perp|`` (``e_perp`` the part of ``e`` normal to ``d``), increasing in
+    ``u``: the neighbourhood is ``[0, u_d]``, ``u_d = min(1, (delta / |e_perp|)^(1/3))``.
+    The tangent direction is that of ``g``, which runs along a straight segment
+    of vectors, so its angle from ``d`` grows monotonically: the heading change
+    across the neighbourhood is exactly ``angle(d, g(u_d))`` (``pi`` when ``g``
+    passes through 0: a cusp).
+    """
+    p0, p2, p3 = c[0], c[2], c[3]
+    d, e = p2 - p0, p3 - p0
+    nd = float(np.linalg.norm(d))
+    if nd <= nu:  # c(u) - P_0 = u^3 e (to rounding): a straight segment
+        return _RestEnd(1.0, 0.0, float(np.linalg.norm(e)), 0.0, p0)
+    dh = d / nd
+    e_perp = float(np.linalg.norm(e - float(e @ dh) * dh))
+    u = 1.0 if e_perp <= delta else float((delta / e_perp) ** (1.0 / 3.0))
+    g = 2.0 * (1.0 - u) * d + u * (e - d)
+    turn = float(_angle(d[None, :], g[None, :])[0])
+    chord = float(np.linalg.norm(3.0 * u * u * (1.0 - u) * d + u**3 * e))
+    return _RestEnd(u, turn, chord, u**3 * e_perp, p0)
+
+
+def _rest_corner(curvature: float | None, delta: float) -> float:
+    """``theta_delta = 2 arccos(1 / (1 + K delta))``: the corner an arc of radius ``1/K`` rounds
+    within ``delta`` (``r (sec(theta / 2) - 1) = delta``); 0 without a limit."""
+    if curvature is None:
+        return 0.0
+    return 2.0 * math.acos(1.0 / (1.0 + curvature * delta))
+
+
+def _split_at(c: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
+    """de Casteljau at ``u``: control points (p + 1, d) of ``[0, u]`` and ``[u, 1]``."""
+    rows = [c]
+    while rows[-1].shape[0] > 1:
+        r = rows[-1]
+        rows.append((1.0 - u) * r[:-1] + u * r[1:])
+    return np.stack([r[0] for r in rows]), np.stack([r[-1] for r in rows[::-1]])
 
 
 def _tangent_figures(
     dense: _Dense,
     kind: str,
-    obj: Any,
     scene: Scene,
     max_refine: int,
     where: Any,
+    delta: float,
 ) -> tuple[FigureBound | None, FigureBound]:
     """``(pitch or None in 2D, curvature)``, certified for every parameter value.
 
     See :mod:`trajopt.figure_bounds`.  Parts with ``|c'| <= 1e-9 max |c'|``
     (over the samples, in the object's parameter) have no tangent.  For a
-    trajectory, Hermite pieces with an end at rest are left out of the
-    curvature (the interpolant's curvature near a rest point is not the
-    path's: see the module docstring); corners are the caller's.
+    trajectory, the ends of Hermite pieces at rest are judged by their
+    rest-end neighbourhood (:func:`_rest_end`, the module docstring) and the
+    rest of every piece pointwise; corners are the caller's.
     """
     vehicle = scene.vehicle
     speed = np.linalg.norm(dense.d1, axis=1)
     floor = 1e-9 * (float(speed.max()) if speed.size else 0.0) * dense.width
     pitch = None
-    if dense.ctrl.shape[2] == 3:
+    limit = None if vehicle.min_turn_radius is None else 1.0 / vehicle.min_turn_radius
+    ctrl = dense.ctrl
+    rest0 = rest1 = np.zeros(ctrl.shape[0], bool)
+    if kind == "trajectory":
+        rest0, rest1 = _rest_ends(ctrl)
+    if ctrl.shape[2] == 3:
         pitch = max_pitch(
-            dense.ctrl,
+            ctrl,
             dense.all_piece,
             dense.all_u,
             limit_deg=vehicle.max_pitch_deg,
             max_refine=max_refine,
             tangent_floor=floor,
         )
+        pitch = _rest_pitch(pitch, ctrl, rest0, rest1)
         if pitch.piece >= 0:
             where("max_pitch_deg", pitch)
-    live = ~_rest_pieces(obj) if kind == "trajectory" else None
-    limit = None if vehicle.min_turn_radius is None else 1.0 / vehicle.min_turn_radius
-    curv = max_curvature(
-        dense.ctrl,
-        dense.all_piece,
-        dense.all_u,
-        limit=limit,
-        max_refine=max_refine,
-        tangent_floor=floor,
-        live=live,
-    )
+    if kind == "trajectory":
+        curv = _trajectory_curvature(dense, rest0, rest1, limit, max_refine, floor, delta)
+    else:
+        curv = max_curvature(
+            ctrl,
+            dense.all_piece,
+            dense.all_u,
+            limit=limit,
+            max_refine=max_refine,
+            tangent_floor=floor,
+        )
     if curv.piece >= 0:
         where("max_curvature", curv)
     return pitch, curv
+
+
+def _rest_pitch(
+    fb: FigureBound, ctrl: np.ndarray, rest0: np.ndarray, rest1: np.ndarray
+) -> FigureBound:
+    """``fb`` with the pitch of the tangent at every rest end (its limit ``u -> 0``) included.
+
+    At a rest end ``c'`` vanishes and the samples there have no tangent; the
+    direction ``c'(u) / |c'(u)|`` tends to that of ``d = P_2 - P_0`` (``g(0)`` of
+    :func:`_rest_end`), whose pitch is taken as a value found.
+    """
+    nu = noise_floor(ctrl)
+    for i, end in [(int(i), 0) for i in np.flatnonzero(rest0)] + [
+        (int(i), 1) for i in np.flatnonzero(rest1)
+    ]:
+        c = ctrl[i] if end == 0 else ctrl[i, ::-1]
+        d = c[2] - c[0]
+        if float(np.linalg.norm(d)) <= nu[i]:
+            d = c[3] - c[0]
+        if float(np.linalg.norm(d)) <= nu[i]:
+            continue
+        z = max(abs(float(d[2])) - nu[i], 0.0)
+        value = math.degrees(math.atan2(z, math.hypot(float(d[0]), float(d[1]))))
+        if value > fb.value:
+            fb = dataclasses.replace(
+                fb, value=value, piece=i, u=float(end), upper=max(fb.upper, value)
+            )
+    return fb
+
+
+def _trajectory_curvature(
+    dense: _Dense,
+    rest0: np.ndarray,
+    rest1: np.ndarray,
+    limit: float | None,
+    max_refine: int,
+    floor: np.ndarray,
+    delta: float,
+) -> FigureBound:
+    """Curvature of a trajectory's Hermite path on every piece (module docstring).
+
+    Pieces with no end at rest are tested whole; a piece with an end at rest
+    has its rest-end neighbourhood ``[0, u_d]`` (:func:`_rest_end`) judged by
+    its turn, ``value = max(0, turn - theta_delta) / chord <= K``, and the
+    remaining ``[u_d, 1]`` (cut by de Casteljau) tested pointwise like any
+    piece.  The figure found is the largest of both; locations are mapped
+    back to the original pieces.
+    """
+    ctrl = dense.ctrl
+    m = ctrl.shape[0]
+    nu = noise_floor(ctrl)
+    lo, hi = np.zeros(m), np.ones(m)
+    best: tuple[float, int, float] = (-math.inf, -1, 0.0)
+    for i in np.flatnonzero(rest0 | rest1):
+        for end in (0, 1):
+            if not (rest0, rest1)[end][i]:
+                continue
+            c = (ctrl[i] if end == 0 else ctrl[i, ::-1]).copy()
+            c[1] = c[0]
+            dl = max(delta, REST_RTOL * float(np.linalg.norm(c[3] - c[0])))
+            n = _rest_end(c, dl, float(nu[i]))
+            theta_d = _rest_corner(limit, dl)
+            if end == 0:
+                lo[i] = n.u
+            else:
+                hi[i] = 1.0 - n.u
+            excess = max(n.turn - theta_d, 0.0)
+            if excess == 0.0:
+                value = 0.0
+            else:
+                value = excess / n.chord if n.chord > 0.0 else math.inf
+            if value > best[0]:
+                best = (value, int(i), float(end))
+    # the pointwise test on what is left of every piece
+    keep = np.flatnonzero(lo < hi)
+    subs = []
+    for i in keep:
+        c = ctrl[i]
+        if hi[i] < 1.0:
+            c = _split_at(c, float(hi[i]))[0]
+        if lo[i] > 0.0:
+            c = _split_at(c, float(lo[i] / hi[i]))[1]
+        subs.append(c)
+    fb = FigureBound(0.0, -1, 0.0, 0.0, 0, False)
+    if subs:
+        sub = np.stack(subs)
+        new = np.full(m, -1)
+        new[keep] = np.arange(keep.size)
+        pc, uu = dense.all_piece, dense.all_u
+        sel = (new[pc] >= 0) & (uu >= lo[pc]) & (uu <= hi[pc])
+        width = (hi - lo)[keep]
+        sp = np.concatenate([new[pc[sel]], np.arange(keep.size), np.arange(keep.size)])
+        su = np.concatenate(
+            [(uu[sel] - lo[pc[sel]]) / (hi - lo)[pc[sel]], np.zeros(keep.size), np.ones(keep.size)]
+        )
+        fb = max_curvature(
+            sub,
+            sp,
+            np.clip(su, 0.0, 1.0),
+            limit=limit,
+            max_refine=max_refine,
+            tangent_floor=floor[keep] * width,
+        )
+        if fb.piece >= 0:
+            j = int(keep[fb.piece])
+            fb = dataclasses.replace(fb, piece=j, u=float(lo[j] + fb.u * (hi[j] - lo[j])))
+    value, piece, u = best
+    if value > fb.value:
+        upper = fb.upper if limit is not None and value <= limit * (1.0 + 1e-9) else value
+        fb = dataclasses.replace(
+            fb, value=value, piece=piece, u=u, upper=max(fb.upper, upper, value)
+        )
+    return fb
 
 
 def _stored_accel_error(
@@ -1786,7 +1981,7 @@ def certify(
     max_pitch_deg: float | None = None if dim == 2 else 0.0
     max_curv = 0.0
     if dense is not None:
-        pitch, curv = _tangent_figures(dense, kind, obj, scene, max_refine, where)
+        pitch, curv = _tangent_figures(dense, kind, scene, max_refine, where, tols[1])
         if pitch is not None:
             max_pitch_deg, upper["max_pitch_deg"] = pitch.value, pitch.upper
             n_refined += pitch.subdivisions
