@@ -779,3 +779,203 @@ def check_hull_faces(h: HullFaces, points: np.ndarray | None = None) -> None:
     )
     if out > slack:
         raise HullSelfCheckError(f"an input point lies {float(out):.3g} outside a face plane")
+
+
+# --------------------------------------------------------------------------- #
+# many small hulls at once (the first packing of a big scene)
+# --------------------------------------------------------------------------- #
+
+#: Groups of at least this many point sets of one shape go through the batch.
+_BATCH_MIN = 16
+
+#: Safety factor of the batch's decisions: a decision of :func:`convex_hull_faces`
+#: is replayed only when its quantity is this far (relative to ``tau``) from the
+#: threshold, so rounding-order differences cannot flip it; else the set falls back.
+_BATCH_MARGIN = 4.0
+
+
+def convex_hull_faces_many(point_sets: list[np.ndarray]) -> list[HullFaces]:
+    """:func:`convex_hull_faces` of many 3D point sets, bit for bit, faster for small simplicial hulls.
+
+    For point sets that already passed the flatness rule (the loader's
+    :func:`certainly_solid` screen): the flatness test is therefore not
+    repeated, and every result is *identical* (same normals, offsets, loops,
+    vertices and ``tol``, bit for bit) to ``convex_hull_faces(points)``.
+
+    qhull still runs once per set.  The rest is vectorised over groups of
+    sets with the same number of points and of qhull triangles, for the
+    common case where :func:`convex_hull_faces` takes its shortest route:
+    every point is a hull vertex (no duplicates within ``tau``, no interior
+    or coplanar points), no two triangles merge (every triangle is a face)
+    and no triangle is a sliver.  Each decision of that route (no pair
+    within ``tau``, no vertex within ``tau / 2`` of another triangle's plane,
+    the triangle's normal spread, the chain's orientation and sort order,
+    the self-check's bounds) is replayed with a margin of
+    :data:`_BATCH_MARGIN` ``tau`` (or a relative margin on the sort keys);
+    every set not clearly on that route, and every group smaller than
+    :data:`_BATCH_MIN`, goes through :func:`convex_hull_faces` itself.  The
+    float outputs are computed by the same elementwise operations as there
+    (and the offsets by the same matrix product per set), so they agree bit
+    for bit (``tests/test_hull_batch.py`` compares every field).
+
+    Parameters
+    ----------
+    point_sets : list of numpy.ndarray, each shape (k, 3)
+
+    Returns
+    -------
+    list of HullFaces, in the order of ``point_sets``
+
+    Raises
+    ------
+    As :func:`convex_hull_faces` (from the sets that fall back to it).
+    """
+    out: list[HullFaces | None] = [None] * len(point_sets)
+    by_size: dict[int, list[int]] = {}
+    arrays = [np.asarray(p, dtype=float) for p in point_sets]
+    for j, pts in enumerate(arrays):
+        if pts.ndim == 2 and pts.shape[1] == 3 and 4 <= pts.shape[0] <= 64:
+            by_size.setdefault(pts.shape[0], []).append(j)
+        else:
+            out[j] = convex_hull_faces(pts)
+    for idx in by_size.values():
+        if len(idx) < _BATCH_MIN:
+            for j in idx:
+                out[j] = convex_hull_faces(arrays[j])
+            continue
+        pp = np.stack([arrays[j] for j in idx])
+        finite = np.isfinite(pp).all(axis=(1, 2))
+        xx = pp - 0.5 * (pp.min(axis=1) + pp.max(axis=1))[:, None, :]  # as there
+        groups: dict[int, list[tuple[int, np.ndarray, np.ndarray, Any]]] = {}
+        for r, j in enumerate(idx):
+            hull = None
+            if finite[r]:
+                try:
+                    hull = _qhull(xx[r])
+                except FlatHullError:
+                    hull = None
+            if hull is None or len(hull.coplanar) or len(hull.vertices) != pp.shape[1]:
+                out[j] = convex_hull_faces(arrays[j])
+                continue
+            groups.setdefault(len(hull.simplices), []).append((j, pp[r], xx[r], hull))
+        for members in groups.values():
+            if len(members) < _BATCH_MIN:
+                done: list[HullFaces | None] = [None] * len(members)
+            else:
+                done = _batch_simplicial(members)
+            for (j, _, _, _), h in zip(members, done, strict=True):
+                out[j] = convex_hull_faces(arrays[j]) if h is None else h
+    return out  # type: ignore[return-value]
+
+
+def _batch_simplicial(
+    members: list[tuple[int, np.ndarray, np.ndarray, Any]],
+) -> list[HullFaces | None]:
+    """The shortest route of :func:`convex_hull_faces` for one group (``None``: fall back)."""
+    n = len(members)
+    pp = np.stack([m[1] for m in members])  # (N, k, 3) the points as given
+    xx = np.stack([m[2] for m in members])  # centred, as there
+    ss = np.stack([np.asarray(m[3].simplices, dtype=np.int64) for m in members])  # (N, T, 3)
+    eq = np.stack([np.asarray(m[3].equations, dtype=float) for m in members])  # (N, T, 4)
+    k, t = xx.shape[1], ss.shape[1]
+    rows = np.arange(n)[:, None, None]
+    mag = np.abs(pp).max(axis=(1, 2))
+    # _diameter (all pairs, as _pairwise_max) and tau
+    d2 = ((xx[:, :, None, :] - xx[:, None, :, :]) ** 2).sum(axis=3)  # (N, k, k)
+    diam = np.sqrt(d2.max(axis=(1, 2)))
+    tau = np.maximum(MERGE_TOL_REL * diam, ULP_FACTOR * _EPS * mag)
+    mt = _BATCH_MARGIN * tau
+    noise = 64.0 * _EPS * mag  # rounding of a product n . x against qhull's / BLAS's
+    ok = (diam > 0.0) & np.isfinite(tau)
+    # _dedupe: no pair within tau
+    iu = np.triu_indices(k, 1)
+    ok &= d2[:, iu[0], iu[1]].min(axis=1) > mt**2
+    # _group_dense: no triangle may join another: for every pair (s, t) a vertex of t is
+    # clearly more than tau / 2 off the plane of s, or the normals clearly point apart
+    nrm = eq[:, :, :3] / np.linalg.norm(eq[:, :, :3], axis=2, keepdims=True)
+    off = -eq[:, :, 3]
+    dev = np.abs(off[:, :, None] - np.einsum("nsd,nvd->nsv", nrm, xx))  # (N, T, k)
+    far = dev > (0.5 * tau + mt + noise)[:, None, None]
+    far_t = np.take_along_axis(
+        far[:, :, None, :], np.broadcast_to(ss.reshape(n, 1, 1, 3 * t), (n, t, 1, 3 * t)), axis=3
+    ).reshape(n, t, t, 3)  # far_t[n, s, t', j] = far[n, s, ss[n, t', j]]
+    dots = np.einsum("nsd,ntd->nst", nrm, nrm)
+    sep = far_t.any(axis=3) | (dots < -1e-6)
+    sep[:, np.arange(t), np.arange(t)] = True
+    ok &= sep.all(axis=(1, 2))
+    # _merge_3d with one triangle per face: nf = (0.0 + area * nrm) normalised (bincount)
+    a = xx[rows, ss]  # (N, T, 3, 3)
+    ab = (a[:, :, 1] - a[:, :, 0]).reshape(-1, 3)
+    ac = (a[:, :, 2] - a[:, :, 0]).reshape(-1, 3)
+    area = np.linalg.norm(_cross(ab, ac), axis=1).reshape(n, t)
+    wn = 0.0 + area[:, :, None] * nrm
+    nf = wn / np.linalg.norm(wn, axis=2, keepdims=True)
+    sv = np.sort(ss, axis=2)  # np.unique's (face, vertex) order: vertices ascending
+    v3 = xx[rows, sv]  # (N, T, 3, 3)
+    h = np.einsum("ntjd,ntd->ntj", v3, nf)
+    ok &= (h.max(axis=2) - h.min(axis=2)).max(axis=1) < tau / _BATCH_MARGIN
+    # _plane_bases and the projected coordinates, as there
+    u, w = _plane_bases(nf.reshape(-1, 3))
+    rel = v3 - v3[:, :, :1]
+    qu = np.einsum("ntjd,ntd->ntj", rel, u.reshape(n, t, 3))
+    qw = np.einsum("ntjd,ntd->ntj", rel, w.reshape(n, t, 3))
+    # _chain of three points: the one with the smallest qu first, then counter-clockwise;
+    # the qu clearly apart (else the sort would depend on rounding or on qw), no sliver
+    scale = np.maximum(np.abs(qu).max(axis=2), np.abs(qw).max(axis=2))
+    gap = (1e-9 * scale + mt[:, None])[:, :, None]
+    du = np.abs(qu - np.roll(qu, 1, axis=2))
+    ok &= (du > gap).all(axis=(1, 2))
+    first = np.argmin(qu, axis=2)
+    nxt, lst = (first + 1) % 3, (first + 2) % 3
+
+    def at(q: np.ndarray, i: np.ndarray) -> np.ndarray:
+        return np.take_along_axis(q, i[..., None], axis=2)[..., 0]
+
+    bu, bw = at(qu, nxt) - at(qu, first), at(qw, nxt) - at(qw, first)
+    cu, cw = at(qu, lst) - at(qu, first), at(qw, lst) - at(qw, first)
+    cr = bu * cw - bw * cu  # twice the signed area in the face plane
+    e2 = np.stack(
+        [d2[rows[:, :, 0], sv[:, :, i], sv[:, :, j]] for i, j in ((0, 1), (1, 2), (0, 2))]
+    )
+    lmax = np.sqrt(e2.max(axis=0))
+    ok &= (np.sqrt(e2.min(axis=0)) > mt[:, None]).all(axis=1)
+    ok &= (np.abs(cr) > 2.0 * mt[:, None] * lmax).all(axis=1)
+    ccw = cr > 0.0
+    second, third = np.where(ccw, nxt, lst), np.where(ccw, lst, nxt)
+    loops = np.stack([at(sv, first), at(sv, second), at(sv, third)], axis=2)  # (N, T, 3)
+    # check_hull_faces, replayed: unit normals, each loop turns left about its normal
+    ok &= (np.abs(np.linalg.norm(nf, axis=2) - 1.0) <= 1e-13).all(axis=1)
+    lv = xx[rows, loops]
+    turn = np.einsum(
+        "ntd,ntd->nt",
+        _cross(
+            (lv[:, :, 1] - lv[:, :, 0]).reshape(-1, 3), (lv[:, :, 2] - lv[:, :, 1]).reshape(-1, 3)
+        ).reshape(n, t, 3),
+        nf,
+    )
+    ok &= (turn > 0.0).all(axis=1)
+    res: list[HullFaces | None] = [None] * n
+    sel = np.flatnonzero(ok)
+    if not sel.size:
+        return res
+    normals = nf[sel].copy()
+    cand = pp[sel].copy()
+    # the offsets: the same product per set as convex_hull_faces (one block there)
+    prod = np.stack([cand[r] @ normals[r].T for r in range(sel.size)])  # (M, k, T)
+    offsets = prod.max(axis=1)
+    # the rest of check_hull_faces: corners on their planes (within 4 tau), all points inside
+    slack = 64.0 * _EPS * np.maximum(mag[sel], 1e-300)
+    lp = loops[sel]
+    corner = cand[np.arange(sel.size)[:, None, None], lp]  # (M, T, 3, 3)
+    depth = offsets[:, :, None] - np.einsum("mtjd,mtd->mtj", corner, normals)
+    inside = (prod - offsets[:, None, :]).max(axis=(1, 2)) <= slack
+    good = (
+        inside
+        & (depth.min(axis=(1, 2)) >= -slack / _BATCH_MARGIN)
+        & (depth.max(axis=(1, 2)) <= (DEPTH_OVER_TOL * tau[sel] + slack) / _BATCH_MARGIN)
+    )
+    for r in np.flatnonzero(good).tolist():
+        res[int(sel[r])] = HullFaces(
+            normals[r], offsets[r], tuple(lp[r].copy()), cand[r], float(tau[sel[r]])
+        )
+    return res

@@ -29,6 +29,7 @@ from trajopt.world.hull import FlatHullError as FlatHullError
 from trajopt.world.hull import HullFaces as HullFaces
 from trajopt.world.hull import HullSelfCheckError as HullSelfCheckError
 from trajopt.world.hull import convex_hull_faces as convex_hull_faces
+from trajopt.world.hull import convex_hull_faces_many
 
 #: Kind codes of the packed form.
 BALL, CYLINDER, BOX, POLYTOPE = 0, 1, 2, 3
@@ -495,6 +496,28 @@ def _rotations_2d(angles_deg: list[float]) -> np.ndarray:
     return rot
 
 
+def _build_deferred(obstacles: list[Obstacle]) -> None:
+    """Build the faces of the not yet built :meth:`Polyhedron.deferred` 3D obstacles at once.
+
+    :func:`~trajopt.world.hull.convex_hull_faces_many` gives, bit for bit, the
+    faces each :attr:`Polyhedron.hull` would build (the loader screened them
+    for flatness).  On a self-check failure nothing is stored here: the
+    per-obstacle loop of :func:`pack_obstacles` then builds them one by one and
+    raises naming the first failing obstacle.
+    """
+    todo = [
+        ob for ob in obstacles if type(ob) is Polyhedron and ob.__dict__.get("_hull", 0) is None
+    ]
+    if len(todo) < 2:
+        return
+    try:
+        faces = convex_hull_faces_many([ob.points for ob in todo])
+    except (HullSelfCheckError, ValueError):
+        return
+    for ob, h in zip(todo, faces, strict=True):
+        object.__setattr__(ob, "_hull", h)
+
+
 def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -> PackedObstacles:
     """Pack ``obstacles`` into :class:`PackedObstacles`.
 
@@ -616,6 +639,7 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         aabb_lo[idx] = c0 - ext
         aabb_hi[idx] = c0 + ext
 
+    _build_deferred([obstacles[i] for i in others])
     other_verts: list[np.ndarray] = []
     hulls: list[HullFaces] = []
     for i in others:
