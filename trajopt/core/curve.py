@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from trajopt.core.arrays import readonly_copy as _readonly
 from trajopt.core.bspline_ops import (
     BezierExtraction,
     BezierPieces,
@@ -39,12 +40,6 @@ __all__ = ["BSplineCurve", "PiecewiseBezier", "bernstein", "curve_from_dict"]
 
 #: Relative tolerance (of the control-point extent) for continuity checks.
 _CONTINUITY_RTOL = 1e-9
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 def _control_array(control_points: Any, name: str = "control_points") -> np.ndarray:

@@ -7,7 +7,7 @@ produces -- and interpolates between them.  Its dictionary form is the
 
     {"t": [...], "position": [[...], ...], "velocity": [[...], ...], "acceleration": [[...], ...]}
 
-Core type: imports only numpy.
+Core type: imports only numpy (and trajopt.core.arrays).
 """
 
 from __future__ import annotations
@@ -17,15 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from trajopt.core.arrays import readonly_copy as _readonly
+
 __all__ = ["SampledTrajectory"]
 
 _KEYS = ("t", "position", "velocity", "acceleration")
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 class SampledTrajectory:
