@@ -894,12 +894,12 @@ def _batch_simplicial(
     # clearly more than tau / 2 off the plane of s, or the normals clearly point apart
     nrm = eq[:, :, :3] / np.linalg.norm(eq[:, :, :3], axis=2, keepdims=True)
     off = -eq[:, :, 3]
-    dev = np.abs(off[:, :, None] - np.einsum("nsd,nvd->nsv", nrm, xx))  # (N, T, k)
+    dev = np.abs(off[:, :, None] - np.matmul(nrm, xx.transpose(0, 2, 1)))  # (N, T, k)
     far = dev > (0.5 * tau + mt + noise)[:, None, None]
     far_t = np.take_along_axis(
         far[:, :, None, :], np.broadcast_to(ss.reshape(n, 1, 1, 3 * t), (n, t, 1, 3 * t)), axis=3
     ).reshape(n, t, t, 3)  # far_t[n, s, t', j] = far[n, s, ss[n, t', j]]
-    dots = np.einsum("nsd,ntd->nst", nrm, nrm)
+    dots = np.matmul(nrm, nrm.transpose(0, 2, 1))
     sep = far_t.any(axis=3) | (dots < -1e-6)
     sep[:, np.arange(t), np.arange(t)] = True
     ok &= sep.all(axis=(1, 2))
@@ -976,6 +976,6 @@ def _batch_simplicial(
     )
     for r in np.flatnonzero(good).tolist():
         res[int(sel[r])] = HullFaces(
-            normals[r], offsets[r], tuple(lp[r].copy()), cand[r], float(tau[sel[r]])
+            normals[r], offsets[r], tuple(lp[r]), cand[r], float(tau[sel[r]])
         )
     return res
