@@ -139,3 +139,26 @@ def test_rest_end_neighbourhood_against_dense_evaluation(seed: int) -> None:
     turn = float(np.arccos(np.clip(cos, -1, 1)).max())
     assert turn == pytest.approx(n.turn, rel=1e-4, abs=1e-9)
     assert n.chord == pytest.approx(float(np.linalg.norm(pts[-1] - p0)), rel=1e-9, abs=1e-12)
+
+
+def test_a_reversal_inside_a_piece_is_a_cusp() -> None:
+    """Out and back along a line between two samples: zero curvature, but the tangent reverses.
+
+    ``c'`` of the cubic vanishes at two interior times (forward, back, forward):
+    the old certificate dropped those points (no tangent) and found curvature
+    0; the turn through a stop is a violation of the turn radius.
+    """
+    t = np.array([0.0, 2.0, 20.0])
+    pos = np.array([[100.0, 100, 100], [104, 100, 100], [284, 100, 100]])
+    vel = np.array([[10.0, 0, 0], [10, 0, 0], [10, 0, 0]])
+    tr = SampledTrajectory(t, pos, vel, np.zeros((3, 3)))
+    tr = SampledTrajectory(t, pos, vel, hermite_accel(tr))
+    c = certify(tr, scene(tr, min_turn_radius=20.0))
+    assert not c.ok
+    assert [v.split()[0] for v in c.violations] == ["max_curvature"]
+    assert c.max_curvature == math.inf and c.worst["max_curvature"]["time"] < 2.0
+    # the same samples without the hop back (p_1 consistent with v): ok
+    straight = SampledTrajectory(
+        t, pos + np.array([[0.0, 0, 0], [16, 0, 0], [16, 0, 0]]), vel, np.zeros((3, 3))
+    )
+    assert certify(straight, scene(straight, min_turn_radius=20.0)).ok

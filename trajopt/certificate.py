@@ -1640,8 +1640,9 @@ def _tangent_figures(
         pitch = _rest_pitch(pitch, ctrl, rest0, rest1)
         if pitch.piece >= 0:
             where("max_pitch_deg", pitch)
+    lo, hi = np.zeros(ctrl.shape[0]), np.ones(ctrl.shape[0])
     if kind == "trajectory":
-        curv = _trajectory_curvature(dense, rest0, rest1, limit, max_refine, floor, delta)
+        curv, lo, hi = _trajectory_curvature(dense, rest0, rest1, limit, max_refine, floor, delta)
     else:
         curv = max_curvature(
             ctrl,
@@ -1652,6 +1653,12 @@ def _tangent_figures(
             tangent_floor=floor,
         )
     if curv.piece >= 0:
+        where("max_curvature", curv)
+    cusp = None
+    if ctrl.shape[1] >= 3:
+        cusp = _first_cusp(dense, lo, hi, curv.upper, floor)
+    if cusp is not None:
+        curv = dataclasses.replace(curv, value=math.inf, piece=cusp[0], u=cusp[1], upper=math.inf)
         where("max_curvature", curv)
     return pitch, curv
 
@@ -1692,7 +1699,7 @@ def _trajectory_curvature(
     max_refine: int,
     floor: np.ndarray,
     delta: float,
-) -> FigureBound:
+) -> tuple[FigureBound, np.ndarray, np.ndarray]:
     """Curvature of a trajectory's Hermite path on every piece (module docstring).
 
     Pieces with no end at rest are tested whole; a piece with an end at rest
@@ -1700,7 +1707,8 @@ def _trajectory_curvature(
     its turn, ``value = max(0, turn - theta_delta) / chord <= K``, and the
     remaining ``[u_d, 1]`` (cut by de Casteljau) tested pointwise like any
     piece.  The figure found is the largest of both; locations are mapped
-    back to the original pieces.
+    back to the original pieces.  Also returns ``(lo, hi)``: per piece, the
+    part ``[lo, hi]`` outside its rest-end neighbourhoods.
     """
     ctrl = dense.ctrl
     m = ctrl.shape[0]
@@ -1766,7 +1774,43 @@ def _trajectory_curvature(
         fb = dataclasses.replace(
             fb, value=value, piece=piece, u=u, upper=max(fb.upper, upper, value)
         )
-    return fb
+    return fb, lo, hi
+
+
+def _first_cusp(
+    dense: _Dense, lo: np.ndarray, hi: np.ndarray, kappa: float, floor: np.ndarray
+) -> tuple[int, float] | None:
+    """``(piece, u)`` of the first reversal of the tangent inside a piece, or ``None``.
+
+    The curvature test drops the points with no tangent (``|c'|`` within the
+    floor); a cusp, where ``c'`` vanishes and the direction reverses (a
+    trajectory that stops and turns back between two samples, which has zero
+    curvature everywhere else when it stays on a line), is caught here: on a
+    regular stretch with curvature at most ``kappa`` (the certified bound) the
+    tangent turns by at most ``kappa`` times the arc length, so two successive
+    samples of one piece (both with a tangent, both outside the rest-end
+    neighbourhoods) whose tangents differ by more than ``kappa L + CORNER_RAD``
+    (``L >= `` the arc between them) enclose a point without one: a cusp.
+    """
+    if not math.isfinite(kappa):
+        return None
+    pc, uu, d1 = dense.all_piece, dense.all_u, dense.d1
+    sp = np.linalg.norm(d1, axis=1) * dense.width[pc]  # |dc/du| in the piece's parameter
+    keep = np.flatnonzero((sp > floor[pc]) & (uu >= lo[pc]) & (uu <= hi[pc]))
+    if keep.size < 2:
+        return None
+    a, b = keep[:-1], keep[1:]
+    same = pc[a] == pc[b]
+    a, b = a[same], b[same]
+    if not a.size:
+        return None
+    turn = _angle(d1[a], d1[b])
+    arc = dense.speed[pc[a]] * (uu[b] - uu[a])
+    bad = np.flatnonzero(turn > kappa * (1.0 + 1e-9) * arc + CORNER_RAD)
+    if not bad.size:
+        return None
+    i = int(bad[0])
+    return int(pc[a[i]]), float(0.5 * (uu[a[i]] + uu[b[i]]))
 
 
 def _stored_accel_error(
