@@ -88,18 +88,10 @@ def test_jittered_cubes_go_through_the_batch() -> None:
         np.round(c + CUBE * rng.uniform(2, 6, 3) + rng.uniform(-0.3, 0.3, (8, 3)), 3)
         for c in rng.uniform([500, 500, 20], [20000, 20000, 480], (200, 3))
     ]
-    members = []
-    for j, p in enumerate(sets):
-        x = p - 0.5 * (p.min(axis=0) + p.max(axis=0))
-        members.append((j, p, x, hull_mod._qhull(x)))
-    by_t: dict[int, list] = {}
-    for m in members:
-        by_t.setdefault(len(m[3].simplices), []).append(m)
-    for group in by_t.values():
-        done = hull_mod._batch_simplicial(group)
-        assert all(h is not None for h in done)
-        for (_, p, _, _), h in zip(group, done, strict=True):
-            assert h is not None and same(h, convex_hull_faces(p))
+    done = hull_mod._batch_simplicial(np.stack(sets))
+    assert all(h is not None for h in done)
+    for p, h in zip(sets, done, strict=True):
+        assert h is not None and same(h, convex_hull_faces(p))
 
 
 def test_packed_scene_equals_one_by_one() -> None:

@@ -390,8 +390,12 @@ def _merge_3d(
     """Group qhull's triangles into faces: ``[(unit normal, loop of indices into x)]``."""
     nrm = equations[:, :3] / np.linalg.norm(equations[:, :3], axis=1, keepdims=True)
     off = -equations[:, 3]
-    a = x[simplices]  # (T, 3, 3)
-    area = np.linalg.norm(_cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+    # each triangle's outward cross product from its vertices in ascending order (so
+    # that it does not depend on qhull's vertex order or normal; ``|cr|`` is twice the area)
+    a = x[np.sort(simplices, axis=1)]  # (T, 3, 3)
+    cr = _cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0])
+    cr[np.einsum("ij,ij->i", cr, nrm) < 0.0] *= -1.0
+    area = np.linalg.norm(cr, axis=1)
     order = np.argsort(-area, kind="stable").tolist()
     if len(simplices) <= _DENSE_MAX_FACETS:
         group = _group_dense(x, simplices, nrm, off, order, tau)
@@ -399,9 +403,8 @@ def _merge_3d(
         group = _group_adjacent(x, simplices, neighbors, nrm, off, order, tau)
     seeds, gid = np.unique(group, return_inverse=True)
     n_g = len(seeds)
-    # face normal: the area-weighted mean of its triangles' normals
-    wn = area[:, None] * nrm
-    nf = np.stack([np.bincount(gid, wn[:, k], minlength=n_g) for k in range(3)], axis=1)
+    # face normal: the area-weighted mean of its triangles' normals (sum of cross products)
+    nf = np.stack([np.bincount(gid, cr[:, k], minlength=n_g) for k in range(3)], axis=1)
     nf /= np.linalg.norm(nf, axis=1, keepdims=True)
     # (face, vertex) pairs, sorted by face then vertex
     key = np.unique(np.repeat(gid, 3) * len(x) + simplices.ravel())
@@ -411,7 +414,7 @@ def _merge_3d(
     spread = np.maximum.reduceat(h, starts) - np.minimum.reduceat(h, starts)
     wide = spread > tau
     if np.any(wide):  # the mean tilts too much: the seed's plane (all within tau / 2)
-        nf[wide] = nrm[seeds[wide]]
+        nf[wide] = cr[seeds[wide]] / area[seeds[wide], None]
     u, w = _plane_bases(nf)
     rel = x[pv] - x[pv[starts]][pf]
     qu = np.einsum("ij,ij->i", rel, u[pf]).tolist()
@@ -424,6 +427,8 @@ def _merge_3d(
         loop = _chain(q, tau)
         if len(loop) >= 3:
             faces.append((nf[g], pv[lo:hi][np.array(loop, dtype=np.int64)]))
+    # a canonical order (by the sorted corner indices), not qhull's
+    faces.sort(key=lambda f: tuple(np.sort(f[1]).tolist()))
     return faces
 
 
@@ -795,28 +800,30 @@ _BATCH_MARGIN = 4.0
 
 
 def convex_hull_faces_many(point_sets: list[np.ndarray]) -> list[HullFaces]:
-    """:func:`convex_hull_faces` of many 3D point sets, bit for bit, faster for small simplicial hulls.
+    """:func:`convex_hull_faces` of many 3D point sets, bit for bit, fast for small simplicial hulls.
 
     For point sets that already passed the flatness rule (the loader's
     :func:`certainly_solid` screen): the flatness test is therefore not
-    repeated, and every result is *identical* (same normals, offsets, loops,
-    vertices and ``tol``, bit for bit) to ``convex_hull_faces(points)``.
+    repeated, and every result is *identical* (same normals, offsets, loops
+    in the same order, vertices and ``tol``, bit for bit) to
+    ``convex_hull_faces(points)``.
 
-    qhull still runs once per set.  The rest is vectorised over groups of
-    sets with the same number of points and of qhull triangles, for the
-    common case where :func:`convex_hull_faces` takes its shortest route:
-    every point is a hull vertex (no duplicates within ``tau``, no interior
-    or coplanar points), no two triangles merge (every triangle is a face)
-    and no triangle is a sliver.  Each decision of that route (no pair
-    within ``tau``, no vertex within ``tau / 2`` of another triangle's plane,
-    the triangle's normal spread, the chain's orientation and sort order,
-    the self-check's bounds) is replayed with a margin of
+    Sets of 4 to :data:`_BATCH_MAX_POINTS` points are grouped by size and
+    handled without qhull when they take the shortest route of
+    :func:`convex_hull_faces`: every point is a hull vertex and in general
+    position (no point within ``tau`` of another, none within a margin of the
+    plane of any three others), so the hull is simplicial and its facets are
+    exactly the triples of points with all other points strictly on one side
+    (:func:`_facets_brute_force`, vectorised over the group: what qhull would
+    find, there being no choice); no two facets merge, no facet is a sliver.
+    Every decision of that route is replayed with a margin of
     :data:`_BATCH_MARGIN` ``tau`` (or a relative margin on the sort keys);
-    every set not clearly on that route, and every group smaller than
+    every set not clearly on it, and every group smaller than
     :data:`_BATCH_MIN`, goes through :func:`convex_hull_faces` itself.  The
     float outputs are computed by the same elementwise operations as there
-    (and the offsets by the same matrix product per set), so they agree bit
-    for bit (``tests/test_hull_batch.py`` compares every field).
+    (face normals from the cross products of the ascending corners, offsets
+    by the same matrix product per set), so they agree bit for bit
+    (``tests/test_hull_batch.py`` compares every field).
 
     Parameters
     ----------
@@ -834,66 +841,106 @@ def convex_hull_faces_many(point_sets: list[np.ndarray]) -> list[HullFaces]:
     by_size: dict[int, list[int]] = {}
     arrays = [np.asarray(p, dtype=float) for p in point_sets]
     for j, pts in enumerate(arrays):
-        if pts.ndim == 2 and pts.shape[1] == 3 and 4 <= pts.shape[0] <= 64:
+        if pts.ndim == 2 and pts.shape[1] == 3 and 4 <= pts.shape[0] <= _BATCH_MAX_POINTS:
             by_size.setdefault(pts.shape[0], []).append(j)
         else:
             out[j] = convex_hull_faces(pts)
     for idx in by_size.values():
-        if len(idx) < _BATCH_MIN:
-            for j in idx:
-                out[j] = convex_hull_faces(arrays[j])
-            continue
-        pp = np.stack([arrays[j] for j in idx])
-        finite = np.isfinite(pp).all(axis=(1, 2))
-        xx = pp - 0.5 * (pp.min(axis=1) + pp.max(axis=1))[:, None, :]  # as there
-        groups: dict[int, list[tuple[int, np.ndarray, np.ndarray, Any]]] = {}
-        for r, j in enumerate(idx):
-            hull = None
-            if finite[r]:
-                try:
-                    hull = _qhull(xx[r])
-                except FlatHullError:
-                    hull = None
-            if hull is None or len(hull.coplanar) or len(hull.vertices) != pp.shape[1]:
-                out[j] = convex_hull_faces(arrays[j])
-                continue
-            groups.setdefault(len(hull.simplices), []).append((j, pp[r], xx[r], hull))
-        for members in groups.values():
-            if len(members) < _BATCH_MIN:
-                done: list[HullFaces | None] = [None] * len(members)
-            else:
-                done = _batch_simplicial(members)
-            for (j, _, _, _), h in zip(members, done, strict=True):
-                out[j] = convex_hull_faces(arrays[j]) if h is None else h
+        done: list[HullFaces | None] = [None] * len(idx)
+        if len(idx) >= _BATCH_MIN:
+            pp = np.stack([arrays[j] for j in idx])
+            done = _batch_simplicial(pp)
+        for j, h in zip(idx, done, strict=True):
+            out[j] = convex_hull_faces(arrays[j]) if h is None else h
     return out  # type: ignore[return-value]
 
 
-def _batch_simplicial(
-    members: list[tuple[int, np.ndarray, np.ndarray, Any]],
-) -> list[HullFaces | None]:
-    """The shortest route of :func:`convex_hull_faces` for one group (``None``: fall back)."""
-    n = len(members)
-    pp = np.stack([m[1] for m in members])  # (N, k, 3) the points as given
-    xx = np.stack([m[2] for m in members])  # centred, as there
-    ss = np.stack([np.asarray(m[3].simplices, dtype=np.int64) for m in members])  # (N, T, 3)
-    eq = np.stack([np.asarray(m[3].equations, dtype=float) for m in members])  # (N, T, 4)
-    k, t = xx.shape[1], ss.shape[1]
+#: Largest point set handled by the batch (``C(k, 3)`` candidate facets each).
+_BATCH_MAX_POINTS = 12
+
+
+def _facets_brute_force(
+    xx: np.ndarray, tau: np.ndarray, noise: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Facets of simplicial hulls in general position, for a group ``xx`` (N, k, 3).
+
+    A triple ``i < j < l`` is a facet when every other point lies clearly on
+    one side of its plane (signed distance beyond ``(0.5 + _BATCH_MARGIN) tau
+    + noise``); a set is *clear* when no point lies within that margin of the
+    plane of any triple, and it has the ``2k - 4`` facets of a simplicial
+    polytope whose vertices are all its points.
+
+    Returns
+    -------
+    clear : (N,) bool
+    tri : (N, 2k - 4, 3) the facet triples of each set, ascending, in lexicographic
+        order (meaningful only where ``clear``)
+    cr : (N, 2k - 4, 3) outward cross products ``(x_j - x_i) x (x_l - x_i)``
+    """
+    n, k = xx.shape[0], xx.shape[1]
+    comb = np.array(
+        [(i, j, m) for i in range(k) for j in range(i + 1, k) for m in range(j + 1, k)],
+        dtype=np.int64,
+    )  # (C, 3), lexicographic
+    a = xx[:, comb]  # (N, C, 3, 3)
+    cr = _cross(
+        (a[:, :, 1] - a[:, :, 0]).reshape(-1, 3), (a[:, :, 2] - a[:, :, 0]).reshape(-1, 3)
+    ).reshape(n, -1, 3)
+    ncr = np.sqrt((cr * cr).sum(axis=2))  # (N, C)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        unit = cr / ncr[:, :, None]
+        sd = np.matmul(xx, unit.transpose(0, 2, 1)).transpose(0, 2, 1)  # (N, C, k): u . x_m
+        sd = sd - np.einsum("ncd,ncd->nc", unit, a[:, :, 0])[:, :, None]
+    member = np.zeros((comb.shape[0], k), dtype=bool)
+    member[np.arange(comb.shape[0])[:, None], comb] = True
+    margin = ((0.5 + _BATCH_MARGIN) * tau + noise)[:, None, None]
+    others = np.where(member[None], 0.0, sd)
+    near = (np.abs(sd) <= margin) & ~member[None]
+    below = ((others < -margin) | member[None]).all(axis=2)
+    above = ((others > margin) | member[None]).all(axis=2)
+    clear = np.isfinite(ncr).all(axis=1) & (ncr > 0.0).all(axis=1) & ~near.any(axis=(1, 2))
+    facet = below | above
+    nt = 2 * k - 4
+    clear &= facet.sum(axis=1) == nt
+    # every point a vertex of some facet
+    cover = np.zeros((n, k), dtype=bool)
+    for m in range(k):
+        cover[:, m] = (facet & member[None, :, m]).any(axis=1)
+    clear &= cover.all(axis=1)
+    sel = np.argsort(~facet, axis=1, kind="stable")[:, :nt]  # the facets, in lexicographic order
+    tri = comb[sel]  # (N, T, 3)
+    crf = np.take_along_axis(cr, sel[:, :, None], axis=1)
+    flip = np.take_along_axis(above, sel, axis=1)  # all points above: outward is -cr
+    crf = np.where(flip[:, :, None], -crf, crf)
+    return clear, tri, crf
+
+
+def _batch_simplicial(pp: np.ndarray) -> list[HullFaces | None]:
+    """The shortest route of :func:`convex_hull_faces` for a group (N, k, 3); ``None``: fall back."""
+    n, k = pp.shape[0], pp.shape[1]
     rows = np.arange(n)[:, None, None]
-    mag = np.abs(pp).max(axis=(1, 2))
-    # _diameter (all pairs, as _pairwise_max) and tau
-    d2 = ((xx[:, :, None, :] - xx[:, None, :, :]) ** 2).sum(axis=3)  # (N, k, k)
-    diam = np.sqrt(d2.max(axis=(1, 2)))
-    tau = np.maximum(MERGE_TOL_REL * diam, ULP_FACTOR * _EPS * mag)
-    mt = _BATCH_MARGIN * tau
-    noise = 64.0 * _EPS * mag  # rounding of a product n . x against qhull's / BLAS's
-    ok = (diam > 0.0) & np.isfinite(tau)
-    # _dedupe: no pair within tau
-    iu = np.triu_indices(k, 1)
-    ok &= d2[:, iu[0], iu[1]].min(axis=1) > mt**2
+    with np.errstate(all="ignore"):
+        finite = np.isfinite(pp).all(axis=(1, 2))
+        xx = pp - 0.5 * (pp.min(axis=1) + pp.max(axis=1))[:, None, :]  # as there
+        mag = np.abs(pp).max(axis=(1, 2))
+        # _diameter (all pairs, as _pairwise_max) and tau
+        d2 = ((xx[:, :, None, :] - xx[:, None, :, :]) ** 2).sum(axis=3)  # (N, k, k)
+        diam = np.sqrt(d2.max(axis=(1, 2)))
+        tau = np.maximum(MERGE_TOL_REL * diam, ULP_FACTOR * _EPS * mag)
+        mt = _BATCH_MARGIN * tau
+        noise = 64.0 * _EPS * mag  # rounding of a product n . x
+        ok = finite & (diam > 0.0) & np.isfinite(tau)
+        # _dedupe: no pair within tau
+        iu = np.triu_indices(k, 1)
+        ok &= d2[:, iu[0], iu[1]].min(axis=1) > mt**2
+        clear, ss, cr = _facets_brute_force(xx, tau, noise)
+    ok &= clear
+    t = ss.shape[1]
+    area = np.sqrt((cr * cr).sum(axis=2))
+    nrm = cr / np.where(area > 0.0, area, 1.0)[:, :, None]
+    off = np.einsum("ntd,ntd->nt", nrm, xx[np.arange(n)[:, None], ss[:, :, 0]])
     # _group_dense: no triangle may join another: for every pair (s, t) a vertex of t is
     # clearly more than tau / 2 off the plane of s, or the normals clearly point apart
-    nrm = eq[:, :, :3] / np.linalg.norm(eq[:, :, :3], axis=2, keepdims=True)
-    off = -eq[:, :, 3]
     dev = np.abs(off[:, :, None] - np.matmul(nrm, xx.transpose(0, 2, 1)))  # (N, T, k)
     far = dev > (0.5 * tau + mt + noise)[:, None, None]
     far_t = np.take_along_axis(
@@ -903,14 +950,11 @@ def _batch_simplicial(
     sep = far_t.any(axis=3) | (dots < -1e-6)
     sep[:, np.arange(t), np.arange(t)] = True
     ok &= sep.all(axis=(1, 2))
-    # _merge_3d with one triangle per face: nf = (0.0 + area * nrm) normalised (bincount)
-    a = xx[rows, ss]  # (N, T, 3, 3)
-    ab = (a[:, :, 1] - a[:, :, 0]).reshape(-1, 3)
-    ac = (a[:, :, 2] - a[:, :, 0]).reshape(-1, 3)
-    area = np.linalg.norm(_cross(ab, ac), axis=1).reshape(n, t)
-    wn = 0.0 + area[:, :, None] * nrm
+    # _merge_3d with one triangle per face: nf = (0.0 + cr) normalised (bincount), cr the
+    # outward cross product of the ascending corners
+    wn = 0.0 + cr
     nf = wn / np.linalg.norm(wn, axis=2, keepdims=True)
-    sv = np.sort(ss, axis=2)  # np.unique's (face, vertex) order: vertices ascending
+    sv = ss  # ascending already: np.unique's (face, vertex) order
     v3 = xx[rows, sv]  # (N, T, 3, 3)
     h = np.einsum("ntjd,ntd->ntj", v3, nf)
     ok &= (h.max(axis=2) - h.min(axis=2)).max(axis=1) < tau / _BATCH_MARGIN
