@@ -141,7 +141,10 @@ Figures
     a violation, the interpolant's ``1/u`` is not.  The rest ``[u_d, 1]`` of
     the piece is certified pointwise like any piece (:func:`_rest_end`).
     The pitch of the tangent at a rest end (its limit ``d``) counts as a
-    value found; corners at rest samples count as corners.
+    value found; corners at rest samples count as corners.  A stop inside a
+    piece where the tangent reverses (a cusp: ``c'`` vanishes there, so the
+    curvature test has no tangent to judge) is found by :func:`_first_cusp`
+    and reported as ``inf``.
 ``max_speed``, ``max_accel`` (trajectories only, else ``None``)
     The Hermite interpolant's own: ``max |p'(t)|`` certified for every ``t``,
     and ``max |p''(t)|``, exact (``p''`` is linear on each cubic piece).  The

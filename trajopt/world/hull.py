@@ -38,7 +38,11 @@ Construction (3D)
    ``tau / 2`` of the seed's plane (and whose normal points the same way)
    joins it.  The face normal is the area-weighted mean of its facets'
    normals (the seed's normal if that puts a member vertex more than ``tau``
-   off the plane).  A merge therefore never admits a vertex more than
+   off the plane), computed as the normalised sum of the facets' outward
+   cross products ``(x_j - x_i) x (x_l - x_i)`` over their corners in
+   ascending index order (qhull's planes only decide the merge and the
+   orientation, so the normals do not depend on qhull's vertex order), and
+   the faces are listed in a canonical order (by their sorted corners).  A merge therefore never admits a vertex more than
    ``tau`` from its face's plane, whatever the tilt angle, unlike a test on
    ``1 - cos(angle)``.
 5. The face polygon is the 2D convex hull of the member vertices projected
