@@ -957,7 +957,8 @@ def _batch_simplicial(pp: np.ndarray) -> list[HullFaces | None]:
     # _merge_3d with one triangle per face: nf = (0.0 + cr) normalised (bincount), cr the
     # outward cross product of the ascending corners
     wn = 0.0 + cr
-    nf = wn / np.linalg.norm(wn, axis=2, keepdims=True)
+    with np.errstate(all="ignore"):  # degenerate sets (not ok) may divide by 0
+        nf = wn / np.linalg.norm(wn, axis=2, keepdims=True)
     sv = ss  # ascending already: np.unique's (face, vertex) order
     v3 = xx[rows, sv]  # (N, T, 3, 3)
     h = np.einsum("ntjd,ntd->ntj", v3, nf)
