@@ -670,7 +670,7 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
                 h = ob.hull  # built here for a deferred obstacle (Polyhedron.deferred)
             except HullSelfCheckError as exc:
                 raise HullSelfCheckError(f"obstacle {i} ({ob.kind}): {exc}") from exc
-            center[i] = h.vertices.mean(axis=0)
+            center[i] = np.add.reduce(h.vertices, axis=0) / len(h.vertices)  # = mean, cheaper
             other_verts.append(h.vertices)
             hulls.append(h)
             n_faces[i] = len(h.normals)
