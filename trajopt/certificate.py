@@ -1793,7 +1793,8 @@ def _first_cusp(
     tangent turns by at most ``kappa`` times the arc length, so two successive
     samples of one piece (both with a tangent, both outside the rest-end
     neighbourhoods) whose tangents differ by more than ``kappa L + CORNER_RAD``
-    (``L >= `` the arc between them) enclose a point without one: a cusp.
+    plus their rounding (``4 nu / |c'|``; ``L >=`` the arc between them)
+    enclose a point without one: a cusp.
     """
     if not math.isfinite(kappa):
         return None
@@ -1809,7 +1810,9 @@ def _first_cusp(
         return None
     turn = _angle(d1[a], d1[b])
     arc = dense.speed[pc[a]] * (uu[b] - uu[a])
-    bad = np.flatnonzero(turn > kappa * (1.0 + 1e-9) * arc + CORNER_RAD)
+    # the rounding of a sampled direction: the noise floor over the speed (piece units)
+    noise = 4.0 * noise_floor(dense.ctrl)[pc[a]] / np.minimum(sp[a], sp[b])
+    bad = np.flatnonzero(turn > kappa * (1.0 + 1e-9) * arc + CORNER_RAD + noise)
     if not bad.size:
         return None
     i = int(bad[0])
