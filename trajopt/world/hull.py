@@ -853,11 +853,16 @@ def convex_hull_faces_many(point_sets: list[np.ndarray]) -> list[HullFaces]:
         done: list[HullFaces | None] = [None] * len(idx)
         if len(idx) >= _BATCH_MIN:
             pp = np.stack([arrays[j] for j in idx])
-            done = _batch_simplicial(pp)
+            done = []
+            for lo in range(0, len(idx), _BATCH_CHUNK):  # chunks: the temporaries stay in cache
+                done.extend(_batch_simplicial(pp[lo : lo + _BATCH_CHUNK]))
         for j, h in zip(idx, done, strict=True):
             out[j] = convex_hull_faces(arrays[j]) if h is None else h
     return out  # type: ignore[return-value]
 
+
+#: Point sets per vectorised call (bounds the temporaries, ``~C(k, 3) k`` floats per set).
+_BATCH_CHUNK = 1024
 
 #: Largest point set handled by the batch (``C(k, 3)`` candidate facets each).
 _BATCH_MAX_POINTS = 12
