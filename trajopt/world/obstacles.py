@@ -640,12 +640,25 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         aabb_hi[idx] = c0 + ext
 
     _build_deferred([obstacles[i] for i in others])
+    # Polyhedron.aabb(0.0) of the static polyhedra at once: min / max of points + 0.0
+    static = [
+        i for i in others if type(obstacles[i]) is Polyhedron and obstacles[i].velocity is None
+    ]
+    if static:
+        pts = [cast(Polyhedron, obstacles[i]).points for i in static]
+        lens = np.fromiter(map(len, pts), dtype=np.int64, count=len(pts))
+        cat = np.concatenate(pts) + np.zeros(dim)
+        first = np.cumsum(lens) - lens
+        aabb_lo[static] = np.minimum.reduceat(cat, first, axis=0)
+        aabb_hi[static] = np.maximum.reduceat(cat, first, axis=0)
+    done = set(static)
     other_verts: list[np.ndarray] = []
     hulls: list[HullFaces] = []
     for i in others:
         ob = obstacles[i]
-        moving[i] = ob.moving
-        aabb_lo[i], aabb_hi[i] = ob.aabb(0.0)
+        if i not in done:  # (static polyhedra: not moving, aabb above)
+            moving[i] = ob.moving
+            aabb_lo[i], aabb_hi[i] = ob.aabb(0.0)
         if isinstance(ob, Sphere):
             kind[i] = BALL
             center[i] = ob.center
