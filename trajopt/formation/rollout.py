@@ -47,7 +47,7 @@ import numpy as np
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.core.trajectory import SampledTrajectory
-from trajopt.formation.forces import ApfParams, attraction, coupling, ideal_points, repulsion
+from trajopt.formation.forces import ApfParams, ideal_points
 from trajopt.formation.step import FollowerStep
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -61,6 +61,8 @@ __all__ = [
     "FormationResult",
     "apf_acceleration",
     "apf_velocity",
+    "auto_dt",
+    "auto_lookahead",
     "fly_formation",
 ]
 
@@ -75,19 +77,46 @@ class FormationOptions:
         See :class:`~trajopt.formation.forces.ApfParams` (m).
     influence : float or None
         Width ``Delta R`` of the repulsion band (m); default ``1.5 (R +
-        margin)`` of the scene (1 % of the bounds diagonal when that is 0).
+        margin)`` of the scene (1 % of the bounds diagonal when that is 0),
+        and ``R + margin`` when the formation reshapes (see ``reshape``).
     predictive : bool
         Choose the repulsion's branch on the distance the follower reaches
         before it can stop approaching (see
         :func:`~trajopt.formation.forces.repulsion`; the deceleration used
         is half of ``min(max_accel, v^2 / min_turn_radius)``); default on.
-    lookahead : float
+    lookahead : float or None
         How far ahead (s) the ideal point of ``F_k`` is taken: the paper's
         ``x_k(t+1)`` is its simulation's next step, whose length it does not
-        state; we use ``t + max(dt, lookahead)`` (default 5 s), which makes
-        the command a pure pursuit of the ideal point (error time constant
-        ``lookahead``) that a vehicle with a turn radius can follow.
-        ``lookahead = 0`` is the literal one-step reading.
+        state; we use ``t + max(dt, lookahead)``, which makes the command a
+        pure pursuit of the ideal point (error time constant ``lookahead``)
+        that a vehicle with a turn radius can follow.  Default
+        (:func:`auto_lookahead`): ``min(5 s, 1.25 R_min / v_cruise)``, 5 s in
+        the paper-000 scenes.  ``lookahead = 0`` is the literal one-step
+        reading.
+    reshape : bool or None
+        Let the formation change shape where an ideal point is not free: the
+        APF pulls towards the ideal point projected along the segment to the
+        follower's trail point (the leader's position ``ell_i`` earlier), see
+        :mod:`trajopt.formation.reshape`.  Default (``None``): on when the
+        formation is wider than the default repulsion band, ``max |Delta_i| >
+        1.5 (R + margin)`` -- then an obstacle can lie between a follower and the
+        leader, where the repulsion cannot push the follower around it (the
+        paper-001 cubes, ``demo``); off otherwise (paper 000: ``|Delta| = 260
+        m < Delta R = 315 m``, the paper's model unchanged).
+    turn_brake : bool
+        Size the brake row of each step from the deceleration the APF command
+        asks for (plus ``TURN_BRAKE a_max``) instead of the full brake, which
+        loosens the turn-radius rows; a step that then needs slack is solved
+        again with the full brake.  Default on.
+    reshape_buffer : float
+        A goal point must keep ``(1 + reshape_buffer) (R + margin)`` from every
+        obstacle (default 0.5).
+    trail_spacing : float
+        Followers in single file are ``trail_spacing * separation`` apart
+        along the leader's track (>= 1; default 2).
+    reshape_lead : float
+        The goal moves between the ideal point and the trail within
+        ``reshape_lead |Delta_i| / v`` seconds (default 4).
     reserve : float
         The APF command is saturated at ``(1 - reserve)`` of the polytopes'
         inradius (speed and acceleration), so that tracking at full speed or
@@ -135,7 +164,7 @@ class FormationOptions:
     dead_zone: float = 25.0
     influence: float | None = None
     predictive: bool = True
-    lookahead: float = 5.0
+    lookahead: float | None = None
     reserve: float = 0.05
     min_speed: float | None = None
     tau: float = 0.0
@@ -146,14 +175,25 @@ class FormationOptions:
     slack_tol: float = 1e-4
     clearance_buffer: float = 1e-3
     separation_buffer: float = 1e-3
+    reshape: bool | None = None
+    turn_brake: bool = True
+    reshape_buffer: float = 0.5
+    trail_spacing: float = 2.0
+    reshape_lead: float = 4.0
     certify: bool = True
     solver_settings: dict[str, Any] = field(default_factory=dict)
     backup_solver: str | None = "clarabel"
     record_qp: bool = False
 
     def __post_init__(self) -> None:
+        if self.lookahead is not None and not (
+            math.isfinite(self.lookahead) and self.lookahead >= 0.0
+        ):
+            raise InvalidParameterError(
+                f"formation.lookahead: must be >= 0, got {self.lookahead!r}"
+            )
         for name in (
-            "lookahead",
+            "reshape_buffer",
             "reserve",
             "tau",
             "slack_tol",
@@ -166,6 +206,10 @@ class FormationOptions:
         if not (math.isfinite(self.slack_weight) and self.slack_weight > 0):
             raise InvalidParameterError(
                 f"formation.slack_weight: must be > 0, got {self.slack_weight!r}"
+            )
+        if not (math.isfinite(self.trail_spacing) and self.trail_spacing >= 1.0):
+            raise InvalidParameterError(
+                f"formation.trail_spacing: must be >= 1, got {self.trail_spacing!r}"
             )
         if int(self.facets) < 8:
             raise InvalidParameterError(f"formation.facets: must be >= 8, got {self.facets!r}")
@@ -192,6 +236,8 @@ class FollowerTrack:
     slack : numpy.ndarray, shape (K,)
     solve_time_s : numpy.ndarray, shape (K,)
         Wall time of each QP update and solve, s.
+    solve_cpu_s : numpy.ndarray, shape (K,)
+        Its CPU time (``time.process_time``), s.
     iterations : numpy.ndarray of int, shape (K,)
     distance_before, distance_after : numpy.ndarray, shape (K + 1,)
         Signed distance to the nearest threat surface at each step, m.
@@ -208,6 +254,7 @@ class FollowerTrack:
     distance_before: np.ndarray
     distance_after: np.ndarray
     certificate: Certificate | None = None
+    solve_cpu_s: np.ndarray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``followers[i]`` object of a formation result file."""
@@ -352,10 +399,40 @@ def _project_velocity(v: np.ndarray, step: FollowerStep) -> np.ndarray:
     return v
 
 
+def auto_dt(scene: Scene) -> float:
+    """Default control step: ``min(0.5, (R + margin) / (2 v))`` s, ``v`` the cruise speed.
+
+    ``v`` falls back to ``max_speed`` (then 0.5 s).  Over one step a
+    follower then moves at most half the clearance it must keep, so the
+    linearised clearance rows and the repulsion see a wall before they are
+    at it.
+    """
+    veh = scene.vehicle
+    v = veh.cruise_speed or veh.max_speed
+    if not v or scene.inflation <= 0:
+        return 0.5
+    return float(min(0.5, scene.inflation / (2.0 * v)))
+
+
+def auto_lookahead(scene: Scene) -> float:
+    """Default lookahead of ``F_k``: ``min(5 s, 1.25 R_min / v)`` (5 s without a turn radius).
+
+    A pure pursuit of a point ``T`` ahead turns with a radius of the order of
+    ``v T``; ``1.25 R_min / v`` keeps it near the vehicle's own turn radius
+    (5 s in the paper-000 scenes, 0.625 s in the paper-001 cubes, 1.67 s in
+    ``demo``), so a follower does not cut the corners of a small scene.
+    """
+    veh = scene.vehicle
+    v = veh.cruise_speed or veh.max_speed
+    if veh.min_turn_radius is None or not v:
+        return 5.0
+    return float(min(5.0, 1.25 * veh.min_turn_radius / v))
+
+
 def fly_formation(
     trajectory: Any,
     scene: Scene,
-    dt: float = 0.5,
+    dt: float | None = None,
     solver: str = "osqp",
     options: FormationOptions | None = None,
     **kwargs: Any,
@@ -370,9 +447,12 @@ def fly_formation(
         3D, with a ``formation`` block (offsets, separation, gains ``k0, c,
         m``); its vehicle limits, margin, bounds, altitude band and obstacles
         (moving ones at their place at each time) bind every follower.
-    dt : float
+    dt : float, optional
         Control step, s (> 0); the step used is ``duration / ceil(duration
-        / dt)``.
+        / dt)``.  Default (:func:`auto_dt`): ``min(0.5 s, (R + margin) / (2
+        v_cruise))``, a step over which a follower moves at most half the
+        required clearance (0.5 s in the paper-000 scenes, 0.075 s in the
+        20 m paper-001 cubes).
     solver : str
         ``"osqp"`` (warm, default) or a qpsolvers solver name (see
         :func:`trajopt.formation.qp.available_solvers`).
@@ -401,15 +481,25 @@ def fly_formation(
         raise InvalidParameterError(f"scene: the formation needs a 3D scene, got {scene.dim}D")
     if scene.formation is None:
         raise InvalidParameterError("scene.formation: the scene has no formation block")
+    if dt is None:
+        dt = auto_dt(scene)
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise InvalidParameterError(f"dt: must be > 0, got {dt!r}")
     form = scene.formation
     gains = form.gains
+    band = 1.5 * scene.inflation or 0.01 * float(
+        np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min))
+    )
+    # reshaping (see FormationOptions.reshape): on when the formation is wider than the band
+    reshape = options.reshape
+    if reshape is None:
+        reshape = max((float(np.linalg.norm(f.offset)) for f in form.followers), default=0.0) > band
     influence = options.influence
     if influence is None:
-        influence = 1.5 * scene.inflation or 0.01 * float(
-            np.linalg.norm(np.asarray(scene.bounds_max) - np.asarray(scene.bounds_min))
-        )
+        # the band is R + margin when the formation reshapes: the followers then fly the leader's
+        # trail through passages barely wider than the clearance, where a band of 1.5 (R + margin)
+        # covers the whole cross-section and the repulsion (m = 1e10) pushes them rim to rim
+        influence = scene.inflation if (reshape and scene.inflation > 0) else band
     apf = ApfParams(
         k0=gains.k0,
         c=gains.c,
@@ -502,15 +592,10 @@ def fly_formation(
         np.gradient(T, times, axis=0, edge_order=2) if K >= 2 else np.gradient(T, times, axis=0)
         for T in targets
     ]
-    inset = 1e-6 * (hi - lo)
-    for i in range(nf):
-        # the follower starts at its ideal point, moved into the workspace box and the altitude
-        # band when the ideal point lies outside (a leader starting next to a boundary)
-        P[i, 0] = np.clip(targets[i][0], lo + inset, hi - inset)
-        Vf[i, 0] = _project_velocity(tar_vel[i][0], steps[i])
     status = np.full((nf, K), "solved", dtype=object)
     slack = np.zeros((nf, K))
     solve_t = np.zeros((nf, K))
+    solve_c = np.zeros((nf, K))
     iters = np.zeros((nf, K), dtype=np.int64)
     heading0 = V[0, :2] / max(float(np.hypot(V[0, 0], V[0, 1])), 1e-300)
     # the APF pulls towards the ideal points moved into the box shrunk by the stopping distance
@@ -518,8 +603,33 @@ def fly_formation(
     # boundary, would otherwise be pulled into a wall it cannot stop or turn before)
     stop = vmax * vmax / (2.0 * amax) if amax > 0 else 0.0
     inset_apf = np.minimum(stop, 0.25 * (hi - lo))
-    pull = [np.clip(T, lo + inset_apf, hi - inset_apf) for T in targets]
-    ahead = max(1, round(options.lookahead / h))
+    goals = targets
+    alphas = [np.ones(K + 1) for _ in range(nf)]
+    if reshape and nf:
+        from trajopt.formation.reshape import reshaped_goals, trail_lags
+
+        v_ref = float(np.median(np.sqrt(np.sum(V * V, axis=1)))) or vmax
+        lags = trail_lags(offsets, form.separation or 0.0, v_ref, options.trail_spacing)
+        need = r_need * (1.0 + options.reshape_buffer)
+        goals, alphas = [], []
+        for i in range(nf):
+            rate = v_ref / max(options.reshape_lead * desired[i], 1e-9)
+            g, al = reshaped_goals(
+                trajectory, times, targets[i], float(lags[i]), checker, need, rate, lo, hi
+            )
+            goals.append(g)
+            alphas.append(al)
+    pull = [np.clip(T, lo + inset_apf, hi - inset_apf) for T in goals]
+    inset = 1e-6 * (hi - lo)
+    for i in range(nf):
+        # the follower starts at its ideal point, moved into the workspace box and the altitude
+        # band when the ideal point lies outside (a leader starting next to a boundary)
+        P[i, 0] = np.clip(goals[i][0], lo + inset, hi - inset)
+        # the leader's own velocity: the formation translating rigidly (the ideal points'
+        # finite differences include the heading the leader picks as it starts from rest)
+        Vf[i, 0] = _project_velocity(V[0], steps[i])
+    lookahead = auto_lookahead(scene) if options.lookahead is None else options.lookahead
+    ahead = max(1, round(lookahead / h))
     v_cap = (
         None if veh.max_speed is None else veh.max_speed * steps[0].rho * (1.0 - options.reserve)
     )
@@ -532,6 +642,12 @@ def fly_formation(
     others_now = np.empty((nf, 3))
     others_cp = np.empty((nf, 3, 3))
     dec_accel = veh.max_accel or math.inf
+    from trajopt.formation._rows import apf_command
+
+    gains_arr = np.array(
+        [apf.k0, apf.c, apf.m, apf.attract_threshold, apf.dead_zone, apf.influence]
+    )
+    tau_h = max(options.tau, h)
     start = time.perf_counter()
     cps = np.zeros((nf, 3, 3))
     for k in range(K):
@@ -546,20 +662,31 @@ def fly_formation(
             idx, dist, grad = obstacles_near_batch(data, p, t, r_query, cap, False)
             ka = min(k + ahead, K)
             goal = pull[i][ka]
-            force = attraction(p, goal, apf) + coupling(p, L[k], desired[i], apf)
-            if idx.size:
-                if options.predictive:
-                    rate = grad @ v - np.sum(grad * obs_vel[idx], axis=1)
-                    dec = dec_accel
-                    if veh.min_turn_radius is not None:
-                        dec = min(dec, float(v @ v) / veh.min_turn_radius)
-                    force = force + repulsion(
-                        dist, grad, apf, rate, 0.5 * dec if math.isfinite(dec) else None
-                    )
-                else:
-                    force = force + repulsion(dist, grad, apf)
-            v_apf = apf_velocity(force, p, goal, (ka - k) * h, v_cap)
-            a_apf = apf_acceleration(v, v_apf, max(options.tau, h))
+            # F = F_k + F_c + F_p, the velocity command and its acceleration, in one compiled
+            # call (the same numbers as attraction, coupling, repulsion, apf_velocity and
+            # apf_acceleration; tests/test_formation_rows.py)
+            decel = -1.0
+            if options.predictive:
+                dec = dec_accel
+                if veh.min_turn_radius is not None:
+                    dec = min(dec, float(v @ v) / veh.min_turn_radius)
+                if math.isfinite(dec):
+                    decel = 0.5 * dec
+            a_apf = apf_command(
+                p,
+                v,
+                goal,
+                L[k],
+                desired[i],
+                dist,
+                grad,
+                obs_vel[idx],
+                gains_arr,
+                decel,
+                (ka - k) * h,
+                -1.0 if v_cap is None else v_cap,
+                tau_h,
+            )
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
             others_now[0] = L[k]
             others_cp[0] = lead_cp[k]
@@ -573,18 +700,25 @@ def fly_formation(
                 else:
                     others_cp[r] = P[j, k][None, :] + coef * Vf[j, k][None, :]
                 r += 1
-            order = np.argsort(dist)[: options.max_obstacles]
+            if idx.size > options.max_obstacles:
+                order = np.argsort(dist)[: options.max_obstacles]
+                od, og, ov = dist[order], grad[order], obs_vel[idx[order]]
+            else:
+                od, og, ov = dist, grad, obs_vel[idx]
             # never faster than needed to follow a leader that slows down (or starts at rest)
             steps[i].min_speed_now = min(steps[i].min_speed, 0.5 * lead_speed[k])
+            if options.turn_brake:
+                sv = float(np.sqrt(v @ v))
+                steps[i].brake_hint = max(0.0, -float(a_apf @ v) / sv) if sv > 1e-9 else None
             A, lo_, hi_ = steps[i].build(
                 t,
                 p,
                 v,
                 others_now,
                 others_cp,
-                dist[order],
-                grad[order],
-                obs_vel[idx[order]],
+                od,
+                og,
+                ov,
                 heading,
             )
             res = steps[i].solve(a_apf, A, lo_, hi_)
@@ -592,6 +726,7 @@ def fly_formation(
             status[i, k] = res.status
             slack[i, k] = res.slack
             solve_t[i, k] = res.outcome.time_s
+            solve_c[i, k] = res.outcome.cpu_s
             iters[i, k] = res.outcome.iterations
             Af[i, k] = a
             P[i, k + 1] = p + v * h + 0.5 * a * h * h
@@ -617,6 +752,7 @@ def fly_formation(
                 status=status[i].astype(str),
                 slack=slack[i],
                 solve_time_s=solve_t[i],
+                solve_cpu_s=solve_c[i],
                 iterations=iters[i],
                 distance_before=before,
                 distance_after=after,
@@ -636,6 +772,8 @@ def fly_formation(
     metrics = _metrics(tracks, L, targets, P, form.separation, solve_t, steps)
     # a leader faster than the followers can fly leaves them behind: say so
     metrics["leader_max_speed"] = float(lead_speed.max())
+    metrics["reshape"] = bool(reshape)
+    metrics["reshaped_steps"] = int(sum(int(np.sum(al[:-1] < 1.0)) for al in alphas))
     metrics["follower_speed_cap"] = None if v_cap is None else float(v_cap)
     st = Status.OK
     flagged = any(np.any(tr.status != "solved") for tr in tracks)

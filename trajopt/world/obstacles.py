@@ -29,6 +29,7 @@ from trajopt.world.hull import FlatHullError as FlatHullError
 from trajopt.world.hull import HullFaces as HullFaces
 from trajopt.world.hull import HullSelfCheckError as HullSelfCheckError
 from trajopt.world.hull import convex_hull_faces as convex_hull_faces
+from trajopt.world.hull import convex_hull_faces_many
 
 #: Kind codes of the packed form.
 BALL, CYLINDER, BOX, POLYTOPE = 0, 1, 2, 3
@@ -495,6 +496,28 @@ def _rotations_2d(angles_deg: list[float]) -> np.ndarray:
     return rot
 
 
+def _build_deferred(obstacles: list[Obstacle]) -> None:
+    """Build the faces of the not yet built :meth:`Polyhedron.deferred` 3D obstacles at once.
+
+    :func:`~trajopt.world.hull.convex_hull_faces_many` gives, bit for bit, the
+    faces each :attr:`Polyhedron.hull` would build (the loader screened them
+    for flatness).  On a self-check failure nothing is stored here: the
+    per-obstacle loop of :func:`pack_obstacles` then builds them one by one and
+    raises naming the first failing obstacle.
+    """
+    todo = [
+        ob for ob in obstacles if type(ob) is Polyhedron and ob.__dict__.get("_hull", 0) is None
+    ]
+    if len(todo) < 2:
+        return
+    try:
+        faces = convex_hull_faces_many([ob.points for ob in todo])
+    except (HullSelfCheckError, ValueError):
+        return
+    for ob, h in zip(todo, faces, strict=True):
+        object.__setattr__(ob, "_hull", h)
+
+
 def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -> PackedObstacles:
     """Pack ``obstacles`` into :class:`PackedObstacles`.
 
@@ -616,12 +639,26 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         aabb_lo[idx] = c0 - ext
         aabb_hi[idx] = c0 + ext
 
+    _build_deferred([obstacles[i] for i in others])
+    # Polyhedron.aabb(0.0) of the static polyhedra at once: min / max of points + 0.0
+    static = [
+        i for i in others if type(obstacles[i]) is Polyhedron and obstacles[i].velocity is None
+    ]
+    if static:
+        pts = [cast(Polyhedron, obstacles[i]).points for i in static]
+        lens = np.fromiter(map(len, pts), dtype=np.int64, count=len(pts))
+        cat = np.concatenate(pts) + np.zeros(dim)
+        first = np.cumsum(lens) - lens
+        aabb_lo[static] = np.minimum.reduceat(cat, first, axis=0)
+        aabb_hi[static] = np.maximum.reduceat(cat, first, axis=0)
+    done = set(static)
     other_verts: list[np.ndarray] = []
     hulls: list[HullFaces] = []
     for i in others:
         ob = obstacles[i]
-        moving[i] = ob.moving
-        aabb_lo[i], aabb_hi[i] = ob.aabb(0.0)
+        if i not in done:  # (static polyhedra: not moving, aabb above)
+            moving[i] = ob.moving
+            aabb_lo[i], aabb_hi[i] = ob.aabb(0.0)
         if isinstance(ob, Sphere):
             kind[i] = BALL
             center[i] = ob.center
@@ -646,7 +683,7 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
                 h = ob.hull  # built here for a deferred obstacle (Polyhedron.deferred)
             except HullSelfCheckError as exc:
                 raise HullSelfCheckError(f"obstacle {i} ({ob.kind}): {exc}") from exc
-            center[i] = h.vertices.mean(axis=0)
+            center[i] = np.add.reduce(h.vertices, axis=0) / len(h.vertices)  # = mean, cheaper
             other_verts.append(h.vertices)
             hulls.append(h)
             n_faces[i] = len(h.normals)
