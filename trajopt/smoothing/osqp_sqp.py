@@ -40,7 +40,17 @@ exact quadratic forms by the Bernstein Gram matrices) subject to
   every piece in a polyhedral cone of half-angle ``max_turn / 2`` around
   ``u_i`` (a diamond inside the circular cone in 3D), so any two legs differ by
   at most ``max_turn``; across a joint the legs are parallel (C1);
-- trust region (rounds >= 1): ``|P - P_prev|_inf <= trust_region * chord_i``.
+- trust region (rounds >= 1, only around the iterate of a linearised round):
+  ``|P - P_prev|_inf <= trust_region * chord_i``;
+- elastic mode (``elastic > 0``): the pitch rows and the curvature-ball rows of piece ``i``
+  get slacks ``sigma_i >= 0`` with the cost ``elastic * sum sigma`` (:func:`_add_slacks`), so a
+  linearisation around a poor iterate still returns the least-violating curve; only an iterate
+  with zero slacks is covered by the inner-bound argument above (any other is returned only if
+  it certifies).
+
+Before every linearised round the piece widths ``h_i`` are set from the previous iterate's arc
+lengths (``reparametrise``: constant speed, no tangential acceleration forced by the joints);
+a round whose slacks stay positive halves those pieces (knot insertion, ``knot_splits``).
 
 Every constraint is an *inner* approximation: any QP solution keeps every
 limit for every s.  Round 0 has only the corridors; when its sampled
@@ -66,8 +76,9 @@ and another round.  A segment whose swept movers cut it is split (at most
 
 Statuses
 --------
-``ok`` when the curve certifies (:func:`trajopt.certify`); ``infeasible``
-when a QP is infeasible -- the message names the limit, found by dropping the
+``ok`` when the curve certifies (:func:`trajopt.certify`); ``infeasible`` when
+the elastic slacks of a family stay positive after every round and knot insertion (the
+message names the limit), or when a QP is infeasible -- the message names the limit, found by dropping the
 curvature, turn and pitch constraints in turn (or the corridors / clearance
 when even the bare corridor QP is infeasible); ``solver_error`` for a solver
 failure or a "solved" whose residuals break the constraints; ``timeout`` when
@@ -617,7 +628,11 @@ def _split_pieces(
             h.append(lay.h[i])
             continue
         for src, dst in ((ctrl[i], new_c), (lay.init[i], new_i)):
-            p01, p12, p23 = 0.5 * (src[0] + src[1]), 0.5 * (src[1] + src[2]), 0.5 * (src[2] + src[3])
+            p01, p12, p23 = (
+                0.5 * (src[0] + src[1]),
+                0.5 * (src[1] + src[2]),
+                0.5 * (src[2] + src[3]),
+            )
             p012, p123 = 0.5 * (p01 + p12), 0.5 * (p12 + p23)
             mid = 0.5 * (p012 + p123)
             dst.append(np.stack([src[0], p01, p012, mid]))
