@@ -788,6 +788,13 @@ def _solve(
     except Exception as exc:  # a solver crash is an outcome, not misuse
         return "solver_error", None, f"{type(exc).__name__}: {exc}"
     raw = _raw_status(sol)
+    low = raw.lower().replace(" ", "")
+    if not sol.found and sol.x is not None and low in ("almostsolved", "solvedinaccurate"):
+        # a near-solution: usable only if it meets the sound constraints, which
+        # _solve_verified checks exactly as for a "solved" one
+        x = np.asarray(sol.x, dtype=float)
+        if x.shape == qp.q.shape and np.all(np.isfinite(x)):
+            return "ok", x, raw
     if not sol.found or sol.x is None:
         low = raw.lower()
         if "inaccurate" not in low and ("infeas" in low or ("primal" in low and "inf" in low)):
