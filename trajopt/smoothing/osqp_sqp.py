@@ -40,7 +40,17 @@ exact quadratic forms by the Bernstein Gram matrices) subject to
   every piece in a polyhedral cone of half-angle ``max_turn / 2`` around
   ``u_i`` (a diamond inside the circular cone in 3D), so any two legs differ by
   at most ``max_turn``; across a joint the legs are parallel (C1);
-- trust region (rounds >= 1): ``|P - P_prev|_inf <= trust_region * chord_i``.
+- trust region (rounds >= 1, only around the iterate of a linearised round):
+  ``|P - P_prev|_inf <= trust_region * chord_i``;
+- elastic mode (``elastic > 0``): the pitch rows and the curvature-ball rows of piece ``i``
+  get slacks ``sigma_i >= 0`` with the cost ``elastic * sum sigma`` (:func:`_add_slacks`), so a
+  linearisation around a poor iterate still returns the least-violating curve; only an iterate
+  with zero slacks is covered by the inner-bound argument above (any other is returned only if
+  it certifies).
+
+Before every linearised round the piece widths ``h_i`` are set from the previous iterate's arc
+lengths (``reparametrise``: constant speed, no tangential acceleration forced by the joints);
+a round whose slacks stay positive halves those pieces (knot insertion, ``knot_splits``).
 
 Every constraint is an *inner* approximation: any QP solution keeps every
 limit for every s.  Round 0 has only the corridors; when its sampled
@@ -66,8 +76,9 @@ and another round.  A segment whose swept movers cut it is split (at most
 
 Statuses
 --------
-``ok`` when the curve certifies (:func:`trajopt.certify`); ``infeasible``
-when a QP is infeasible -- the message names the limit, found by dropping the
+``ok`` when the curve certifies (:func:`trajopt.certify`); ``infeasible`` when
+the elastic slacks of a family stay positive after every round and knot insertion (the
+message names the limit), or when a QP is infeasible -- the message names the limit, found by dropping the
 curvature, turn and pitch constraints in turn (or the corridors / clearance
 when even the bare corridor QP is infeasible); ``solver_error`` for a solver
 failure or a "solved" whose residuals break the constraints; ``timeout`` when
@@ -105,7 +116,10 @@ _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
         "eps_rel": 1e-4,
         "polish": True,
         "polish_refine_iter": 5,
-        "max_iter": 10000,
+        # ADMM either converges on these QPs in a few hundred iterations or stalls for
+        # thousands (measured: 24 of 48 SQP QPs solved, all within 4,000, most within 600):
+        # a stalled one goes to the fallback solver instead of costing 0.3-3 s
+        "max_iter": 1000,
         "verbose": False,
     },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
@@ -163,6 +177,18 @@ class OsqpOptions:
         ``max(kappa_max, homotopy * k)`` in the next round (0: the limit at once).
     speed_floor : float
         ``v_i = speed_floor * min_k u_i . q_k(previous)`` (0 < value <= 1).
+    knot_splits : int
+        Times a linearised QP found infeasible is retried after halving the pieces that turn
+        most (:func:`_split_pieces`: adaptive knot insertion where a piece cannot bend or climb
+        enough under its inner bounds); these rounds come on top of ``max_iterations`` (>= 0).
+    elastic : float
+        Weight of the elastic slacks of the linearised pitch and curvature bounds
+        (:func:`_add_slacks`; scaled units, >= 0; 0: hard bounds, a linearised QP may then be
+        infeasible around a poor iterate).
+    reparametrise : bool
+        Before every linearised round, set the piece widths in ``s`` proportional to the
+        previous iterate's piece lengths (nearly constant speed, so the joints ask for no
+        tangential acceleration and the curvature bound on ``|c''|`` is spent on turning).
     turn_cone : bool
         Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
     time_slack : float
@@ -192,6 +218,9 @@ class OsqpOptions:
     corner_corridors: bool = True
     corner_pieces: int = 1
     refine_layouts: int = 1
+    reparametrise: bool = True
+    knot_splits: int = 3
+    elastic: float = 100.0
     time_slack: float = 0.03
     max_split: int = 3
     tol: float = 1e-7
@@ -211,6 +240,7 @@ class OsqpOptions:
             ("max_split", 0),
             ("corner_pieces", 1),
             ("refine_layouts", 0),
+            ("knot_splits", 0),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -224,6 +254,7 @@ class OsqpOptions:
             "w_accel",
             "w_jerk",
             "time_slack",
+            "elastic",
         ):
             v = getattr(self, name)
             if (
@@ -252,6 +283,8 @@ class OsqpOptions:
             raise _bad("homotopy", "must be in [0, 1)", v)
         if not isinstance(self.corner_corridors, bool):
             raise _bad("corner_corridors", "must be a bool", self.corner_corridors)
+        if not isinstance(self.reparametrise, bool):
+            raise _bad("reparametrise", "must be a bool", self.reparametrise)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
 
@@ -301,6 +334,14 @@ class QPData:
     lb: np.ndarray | None
     ub: np.ndarray | None
     families: dict[str, slice]
+    #: elastic slacks appended after the control points: family name -> columns (one per piece)
+    slack_cols: dict[str, slice] = dataclasses.field(default_factory=dict)
+    #: the verified solution's slacks (set by :func:`_solve_verified`), by family
+    slack_value: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+    @property
+    def n_slack(self) -> int:
+        return sum(sl.stop - sl.start for sl in self.slack_cols.values())
 
 
 class _Rows:
@@ -545,6 +586,78 @@ def _inequalities(
     return G, h, h_true, fam
 
 
+def _piece_turns(ctrl: np.ndarray) -> np.ndarray:
+    """Angle (rad) between the end tangents of each piece, and in 3D the larger of it and the
+    horizontal one (a piece turning in plan loses pitch room under its one-direction cone)."""
+    q = hodograph(ctrl, 1)
+    a, b = q[:, 0], q[:, 2]
+
+    def ang(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        nx = np.linalg.norm(x, axis=1)
+        ny = np.linalg.norm(y, axis=1)
+        c = np.einsum("ij,ij->i", x, y) / np.maximum(nx * ny, 1e-300)
+        return np.asarray(np.arccos(np.clip(c, -1.0, 1.0)))
+
+    t = ang(a, b)
+    if ctrl.shape[2] == 3:
+        t = np.maximum(t, ang(a[:, :2], b[:, :2]))
+    return t
+
+
+def _split_pieces(
+    lay: _Layout, ctrl: np.ndarray, share: float = 0.3, mask: np.ndarray | None = None
+) -> np.ndarray:
+    """Halve (de Casteljau at u = 1/2) the pieces that turn most; update ``lay`` in place.
+
+    A piece is split when its turn (:func:`_piece_turns`) is at least ``share`` of the largest
+    and above 5 degrees (the largest is always split).  The halves are the same curve, in the
+    same corridor (their control points are convex combinations of the piece's), so the
+    iterate stays feasible for the corridors and its continuity.  ``mask`` (n,) bool, when
+    given, names the pieces to split instead.  Returns the new iterate.
+    """
+    if mask is None:
+        t = _piece_turns(ctrl)
+        mask = (t >= share * float(np.max(t))) & (t > math.radians(5.0))
+        mask[int(np.argmax(t))] = True
+    new_c, new_i, owner, h = [], [], [], []
+    for i in range(lay.n):
+        if not mask[i]:
+            new_c.append(ctrl[i])
+            new_i.append(lay.init[i])
+            owner.append(lay.owner[i])
+            h.append(lay.h[i])
+            continue
+        for src, dst in ((ctrl[i], new_c), (lay.init[i], new_i)):
+            p01, p12, p23 = (
+                0.5 * (src[0] + src[1]),
+                0.5 * (src[1] + src[2]),
+                0.5 * (src[2] + src[3]),
+            )
+            p012, p123 = 0.5 * (p01 + p12), 0.5 * (p12 + p23)
+            mid = 0.5 * (p012 + p123)
+            dst.append(np.stack([src[0], p01, p012, mid]))
+            dst.append(np.stack([mid, p123, p23, src[3]]))
+        owner += [lay.owner[i], lay.owner[i]]
+        h += [0.5 * lay.h[i], 0.5 * lay.h[i]]
+    lay.owner = np.array(owner)
+    lay.h = np.array(h)
+    lay.init = np.array(new_i)
+    return np.array(new_c)
+
+
+def _arc_widths(ctrl: np.ndarray, floor: float = 0.05) -> np.ndarray:
+    """Piece widths ``h_i`` in ``s`` proportional to the pieces' arc lengths (sum 1).
+
+    With these widths the curve of ``ctrl`` re-expressed in ``s`` has a nearly constant speed
+    ``|c'(s)|``: the C1/C2 joints then ask for no tangential acceleration, so the bound on
+    ``|c''|`` (curvature) is spent on turning only, and ``int |c'|^2 ds`` tracks the length
+    squared (equality at constant speed).  Each width is at least ``floor`` times the mean.
+    """
+    lens = _piece_lengths(ctrl)
+    lens = np.maximum(lens, floor * max(float(np.mean(lens)), 1e-300))
+    return np.asarray(lens / lens.sum())
+
+
 def _chord_dir(ctrl: np.ndarray) -> np.ndarray:
     ch = ctrl[3] - ctrl[0]
     nrm = np.linalg.norm(ch)
@@ -571,8 +684,9 @@ def build_qp(
     opts: OsqpOptions,
     use: dict[str, bool],
     trust: bool,
+    strict: bool = False,
 ) -> QPData:
-    """The QP of one SQP round (scaled coordinates)."""
+    """The QP of one SQP round (scaled coordinates); ``strict``: no elastic slacks."""
     P, q = _objective(lay, opts)
     start = (problem.waypoints[0] - lay.origin) / lay.scale
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
@@ -589,7 +703,73 @@ def build_qp(
         delta = np.repeat(opts.trust_region * per_pt, lay.dim)
         x0 = _shared(prev).ravel()
         lb, ub = x0 - delta, x0 + delta
-    return QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
+    qp = QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
+    if opts.elastic > 0.0 and not strict:
+        _add_slacks(qp, lay, opts, problem.dim)
+    return qp
+
+
+def _add_slacks(qp: QPData, lay: _Layout, opts: OsqpOptions, d: int) -> None:
+    """Elastic mode: one slack ``sigma_i >= 0`` per piece and family (pitch, curvature ball).
+
+    The pitch rows of piece ``i`` become ``+-q_z - tan(gamma) u . q_xy <= sigma_i`` and its
+    curvature-ball rows ``m_l . w_k <= beta rho_i + sigma_i``; the objective gains
+    ``elastic * sum sigma`` (an exact l1 penalty: for a large enough weight the slacks are 0
+    whenever the linearised QP is feasible).  A QP that would be infeasible around a poor
+    iterate (the bare corridor curve hugging the corners) thus still returns the least
+    violating curve, around which the next round linearises.  A curve whose slacks are not 0
+    keeps the limits only if the certificate says so.
+    """
+    from scipy.sparse import csc_matrix, hstack, vstack
+
+    nx = qp.P.shape[0]
+    n = lay.n
+    ndir = ball_directions(d)[0].shape[0]
+    cols: dict[str, slice] = {}
+    r_idx: list[np.ndarray] = []
+    c_idx: list[np.ndarray] = []
+    k = nx
+    for fam, per, skip in (("pitch", 6, 0), ("curvature", 3 + 2 * ndir, 3)):
+        sl = qp.families.get(fam)
+        if sl is None or sl.stop - sl.start != n * per:
+            continue
+        rows = sl.start + np.arange(n * per).reshape(n, per)[:, skip:]
+        r_idx.append(rows.ravel())
+        c_idx.append(np.repeat(k + np.arange(n), per - skip))
+        cols[fam] = slice(k, k + n)
+        k += n
+    ns = k - nx
+    if ns == 0:
+        return
+    m = qp.G.shape[0]
+    r = np.concatenate(r_idx)
+    c = np.concatenate(c_idx) - nx
+    S = csc_matrix((-np.ones(len(r)), (r, c)), shape=(m, ns))
+    G = hstack([qp.G, S], format="csc")
+    nonneg = hstack([csc_matrix((ns, nx)), -_speye(ns)], format="csc")
+    qp.G = vstack([G, nonneg], format="csc")
+    qp.h = np.concatenate([qp.h, np.zeros(ns)])
+    qp.h_true = np.concatenate([qp.h_true, np.zeros(ns)])
+    qp.families["slack"] = slice(m, m + ns)
+    qp.P = _block_diag_zero(qp.P, ns)
+    qp.q = np.concatenate([qp.q, np.full(ns, opts.elastic)])
+    qp.A = hstack([qp.A, csc_matrix((qp.A.shape[0], ns))], format="csc")
+    if qp.lb is not None and qp.ub is not None:
+        qp.lb = np.concatenate([qp.lb, np.zeros(ns)])
+        qp.ub = np.concatenate([qp.ub, np.full(ns, 1e6)])
+    qp.slack_cols = cols
+
+
+def _speye(n: int) -> Any:
+    from scipy.sparse import eye
+
+    return eye(n, format="csc")
+
+
+def _block_diag_zero(P: Any, ns: int) -> Any:
+    from scipy.sparse import block_diag, csc_matrix
+
+    return block_diag([P, csc_matrix((ns, ns))], format="csc")
 
 
 # --------------------------------------------------------------------------- solve
@@ -602,12 +782,19 @@ def _solve(
     prob = qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
     settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
     if precise and solver == "osqp":
-        settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000)
+        settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=2000)
     try:
         sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
     except Exception as exc:  # a solver crash is an outcome, not misuse
         return "solver_error", None, f"{type(exc).__name__}: {exc}"
     raw = _raw_status(sol)
+    low = raw.lower().replace(" ", "")
+    if not sol.found and sol.x is not None and low in ("almostsolved", "solvedinaccurate"):
+        # a near-solution: usable only if it meets the sound constraints, which
+        # _solve_verified checks exactly as for a "solved" one
+        x = np.asarray(sol.x, dtype=float)
+        if x.shape == qp.q.shape and np.all(np.isfinite(x)):
+            return "ok", x, raw
     if not sol.found or sol.x is None:
         low = raw.lower()
         if "inaccurate" not in low and ("infeas" in low or ("primal" in low and "inf" in low)):
@@ -641,7 +828,7 @@ def _snap(
     is harmless, whereas a tangent kink of 1e-9 rad is a corner to the certificate).
     """
     del continuity
-    g = x.reshape(3 * lay.n + 1, lay.dim)
+    g = x[: (3 * lay.n + 1) * lay.dim].reshape(3 * lay.n + 1, lay.dim)  # slacks (if any) after
     p = np.stack([g[3 * i : 3 * i + 4] for i in range(lay.n)]).copy()
     p[0, 0] = start
     p[-1, 3] = goal
@@ -880,6 +1067,8 @@ def _check_residuals(
     if eq.size and float(np.max(np.abs(eq))) > tol:
         return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
     x = _shared(ctrl).ravel()
+    if qp.n_slack:
+        x = np.concatenate([x, np.maximum(x_raw[len(x) :], 0.0)])  # more slack only loosens
     viol = qp.G @ x - qp.h_true
     if viol.size and float(np.max(viol)) > 1e-12:
         k = int(np.argmax(viol))
@@ -1018,6 +1207,7 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
     speed = problem.scene.vehicle.cruise_speed
     lin_ref: np.ndarray | None = None
+    ref_feasible = False  # lin_ref is the iterate of a linearised round (keeps the limits)
     rounds: list[str] = []
     info["rounds"] = rounds
     x_prev: np.ndarray | None = None
@@ -1025,13 +1215,20 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     last_cert = None
     last_curve = None
     it = 0
-    for it in range(opts.max_iterations):
+    splits = 0
+    last_slack_family: str | None = None
+    for it in range(opts.max_iterations + opts.knot_splits):
         # the limits are linearised once an iterate broke them (a rebuild of the mover
         # corridors alone does not call for it)
         linearise = lin_ref is not None
         use = {"pitch": linearise, "curvature": linearise, "turn": linearise}
+        if linearise and opts.reparametrise:
+            assert lin_ref is not None
+            lay.h = _arc_widths(lin_ref)
         t, tc = time.perf_counter(), time.process_time()
-        qp = build_qp(lay, lin_ref, problem, opts, use, trust=linearise)
+        # no trust region around an iterate of the bare corridor QP: it breaks the limits, and a
+        # box around it mostly makes the first linearised QP infeasible (a wasted solve)
+        qp = build_qp(lay, lin_ref, problem, opts, use, trust=linearise and ref_feasible)
         _acc(timings, cpu, "qp_build", t, tc)
         t, tc = time.perf_counter(), time.process_time()
         status, ctrl, raw, msg = _solve_verified(qp, lay, start, goal, opts, x_prev, info)
@@ -1050,12 +1247,30 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             _acc(timings, cpu, "solve", t, tc)
         if status == "solver_error":
             return BackendOutput(None, Status.SOLVER_ERROR, raw, it + 1, timings, msg, info)
+        if status == "infeasible" and lin_ref is not None and splits < opts.knot_splits:
+            # a linearised round is infeasible: the pieces that turn most cannot bend (or climb
+            # while turning) enough under their inner bounds; halve them and try again
+            lin_ref = _split_pieces(lay, lin_ref)
+            x_prev = _shared(lin_ref).ravel()
+            splits += 1
+            info["knot_splits"] = splits
+            info["control_points"] = 3 * lay.n + 1
+            info["pieces"] = lay.n
+            continue
         if status != "ok":
             return _failure(problem, opts, lay, lin_ref, status, raw, it, timings, info)
         assert ctrl is not None
         x_prev = _shared(ctrl).ravel()
+        slack = _slack_by_piece(qp, lay.n)
         if lin_ref is not None:
-            lin_ref = ctrl  # a linearised round's iterate keeps the limits: the next centre
+            # a linearised round's iterate keeps the limits (when its elastic slacks are 0):
+            # the next centre
+            lin_ref = ctrl
+            ref_feasible = not np.any(slack > 0.0)
+            if not ref_feasible:
+                info["elastic_rounds"] = info.get("elastic_rounds", 0) + 1
+                worst = max(qp.slack_value, key=lambda f: float(np.sum(qp.slack_value[f])))
+                last_slack_family = worst
         if speed is not None and speed > 0 and any(c.window is not None for c in lay.corridors):
             bad = _times_ok(lay, ctrl, float(speed))
             if bad:
@@ -1068,6 +1283,15 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
         turn = problem.max_turn_rad if opts.turn_cone else None
         if not _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn):
             lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
+            if np.any(slack > 0.0) and splits < opts.knot_splits:
+                # knot insertion at the violation: the pieces whose slack is not 0 cannot bend
+                # (or climb while turning) enough under their inner bounds
+                lin_ref = _split_pieces(lay, ctrl, mask=slack > 0.0)
+                x_prev = _shared(lin_ref).ravel()
+                splits += 1
+                info["knot_splits"] = splits
+                info["control_points"] = 3 * lay.n + 1
+                info["pieces"] = lay.n
             continue
         t, tc = time.perf_counter(), time.process_time()
         curve = _curve(lay, ctrl)
@@ -1076,11 +1300,26 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
         last_cert, last_curve = cert, curve
         if cert.ok:
             xs = _shared(ctrl).ravel()
-            info["objective"] = float(0.5 * xs @ (qp.P @ xs))
+            nx = len(xs)
+            info["objective"] = float(0.5 * xs @ (qp.P[:nx, :nx] @ xs))
             return BackendOutput(curve, Status.OK, raw, it + 1, timings, "", info, cert)
         # The sampled gate passed but the certificate did not (a pitch or curvature spike between
         # samples): linearise around this iterate, or the next round would repeat the same QP.
         lin_ref = ctrl
+    if last_slack_family is not None and not ref_feasible:
+        limit = {"pitch": "max_pitch_deg", "curvature": "max_curvature"}[last_slack_family]
+        name = {
+            "pitch": f"max_pitch_deg {problem.scene.vehicle.max_pitch_deg}",
+            "curvature": f"min_turn_radius {problem.scene.vehicle.min_turn_radius} m",
+        }[last_slack_family]
+        info["infeasible_limit"] = limit
+        return BackendOutput(
+            None, Status.INFEASIBLE, raw, it + 1, timings,
+            f"{name} cannot be met in the safe corridors: after {it + 1} SQP rounds and "
+            f"{splits} knot insertions the elastic slack of the {last_slack_family} bounds "
+            "is still > 0",
+            info,
+        )  # fmt: skip
     if last_curve is not None:
         return BackendOutput(
             last_curve, Status.TIMEOUT, raw, it + 1, timings,
@@ -1115,29 +1354,61 @@ def _solve_verified(
     fb = opts.fallback_solver
     if fb and fb != opts.solver and fb in qpsolvers.available_solvers:
         solvers.append(fb)
+        if info.get("sticky_fallback"):
+            # ``solver`` already gave up on a linearised QP of this smoothing: its successors
+            # are as hard, so the fallback goes first
+            solvers.reverse()
     status, raw, msg = "unsolved", "", ""
-    for k, name in enumerate(solvers):
-        status, x, raw = _solve(qp, name, x0)
+    for name in solvers:
+        status, x, raw = _solve(qp, name, _fit_len(x0, qp.P.shape[0]))
         if status == "ok" and x is not None:
             ctrl = _snap(lay, x, start, goal, opts.continuity)
             msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
             if msg_r is not None and name == "osqp":  # unpolished: once more, precisely
                 st2, x2, raw2 = _solve(qp, name, x, precise=True)
                 if st2 == "ok" and x2 is not None:
+                    x = x2
                     ctrl = _snap(lay, x2, start, goal, opts.continuity)
                     msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol)
                     raw = raw2
             if msg_r is None:
-                if k:
+                qp.slack_value = {f: np.maximum(x[sl], 0.0) for f, sl in qp.slack_cols.items()}
+            if msg_r is None:
+                if name != opts.solver:
                     info["fallback_rounds"] = info.get("fallback_rounds", 0) + 1
                 return "ok", ctrl, raw, ""
             status = "solver_error"
             msg = f"QP solver {name!r} reported {raw!r} but the solution breaks the QP: {msg_r}"
         elif status == "infeasible":
             return status, None, raw, f"QP solver {name!r}: {raw}"
+        if name == opts.solver and len(solvers) > 1 and _linearised(qp):
+            info["sticky_fallback"] = True
         elif status == "solver_error":
             msg = f"QP solver {name!r} failed: {raw}"
     return status, None, raw, msg
+
+
+def _slack_by_piece(qp: QPData, n: int) -> np.ndarray:
+    """Largest elastic slack of each piece over the families (n,); zeros without slacks."""
+    out = np.zeros(n)
+    for v in qp.slack_value.values():
+        if len(v) == n:
+            out = np.maximum(out, np.where(v > 1e-9, v, 0.0))
+    return out
+
+
+def _fit_len(x0: np.ndarray | None, n: int) -> np.ndarray | None:
+    """A warm start of length ``n``: cut, or padded with zeros (slacks)."""
+    if x0 is None or len(x0) == n:
+        return x0
+    return np.concatenate([x0, np.zeros(n - len(x0))]) if len(x0) < n else x0[:n]
+
+
+def _linearised(qp: QPData) -> bool:
+    """True when the QP holds linearised limit rows (pitch, curvature or turn)."""
+    return any(
+        sl.stop > sl.start for f, sl in qp.families.items() if f in ("pitch", "curvature", "turn")
+    )
 
 
 def _failure(
@@ -1179,7 +1450,9 @@ def _failure(
         qp = build_qp(lay, prev, problem, opts, use, trust=False)
         start = (problem.waypoints[0] - lay.origin) / lay.scale
         goal = (problem.waypoints[-1] - lay.origin) / lay.scale
-        st, _, _, _ = _solve_verified(qp, lay, start, goal, opts, None, {})
+        st, _, _, _ = _solve_verified(
+            qp, lay, start, goal, opts, None, {"sticky_fallback": info.get("sticky_fallback")}
+        )
         if st == "ok":
             culprit = fam
             break
