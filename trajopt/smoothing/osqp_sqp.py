@@ -91,6 +91,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -784,7 +785,11 @@ def _solve(
     if precise and solver == "osqp":
         settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=2000)
     try:
-        sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
+        # qpsolvers warns on stderr when a backend stops early ("maximum iterations
+        # reached"); the status is read and reported below, so the warning is noise
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
     except Exception as exc:  # a solver crash is an outcome, not misuse
         return "solver_error", None, f"{type(exc).__name__}: {exc}"
     raw = _raw_status(sol)
