@@ -90,7 +90,7 @@ def blocking_obstacle_nb(data: tuple, a: np.ndarray, b: np.ndarray, t0: float, t
     exactly, but refines the entry point of every hit obstacle by bisection:
     ~10 us per blocked edge in ``paper001-3d-simple``, 13 times this test.
     """
-    d = a.shape[0]
+    d = min(a.shape[0], 3)
     _s, idx = _kernel_segment_core(
         data, a, b, t0, t1, None, None, stack_vec(d), stack_vec(d), stack_vec(d), stack_vec(d)
     )
@@ -181,7 +181,7 @@ def apf_direction_nb(
     int
         The local density ``rho`` (number of obstacles within ``d0``).
     """
-    dim = p.shape[0]
+    dim = min(p.shape[0], 3)
     r2 = 0.0
     for k in range(dim):
         out[k] = target[k] - p[k]

@@ -336,7 +336,7 @@ def apf_extend(
     with ``fallback``, answers :data:`RANDOM_STEP` (take the random step
     instead); so does a point without a force (e.g. at the attractor).
     """
-    d = q.shape[0]
+    d = min(q.shape[0], 3)
     step = prm[P_STEP]
     speed = prm[P_SPEED]
     t_hat = prm[P_THAT]
@@ -410,7 +410,7 @@ def write_joined(
     """
     n1 = write_path(ts, s, out, False)
     same = True
-    for c in range(ts.pos.shape[1]):
+    for c in range(min(ts.pos.shape[1], 3)):
         if ts.pos[s, c] != tg.pos[g, c]:
             same = False
     k = n1
@@ -470,7 +470,7 @@ def bidir_chunk(
     compose.  Preconditions: both trees have a root; ``cnt[C_NEW_S]``,
     ``cnt[C_NEW_G]`` index nodes of them.
     """
-    d = lo.shape[0]
+    d = min(lo.shape[0], 3)
     step = prm[P_STEP]
     speed = prm[P_SPEED]
     t_hat = prm[P_THAT]

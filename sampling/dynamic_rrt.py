@@ -155,11 +155,11 @@ def _write_found(
     """Write ``start, pos[i], parent(i), ..., goal`` to ``out`` (``start`` once if it is ``pos[i]``)."""
     k = 0
     same = True
-    for c in range(start.shape[0]):
+    for c in range(min(start.shape[0], 3)):
         if start[c] != tr.pos[i, c]:
             same = False
     if not same:
-        for c in range(start.shape[0]):
+        for c in range(min(start.shape[0], 3)):
             out[0, c] = start[c]
         k = 1
     k += write_path(tr, i, out[k:], True)
@@ -196,7 +196,7 @@ def drrt_chunk(
     by repairs.  ``status``: ``FOUND`` (the node joined to the start in
     ``cnt[D_FOUND]``), ``NEED_ROOM`` (fewer than 2 free slots) or ``RUNNING``.
     """
-    d = lo.shape[0]
+    d = min(lo.shape[0], 3)
     q = stack_vec(d)
     x = stack_vec(d)
     finite = math.isfinite(speed)

@@ -76,7 +76,7 @@ def _t(t0: float, length: float, speed: float) -> float:
 def _seg(w: np.ndarray, i: int, j: int) -> float:
     """``|w_j - w_i|`` (m)."""
     s = 0.0
-    for k in range(w.shape[1]):
+    for k in range(min(w.shape[1], 3)):
         e = w[j, k] - w[i, k]
         s += e * e
     return math.sqrt(s)
@@ -206,17 +206,18 @@ def _prune_into(
     li = 0.0  # length flown up to w_i along the pruned path
     while i < n - 1:
         nxt = i + 1  # always feasible (invariant: the suffix from i is free at li)
-        if furthest:
-            for j in range(n - 1, i + 1, -1):
-                if _ok(data, w, i, j, li, t0, speed, moving, tan_max, counter):
-                    nxt = j
+        # furthest: j = n-1 down to i+2, the first feasible one; paper: j = i+2 up,
+        # the last feasible one before the first infeasible.  One loop, so the
+        # shortcut test is inlined (and compiled) once.
+        j = n - 1 if furthest else i + 2
+        while i + 1 < j < n:
+            if _ok(data, w, i, j, li, t0, speed, moving, tan_max, counter):
+                nxt = j
+                if furthest:
                     break
-        else:
-            for j in range(i + 2, n):
-                if _ok(data, w, i, j, li, t0, speed, moving, tan_max, counter):
-                    nxt = j
-                else:
-                    break
+            elif not furthest:
+                break
+            j += -1 if furthest else 1
         li += _seg(w, i, nxt)
         keep[m] = nxt
         m += 1

@@ -188,7 +188,7 @@ def gamma_rrt_star(lo: np.ndarray, hi: np.ndarray, factor: float = 1.1) -> float
 @_inline
 def _dist2(a: np.ndarray, b: np.ndarray) -> float:
     s = 0.0
-    for i in range(a.shape[0]):
+    for i in range(min(a.shape[0], 3)):
         e = a[i] - b[i]
         s += e * e
     return s
@@ -291,7 +291,7 @@ def _grow_chunk(
     only), the goal test, then the ``d`` coordinates unless the sample is the
     goal.
     """
-    d = goal.shape[0]
+    d = min(goal.shape[0], 3)
     q = stack_vec(d)
     xnew = stack_vec(d)
     n_hist = 0

@@ -258,7 +258,7 @@ def rng_state(rng: np.random.Generator | SeededStream) -> np.ndarray:
 def dist(a: np.ndarray, b: np.ndarray) -> float:
     """Euclidean distance ``|a - b|`` (m) of two (d,) vectors."""
     s = 0.0
-    for i in range(a.shape[0]):
+    for i in range(min(a.shape[0], 3)):
         e = a[i] - b[i]
         s += e * e
     return math.sqrt(s)
@@ -285,11 +285,11 @@ def steer(a: np.ndarray, b: np.ndarray, step: float, out: np.ndarray) -> float:
     """
     d = dist(a, b)
     if d <= step:
-        for i in range(a.shape[0]):
+        for i in range(min(a.shape[0], 3)):
             out[i] = b[i]
         return d
     s = step / d
-    for i in range(a.shape[0]):
+    for i in range(min(a.shape[0], 3)):
         out[i] = a[i] + s * (b[i] - a[i])
     return step
 
@@ -297,7 +297,7 @@ def steer(a: np.ndarray, b: np.ndarray, step: float, out: np.ndarray) -> float:
 @_inline
 def _cell_of(tr: TreeArrays, p: np.ndarray) -> int:
     c = 0
-    for i in range(p.shape[0]):
+    for i in range(min(p.shape[0], 3)):
         k = math.floor((p[i] - tr.glo[i]) * tr.ginv[i])
         if k < 0:
             k = 0
@@ -337,7 +337,7 @@ def append_node(tr: TreeArrays, p: np.ndarray, parent: int, cost: float, t: floa
     specialisation: pass ``np.int64(-1)``, not ``-1``).
     """
     i = tr.meta[META_N]
-    for k in range(p.shape[0]):
+    for k in range(min(p.shape[0], 3)):
         tr.pos[i, k] = p[k]
     tr.parent[i] = parent
     tr.cost[i] = cost
@@ -481,7 +481,7 @@ def _linear_nearest(tr: TreeArrays, q: np.ndarray) -> int:
     best = -1
     bd = np.inf
     n = tr.meta[META_N]
-    d = q.shape[0]
+    d = min(q.shape[0], 3)
     pos = tr.pos
     in_grid = tr.in_grid
     for i in range(n):
@@ -500,7 +500,7 @@ def _linear_nearest(tr: TreeArrays, q: np.ndarray) -> int:
 
 @_inline
 def _scan_cell(tr: TreeArrays, c: int, q: np.ndarray, best: int, bd: float) -> tuple[int, float]:
-    d = q.shape[0]
+    d = min(q.shape[0], 3)
     i = tr.grid_head[c]
     while i >= 0:
         s = 0.0
@@ -526,7 +526,7 @@ def nearest(tr: TreeArrays, q: np.ndarray) -> int:
     ng = tr.meta[META_NGRID]
     if ng == 0:
         return -1
-    d = q.shape[0]
+    d = min(q.shape[0], 3)
     best = -1
     bd = np.inf
     visited = 0
@@ -611,7 +611,7 @@ def near(tr: TreeArrays, q: np.ndarray, r: float, out: np.ndarray) -> int:
     int
         How many were written to ``out``.
     """
-    d = q.shape[0]
+    d = min(q.shape[0], 3)
     ng = tr.meta[META_NGRID]
     r2 = r * r
     m = 0

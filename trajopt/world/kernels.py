@@ -189,6 +189,11 @@ _FILL_BLOCK = 1 << 15
 
 #: A compiled kernel: its own machine code (cached), linked into its callers.
 _kernel = njit(cache=True, _nrt=False)
+#: A kernel only compiled code calls: no CPython or C wrapper.  Unboxing the
+#: 29 arrays of ``data`` from Python objects is about a thousand lines of LLVM
+#: IR per function (and numba's Python-side lowering of it); the internal
+#: kernels never need it.
+_internal = njit(cache=True, _nrt=False, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 #: A helper inlined into its callers at numba IR level: no compilation of its
 #: own (compiling a kernel re-optimises and re-emits the code of every kernel it
 #: calls, so each dispatcher boundary costs compile time).  Not cached: only a
@@ -230,7 +235,7 @@ def _scratch(typingctx, n):
 @_inline
 def _seg_dist2(q, ea, eb, e):
     """Squared distance from ``q`` to segment ``e`` and its parameter."""
-    d = q.shape[0]
+    d = min(q.shape[0], 3)
     num = 0.0
     den = 0.0
     for k in range(d):
@@ -274,7 +279,7 @@ def _geom(data):
     )
 
 
-@_kernel
+@_internal
 def _sdf(geom, i, q, g):
     """Signed distance from ``q`` (obstacle frame at t = 0) to obstacle ``i``.
 
@@ -286,7 +291,7 @@ def _sdf(geom, i, q, g):
     Writes a unit subgradient into ``g`` (shape (d,)).
     """
     kind = geom[G_KIND][i]
-    d = q.shape[0]
+    d = min(q.shape[0], 3)
     c = geom[G_CENTER]
     if kind == BALL:
         ss = 0.0
@@ -533,9 +538,12 @@ def _poly_val(data, i, x0, x1, x2, d):
 
 @_inline
 def _sdf_val(data, i, p, t):
-    """Signed distance (no gradient) from ``p`` at time ``t`` to obstacle ``i``."""
+    """Signed distance (no gradient) from ``p`` at time ``t`` to obstacle ``i``.
+
+    Used by :mod:`trajopt.world.sat` only (the kernels here call :func:`_sdf`).
+    """
     kind = data[D_KIND][i]
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     c = data[D_CENTER]
     v = data[D_VEL]
     if kind == BALL:
@@ -588,7 +596,7 @@ def _box_lb(data, i, q):
     lo = data[D_ILO]
     hi = data[D_IHI]
     ss = 0.0
-    for k in range(q.shape[0]):
+    for k in range(min(q.shape[0], 3)):
         if q[k] < lo[i, k]:
             w = lo[i, k] - q[k]
             ss += w * w
@@ -606,7 +614,7 @@ def _in_ibox(data, i, p, t):
     lo = data[D_ILO]
     hi = data[D_IHI]
     v = data[D_VEL]
-    for k in range(p.shape[0]):
+    for k in range(min(p.shape[0], 3)):
         x = p[k] - v[i, k] * t
         if x < lo[i, k] or x > hi[i, k]:
             return False
@@ -638,7 +646,7 @@ def _cidx(x, lo, inv, n):
 def _inside_bounds(data, p):
     bmin = data[D_BMIN]
     bmax = data[D_BMAX]
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     for k in range(d):
         if not (p[k] >= bmin[k] and p[k] <= bmax[k]):
             return False
@@ -657,7 +665,7 @@ def _box_cells(data, p, r):
     False when the box misses the grid box; ``covers`` is True when it
     contains the whole grid box (then every static obstacle is listed).
     """
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     glo = data[D_GLO]
     ghi = data[D_GHI]
     gs = data[D_GSHAPE]
@@ -686,17 +694,24 @@ def _box_cells(data, p, r):
 # ---------------------------------------------------------------------------
 # Point queries.
 # ---------------------------------------------------------------------------
-@_kernel
+@_internal
 def _point_free(data, p, t, brute):
     """Point query; ``brute`` ``None`` (the grid) or ``True`` (every obstacle, tests).
 
     The candidates -- the moving obstacles (at time ``t``), then the static
     ones (at 0): all of them, or the list of the grid cell containing ``p``
     (none when ``p`` is outside the grid box) -- are tested in one loop, so the
-    obstacle test is compiled once.
+    obstacle test is compiled once.  The test is a call of :func:`_sdf` (the
+    gradient it also writes is not used): the point kernel has no narrow
+    phase of its own, which halved its compile time (the value is the same
+    floating-point expression, bit for bit, as the former value-only copy).
     """
     if not _inside_bounds(data, p):
         return False
+    d = min(p.shape[0], 3)
+    q = _scratch(d)
+    g = _scratch(d)
+    vel = data[D_VEL]
     R = data[D_SCAL][0]
     mov = data[D_MOVING]
     nm = mov.shape[0]
@@ -704,7 +719,6 @@ def _point_free(data, p, t, brute):
     s0 = 0
     s1 = src.shape[0]
     if brute is None and s1 > 0:
-        d = p.shape[0]
         glo = data[D_GLO]
         ghi = data[D_GHI]
         gs = data[D_GSHAPE]
@@ -731,8 +745,11 @@ def _point_free(data, p, t, brute):
         else:
             j = src[s0 + c - nm]
             tj = 0.0
-        if _in_ibox(data, j, p, tj) and _sdf_val(data, j, p, tj) < R:
-            return False
+        if _in_ibox(data, j, p, tj):
+            for k in range(d):
+                q[k] = p[k] - vel[j, k] * tj
+            if _sdf(_geom(data), j, q, g) < R:
+                return False
     return True
 
 
@@ -755,10 +772,10 @@ def point_free_nb(data, p, t):
     return _point_free(data, p, t, None)
 
 
-@_kernel
+@_internal
 def _nearest(data, p, t, gout, q, g, brute):
     """Nearest signed distance; its gradient into ``gout``; ``q``, ``g`` scratch (d,)."""
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     best = np.inf
     for k in range(d):
         gout[k] = 0.0
@@ -873,7 +890,7 @@ def distance_nb(data, p, t, grad_out):
         Receives the unit (sub)gradient of the nearest obstacle's signed
         distance.
     """
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     return _nearest(data, p, t, grad_out, _scratch(d), _scratch(d), None)
 
 
@@ -886,15 +903,15 @@ def _near_add(data, j, q, r, g, n, idx_out, dist_out, grad_out):
     if f < r:
         idx_out[n] = j
         dist_out[n] = f
-        for k in range(q.shape[0]):
+        for k in range(min(q.shape[0], 3)):
             grad_out[n, k] = g[k]
         n += 1
     return n
 
 
-@_kernel
+@_internal
 def _near(data, p, t, r, idx_out, dist_out, grad_out, q, g, brute):
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     cap = idx_out.shape[0]
     n = 0
     mov = data[D_MOVING]
@@ -964,7 +981,7 @@ def obstacles_near_nb(data, p, t, r, idx_out, dist_out, grad_out):
     int
         Number of entries written (``<= k``).
     """
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     return _near(data, p, t, r, idx_out, dist_out, grad_out, _scratch(d), _scratch(d), None)
 
 
@@ -974,7 +991,7 @@ def obstacles_near_nb(data, p, t, r, idx_out, dist_out, grad_out):
 @_inline
 def _phi(data, i, a0, dv, s, q, g):
     """Signed distance and directional slope at ``x(s) = a0 + s dv``."""
-    d = a0.shape[0]
+    d = min(a0.shape[0], 3)
     for k in range(d):
         q[k] = a0[k] + s * dv[k]
     f = _sdf(_geom(data), i, q, g)
@@ -992,7 +1009,7 @@ def _seg_test(data, i, a0, dv, smax, R, q, g):
     ``(UNSURE, s)`` when the minimum is within rounding of ``R`` (treated as a
     hit: conservative).
     """
-    d = a0.shape[0]
+    d = min(a0.shape[0], 3)
     if data[D_KIND][i] == BALL:
         c = data[D_CENTER]
         num = 0.0
@@ -1084,7 +1101,7 @@ def _seg_bbox_meets(data, i, a0, dv, smax):
     """Does the bounding box of ``a0 + [0, smax] dv`` meet ``i``'s inflated box?"""
     lo = data[D_ILO]
     hi = data[D_IHI]
-    for k in range(a0.shape[0]):
+    for k in range(min(a0.shape[0], 3)):
         x0 = a0[k]
         x1 = a0[k] + smax * dv[k]
         if x1 < x0:
@@ -1102,7 +1119,7 @@ def _candidate_if_near(data, j, a0, dv, smax, R, q, g, first):
     return _candidate(data, j, a0, dv, smax, R, q, g, first)
 
 
-@_kernel
+@_internal
 def _candidate(data, j, a0, dv, smax, R, q, g, first):
     """Segment test of one obstacle whose inflated box the segment's box meets.
 
@@ -1126,7 +1143,7 @@ def _bounds_exit(data, a, b):
         return 0.0
     bmin = data[D_BMIN]
     bmax = data[D_BMAX]
-    d = a.shape[0]
+    d = min(a.shape[0], 3)
     s_out = np.inf
     for k in range(d):
         w = b[k] - a[k]
@@ -1149,7 +1166,7 @@ def _bounds_exit(data, a, b):
 @_inline
 def _piece_cells(data, a, dv, s1, s2):
     """Cell ranges of the bounding box of the piece ``a + [s1, s2] dv``."""
-    d = a.shape[0]
+    d = min(a.shape[0], 3)
     glo = data[D_GLO]
     gs = data[D_GSHAPE]
     inv = data[D_SCAL][2]
@@ -1170,7 +1187,7 @@ def _piece_cells(data, a, dv, s1, s2):
     return lo0, hi0, lo1, hi1, lo2, hi2
 
 
-@_kernel
+@_internal
 def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
     """Swept-sphere test of ``a -> b`` with times ``t0 -> t1``.
 
@@ -1179,7 +1196,7 @@ def _segment_core(data, a, b, t0, t1, first, brute, q, g, a0, dv):
     (``BOUNDS_HIT`` for the bounds / altitude band) and, with ``first``, the
     smallest such ``s``.
     """
-    d = a.shape[0]
+    d = min(a.shape[0], 3)
     R = data[D_SCAL][0]
     best_s = np.inf
     best_i = NO_HIT
@@ -1349,7 +1366,7 @@ def segment_free_nb(data, a, b, t0, t1):
     t0, t1 : float
         Times at ``a`` and ``b``, s.
     """
-    d = a.shape[0]
+    d = min(a.shape[0], 3)
     _s, idx = _segment_core(
         data, a, b, t0, t1, None, None, _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     )
@@ -1370,7 +1387,7 @@ def first_hit_nb(data, a, b, t0, t1):
         Obstacle index, ``BOUNDS_HIT`` (-1) when the first violation is
         leaving the bounds or the altitude band, ``NO_HIT`` (-2) when free.
     """
-    d = a.shape[0]
+    d = min(a.shape[0], 3)
     return _segment_core(
         data, a, b, t0, t1, True, None, _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     )
@@ -1397,7 +1414,7 @@ def _is_free_brute(data, P, T, out):
 
 @_kernel
 def _distance_grid(data, P, T, G, out):
-    d = P.shape[1]
+    d = min(P.shape[1], 3)
     q = _scratch(d)
     g = _scratch(d)
     for i in range(P.shape[0]):
@@ -1406,7 +1423,7 @@ def _distance_grid(data, P, T, G, out):
 
 @_kernel
 def _distance_brute(data, P, T, G, out):
-    d = P.shape[1]
+    d = min(P.shape[1], 3)
     q = _scratch(d)
     g = _scratch(d)
     for i in range(P.shape[0]):
@@ -1415,7 +1432,7 @@ def _distance_brute(data, P, T, G, out):
 
 @_kernel
 def _segment_free_grid(data, A, B, T0, T1, out):
-    d = A.shape[1]
+    d = min(A.shape[1], 3)
     q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     for i in range(A.shape[0]):
         _s, idx = _segment_core(data, A[i], B[i], T0[i], T1[i], None, None, q, g, a0, dv)
@@ -1424,7 +1441,7 @@ def _segment_free_grid(data, A, B, T0, T1, out):
 
 @_kernel
 def _segment_free_brute(data, A, B, T0, T1, out):
-    d = A.shape[1]
+    d = min(A.shape[1], 3)
     q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     for i in range(A.shape[0]):
         _s, idx = _segment_core(data, A[i], B[i], T0[i], T1[i], None, True, q, g, a0, dv)
@@ -1433,7 +1450,7 @@ def _segment_free_brute(data, A, B, T0, T1, out):
 
 @_kernel
 def _first_hit_grid(data, A, B, T0, T1, S, I):
-    d = A.shape[1]
+    d = min(A.shape[1], 3)
     q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     for i in range(A.shape[0]):
         S[i], I[i] = _segment_core(data, A[i], B[i], T0[i], T1[i], True, None, q, g, a0, dv)
@@ -1441,7 +1458,7 @@ def _first_hit_grid(data, A, B, T0, T1, S, I):
 
 @_kernel
 def _first_hit_brute(data, A, B, T0, T1, S, I):
-    d = A.shape[1]
+    d = min(A.shape[1], 3)
     q, g, a0, dv = _scratch(d), _scratch(d), _scratch(d), _scratch(d)
     for i in range(A.shape[0]):
         S[i], I[i] = _segment_core(data, A[i], B[i], T0[i], T1[i], True, True, q, g, a0, dv)
@@ -1449,19 +1466,19 @@ def _first_hit_brute(data, A, B, T0, T1, S, I):
 
 @_kernel
 def _near_grid(data, p, t, r, idx, dist, grad):
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     return _near(data, p, t, r, idx, dist, grad, _scratch(d), _scratch(d), None)
 
 
 @_kernel
 def _near_brute(data, p, t, r, idx, dist, grad):
-    d = p.shape[0]
+    d = min(p.shape[0], 3)
     return _near(data, p, t, r, idx, dist, grad, _scratch(d), _scratch(d), True)
 
 
 @_kernel
 def _obstacle_sdf(data, i, P, T, G, out):
-    d = P.shape[1]
+    d = min(P.shape[1], 3)
     q = _scratch(d)
     vel = data[D_VEL]
     for r in range(P.shape[0]):
