@@ -186,6 +186,10 @@ _kernel = njit(cache=True, _nrt=False)
 #: like any ``njit`` function, without numba's on-disk cache (only tests do
 #: that; a cached dispatcher costs about twice as much to create at import).
 _inline = njit(_nrt=False, inline="always")
+# Loops over coordinates in the compiled code of ``sampling`` run to
+# ``min(x.shape[0], 3)``, as in :mod:`trajopt.world.kernels`: a trip count LLVM can
+# bound (the dimension is 2 or 3) is unrolled fully, not into an 8-way body plus
+# remainder, which keeps the machine code (and its compile time) small.
 
 _U7, _U9, _U5 = np.uint64(7), np.uint64(9), np.uint64(5)
 _U11, _U17, _U45, _U64 = np.uint64(11), np.uint64(17), np.uint64(45), np.uint64(64)

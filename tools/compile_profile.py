@@ -51,10 +51,10 @@ def main(argv: list[str]) -> int:
     totals = {"compile": 0.0, "n": 0}
 
     class _Compile(event.Listener):  # type: ignore[misc]
-        def on_start(self, ev):  # noqa: ANN001
+        def on_start(self, ev):
             stack.append([time.thread_time(), 0.0, time.perf_counter(), 0.0, 0.0])
 
-        def on_end(self, ev):  # noqa: ANN001
+        def on_end(self, ev):
             t0, child, w0, child_wall, own_llvm = stack.pop()
             dt = time.thread_time() - t0
             dw = time.perf_counter() - w0
@@ -77,20 +77,26 @@ def main(argv: list[str]) -> int:
                     elif "native_lowering" in key:
                         lower += times.run
                 typing = max(0.0, typing - child_wall)  # nested compiles run inside typing
-            except Exception:  # noqa: BLE001 - a profile, not a contract
+            except Exception:
                 pass
             rows.append(
-                {"name": name, "incl": dt, "excl": dt - child, "typing": typing, "lower": lower,
-                 "llvm": llvm}
+                {
+                    "name": name,
+                    "incl": dt,
+                    "excl": dt - child,
+                    "typing": typing,
+                    "lower": lower,
+                    "llvm": llvm,
+                }
             )
 
     llvm_t = [0.0]
 
     class _Llvm(event.Listener):  # type: ignore[misc]
-        def on_start(self, ev):  # noqa: ANN001
+        def on_start(self, ev):
             llvm_t[0] = time.thread_time()
 
-        def on_end(self, ev):  # noqa: ANN001
+        def on_end(self, ev):
             if stack:
                 stack[-1][4] += time.thread_time() - llvm_t[0]
 

@@ -91,7 +91,9 @@ makes later runs load it instead) is governed by three rules:
   it, so each dispatcher boundary costs the compile time of everything below
   it.  The compiled kernels are :func:`_sdf`, :func:`_point_free`,
   :func:`_candidate`, :func:`_segment_core`, :func:`_near`,
-  :func:`_nearest` and the batch entry points; every other helper
+  :func:`_nearest` and the batch entry points (the point kernel calls
+  :func:`_sdf` for polytopes: it has no polytope narrow phase of its own);
+  every other helper
   (``_inline``) is inlined into its caller at numba IR level and compiles as
   part of it -- which costs compile time per call site, so a helper of some
   size has one call site (e.g. :func:`_point_free` tests its candidates in
@@ -101,6 +103,16 @@ makes later runs load it instead) is governed by three rules:
   non-contiguous arrays and literal constants are distinct types.  The
   ``data`` arrays are always read-only C arrays, every other array argument
   a writable C array (the checker normalises its inputs).
+* Loops over the coordinates run to ``d = min(x.shape[0], 3)`` (the
+  dimension is 2 or 3): with a trip count LLVM can bound it unrolls such a
+  loop fully, instead of an 8-way unrolled body plus remainder and vector
+  variants for an unknown count.  That halved the optimised IR of
+  :func:`_sdf` (3,383 -> 1,759 lines), and every compiled caller links and
+  re-optimises that code.  Floating-point results are unchanged (no
+  fastmath: LLVM keeps the order of every sum).
+* The kernels only compiled code calls (``_internal``) have no CPython or C
+  wrapper: unboxing the 29 arrays of ``data`` from Python objects is about a
+  thousand lines of LLVM IR per function, never used.
 * Compile-time options ``first`` and ``brute`` are passed as ``None`` (off)
   or ``True``: numba removes the branches of an option that is ``None``
   before typing them (``if first is not None:`` with a ``None`` argument is
@@ -540,8 +552,22 @@ def _poly_val(data, i, x0, x1, x2, d):
 def _sdf_val(data, i, p, t):
     """Signed distance (no gradient) from ``p`` at time ``t`` to obstacle ``i``.
 
-    Used by :mod:`trajopt.world.sat` only (the kernels here call :func:`_sdf`).
+    Used by :mod:`trajopt.world.sat` (the kernels here call :func:`_sdf` or
+    :func:`_simple_val`).
     """
+    if data[D_KIND][i] != POLYTOPE:
+        return _simple_val(data, i, p, t)
+    d = min(p.shape[0], 3)
+    v = data[D_VEL]
+    x0 = p[0] - v[i, 0] * t
+    x1 = p[1] - v[i, 1] * t
+    x2 = p[2] - v[i, 2] * t if d == 3 else 0.0
+    return _poly_val(data, i, x0, x1, x2, d)
+
+
+@_inline
+def _simple_val(data, i, p, t):
+    """:func:`_sdf_val` of a ball, a cylinder or a box (any kind but ``POLYTOPE``)."""
     kind = data[D_KIND][i]
     d = min(p.shape[0], 3)
     c = data[D_CENTER]
@@ -563,27 +589,22 @@ def _sdf_val(data, i, p, t):
             pz = ez if ez > 0.0 else 0.0
             return math.sqrt(pr * pr + pz * pz)
         return er if er >= ez else ez
-    if kind == BOX:
-        rot = data[D_ROT]
-        half = data[D_HALF]
-        out2 = 0.0
-        inmax = -np.inf
-        for k in range(d):
-            lk = 0.0
-            for j in range(d):
-                lk += rot[i, j, k] * (p[j] - v[i, j] * t - c[i, j])
-            wk = abs(lk) - half[i, k]
-            if wk > 0.0:
-                out2 += wk * wk
-            if wk > inmax:
-                inmax = wk
-        if out2 > 0.0:
-            return math.sqrt(out2)
-        return inmax
-    x0 = p[0] - v[i, 0] * t
-    x1 = p[1] - v[i, 1] * t
-    x2 = p[2] - v[i, 2] * t if d == 3 else 0.0
-    return _poly_val(data, i, x0, x1, x2, d)
+    rot = data[D_ROT]  # BOX
+    half = data[D_HALF]
+    out2 = 0.0
+    inmax = -np.inf
+    for k in range(d):
+        lk = 0.0
+        for j in range(d):
+            lk += rot[i, j, k] * (p[j] - v[i, j] * t - c[i, j])
+        wk = abs(lk) - half[i, k]
+        if wk > 0.0:
+            out2 += wk * wk
+        if wk > inmax:
+            inmax = wk
+    if out2 > 0.0:
+        return math.sqrt(out2)
+    return inmax
 
 
 @_inline
@@ -701,10 +722,13 @@ def _point_free(data, p, t, brute):
     The candidates -- the moving obstacles (at time ``t``), then the static
     ones (at 0): all of them, or the list of the grid cell containing ``p``
     (none when ``p`` is outside the grid box) -- are tested in one loop, so the
-    obstacle test is compiled once.  The test is a call of :func:`_sdf` (the
-    gradient it also writes is not used): the point kernel has no narrow
-    phase of its own, which halved its compile time (the value is the same
-    floating-point expression, bit for bit, as the former value-only copy).
+    obstacle test is compiled once.  A polytope is tested by a call of
+    :func:`_sdf` (the gradient it also writes is not used), so the point
+    kernel has no polytope narrow phase of its own (about half its compile
+    time); balls, cylinders and boxes by the closed forms of
+    :func:`_simple_val`, inlined (calling :func:`_sdf` for them too made the
+    planners about 5-10 % slower).  The values are the same floating-point
+    expressions, bit for bit, as the former value-only copy.
     """
     if not _inside_bounds(data, p):
         return False
@@ -746,9 +770,13 @@ def _point_free(data, p, t, brute):
             j = src[s0 + c - nm]
             tj = 0.0
         if _in_ibox(data, j, p, tj):
-            for k in range(d):
-                q[k] = p[k] - vel[j, k] * tj
-            if _sdf(_geom(data), j, q, g) < R:
+            if data[D_KIND][j] == POLYTOPE:
+                for k in range(d):
+                    q[k] = p[k] - vel[j, k] * tj
+                f = _sdf(_geom(data), j, q, g)
+            else:
+                f = _simple_val(data, j, p, tj)
+            if f < R:
                 return False
     return True
 
