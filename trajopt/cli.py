@@ -571,7 +571,12 @@ def formation_cmd(
     smoother: Annotated[str, typer.Option(help="Smoother of the leader.")] = "osqp",
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     budget: Annotated[float, typer.Option(help="Planner time budget, s.")] = 5.0,
-    dt: Annotated[float, typer.Option(help="Control step of the followers, s.")] = 0.5,
+    dt: Annotated[
+        float | None,
+        typer.Option(
+            help="Control step of the followers, s [default: min(0.5, (R + margin) / 2v)]."
+        ),
+    ] = None,
     solver: Annotated[str, typer.Option(help="QP solver (osqp or a qpsolvers name).")] = "osqp",
     out: Annotated[str, typer.Option(help="Result file.")] = "formation.json",
 ) -> None:
@@ -589,7 +594,9 @@ def formation_cmd(
         sc = _default_formation(sc)
         con.print("scene has no formation block: flying the default formation (2 followers)")
     _writable_target(out, "--out")
-    result, lead, lead_cert, note = _formation_leader(sc, planner, smoother, seed, budget, dt)
+    result, lead, lead_cert, note = _formation_leader(
+        sc, planner, smoother, seed, budget, dt or 0.5
+    )
     con.print(f"leader: {note}")
     if lead is None:
         write_result(out, result)
@@ -668,16 +675,23 @@ def bench_cmd(
 
 
 def _usage_error_types() -> tuple[type[BaseException], ...]:
-    """Usage-error classes of click and of the click copy typer may vendor."""
-    import click
+    """Usage-error classes of click and of the click copy typer may vendor.
 
-    types: list[type[BaseException]] = [click.UsageError]
+    The real ``click`` is imported only when typer does not vendor its own
+    copy or something already imported it (typer >= 0.29 raises the vendored
+    class; importing ``click`` only to name its class cost ~15 ms a process).
+    """
+    types: list[type[BaseException]] = []
     try:
         from typer._click.exceptions import UsageError as VendoredUsageError
 
         types.append(VendoredUsageError)
     except ImportError:  # pragma: no cover - typer without a vendored click
         pass
+    if not types or "click" in sys.modules:
+        import click
+
+        types.append(click.UsageError)
     return tuple(types)
 
 

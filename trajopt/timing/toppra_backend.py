@@ -1,25 +1,36 @@
-"""The TOPPRA solve: toppra's controllable sets, then an exact greedy forward pass.
+"""The TOPPRA solve: controllable sets, then an exact greedy forward pass.
 
-toppra (Pham & Pham 2018) discretises the path at grid points ``s_0 < ... <
+TOPP-RA (Pham & Pham 2018) discretises the path at grid points ``s_0 < ... <
 s_N`` with ``x_i = sdot_i^2`` and a constant ``u_i = sddot`` on every interval,
 ``x_{i+1} = x_i + 2 Delta_i u_i``.  Its backward pass computes the
 *controllable sets* ``K_i`` (the ``x_i`` from which ``x_N = x_end`` can be
-reached), each by two 2-variable LPs; the forward pass then picks, stage by
-stage, the largest ``x_{i+1}`` in ``K_{i+1}`` -- the time-optimal profile.
+reached); the forward pass then picks, stage by stage, the largest
+``x_{i+1}`` in ``K_{i+1}`` -- the time-optimal profile.
 
-The backward pass is toppra's (``ReachabilityAlgorithm.compute_controllable_sets``,
-the same two LPs per stage, written out here so that the seidel wrapper is
-built directly -- toppra's algorithm class probes every solver package with
-``importlib`` on each construction, about 1 ms) on a constraint that hands
-toppra precomputed arrays (:mod:`trajopt.timing.constraints`).  The forward pass uses the same
-toppra solver wrapper but keeps ``x_{i+1} = x_i + 2 Delta_i u_i`` exact:
+Two stage solvers, on the same constraint arrays (:mod:`trajopt.timing.constraints`,
+toppra's interpolation scheme below):
+
+``"native"`` (default)
+    :mod:`trajopt.timing.reachability`: both ends of ``K_i`` by one
+    Fourier-Motzkin elimination of ``u``, the forward step in closed form;
+    numpy only, so a process that retimes never imports toppra (which
+    imports ``scipy.interpolate`` and ``matplotlib.pyplot`` at module level,
+    0.6-1.2 s and ~40 MB per process here).
+``"seidel"``
+    toppra's backward pass (``ReachabilityAlgorithm.compute_controllable_sets``,
+    the same LPs per stage, written out here so that the seidel wrapper is
+    built directly -- toppra's algorithm class probes every solver package
+    with ``importlib`` on each construction, about 1 ms) and its seidel LP in
+    the forward pass.  The tests use it as the independent reference.
+
+Either way the forward pass keeps ``x_{i+1} = x_i + 2 Delta_i u_i`` exact:
 toppra's own forward pass shaves ``1e-4 x`` off every step, which changes the
 acceleration of the step by ``1e-4 x / (2 Delta)`` -- several percent on fine
-grids, more than the tolerance of the norm limits.  Only when an LP fails
+grids, more than the tolerance of the norm limits.  Only when a stage fails
 (numerically, the start of a stage just outside its feasible set) is
 ``x_i`` lowered, by ``1e-9`` relative at first.
 
-toppra is imported here, inside the functions.
+toppra is imported only inside the functions of the ``"seidel"`` route.
 """
 
 from __future__ import annotations
@@ -155,6 +166,63 @@ def _controllable_sets(sw: Any, n: int, x_end: float) -> np.ndarray:
     return K
 
 
+def _toppra_sets(
+    grid: np.ndarray,
+    accel: tuple[np.ndarray, ...] | None,
+    xbound: np.ndarray,
+    x_end: float,
+    solver: str,
+) -> tuple[np.ndarray, Any]:
+    """toppra's controllable sets and its stage solver ``(i, x, lo, hi) -> u`` (NaN: infeasible)."""
+    if not _CLASS:
+        _CLASS.append(_constraint_class())
+    cls = _CLASS[0]
+    n = grid.shape[0] - 1
+    cons = [cls((None, None, None, None, None, None, xbound), False, 1)]
+    if accel is not None:
+        a, b, F, g = accel
+        cons.append(cls((a, b, np.zeros_like(a), F, g, None, None), True, 1))
+    sw = _solver_wrapper(cons, grid, solver)
+    K = _controllable_sets(sw, n, x_end)
+    deltas = np.diff(grid)
+    gvec = np.zeros(2)
+    gvec[1] = -1.0
+
+    def stage(i: int, x: float, lo: float, hi: float) -> float:
+        gvec[0] = -2.0 * deltas[i]
+        return float(sw.solve_stagewise_optim(i, None, gvec, x, x, lo, hi)[0])
+
+    return K, stage
+
+
+def _native_sets(
+    grid: np.ndarray,
+    accel: tuple[np.ndarray, ...] | None,
+    xbound: np.ndarray,
+    x_end: float,
+) -> tuple[np.ndarray, Any]:
+    """The same two passes without toppra (:mod:`trajopt.timing.reachability`)."""
+    from trajopt.timing.reachability import Forward, backward, stage_rows
+
+    n = grid.shape[0] - 1
+    deltas = np.diff(grid)
+    a, b, F, g = accel if accel is not None else (None, None, None, None)
+    alpha, beta, gamma = stage_rows(a, b, F, g, n + 1)
+    K = backward(alpha, beta, gamma, xbound, deltas, x_end)
+    fw = Forward(alpha, beta, gamma, xbound, deltas)
+    if not np.all(np.isfinite(K)):
+        return K, fw.step
+    ride = fw.on_upper(K).tolist()
+    upper = K[:, 1].tolist()
+
+    def stage(i: int, x: float, lo: float, hi: float) -> float:
+        if x == upper[i]:  # on the upper end of K_i: the step computed for all stages at once
+            return ride[i]
+        return fw.step(i, x, lo, hi)
+
+    return K, stage
+
+
 def solve_profile(
     grid: np.ndarray,
     accel: tuple[np.ndarray, ...] | None,
@@ -162,10 +230,10 @@ def solve_profile(
     x_start: float,
     x_end: float,
     *,
-    solver: str = "seidel",
+    solver: str = "native",
     interpolation: bool = True,
 ) -> SolveOutcome:
-    """Solve the time-optimal profile on ``grid`` (scaled arc length) with toppra.
+    """Solve the time-optimal profile on ``grid`` (scaled arc length).
 
     Parameters
     ----------
@@ -176,22 +244,24 @@ def solve_profile(
     xbound : numpy.ndarray, shape (N + 1, 2)
     x_start, x_end : float
         Squared boundary speeds.
+    solver : {"native", "seidel"}
+        ``"native"``: the passes of :mod:`trajopt.timing.reachability` (no
+        toppra import); ``"seidel"``: toppra's seidel wrapper.
     """
-    if not _CLASS:
-        _CLASS.append(_constraint_class())
-    cls = _CLASS[0]
     n = grid.shape[0] - 1
-    cons = [cls((None, None, None, None, None, None, xbound), False, 1)]
+    arrays = None
     if accel is not None:
         a, b, bl, F, g = accel
         if interpolation:
             a, b, F, g = _interpolation(a, b, bl, F, g, np.diff(grid))
-        cons.append(cls((a, b, np.zeros_like(a), F, g, None, None), True, 1))
+        arrays = (a, b, F, g)
     try:
-        sw = _solver_wrapper(cons, grid, solver)
-        K = _controllable_sets(sw, n, x_end)
+        if solver == "native":
+            K, stage = _native_sets(grid, arrays, xbound, x_end)
+        else:
+            K, stage = _toppra_sets(grid, arrays, xbound, x_end, solver)
     except Exception as exc:  # toppra raises assorted types on bad numerics
-        return SolveOutcome("solver_error", type(exc).__name__, f"toppra: {exc}")
+        return SolveOutcome("solver_error", type(exc).__name__, f"{solver}: {exc}")
     bad = np.flatnonzero(~np.all(np.isfinite(K), axis=1))
     if bad.size:
         i = int(bad[-1])
@@ -217,30 +287,23 @@ def solve_profile(
     xs = np.empty(n + 1)
     us = np.empty(n)
     xs[0] = min(max(x_start, K[0, 0]), K[0, 1])
-    gvec = np.zeros(2)
-    gvec[1] = -1.0
-    sw.setup_solver()
-    try:
-        for i in range(n):
-            gvec[0] = -2.0 * deltas[i]
-            lo, hi = K[i + 1, 0], K[i + 1, 1]
-            res = sw.solve_stagewise_optim(i, None, gvec, xs[i], xs[i], lo, hi)
-            shave = 1e-9
-            while not np.isfinite(res[0]) and shave < 1e-3:
-                xs[i] = xs[i] * (1.0 - shave)
-                res = sw.solve_stagewise_optim(i, None, gvec, xs[i], xs[i], lo, hi)
-                shave *= 10.0
-            if not np.isfinite(res[0]):
-                return SolveOutcome(
-                    "solver_error",
-                    "ErrForwardPassFail",
-                    f"toppra's forward pass failed at grid point {i} of {n}",
-                    K=K,
-                    index=i,
-                )
-            x_next = min(max(xs[i] + 2.0 * deltas[i] * float(res[0]), lo), hi)
-            xs[i + 1] = max(x_next, 0.0)
-    finally:
-        sw.close_solver()
+    for i in range(n):
+        lo, hi = float(K[i + 1, 0]), float(K[i + 1, 1])
+        u = stage(i, float(xs[i]), lo, hi)
+        shave = 1e-9
+        while not np.isfinite(u) and shave < 1e-3:
+            xs[i] = xs[i] * (1.0 - shave)
+            u = stage(i, float(xs[i]), lo, hi)
+            shave *= 10.0
+        if not np.isfinite(u):
+            return SolveOutcome(
+                "solver_error",
+                "ErrForwardPassFail",
+                f"the forward pass failed at grid point {i} of {n}",
+                K=K,
+                index=i,
+            )
+        x_next = min(max(xs[i] + 2.0 * deltas[i] * u, lo), hi)
+        xs[i + 1] = max(x_next, 0.0)
     us[:] = (xs[1:] - xs[:-1]) / (2.0 * deltas)
     return SolveOutcome("ok", "Ok", x=xs, u=us, K=K)
