@@ -247,6 +247,62 @@ def test_every_installed_qp_solver_by_name(solver: str) -> None:
     assert r.info["solver"] == solver
 
 
+def test_default_osqp_smoothing_does_not_import_qpsolvers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """solver="osqp" calls osqp directly: qpsolvers (and every backend it imports) stays out.
+
+    The demo's pruned sat-rrt path is smoothed once in this process with the qpsolvers path
+    spied on (it must not be needed there: no fallback round), then in a fresh interpreter,
+    whose ``sys.modules`` must hold ``osqp`` but neither ``qpsolvers`` nor ``clarabel``.
+    """
+    import json
+    import subprocess
+    import sys
+
+    from pathcheck import plan_fixed
+
+    import sampling
+    from trajopt.scenes import load_builtin
+    from trajopt.smoothing import osqp_sqp as m
+
+    sc = load_builtin("demo")
+    prob = sampling.Problem.from_scene(sc)
+    plan = plan_fixed(sc, "sat-rrt", seed=0)
+    assert plan.path is not None
+    w = sampling.prune(
+        np.asarray(plan.path.waypoints),
+        prob.checker,
+        speed=prob.speed,
+        max_pitch_deg=sc.vehicle.max_pitch_deg,
+    )
+    calls: list[str] = []
+    real = m._solve_qpsolvers
+
+    def spy(qp, solver, x0, settings):  # type: ignore[no-untyped-def]
+        calls.append(solver)
+        return real(qp, solver, x0, settings)
+
+    monkeypatch.setattr(m, "_solve_qpsolvers", spy)
+    r = trajopt.smooth(w, sc, "osqp")
+    assert r.ok, r.message
+    assert calls == [], "the demo needed the fallback solver: pick another path for this test"
+    code = (
+        "import json, sys, numpy as np, trajopt\n"
+        "from trajopt.scenes import load_builtin\n"
+        "w = np.array(json.loads(sys.stdin.read()))\n"
+        "r = trajopt.smooth(w, load_builtin('demo'), 'osqp')\n"
+        "assert r.ok, r.message\n"
+        "print(sorted(m for m in ('osqp', 'qpsolvers', 'clarabel') if m in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        input=json.dumps(w.tolist()),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stdout.strip() == "['osqp']", out.stdout + out.stderr
+
+
 # --------------------------------------------------------------------------- cvxpy reference
 @pytest.mark.parametrize("round_", [0, 1])
 def test_qp_matches_cvxpy(round_: int) -> None:

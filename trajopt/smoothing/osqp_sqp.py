@@ -57,7 +57,8 @@ limit for every s.  Round 0 has only the corridors; when its sampled
 curvature and pitch pass and its curve certifies, it is returned, else pitch
 and curvature are linearised around it, and so on for at most
 ``max_iterations`` rounds (a round that only rebuilt mover corridors does not
-linearise).  A QP is solved through qpsolvers (``solver``, osqp by default;
+linearise).  A QP is solved by ``solver`` (osqp by default, called directly;
+any other name through qpsolvers, imported only then;
 ``fallback_solver`` when it neither solves nor proves infeasibility) and its
 solution checked against the true (un-tightened) constraints: the solver's
 "solved" is never trusted.  The
@@ -143,7 +144,9 @@ class OsqpOptions:
     Attributes
     ----------
     solver : str
-        qpsolvers backend name (``qpsolvers.available_solvers``); default ``"osqp"``.
+        qpsolvers backend name (``qpsolvers.available_solvers``); default ``"osqp"``,
+        which calls the ``osqp`` package directly (same settings and statuses; qpsolvers
+        is then imported only if the fallback is needed).
     fallback_solver : str or None
         Tried when ``solver`` neither returns a verified solution nor proves the QP
         infeasible (OSQP at its iteration limit, an "inaccurate" status, residuals
@@ -777,38 +780,109 @@ def _block_diag_zero(P: Any, ns: int) -> Any:
 def _solve(
     qp: QPData, solver: str, x0: np.ndarray | None, precise: bool = False
 ) -> tuple[str, np.ndarray | None, str]:
-    """(status, x, raw) with status in {"ok", "infeasible", "unsolved", "solver_error"}."""
-    import qpsolvers
+    """(status, x, raw) with status in {"ok", "infeasible", "unsolved", "solver_error"}.
 
-    prob = qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+    ``solver="osqp"`` calls the ``osqp`` package directly (:func:`_solve_osqp`); any other
+    name goes through qpsolvers, imported only then (it imports every installed backend:
+    ~18 MB and ~80 ms per process).  Both report ``(found, x, raw status)`` and are mapped
+    to the same statuses here.
+    """
     settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
     if precise and solver == "osqp":
         settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=2000)
     try:
-        # qpsolvers warns on stderr when a backend stops early ("maximum iterations
-        # reached"); the status is read and reported below, so the warning is noise
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
+        if solver == "osqp":
+            found, x_sol, raw = _solve_osqp(qp, x0, settings)
+        else:
+            found, x_sol, raw = _solve_qpsolvers(qp, solver, x0, settings)
     except Exception as exc:  # a solver crash is an outcome, not misuse
         return "solver_error", None, f"{type(exc).__name__}: {exc}"
-    raw = _raw_status(sol)
     low = raw.lower().replace(" ", "")
-    if not sol.found and sol.x is not None and low in ("almostsolved", "solvedinaccurate"):
+    if not found and x_sol is not None and low in ("almostsolved", "solvedinaccurate"):
         # a near-solution: usable only if it meets the sound constraints, which
         # _solve_verified checks exactly as for a "solved" one
-        x = np.asarray(sol.x, dtype=float)
+        x = np.asarray(x_sol, dtype=float)
         if x.shape == qp.q.shape and np.all(np.isfinite(x)):
             return "ok", x, raw
-    if not sol.found or sol.x is None:
+    if not found or x_sol is None:
         low = raw.lower()
         if "inaccurate" not in low and ("infeas" in low or ("primal" in low and "inf" in low)):
             return "infeasible", None, raw
-        return "unsolved", None, raw
-    x = np.asarray(sol.x, dtype=float)
-    if not np.all(np.isfinite(x)):
+        return "unsolved", None, raw  # e.g. osqp's "maximum iterations reached"
+    x = np.asarray(x_sol, dtype=float)
+    if x.shape != qp.q.shape or not np.all(np.isfinite(x)):
         return "solver_error", None, raw
     return "ok", x, raw
+
+
+def _osqp_constraints(qp: QPData) -> tuple[Any, np.ndarray, np.ndarray]:
+    """OSQP's ``l <= A x <= u`` from the QP: rows ``G`` (``-inf <= . <= h``), ``A`` (``= b``),
+    then the identity for ``lb <= x <= ub`` when there is a trust region (qpsolvers' order).
+    """
+    from scipy.sparse import eye, vstack
+
+    n = qp.q.shape[0]
+    mats = [qp.G, qp.A]
+    lo = [np.full(qp.h.shape, -np.inf), qp.b]
+    hi = [qp.h, qp.b]
+    if qp.lb is not None or qp.ub is not None:
+        mats.append(eye(n, format="csc"))
+        lo.append(qp.lb if qp.lb is not None else np.full(n, -np.inf))
+        hi.append(qp.ub if qp.ub is not None else np.full(n, np.inf))
+    return vstack(mats, format="csc"), np.concatenate(lo), np.concatenate(hi)
+
+
+#: osqp >= 1.0 names of the settings (the old names still work there, with a DeprecationWarning).
+_OSQP_RENAMED = {"polish": "polishing", "warm_start": "warm_starting"}
+
+
+def _solve_osqp(
+    qp: QPData, x0: np.ndarray | None, settings: dict[str, Any]
+) -> tuple[bool, np.ndarray | None, str]:
+    """One OSQP solve (``osqp.OSQP().setup(P, q, A, l, u, **settings)``), warm-started at ``x0``.
+
+    Returns ``(found, x, raw status)``: ``found`` is OSQP's own ``OSQP_SOLVED`` (never
+    trusted: the caller checks the residuals), ``x`` its last iterate (``None`` when it
+    has none), ``raw`` its status text ("solved", "maximum iterations reached", ...).
+    """
+    import osqp
+
+    A, lo, hi = _osqp_constraints(qp)
+    settings = {_OSQP_RENAMED.get(k, k): v for k, v in settings.items()}
+    solver = osqp.OSQP()
+    solver.setup(P=qp.P, q=qp.q, A=A, l=lo, u=hi, **settings)
+    if x0 is not None:
+        solver.warm_start(x=x0)
+    res = solver.solve(raise_error=False)
+    found = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+    x = None if res.x is None else np.asarray(res.x, dtype=float)
+    return bool(found), x, str(res.info.status)
+
+
+def _solve_qpsolvers(
+    qp: QPData, solver: str, x0: np.ndarray | None, settings: dict[str, Any]
+) -> tuple[bool, np.ndarray | None, str]:
+    """One solve through ``qpsolvers.solve_problem``: ``(found, x, raw status)``."""
+    import qpsolvers
+
+    prob = qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+    # qpsolvers warns on stderr when a backend stops early ("maximum iterations
+    # reached"); the status is read and reported by the caller, so the warning is noise
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        sol = qpsolvers.solve_problem(prob, solver=solver, initvals=x0, **settings)
+    return bool(sol.found), sol.x, _raw_status(sol)
+
+
+def _installed(solver: str) -> bool:
+    """Whether QP solver ``solver`` can be used; ``"osqp"`` without importing qpsolvers."""
+    if solver == "osqp":
+        import importlib.util
+
+        return importlib.util.find_spec("osqp") is not None
+    import qpsolvers
+
+    return solver in qpsolvers.available_solvers
 
 
 def _raw_status(sol: Any) -> str:
@@ -1137,10 +1211,10 @@ def smooth_osqp(problem: SmoothProblem, options: OsqpOptions) -> BackendOutput:
         ``options.solver`` is not an installed qpsolvers backend (the message
         lists the installed ones).
     """
-    import qpsolvers
+    if not _installed(options.solver):
+        import qpsolvers
 
-    installed = list(qpsolvers.available_solvers)
-    if options.solver not in installed:
+        installed = list(qpsolvers.available_solvers)
         raise BackendUnavailableError(
             f"osqp.solver: QP solver {options.solver!r} is not installed "
             f"(installed qpsolvers backends: {', '.join(installed)})"
@@ -1353,18 +1427,18 @@ def _solve_verified(
     ``ok`` (verified), ``infeasible`` (the solver proved it), ``unsolved`` or ``solver_error``
     (a "solved" whose residuals break the QP, or a crash).
     """
-    import qpsolvers
-
     solvers = [opts.solver]
     fb = opts.fallback_solver
-    if fb and fb != opts.solver and fb in qpsolvers.available_solvers:
-        solvers.append(fb)
-        if info.get("sticky_fallback"):
-            # ``solver`` already gave up on a linearised QP of this smoothing: its successors
-            # are as hard, so the fallback goes first
-            solvers.reverse()
+    if info.get("sticky_fallback"):
+        # ``solver`` already gave up on a linearised QP of this smoothing: its successors
+        # are as hard, so the fallback (known to be installed) goes first
+        solvers = [fb, opts.solver]
+    elif fb and fb != opts.solver:
+        solvers.append(fb)  # checked for (and qpsolvers imported) only when it is needed
     status, raw, msg = "unsolved", "", ""
-    for name in solvers:
+    for k, name in enumerate(solvers):
+        if k > 0 and name == fb and not _installed(fb):
+            break
         status, x, raw = _solve(qp, name, _fit_len(x0, qp.P.shape[0]))
         if status == "ok" and x is not None:
             ctrl = _snap(lay, x, start, goal, opts.continuity)
@@ -1386,7 +1460,13 @@ def _solve_verified(
             msg = f"QP solver {name!r} reported {raw!r} but the solution breaks the QP: {msg_r}"
         elif status == "infeasible":
             return status, None, raw, f"QP solver {name!r}: {raw}"
-        if name == opts.solver and len(solvers) > 1 and _linearised(qp):
+        if (
+            name == opts.solver
+            and len(solvers) > 1
+            and _linearised(qp)
+            and fb is not None
+            and _installed(fb)
+        ):
             info["sticky_fallback"] = True
         elif status == "solver_error":
             msg = f"QP solver {name!r} failed: {raw}"
