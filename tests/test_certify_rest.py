@@ -162,3 +162,51 @@ def test_a_reversal_inside_a_piece_is_a_cusp() -> None:
         t, pos + np.array([[0.0, 0, 0], [16, 0, 0], [16, 0, 0]]), vel, np.zeros((3, 3))
     )
     assert certify(straight, scene(straight, min_turn_radius=20.0)).ok
+
+
+@pytest.mark.parametrize("length", [50.0, 400.0])
+def test_a_reversal_from_rest_on_a_long_piece_breaks_the_turn_radius(length: float) -> None:
+    """Out from rest and back inside the first piece: a 180 degree turn, however long the piece.
+
+    The rest-end neighbourhood's allowance depends on ``K delta`` only; before it
+    was divided by the chord, and a 400 m piece spread the reversal to 0.007 1/m.
+    """
+    t = np.array([0.0, 40.0, 50.0])
+    pos = np.array([[100.0, 100, 100], [100 + length, 100, 100], [100 + length / 2, 100, 100]])
+    vel = np.array([[0.0, 0, 0], [-3 * length / 40.0, 0, 0], [0.0, 0, 0]])
+    tr = SampledTrajectory(t, pos, vel, np.zeros((3, 3)))
+    tr = SampledTrajectory(t, pos, vel, hermite_accel(tr))
+    cert = certify(tr, scene(tr, min_turn_radius=20.0))
+    assert not cert.ok
+    assert cert.max_curvature > 10 * 0.05
+
+
+@pytest.mark.parametrize("length", [100.0, 400.0])
+def test_a_right_angle_hook_at_the_end_of_a_rest_piece_is_a_violation(length: float) -> None:
+    """100-400 m from rest, 1e-3 of it sideways, then leaving at 90 degrees: radius far below 20 m."""
+    dl = 1e-3 * length
+    p0 = np.array([100.0, 100, 100])
+    p1 = p0 + [length, dl, 0]
+    pos = np.array([p0, p1, p1 + [0, 300, 0]])
+    vel = np.array([[0.0, 0, 0], [0, 3 * dl / 20.0, 0], [0.0, 0, 0]])
+    t = np.array([0.0, 20.0, 40.0])
+    tr = SampledTrajectory(t, pos, vel, np.zeros((3, 3)))
+    tr = SampledTrajectory(t, pos, vel, hermite_accel(tr))
+    assert hermite_curvature(tr, 0, np.linspace(0.5, 1.0, 2001)).max() > 1000.0
+    cert = certify(tr, scene(tr, min_turn_radius=20.0))
+    assert not cert.ok
+    assert cert.max_curvature > 5 * 0.05
+
+
+@given(st.floats(0.0, 1.99))
+@settings(max_examples=50, deadline=None)
+def test_rest_allowance_and_its_figure_agree(x: float) -> None:
+    """The figure is the least K whose allowance covers the turn (monotone, consistent)."""
+    from trajopt.certificate import _rest_curvature, _rest_turn_allowance
+
+    delta = 0.37
+    turn = min(_rest_turn_allowance(x), math.pi)
+    k = _rest_curvature(turn, delta)
+    assert _rest_turn_allowance(k * delta) >= turn * (1 - 1e-12)
+    assert k * delta <= x * (1 + 1e-9) + 1e-12
+    assert _rest_turn_allowance(x + 0.01) > _rest_turn_allowance(x)

@@ -134,11 +134,15 @@ Figures
     the path).  So the *rest-end neighbourhood* ``[0, u_d]``, where the path
     stays within ``delta = max(tol_clearance, REST_RTOL |e|)`` of its tangent
     line at the rest point (exactly ``u^3 |e_perp| <= delta``), is judged by
-    its exact turn ``theta = angle(d, c'(u_d))``: its curvature figure is
-    ``max(0, theta - theta_delta) / |c(u_d) - P_0|``, with ``theta_delta = 2
-    arccos(1 / (1 + K delta))`` the corner a radius-``1/K`` arc rounds within
-    ``delta``; a hook or a turn at rest (``theta`` up to ``pi`` at a cusp) is
-    a violation, the interpolant's ``1/u`` is not.  The rest ``[u_d, 1]`` of
+    its exact turn ``theta = angle(d, c'(u_d))``: it meets the limit ``K``
+    when ``theta <= 2 arccos(1 / (1 + K delta)) + arccos(1 - K delta)`` (the
+    corner a radius-``1/K`` arc rounds within ``delta``, plus the turn of a
+    path of curvature ``<= K`` that stays within ``delta`` of its tangent),
+    and its curvature figure is the least such ``K`` (:func:`_rest_curvature`).
+    The allowance depends on ``K delta`` alone, not on the neighbourhood's
+    length (about ``3 sqrt(2 K delta)`` rad when small): a hook or a turn at
+    rest (``theta`` up to ``pi`` at a cusp, figure about ``0.6 / delta``) is a
+    violation however long the piece, the interpolant's ``1/u`` is not.  The rest ``[u_d, 1]`` of
     the piece is certified pointwise like any piece (:func:`_rest_end`).
     The pitch of the tangent at a rest end (its limit ``d``) counts as a
     value found; corners at rest samples count as corners.  A stop inside a
@@ -1589,12 +1593,42 @@ def _rest_end(c: np.ndarray, delta: float, nu: float) -> _RestEnd:
     return _RestEnd(u, turn, chord, u**3 * e_perp, p0)
 
 
-def _rest_corner(curvature: float | None, delta: float) -> float:
-    """``theta_delta = 2 arccos(1 / (1 + K delta))``: the corner an arc of radius ``1/K`` rounds
-    within ``delta`` (``r (sec(theta / 2) - 1) = delta``); 0 without a limit."""
-    if curvature is None:
+def _rest_turn_allowance(x: float) -> float:
+    """The heading change a rest-end neighbourhood may show at ``x = K delta`` (rad).
+
+    ``2 arccos(1 / (1 + x))``, the corner an arc of radius ``1/K`` rounds within
+    ``delta`` (``r (sec(theta / 2) - 1) = delta``), plus ``arccos(1 - x)``, the
+    turn of a path of curvature at most ``K`` that leaves its tangent line by
+    at most ``delta`` (the tightest such path is the arc itself, which after
+    turning by ``theta`` has left the line by ``(1 - cos theta) / K``).  Both
+    depend on ``K delta`` only, never on the neighbourhood's length: a turn
+    packed into a ``delta``-wide tube is not spread over the chord.
+    Increasing in ``x`` on ``[0, 2]``, where it exceeds ``pi``.
+    """
+    x = min(max(x, 0.0), 2.0)
+    return 2.0 * math.acos(1.0 / (1.0 + x)) + math.acos(1.0 - x)
+
+
+def _rest_curvature(turn: float, delta: float) -> float:
+    """The curvature figure of a rest-end neighbourhood: the least ``K`` it meets (1/m).
+
+    The neighbourhood of :func:`_rest_end` stays within ``delta`` of its rest
+    tangent and turns by ``turn``; it is accepted for a limit ``K`` when
+    ``turn <= _rest_turn_allowance(K delta)``.  The figure is the smallest such
+    ``K`` (bisection to 1e-12 relative, rounded up), so that the verdict is
+    ``figure <= K`` like every curvature figure; a cusp (``turn = pi``) gives
+    about ``0.6 / delta``.
+    """
+    if turn <= 0.0 or delta <= 0.0:
         return 0.0
-    return 2.0 * math.acos(1.0 / (1.0 + curvature * delta))
+    lo, hi = 0.0, 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _rest_turn_allowance(mid) >= turn:
+            hi = mid
+        else:
+            lo = mid
+    return hi / delta
 
 
 def _split_at(c: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
@@ -1707,7 +1741,7 @@ def _trajectory_curvature(
 
     Pieces with no end at rest are tested whole; a piece with an end at rest
     has its rest-end neighbourhood ``[0, u_d]`` (:func:`_rest_end`) judged by
-    its turn, ``value = max(0, turn - theta_delta) / chord <= K``, and the
+    its turn (:func:`_rest_curvature`, a figure ``<= K`` when it passes), and the
     remaining ``[u_d, 1]`` (cut by de Casteljau) tested pointwise like any
     piece.  The figure found is the largest of both; locations are mapped
     back to the original pieces.  Also returns ``(lo, hi)``: per piece, the
@@ -1726,16 +1760,11 @@ def _trajectory_curvature(
             c[1] = c[0]
             dl = max(delta, REST_RTOL * float(np.linalg.norm(c[3] - c[0])))
             n = _rest_end(c, dl, float(nu[i]))
-            theta_d = _rest_corner(limit, dl)
             if end == 0:
                 lo[i] = n.u
             else:
                 hi[i] = 1.0 - n.u
-            excess = max(n.turn - theta_d, 0.0)
-            if excess == 0.0:
-                value = 0.0
-            else:
-                value = excess / n.chord if n.chord > 0.0 else math.inf
+            value = _rest_curvature(n.turn, dl)
             if value > best[0]:
                 best = (value, int(i), float(end))
     # the pointwise test on what is left of every piece
