@@ -14,8 +14,16 @@ queries end in that one call).
 :class:`BoundChunk` resolves the overload once per argument *layout* -- the
 arrays the caller builds with fixed dtypes and dimensions for the lifetime
 of one :class:`sampling.api.Problem` -- and calls its entry point from then
-on.  The caller promises that layout: the entry point does not check types,
-so it must only ever see arguments of the signature it was resolved for.
+on.  The entry point does not check types: given an int64 array where the
+signature has float64, a strided view where it has a C-contiguous one, or a
+float where it has an int, it silently computes with the wrong bits.  So
+every call compares the Python types of the arguments with those it was
+resolved for (``tuple(map(type, args))``, about a microsecond) and goes
+through the dispatcher on any difference (a float for an int, a list for an
+array, a tuple of another length is caught there); the dtype, dimension and
+contiguity of the arrays are the caller's promise, kept by construction in
+:mod:`sampling.bidirectional` (``Tree`` allocates its arrays with fixed
+dtypes, C-contiguous, also when it grows: ``tests/test_front_fixed_cost.py``).
 Resolution happens after an ordinary dispatcher call (which compiles or
 loads the overload when needed), so results are bit for bit the dispatcher's.
 """
@@ -45,18 +53,22 @@ class BoundChunk:
     call goes through the dispatcher.
     """
 
-    __slots__ = ("_call", "dispatcher")
+    __slots__ = ("_call", "_types", "dispatcher")
 
     def __init__(self, dispatcher: Any) -> None:
         self.dispatcher = dispatcher
         self._call: Any = None
+        self._types: tuple[type, ...] = ()
 
     def __call__(self, *args: Any) -> Any:
         call = self._call
         if call is not None:
-            return call(*args)
+            if tuple(map(type, args)) == self._types:
+                return call(*args)
+            return self.dispatcher(*args)  # another layout: numba's own typing
         out = self.dispatcher(*args)
         self._call = self._resolve(args)
+        self._types = tuple(map(type, args))
         return out
 
     def _resolve(self, args: tuple[Any, ...]) -> Any:

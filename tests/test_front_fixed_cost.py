@@ -149,6 +149,37 @@ def test_bound_chunk_calls_the_same_overload() -> None:
     assert plain(1) == 2 and plain(2) == 3
 
 
+def test_bound_chunk_falls_back_on_another_argument_type() -> None:
+    """A float where the bound overload has an int, a list where it has an array: the dispatcher."""
+    from numba import njit
+
+    from sampling.fastcall import BoundChunk
+
+    @njit
+    def scaled_sum(a, k):  # type: ignore[no-untyped-def]
+        return a.sum() * k
+
+    call = BoundChunk(scaled_sum)
+    a = np.arange(4.0)
+    assert call(a, 2) == 12.0  # binds the (float64[::1], int64) overload
+    assert call._call is not scaled_sum
+    assert call(a, 2.5) == 15.0  # not truncated to 2
+    assert call(a, 3) == 18.0
+
+
+def test_tree_arrays_keep_their_layout_when_they_grow() -> None:
+    """BoundChunk's promise: the trees' arrays keep dtype, ndim and C order across growth."""
+    from sampling.tree import Tree
+
+    tree = Tree(3, np.zeros(3), np.ones(3), cap=4, max_nodes=10_000)
+    before = [(x.dtype, x.ndim, x.flags.c_contiguous) for x in tree.arrays]
+    cap = tree.arrays.pos.shape[0]
+    assert tree.reserve(64) >= 64
+    assert tree.arrays.pos.shape[0] > cap  # it grew: new arrays
+    after = [(x.dtype, x.ndim, x.flags.c_contiguous) for x in tree.arrays]
+    assert before == after
+
+
 def test_reused_problem_gives_fresh_results() -> None:
     from sampling.api import Problem
 
