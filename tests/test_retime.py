@@ -667,3 +667,42 @@ def test_speed_cap_slows_the_vehicle_where_asked() -> None:
     assert res.status is Status.INFEASIBLE and "speed_cap" in res.message
     with pytest.raises(InvalidParameterError, match="speed_cap"):
         trajopt.retime(curve, vehicle, speed_cap=lambda s: -np.ones_like(s))
+
+
+def test_native_backward_with_a_positive_lower_speed_bound_matches_linear_programs() -> None:
+    """Ending at rest but with x >= x_min > 0 on some stages, the sets are the LPs' (review finding).
+
+    The rest shortcut assumes (u, x) = (0, 0) feasible at every stage; with a positive
+    lower bound of x it is not, and the sets must come from the stage-by-stage pass.
+    The reference is scipy's linprog on each stage's exact projection.
+    """
+    from scipy.optimize import linprog
+
+    from trajopt.timing.reachability import backward
+
+    rng = np.random.default_rng(3)
+    n, r = 12, 4
+    alpha = np.concatenate([np.ones((n + 1, 2)), -np.ones((n + 1, 2))], axis=1)
+    beta = rng.uniform(0.2, 1.0, (n + 1, r)) * np.array([1, 1, -1, -1]) * 0.1
+    gamma = rng.uniform(1.0, 2.0, (n + 1, r))
+    xbound = np.column_stack([np.zeros(n + 1), np.full(n + 1, 50.0)])
+    xbound[3:7, 0] = 0.3  # a positive lower bound of x = sdot^2 on four stages
+    deltas = np.full(n, 0.02)  # short stages: the bound reaches back to stage 2
+    K = backward(alpha, beta, gamma, xbound, deltas, 0.0)
+    assert K[2, 0] > 0.1  # the case of the review: K_{i+1} with a positive lower end
+    for i in range(n - 1, -1, -1):
+        if not np.all(np.isfinite(K[i + 1])):
+            assert not np.all(np.isfinite(K[i]))
+            continue
+        # variables (u, x): alpha u + beta x <= gamma, xbound, K_{i+1} on x + 2 delta u
+        a_ub = np.column_stack([alpha[i], beta[i]])
+        two_d = 2.0 * deltas[i]
+        a_ub = np.vstack([a_ub, [two_d, 1.0], [-two_d, -1.0]])
+        b_ub = np.concatenate([gamma[i], [K[i + 1, 1], -K[i + 1, 0]]])
+        bounds = [(None, None), (max(xbound[i, 0], 0.0), xbound[i, 1])]
+        lo = linprog([0, 1], A_ub=a_ub, b_ub=b_ub, bounds=bounds)
+        hi = linprog([0, -1], A_ub=a_ub, b_ub=b_ub, bounds=bounds)
+        if lo.status == 2:  # infeasible stage: the pass stops with NaN rows from here on
+            assert not np.all(np.isfinite(K[i]))
+            break
+        np.testing.assert_allclose(K[i], [lo.fun, -hi.fun], atol=1e-7, rtol=1e-7)

@@ -236,9 +236,11 @@ def backward(
     two_d = 2.0 * deltas
     up = _Coupling(a, b, g, two_d, +1.0)
     down = _Coupling(a, b, g, two_d, -1.0)
-    # ending at rest, rest (u = 0, x = 0) is feasible at every stage, so every K_i is
-    # [0, max] and the pairs with the lower row of K_{i+1} (k_0 = 0) are evaluated at once
-    rest = x_end == 0.0
+    # ending at rest with (u = 0, x = 0) feasible at every stage (gamma >= 0 and no
+    # positive lower bound of x: true of every limit retime builds, checked here, not
+    # assumed), every K_i is [0, max] and the pairs with the lower row of K_{i+1}
+    # (k_0 = 0) are evaluated at once; otherwise stage by stage
+    rest = bool(x_end == 0.0 and np.all(g >= 0.0) and np.all(xbound[:n, 0] <= 0.0))
     if rest:
         r_lo = (down.lo_a).max(axis=1)
         r_hi = (down.hi_a).min(axis=1)
