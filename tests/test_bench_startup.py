@@ -47,19 +47,39 @@ def test_rows(report: dict[str, list[str]]) -> None:
     assert "warm `trajopt plan paper000-env1` (osqp, retime, certify)" in report
 
 
+def _printed(cell: str) -> tuple[float, float]:
+    """A printed number and half its last printed digit (the rounding it may carry)."""
+    num = cell.split()[0]
+    decimals = len(num.split(".")[1]) if "." in num else 0
+    return float(num), 0.5 * 10.0**-decimals
+
+
+def _consistent(verdict: str, *limits: tuple[str, float]) -> bool:
+    """Whether ``verdict`` can follow from raw values printed as ``cell`` against ``limit``.
+
+    The bench decides on the raw medians and prints them rounded: a printed value
+    within its rounding of a limit may carry either verdict (no knife edge).
+    """
+    clear_met = all(v + h <= lim for v, h, lim in ((*_printed(c), lim) for c, lim in limits))
+    clear_miss = any(v - h > lim for v, h, lim in ((*_printed(c), lim) for c, lim in limits))
+    if clear_met:
+        return verdict == "met"
+    if clear_miss:
+        return verdict == "NOT met"
+    return verdict in ("met", "NOT met")
+
+
 def test_cells_have_units_and_consistent_verdicts(report: dict[str, list[str]]) -> None:
     imp = report["`import trajopt, sampling`"]
-    ms = float(re.fullmatch(r"([0-9.]+) ms", imp[1]).group(1))
-    assert imp[6] == ("met" if ms <= 50 else "NOT met")
+    assert re.fullmatch(r"([0-9.]+) ms", imp[1])
+    assert _consistent(imp[6], (imp[1], 50.0))
     warm = report["warm `trajopt plan paper000-env1 --smoother none`"]
     assert re.fullmatch(r"[0-9.]+ s", warm[1]) and re.fullmatch(r"[0-9.]+ s", warm[2])
     rss = float(re.fullmatch(r"([0-9.]+) MB", warm[3]).group(1))
     assert 10 < rss < 10_000
-    wall = float(warm[1].split()[0])
-    assert warm[6] == ("met" if wall <= 1.5 and rss <= 200 else "NOT met")
+    assert _consistent(warm[6], (warm[1], 1.5), (warm[3], 200.0))
     full = report["warm `trajopt plan paper000-env1` (osqp, retime, certify)"]
-    wall, rss = float(full[1].split()[0]), float(full[3].split()[0])
-    assert full[6] == ("met" if wall <= 2.0 and rss <= 200 else "NOT met")
+    assert _consistent(full[6], (full[1], 2.0), (full[3], 200.0))
 
 
 def test_sphere_field_is_a_valid_scene() -> None:
