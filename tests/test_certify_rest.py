@@ -186,8 +186,8 @@ def test_a_right_angle_hook_at_the_end_of_a_rest_piece_is_a_violation(length: fl
     """100-400 m from rest, 1e-3 of it sideways, then leaving at 90 degrees: radius far below 20 m."""
     dl = 1e-3 * length
     p0 = np.array([100.0, 100, 100])
-    p1 = p0 + [length, dl, 0]
-    pos = np.array([p0, p1, p1 + [0, 300, 0]])
+    p1 = p0 + np.array([length, dl, 0.0])
+    pos = np.array([p0, p1, p1 + np.array([0.0, 300.0, 0.0])])
     vel = np.array([[0.0, 0, 0], [0, 3 * dl / 20.0, 0], [0.0, 0, 0]])
     t = np.array([0.0, 20.0, 40.0])
     tr = SampledTrajectory(t, pos, vel, np.zeros((3, 3)))
