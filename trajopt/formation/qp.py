@@ -154,6 +154,7 @@ class StepQP:
         if backup is not None and backup != solver:
             self.backup = StepQP(self.P_diag, self.mask, solver=backup, tol=tol)
         self._osqp: Any = None
+        self._ext: Any = None
         self._x: np.ndarray | None = None
         self._y: np.ndarray | None = None
         if self.kind == "osqp":
@@ -177,15 +178,27 @@ class StepQP:
                 )
 
     # ------------------------------------------------------------------ solving
-    def solve(self, q: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QpOutcome:
+    def solve(
+        self,
+        q: np.ndarray,
+        A: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        y0: np.ndarray | None = None,
+    ) -> QpOutcome:
         """Solve with these numbers; ``A`` dense (m, n), zero outside the mask.
 
         ``lo``/``hi`` use ``-inf``/``inf`` (or beyond ``+-1e30``) for no bound.
+        ``y0`` (osqp only, shape (m,)): the dual warm start to use instead of
+        the previous solve's (a caller whose rows changed meaning maps its own
+        duals onto them); the primal warm start is always the previous point.
         """
         t0, c0 = time.perf_counter(), time.process_time()
         lo = np.maximum(np.asarray(lo, float), -INF)
         hi = np.minimum(np.asarray(hi, float), INF)
         if self.kind == "osqp":
+            if y0 is not None and self._y is not None:
+                self._y = np.asarray(y0, float)
             z, backend, iters = self._solve_osqp(q, A, lo, hi)
         else:
             z, backend, iters = self._solve_qpsolvers(q, A, lo, hi)
@@ -240,23 +253,37 @@ class StepQP:
             settings.update(self.settings)
             solver.setup(P, np.asarray(q, float), Acsc, lo, hi, **settings)
             self._osqp = solver
-        else:
+            self._ext = getattr(solver, "_solver", None)
+        elif self._ext is not None:
+            # the extension object itself (osqp >= 1.0): the same calls the Python wrapper makes
+            # (update_data_vec, update_data_mat, warm_start, solve), without its per-call
+            # bookkeeping for derivatives (a third of the call's time on this 4-variable QP)
+            self._ext.update_data_vec(q=np.asarray(q, float), l=lo, u=hi)
+            self._ext.update_data_mat(P_x=None, P_i=None, A_x=data, A_i=None)
+            if self._x is not None:
+                self._ext.warm_start(self._x, self._y)
+        else:  # pragma: no cover - an osqp without the extension attribute
             self._osqp.update(q=np.asarray(q, float), l=lo, u=hi, Ax=data)
             if self._x is not None:
                 self._osqp.warm_start(x=self._x, y=self._y)
-        res = self._osqp.solve(raise_error=False)
-        info = res.info
+        if self._ext is not None:
+            self._ext.solve()
+            info = self._ext.info
+            sol = self._ext.solution
+            x, y = sol.x, sol.y
+        else:  # pragma: no cover
+            res = self._osqp.solve(raise_error=False)
+            info, x, y = res.info, res.x, res.y
         backend = str(info.status)
         iters = int(info.iter)
-        x = res.x
-        if x is None or str(info.status).lower() not in (
+        if x is None or backend.lower() not in (
             "solved",
             "solved inaccurate",
             "solved_inaccurate",
         ):
             return None, backend, iters
         self._x = np.array(x, float)
-        self._y = np.array(res.y, float)
+        self._y = np.array(y, float)
         return self._x.copy(), backend, iters
 
     def _solve_qpsolvers(

@@ -176,6 +176,7 @@ class FollowerStep:
         solver: str = "osqp",
         solver_settings: dict | None = None,
         backup: str | None = None,
+        active_rows: int = 16,
     ) -> None:
         self.dt = float(dt)
         self.tau = max(float(tau), self.dt)
@@ -261,6 +262,20 @@ class FollowerStep:
         #: when a list, every solved QP ``(q, A, lo, hi)`` is appended (benchmarks replay them)
         self.record: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.qp = StepQP(self._P, mask, solver=solver, settings=solver_settings, backup=backup)
+        #: rows of the reduced QP (0: always the full QP; see ``_solve_reduced``)
+        self.active_rows = int(active_rows) if solver == "osqp" else 0
+        if self.active_rows >= r - 1:
+            self.active_rows = 0
+        self.qp_small: StepQP | None = None
+        #: reduced solves whose point met every row of the full QP / that fell back to it
+        self.reduced_hits = 0
+        self.reduced_misses = 0
+        if self.active_rows > 0:
+            msk = np.ones((self.active_rows + 1, 4), bool)
+            msk[-1, :3] = False  # the slack's own bound s >= 0
+            self.qp_small = StepQP(self._P, msk, solver=solver, settings=solver_settings)
+            self._y_full = np.zeros(r)
+        self._spent = (0.0, 0.0, 0)
         from trajopt.formation._rows import build_rows, turn_rows, worst_violation
 
         self._build_rows, self._turn_rows_nb, self._worst = build_rows, turn_rows, worst_violation
@@ -569,7 +584,15 @@ class FollowerStep:
                         time.process_time() - c0,
                     )
                     return StepResult(hit, 0.0, "solved", out)
-        out = self.qp.solve(self._q(a_apf), A, lo, hi)
+        q = self._q(a_apf)
+        out = self._solve_reduced(q, a_apf, A, lo, hi) if self.qp_small is not None else None
+        if out is None:
+            out = self.qp.solve(q, A, lo, hi)
+            if self.qp_small is not None:
+                out.time_s += self._spent[0]
+                out.cpu_s += self._spent[1]
+                out.iterations += self._spent[2]
+                self._spent = (0.0, 0.0, 0)
         if out.status == "solved" and out.z is not None:
             # within the residual tolerance; the hard rows are made exact (a scaling by
             # 1 - O(tol) at most) so that no limit is exceeded by the solver's rounding
@@ -585,6 +608,77 @@ class FollowerStep:
             "repaired" if out.z is not None else "fallback",
             out,
         )
+
+    def _solve_reduced(
+        self, q: np.ndarray, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> QpOutcome | None:
+        """The QP solved on the ``active_rows`` rows nearest to being active, or ``None``.
+
+        Most of the step's rows (64 facets of each polytope, the box, unused
+        obstacle slots) are far from active.  The rows are ranked by the
+        signed distance of ``a_APF`` to their boundary, ``max(g a - u, l - g
+        a) / |g|`` (largest first), and the QP is solved on the first
+        ``active_rows`` of them plus the slack's bound: a relaxation of the
+        step's QP.  Its point is then checked against EVERY row of the full
+        QP with the same residual tolerance: a relaxation's optimum that meets
+        all rows is the full QP's optimum.  A violated row is swapped in for
+        the least near kept row and the relaxation solved again (up to two
+        more times); failing that, ``None`` and the caller solves the full QP.
+        The dual warm start is the follower's own last duals of the rows kept
+        (zero for rows not in its last reduced QP).
+        """
+        small = self.qp_small
+        assert small is not None
+        R = self.active_rows
+        m1 = self.m - 1
+        G = A[:m1, :3]
+        nrm = np.sqrt(np.einsum("ij,ij->i", G, G))
+        lo_c = np.maximum(lo, -1e30)
+        hi_c = np.minimum(hi, 1e30)
+        Az = G @ a_apf
+        gap = np.maximum(Az - hi_c[:m1], lo_c[:m1] - Az)
+        zero = nrm == 0.0
+        inv = 1.0 / np.where(zero, 1.0, nrm)
+        close = gap * inv
+        if zero.any():  # a row without the command: kept when only the slack can meet it
+            close[zero] = np.where(gap[zero] > 0.0, np.inf, -np.inf)
+        sel = np.argpartition(-close, R)[:R]
+        elapsed = cpu = 0.0
+        iters = 0
+        for _ in range(3):
+            idx = np.append(sel, m1)
+            y0 = self._y_full[idx]
+            out = small.solve(q, A[idx], lo_c[idx], hi_c[idx], y0=y0)
+            elapsed += out.time_s
+            cpu += out.cpu_s
+            iters += out.iterations
+            if out.z is None:
+                break
+            status, res = self.qp._check(out.z, A, lo_c, hi_c)
+            if status == "solved":
+                self.reduced_hits += 1
+                self._y_full[:] = 0.0
+                if small._y is not None:
+                    self._y_full[idx] = small._y
+                return QpOutcome(
+                    out.z,
+                    "solved",
+                    f"{out.backend_status} (reduced, {R} rows)",
+                    res,
+                    elapsed,
+                    iters,
+                    cpu,
+                )
+            Gz = A[:m1] @ out.z
+            viol = np.maximum(Gz - hi_c[:m1], lo_c[:m1] - Gz)
+            bad = np.flatnonzero(viol > self.qp.tol)
+            bad = bad[~np.isin(bad, sel)][:R]
+            keep = sel[np.argsort(-(viol[sel] * inv[sel]))][: R - bad.size]
+            sel = np.concatenate([bad, keep])
+        self.reduced_misses += 1
+        self._y_full[:] = 0.0
+        self._spent = (elapsed, cpu, iters)  # added to the full QP's outcome by the caller
+        return None
 
     def _single_row_optimum(
         self, a_apf: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
