@@ -123,3 +123,54 @@ def test_one_violated_row_is_solved_by_its_projection_as_a_qp_solver_does(az: fl
     assert ref.status == "solved" and ref.z is not None
     assert np.allclose(res.a, ref.z[:3], atol=1e-5)
     assert float(np.max(A[:-1, :3] @ res.a - hi[:-1])) <= 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    p=vec,
+    v=vec,
+    a=vec,
+    k=st.integers(0, 4),
+    rows=st.sampled_from([4, 16]),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_reduced_qp_gives_the_full_qps_optimum(p, v, a, k, rows, seed) -> None:
+    """The osqp step on the rows nearest to active agrees with clarabel on every row."""
+    rng = np.random.default_rng(seed)
+    others_now = rng.normal(size=(3, 3)) * 300.0
+    others_cp = others_now[:, None, :] + rng.normal(size=(3, 3, 3)) * 20.0
+    g = rng.normal(size=(k, 3))
+    g /= np.linalg.norm(g, axis=1, keepdims=True) if k else 1.0
+    od, ov = rng.uniform(-50.0, 400.0, size=k), rng.normal(size=(k, 3))
+    heading = np.array([0.6, 0.8])
+    # a state inside the limits (the rollout's), the command asked for anywhere (up to 3 x a_max)
+    pos = np.array([0.0, 0.0, 800.0]) + 10.0 * p
+    vel = np.array([40.0, 0.0, 0.0]) + 0.5 * v
+    got = []
+    for solver, active in (("osqp", rows), ("clarabel", 0)):
+        s = FollowerStep(
+            dt=0.5,
+            n_others=3,
+            max_obstacles=4,
+            max_speed=60.0,
+            max_accel=8.0,
+            max_pitch_deg=20.0,
+            min_turn_radius=400.0,
+            box_lo=np.array([-1e4, -1e4, 100.0]),
+            box_hi=np.array([1e4, 1e4, 1500.0]),
+            clearance=210.0,
+            separation=100.0,
+            min_speed=25.0,
+            solver=solver,
+            backup="clarabel",
+            active_rows=active,
+        )
+        s.always_solve = True  # the QP itself, no shortcut
+        A, lo, hi = s.build(0.0, pos, vel, others_now, others_cp, od, g, ov, heading)
+        res = s.solve(0.8 * a, A, lo, hi)
+        got.append((res, s))
+    (r1, s1), (r2, _) = got
+    assert s1.reduced_hits + s1.reduced_misses >= 1
+    if r2.status == "solved":  # where clarabel solves the full QP, so does the reduced one
+        assert r1.status == "solved"
+        assert np.allclose(r1.a, r2.a, atol=1e-3)

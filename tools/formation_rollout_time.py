@@ -39,6 +39,12 @@ def main() -> None:
             f"slack steps {res.metrics['slack_steps']} of {res.metrics['steps']}"
         )
     assert res is not None
+    m = res.metrics
+    print(
+        f"reduced QP solves {m.get('reduced_qp_solves')}, misses {m.get('reduced_qp_misses')}, "
+        f"backup solves {m.get('backup_solves')}, repaired {m.get('repaired_steps')}, "
+        f"fallback {m.get('fallback_steps')}"
+    )
     called = np.concatenate([tr.iterations[1:] > 0 for tr in res.followers])
     cpu = getattr(res.followers[0], "solve_cpu_s", None)
     if cpu is not None:

@@ -155,6 +155,11 @@ class FormationOptions:
         residual check (default ``clarabel``, an interior-point method: robust
         where ADMM stalls on many nearly active facets); ``None``: none, the
         step is repaired directly.
+    active_rows : int
+        Rows of the reduced QP an osqp step solves first (the rows nearest to
+        active at the APF command; its point is checked against every row and
+        the full QP solved when it misses one); 0: always the full QP.
+        Default 16 (of about 190).
     record_qp : bool
         Keep every step's QP (``FormationResult.qp_log``, per follower a
         list of ``(q, A, lo, hi)``) for replaying it with other solvers.
@@ -184,6 +189,7 @@ class FormationOptions:
     solver_settings: dict[str, Any] = field(default_factory=dict)
     backup_solver: str | None = "clarabel"
     record_qp: bool = False
+    active_rows: int = 16
 
     def __post_init__(self) -> None:
         if self.lookahead is not None and not (
@@ -213,6 +219,10 @@ class FormationOptions:
             )
         if int(self.facets) < 8:
             raise InvalidParameterError(f"formation.facets: must be >= 8, got {self.facets!r}")
+        if int(self.active_rows) < 0:
+            raise InvalidParameterError(
+                f"formation.active_rows: must be >= 0, got {self.active_rows!r}"
+            )
         if int(self.max_obstacles) < 0:
             raise InvalidParameterError(
                 f"formation.max_obstacles: must be >= 0, got {self.max_obstacles!r}"
@@ -578,6 +588,7 @@ def fly_formation(
             solver=solver,
             solver_settings=options.solver_settings,
             backup=options.backup_solver,
+            active_rows=int(options.active_rows),
         )
         for _ in range(nf)
     ]
@@ -836,6 +847,9 @@ def _metrics(
         "fallback_steps": int(np.sum(stat == "fallback")),
         "steps": int(stat.size),
         "backup_solves": int(sum(s.qp.backups for s in steps)),
+        # osqp steps answered by the reduced QP (checked on every row) / that needed the full QP
+        "reduced_qp_solves": int(sum(s.reduced_hits for s in steps)),
+        "reduced_qp_misses": int(sum(s.reduced_misses for s in steps)),
         "solve_time_median_s": float(np.median(ts)) if ts.size else 0.0,
         "solve_time_p99_s": float(np.percentile(ts, 99)) if ts.size else 0.0,
     }

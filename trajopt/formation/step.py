@@ -652,8 +652,8 @@ class FollowerStep:
             elapsed += out.time_s
             cpu += out.cpu_s
             iters += out.iterations
-            if out.z is None:
-                break
+            if out.z is None or out.backend_status != "solved":
+                break  # "solved inaccurate" is left to the full QP (and its backup)
             status, res = self.qp._check(out.z, A, lo_c, hi_c)
             if status == "solved":
                 self.reduced_hits += 1
