@@ -271,3 +271,79 @@ def apf_command(
         if nw == 0.0:
             nw = 1.0
     return (sc - sp) / tau * vh + sp * theta / tau * (w / nw)
+
+
+@njit(cache=True)
+def other_vehicles(
+    P: np.ndarray,
+    Vf: np.ndarray,
+    cps: np.ndarray,
+    leader: np.ndarray,
+    leader_cp: np.ndarray,
+    i: int,
+    k: int,
+    h: float,
+    others_now: np.ndarray,
+    others_cp: np.ndarray,
+) -> None:
+    """Fill the other vehicles' positions and control points for follower ``i`` at step ``k``.
+
+    Row 0 is the leader (``leader`` (3,), ``leader_cp`` (3, 3)), then the
+    other followers in order: those already solved this step (``j < i``)
+    with their exact step's Bezier control points ``cps[j]``, the others
+    predicted at constant velocity, ``P + (2/3, 1, 4/3) h V`` (shapes: ``P``,
+    ``Vf`` (nf, K+1, 3), ``cps`` (nf, 3, 3); m, m/s, s).  Written in place.
+    """
+    nf = P.shape[0]
+    for c in range(3):
+        others_now[0, c] = leader[c]
+        for r in range(3):
+            others_cp[0, r, c] = leader_cp[r, c]
+    r = 1
+    for j in range(nf):
+        if j == i:
+            continue
+        for c in range(3):
+            pj = P[j, k, c]
+            others_now[r, c] = pj
+            if j < i:
+                for q in range(3):
+                    others_cp[r, q, c] = cps[j, q, c]
+            else:
+                vj = Vf[j, k, c]
+                others_cp[r, 0, c] = pj + (2.0 / 3.0) * h * vj
+                others_cp[r, 1, c] = pj + h * vj
+                others_cp[r, 2, c] = pj + (4.0 / 3.0) * h * vj
+        r += 1
+
+
+@njit(cache=True)
+def advance(
+    P: np.ndarray,
+    Vf: np.ndarray,
+    Af: np.ndarray,
+    cps: np.ndarray,
+    i: int,
+    k: int,
+    a: np.ndarray,
+    h: float,
+) -> None:
+    """One step of the double integrator for follower ``i``, in place.
+
+    ``P[k+1] = P[k] + V h + a h^2 / 2``, ``V[k+1] = V[k] + a h``,
+    ``Af[k] = a``, and the step's cubic Bezier control points after the
+    first: ``p + 2/3 v h + a h^2 / 6``, ``P[k+1]``, ``P[k+1] + V[k+1] h / 3``
+    (m, m/s, m/s^2, s).
+    """
+    for c in range(3):
+        p = P[i, k, c]
+        v = Vf[i, k, c]
+        ac = a[c]
+        Af[i, k, c] = ac
+        p1 = p + v * h + 0.5 * ac * h * h
+        v1 = v + ac * h
+        P[i, k + 1, c] = p1
+        Vf[i, k + 1, c] = v1
+        cps[i, 0, c] = p + (2.0 / 3.0) * v * h + ac * h * h / 6.0
+        cps[i, 1, c] = p1
+        cps[i, 2, c] = p1 + v1 * h / 3.0

@@ -649,11 +649,10 @@ def fly_formation(
     lead_speed = np.sqrt(np.sum(V * V, axis=1))
     data = checker.data
     cap = len(scene.obstacles)
-    coef = (np.array([2.0 / 3.0, 1.0, 4.0 / 3.0]) * h)[:, None]
     others_now = np.empty((nf, 3))
     others_cp = np.empty((nf, 3, 3))
     dec_accel = veh.max_accel or math.inf
-    from trajopt.formation._rows import apf_command
+    from trajopt.formation._rows import advance, apf_command, other_vehicles
 
     gains_arr = np.array(
         [apf.k0, apf.c, apf.m, apf.attract_threshold, apf.dead_zone, apf.influence]
@@ -699,18 +698,7 @@ def fly_formation(
                 tau_h,
             )
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
-            others_now[0] = L[k]
-            others_cp[0] = lead_cp[k]
-            r = 1
-            for j in range(nf):
-                if j == i:
-                    continue
-                others_now[r] = P[j, k]
-                if j < i:
-                    others_cp[r] = cps[j]
-                else:
-                    others_cp[r] = P[j, k][None, :] + coef * Vf[j, k][None, :]
-                r += 1
+            other_vehicles(P, Vf, cps, L[k], lead_cp[k], i, k, h, others_now, others_cp)
             if idx.size > options.max_obstacles:
                 order = np.argsort(dist)[: options.max_obstacles]
                 od, og, ov = dist[order], grad[order], obs_vel[idx[order]]
@@ -739,12 +727,7 @@ def fly_formation(
             solve_t[i, k] = res.outcome.time_s
             solve_c[i, k] = res.outcome.cpu_s
             iters[i, k] = res.outcome.iterations
-            Af[i, k] = a
-            P[i, k + 1] = p + v * h + 0.5 * a * h * h
-            Vf[i, k + 1] = v + a * h
-            cps[i, 0] = p + (2 / 3) * v * h + a * h * h / 6.0
-            cps[i, 1] = P[i, k + 1]
-            cps[i, 2] = P[i, k + 1] + Vf[i, k + 1] * h / 3.0
+            advance(P, Vf, Af, cps, i, k, a, h)  # P, V at k+1, Af[k], the step's control points
     rollout_s = time.perf_counter() - start
     Af[:, K] = Af[:, K - 1]
     tracks: list[FollowerTrack] = []
