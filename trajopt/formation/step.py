@@ -550,7 +550,9 @@ class FollowerStep:
                 a_apf = a_apf * (cap / na)
         # The objective is >= 0 and is 0 at (a_APF, 0): when that point meets every row it is the
         # QP's exact solution, and no solver is called (straight, unconstrained flight).
-        t0, c0 = time.perf_counter(), time.process_time()
+        # a step without a solver call takes a few microseconds, less than a process_time()
+        # call (about 1-5 us): its CPU time is recorded as its wall time
+        t0 = time.perf_counter()
         if not self.always_solve:
             # the slack at 0: its column does not contribute
             worst = self._worst(A, lo, hi, a_apf)
@@ -564,7 +566,7 @@ class FollowerStep:
                     max(worst, 0.0),
                     elapsed,
                     0,
-                    time.process_time() - c0,
+                    elapsed,
                 )
                 if worst <= 0.0:  # every row met exactly: no repair, no slack
                     return StepResult(a_apf.copy(), 0.0, "solved", out)
@@ -574,14 +576,15 @@ class FollowerStep:
             if self.project_shortcut:
                 hit = self._single_row_optimum(a_apf, A, lo, hi)
                 if hit is not None:
+                    elapsed = time.perf_counter() - t0
                     out = QpOutcome(
                         np.array([hit[0], hit[1], hit[2], 0.0]),
                         "solved",
                         "one active row (projection)",
                         0.0,
-                        time.perf_counter() - t0,
+                        elapsed,
                         0,
-                        time.process_time() - c0,
+                        elapsed,
                     )
                     return StepResult(hit, 0.0, "solved", out)
         q = self._q(a_apf)
