@@ -177,6 +177,8 @@ def run(quick: bool = False) -> str:
         else "| one osqp step (warm), CPU time | - | |",
         f"| steps solved / slack / repaired / fallback | {m['steps'] - m['slack_steps'] - m['repaired_steps'] - m['fallback_steps']} / {m['slack_steps']} / {m['repaired_steps']} / {m['fallback_steps']} | |",
         f"| backup solves (clarabel) | {m['backup_solves']} | |",
+        f"| osqp steps answered by the reduced QP / full QP needed | "
+        f"{m.get('reduced_qp_solves', 0)} / {m.get('reduced_qp_misses', 0)} | |",
         f"| min distance to threats before / after APF | {m['min_distance_before']:.1f} / {m['min_distance_after']:.1f} m | |",
         f"| min separation | {m['min_separation']:.1f} m | >= 100 m |",
         "",
