@@ -150,6 +150,10 @@ class FollowerStep:
         Velocity time constant of ``a_APF``, s.
     slack_weight, slack_tol : float
     solver : str
+    active_rows : int
+        osqp only: rows of the reduced QP solved first (see
+        :meth:`_solve_reduced`; its point is checked against every row, the
+        full QP solved when it misses one); 0: always the full QP.
     """
 
     def __init__(
