@@ -676,10 +676,12 @@ def fly_formation(
             # call (the same numbers as attraction, coupling, repulsion, apf_velocity and
             # apf_acceleration; tests/test_formation_rows.py)
             decel = -1.0
+            vv = float(v @ v)
+            ovel = obs_vel[idx]
             if options.predictive:
                 dec = dec_accel
                 if veh.min_turn_radius is not None:
-                    dec = min(dec, float(v @ v) / veh.min_turn_radius)
+                    dec = min(dec, vv / veh.min_turn_radius)
                 if math.isfinite(dec):
                     decel = 0.5 * dec
             a_apf = apf_command(
@@ -690,7 +692,7 @@ def fly_formation(
                 desired[i],
                 dist,
                 grad,
-                obs_vel[idx],
+                ovel,
                 gains_arr,
                 decel,
                 (ka - k) * h,
@@ -701,13 +703,13 @@ def fly_formation(
             other_vehicles(P, Vf, cps, L[k], lead_cp[k], i, k, h, others_now, others_cp)
             if idx.size > options.max_obstacles:
                 order = np.argsort(dist)[: options.max_obstacles]
-                od, og, ov = dist[order], grad[order], obs_vel[idx[order]]
+                od, og, ov = dist[order], grad[order], ovel[order]
             else:
-                od, og, ov = dist, grad, obs_vel[idx]
+                od, og, ov = dist, grad, ovel
             # never faster than needed to follow a leader that slows down (or starts at rest)
             steps[i].min_speed_now = min(steps[i].min_speed, 0.5 * lead_speed[k])
             if options.turn_brake:
-                sv = float(np.sqrt(v @ v))
+                sv = math.sqrt(vv)
                 steps[i].brake_hint = max(0.0, -float(a_apf @ v) / sv) if sv > 1e-9 else None
             A, lo_, hi_ = steps[i].build(
                 t,
