@@ -155,6 +155,11 @@ class FormationOptions:
         residual check (default ``clarabel``, an interior-point method: robust
         where ADMM stalls on many nearly active facets); ``None``: none, the
         step is repaired directly.
+    active_rows : int
+        Rows of the reduced QP an osqp step solves first (the rows nearest to
+        active at the APF command; its point is checked against every row and
+        the full QP solved when it misses one); 0: always the full QP.
+        Default 16 (of about 190).
     record_qp : bool
         Keep every step's QP (``FormationResult.qp_log``, per follower a
         list of ``(q, A, lo, hi)``) for replaying it with other solvers.
@@ -184,6 +189,7 @@ class FormationOptions:
     solver_settings: dict[str, Any] = field(default_factory=dict)
     backup_solver: str | None = "clarabel"
     record_qp: bool = False
+    active_rows: int = 16
 
     def __post_init__(self) -> None:
         if self.lookahead is not None and not (
@@ -213,6 +219,10 @@ class FormationOptions:
             )
         if int(self.facets) < 8:
             raise InvalidParameterError(f"formation.facets: must be >= 8, got {self.facets!r}")
+        if int(self.active_rows) < 0:
+            raise InvalidParameterError(
+                f"formation.active_rows: must be >= 0, got {self.active_rows!r}"
+            )
         if int(self.max_obstacles) < 0:
             raise InvalidParameterError(
                 f"formation.max_obstacles: must be >= 0, got {self.max_obstacles!r}"
@@ -578,6 +588,7 @@ def fly_formation(
             solver=solver,
             solver_settings=options.solver_settings,
             backup=options.backup_solver,
+            active_rows=int(options.active_rows),
         )
         for _ in range(nf)
     ]
@@ -638,11 +649,10 @@ def fly_formation(
     lead_speed = np.sqrt(np.sum(V * V, axis=1))
     data = checker.data
     cap = len(scene.obstacles)
-    coef = (np.array([2.0 / 3.0, 1.0, 4.0 / 3.0]) * h)[:, None]
     others_now = np.empty((nf, 3))
     others_cp = np.empty((nf, 3, 3))
     dec_accel = veh.max_accel or math.inf
-    from trajopt.formation._rows import apf_command
+    from trajopt.formation._rows import advance, apf_command, other_vehicles
 
     gains_arr = np.array(
         [apf.k0, apf.c, apf.m, apf.attract_threshold, apf.dead_zone, apf.influence]
@@ -666,10 +676,12 @@ def fly_formation(
             # call (the same numbers as attraction, coupling, repulsion, apf_velocity and
             # apf_acceleration; tests/test_formation_rows.py)
             decel = -1.0
+            vv = float(v @ v)
+            ovel = obs_vel[idx]
             if options.predictive:
                 dec = dec_accel
                 if veh.min_turn_radius is not None:
-                    dec = min(dec, float(v @ v) / veh.min_turn_radius)
+                    dec = min(dec, vv / veh.min_turn_radius)
                 if math.isfinite(dec):
                     decel = 0.5 * dec
             a_apf = apf_command(
@@ -680,7 +692,7 @@ def fly_formation(
                 desired[i],
                 dist,
                 grad,
-                obs_vel[idx],
+                ovel,
                 gains_arr,
                 decel,
                 (ka - k) * h,
@@ -688,27 +700,16 @@ def fly_formation(
                 tau_h,
             )
             # other vehicles: leader, then followers (solved ones exactly, the rest predicted)
-            others_now[0] = L[k]
-            others_cp[0] = lead_cp[k]
-            r = 1
-            for j in range(nf):
-                if j == i:
-                    continue
-                others_now[r] = P[j, k]
-                if j < i:
-                    others_cp[r] = cps[j]
-                else:
-                    others_cp[r] = P[j, k][None, :] + coef * Vf[j, k][None, :]
-                r += 1
+            other_vehicles(P, Vf, cps, L[k], lead_cp[k], i, k, h, others_now, others_cp)
             if idx.size > options.max_obstacles:
                 order = np.argsort(dist)[: options.max_obstacles]
-                od, og, ov = dist[order], grad[order], obs_vel[idx[order]]
+                od, og, ov = dist[order], grad[order], ovel[order]
             else:
-                od, og, ov = dist, grad, obs_vel[idx]
+                od, og, ov = dist, grad, ovel
             # never faster than needed to follow a leader that slows down (or starts at rest)
             steps[i].min_speed_now = min(steps[i].min_speed, 0.5 * lead_speed[k])
             if options.turn_brake:
-                sv = float(np.sqrt(v @ v))
+                sv = math.sqrt(vv)
                 steps[i].brake_hint = max(0.0, -float(a_apf @ v) / sv) if sv > 1e-9 else None
             A, lo_, hi_ = steps[i].build(
                 t,
@@ -728,12 +729,7 @@ def fly_formation(
             solve_t[i, k] = res.outcome.time_s
             solve_c[i, k] = res.outcome.cpu_s
             iters[i, k] = res.outcome.iterations
-            Af[i, k] = a
-            P[i, k + 1] = p + v * h + 0.5 * a * h * h
-            Vf[i, k + 1] = v + a * h
-            cps[i, 0] = p + (2 / 3) * v * h + a * h * h / 6.0
-            cps[i, 1] = P[i, k + 1]
-            cps[i, 2] = P[i, k + 1] + Vf[i, k + 1] * h / 3.0
+            advance(P, Vf, Af, cps, i, k, a, h)  # P, V at k+1, Af[k], the step's control points
     rollout_s = time.perf_counter() - start
     Af[:, K] = Af[:, K - 1]
     tracks: list[FollowerTrack] = []
@@ -836,6 +832,9 @@ def _metrics(
         "fallback_steps": int(np.sum(stat == "fallback")),
         "steps": int(stat.size),
         "backup_solves": int(sum(s.qp.backups for s in steps)),
+        # osqp steps answered by the reduced QP (checked on every row) / that needed the full QP
+        "reduced_qp_solves": int(sum(s.reduced_hits for s in steps)),
+        "reduced_qp_misses": int(sum(s.reduced_misses for s in steps)),
         "solve_time_median_s": float(np.median(ts)) if ts.size else 0.0,
         "solve_time_p99_s": float(np.percentile(ts, 99)) if ts.size else 0.0,
     }
