@@ -180,7 +180,10 @@ class OsqpOptions:
         In [0, 1): a piece whose sampled curvature is ``k`` gets the bound
         ``max(kappa_max, homotopy * k)`` in the next round (0: the limit at once).
     speed_floor : float
-        ``v_i = speed_floor * min_k u_i . q_k(previous)`` (0 < value <= 1).
+        ``v_i = speed_floor * min_k u_i . q_k(previous)`` (0 < value <= 1).  The
+        curvature room ``rho_i = kappa_max v_i^2`` grows with it, the speed's freedom to
+        drop between rounds shrinks; 0.9 (before 0.85) certifies paper001-3d-simple seed 3
+        (a switchback climbing near the pitch limit) and keeps every other built-in seed.
     knot_splits : int
         Times a linearised QP found infeasible is retried after halving the pieces that turn
         most (:func:`_split_pieces`: adaptive knot insertion where a piece cannot bend or climb
@@ -216,7 +219,7 @@ class OsqpOptions:
     w_accel: float = 1e-3
     w_jerk: float = 0.0
     trust_region: float = 0.5
-    speed_floor: float = 0.85
+    speed_floor: float = 0.9
     turn_cone: bool = False
     homotopy: float = 0.0
     corner_corridors: bool = True
