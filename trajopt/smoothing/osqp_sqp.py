@@ -1335,9 +1335,7 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             lin_ref = _split_pieces(lay, lin_ref)
             x_prev = _shared(lin_ref).ravel()
             splits += 1
-            info["knot_splits"] = splits
-            info["control_points"] = 3 * lay.n + 1
-            info["pieces"] = lay.n
+            _note_split(info, lay, splits)
             continue
         if status != "ok":
             return _failure(problem, opts, lay, lin_ref, status, raw, it, timings, info)
@@ -1371,9 +1369,7 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
                 lin_ref = _split_pieces(lay, ctrl, mask=slack > 0.0)
                 x_prev = _shared(lin_ref).ravel()
                 splits += 1
-                info["knot_splits"] = splits
-                info["control_points"] = 3 * lay.n + 1
-                info["pieces"] = lay.n
+                _note_split(info, lay, splits)
             continue
         t, tc = time.perf_counter(), time.process_time()
         curve = _curve(lay, ctrl)
@@ -1474,6 +1470,13 @@ def _solve_verified(
         elif status == "solver_error":
             msg = f"QP solver {name!r} failed: {raw}"
     return status, None, raw, msg
+
+
+def _note_split(info: dict[str, Any], lay: _Layout, splits: int) -> None:
+    """Record a knot insertion round in ``info`` (its count and the new sizes)."""
+    info["knot_splits"] = splits
+    info["control_points"] = 3 * lay.n + 1
+    info["pieces"] = lay.n
 
 
 def _slack_by_piece(qp: QPData, n: int) -> np.ndarray:
