@@ -241,25 +241,33 @@ def join_trees(
     finite = math.isfinite(speed)
     t0 = ts.time[s]
     t1 = t0 + lj / speed if finite else 0.0
-    if lj > 0.0:
-        if not pitch_ok(ps, pg, tan_max):
-            return -1
-        cnt[C_CHECKS] += 1
-        if not segment_free_nb(data, ps, pg, t0, t1):
-            return -1
+    if lj > 0.0 and not pitch_ok(ps, pg, tan_max):
+        return -1
+    # one call site of the segment test (numba inlines it at each): first the
+    # joining segment (y = -1, skipped when of zero length), then with finite
+    # speed every goal-side edge y -> parent(y) from g to the root
     bad = -1
-    if finite:
-        base = ts.cost[s] + lj + tg.cost[g]  # total path length
-        y = g
-        while tg.parent[y] >= 0:
+    base = ts.cost[s] + lj + tg.cost[g]  # total path length
+    y = -1
+    while True:
+        if y < 0:
+            a, b, ta, tb = ps, pg, t0, t1
+            test = lj > 0.0
+        else:
             p = tg.parent[y]
+            if not finite or p < 0:
+                break
+            a, b = tg.pos[y], tg.pos[p]
+            ta, tb = (base - tg.cost[y]) / speed, (base - tg.cost[p]) / speed
+            test = True
+        if test:
             cnt[C_CHECKS] += 1
-            if not segment_free_nb(
-                data, tg.pos[y], tg.pos[p], (base - tg.cost[y]) / speed, (base - tg.cost[p]) / speed
-            ):
+            if not segment_free_nb(data, a, b, ta, tb):
+                if y < 0:
+                    return -1
                 bad = y
                 break
-            y = p
+        y = g if y < 0 else tg.parent[y]
     if bad < 0:
         cnt[C_S] = s
         cnt[C_G] = g
@@ -279,26 +287,6 @@ def join_trees(
         cnt[C_GRAFT] += n
         cnt[C_NEW_S] = prev
     return 0
-
-
-@_inline
-def random_extend(
-    data: Any,
-    tr: TreeArrays,
-    is_goal: bool,
-    i: int,
-    q: np.ndarray,
-    step: float,
-    speed: float,
-    t_hat: float,
-    cnt: np.ndarray,
-    x: np.ndarray,
-    tan_max: float,
-) -> int:
-    """RRT's EXTEND: ``x = steer(pos[i], q)`` added under ``i`` if free; index or -1."""
-    if steer(tr.pos[i], q, step, x) <= 0.0:
-        return -1
-    return extend_edge(data, tr, is_goal, i, x, speed, t_hat, cnt, tan_max)
 
 
 #: :func:`apf_extend`'s answer "take the random step instead".
@@ -415,10 +403,9 @@ def write_joined(
         if ts.pos[s, c] != tg.pos[g, c]:
             same = False
     k = n1
-    if not same:
-        k += write_path(tg, g, out[n1:], True)
-    elif tg.parent[g] >= 0:
-        k += write_path(tg, tg.parent[g], out[n1:], True)
+    g0 = g if not same else tg.parent[g]
+    if g0 >= 0:  # (one call site: each is inlined)
+        k += write_path(tg, g0, out[n1:], True)
     length = 0.0
     for r in range(1, k):
         length += dist(out[r - 1], out[r])
@@ -434,7 +421,7 @@ def _found(
     prm[P_LENGTH] = length
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, no_cfunc_wrapper=True)  # (called from Python only)
 def bidir_chunk(
     ts: TreeArrays,
     tg: TreeArrays,
@@ -485,14 +472,22 @@ def bidir_chunk(
     q = stack_vec(d)
     x = stack_vec(d)
     fdir = stack_vec(d)
+    tv = stack_vec(d)  # the target of T_b: T_a's newest node
     # a join of ``T_s`` node ``js`` and ``T_g`` node ``jg`` to try before the next
     # iteration (-1: none); one call site of the join and of the path writer,
     # so that each is compiled once
     js = -1
     jg = -1
     if ts.meta[META_N] == 0:  # the roots
-        add_node(ts, start, np.int64(-1), 0.0, 0.0, True)  # (not a literal: see add_node)
-        add_node(tg, goal, np.int64(-1), 0.0, t_hat, True)
+        for r in range(2):  # (one call site of add_node: each is inlined)
+            add_node(  # (the parent is not a literal: see add_node)
+                ts if r == 0 else tg,
+                start if r == 0 else goal,
+                np.int64(-1),
+                0.0,
+                0.0 if r == 0 else t_hat,
+                True,
+            )
         if dist(start, goal) <= step:  # the roots see each other
             js = 0
             jg = 0
@@ -520,7 +515,7 @@ def bidir_chunk(
         # --- 2. extend T_a: RRT's EXTEND towards q (birrt, rrt-connect, and
         # sat-rrt's random step with probability alpha, combine="mixture") or
         # sat-rrt's APF step, replaced by the random step when blocked
-        # (fallback) or without a force; one call site of each (compiled once)
+        # (fallback) or without a force
         inear = nearest(ta, q)
         anew = RANDOM_STEP
         if sat and not (mixture and coin < alpha):
@@ -546,36 +541,58 @@ def bidir_chunk(
                 x,
                 fdir,
             )
-        if anew == RANDOM_STEP:
-            anew = random_extend(data, ta, a_goal, inear, q, step, speed, t_hat, cnt, x, tan_pitch)
-        if anew >= 0:
-            if a_goal:
-                cnt[C_NEW_G] = anew
-            else:
-                cnt[C_NEW_S] = anew
-        elif connect:
-            continue
-        # --- 3. extend T_b towards the newest node of T_a
-        an = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
-        tgt = ta.pos[an]
-        b = nearest(tb, tgt)
+        # --- 2. (random step) and 3. extend T_b towards the newest node of T_a:
+        # one loop with ONE call site of steer + extend_edge, the tree chosen by
+        # ``stage`` (numba inlines a helper again at every call site, and the
+        # collision kernels' calls with it): stage 0 is T_a's random step, 2 are
+        # T_b's steps (one, or CONNECT's up to max_chain), 1 the switch between.
+        stage = 0 if anew == RANDOM_STEP else 1
+        tr = ta
+        side = a_goal
+        i = inear
+        tgt = q
+        b = inear
+        an = inear
         steps = max_chain if connect else 1
         while True:
-            if dist(tb.pos[b], tgt) <= step:
-                js = b if a_goal else an
-                jg = an if a_goal else b
-                break
-            if steps == 0:
-                break
-            steer(tb.pos[b], tgt, step, x)
-            nb = extend_edge(data, tb, not a_goal, b, x, speed, t_hat, cnt, tan_pitch)
-            if nb < 0:
+            if stage == 1:  # T_a is done: anew is its new node or -1
+                stage = 2
+                if anew >= 0:
+                    if a_goal:
+                        cnt[C_NEW_G] = anew
+                    else:
+                        cnt[C_NEW_S] = anew
+                elif connect:
+                    break  # trapped: no CONNECT
+                an = cnt[C_NEW_G] if a_goal else cnt[C_NEW_S]
+                for j in range(d):
+                    tv[j] = ta.pos[an, j]
+                tr = tb
+                side = not a_goal
+                tgt = tv
+                b = nearest(tb, tv)
+            if stage == 2:
+                if dist(tb.pos[b], tv) <= step:
+                    js = b if a_goal else an
+                    jg = an if a_goal else b
+                    break
+                if steps == 0:
+                    break
+                i = b
+            nw = -1
+            if steer(tr.pos[i], tgt, step, x) > 0.0:
+                nw = extend_edge(data, tr, side, i, x, speed, t_hat, cnt, tan_pitch)
+            if stage == 0:
+                anew = nw
+                stage = 1
+                continue
+            if nw < 0:
                 break
             if a_goal:
-                cnt[C_NEW_S] = nb
+                cnt[C_NEW_S] = nw
             else:
-                cnt[C_NEW_G] = nb
-            b = nb
+                cnt[C_NEW_G] = nw
+            b = nw
             steps -= 1
     if found:
         _found(ts, tg, cnt, prm, path)
