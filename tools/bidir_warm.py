@@ -43,7 +43,9 @@ def main() -> None:
             for s in range(10):
                 sampling.plan(scene, planner, seed=s, problem=problem)
             best = min(best, (time.process_time() - t0) / 10)
-        print(f"{scene_name:20s} {planner:12s} {best * 1e3:7.3f} ms/plan  paths {h.hexdigest()[:16]}")
+        print(
+            f"{scene_name:20s} {planner:12s} {best * 1e3:7.3f} ms/plan  paths {h.hexdigest()[:16]}"
+        )
 
 
 if __name__ == "__main__":
