@@ -121,8 +121,7 @@ C_ITER, C_CHECKS, C_SWAP, C_JOINS, C_REJECT, C_GRAFT, C_AMP, C_APF, C_NEW_S, C_N
 C_S, C_G = 10, 11  # the connection found (node of T_s, node of T_g)
 C_FALLBACK = 12
 C_PATH = 13  # waypoints written to the path buffer when FOUND
-C_HIT = 14  # what blocked the last APF step (blocking_obstacle_nb)
-_N_CNT = 15
+_N_CNT = 14
 
 # float64 parameters (``prm``)
 P_STEP, P_SPEED, P_THAT, P_ALPHA, P_D0, P_KS, P_KD, P_RHO, P_LAM, P_CAP, P_GAMMA = range(11)
@@ -189,16 +188,12 @@ def extend_edge(
     t_hat: float,
     cnt: np.ndarray,
     tan_max: float,
-    apf: bool,
 ) -> int:
     """Add ``x`` under node ``i`` if the state and the edge are free; return its index or -1.
 
     The state is checked at its time stamp (:func:`node_time`), the edge
     ``pos[i] -> x`` with the times of both ends; an edge steeper than
-    ``atan(tan_max)`` is rejected first (:func:`pitch_ok`).  ``apf`` (SAT-RRT's
-    APF step): no point test first, and what blocks the edge is left in
-    ``cnt[C_HIT]`` (:func:`sampling.apf.blocking_obstacle_nb`; the same exact
-    test as ``segment_free_nb``).
+    ``atan(tan_max)`` is rejected first (:func:`pitch_ok`).
     """
     if not pitch_ok(tr.pos[i], x, tan_max):
         return -1
@@ -206,14 +201,11 @@ def extend_edge(
     t = node_time(is_goal, c, speed, t_hat)
     # the point test first: it costs a fifth of the edge test and rejects most
     # blocked extensions (their end is inside an obstacle)
-    if not apf:
-        cnt[C_CHECKS] += 1
-        if not point_free_nb(data, x, t):
-            return -1
     cnt[C_CHECKS] += 1
-    j = blocking_obstacle_nb(data, tr.pos[i], x, tr.time[i], t)
-    cnt[C_HIT] = j
-    if j != NO_HIT:
+    if not point_free_nb(data, x, t):
+        return -1
+    cnt[C_CHECKS] += 1
+    if not segment_free_nb(data, tr.pos[i], x, tr.time[i], t):
         return -1
     return add_node(tr, x, i, c, t, True)
 
@@ -324,19 +316,19 @@ def apf_extend(
     x: np.ndarray,
     fdir: np.ndarray,
 ) -> int:
-    """SAT-RRT's APF step of ``T_a`` (see :mod:`sampling.sat_rrt`): its end ``x`` and parent.
+    """SAT-RRT's APF step of ``T_a`` (see :mod:`sampling.sat_rrt`): new node index, -1 or :data:`RANDOM_STEP`.
 
-    Writes to ``x`` the step ``p_current + delta F/|F|`` (``combine="mixture"``),
-    or along ``alpha d_random + (1 - alpha) F/|F|`` (``combine="sum"``;
-    ``d_random`` towards ``q``), and returns ``p_current``'s index; -1 for a
-    step of zero length (blocked); :data:`RANDOM_STEP` for a point without a
-    force (e.g. at the attractor).  :func:`bidir_chunk` tests the edge (the
-    call site of :func:`extend_edge`, ``apf=True``); a blocked step amplifies
-    the obstacle that blocks it and, with ``fallback``, is replaced by the
-    random step.
+    The step ``p_current + delta F/|F|`` (``combine="mixture"``), or along
+    ``alpha d_random + (1 - alpha) F/|F|`` (``combine="sum"``; ``d_random``
+    towards ``q``).  A blocked step amplifies the obstacle that blocks it
+    (:func:`sampling.apf.blocking_obstacle_nb`, the same single test) and,
+    with ``fallback``, answers :data:`RANDOM_STEP` (take the random step
+    instead); so does a point without a force (e.g. at the attractor).
     """
     d = min(q.shape[0], 3)
     step = prm[P_STEP]
+    speed = prm[P_SPEED]
+    t_hat = prm[P_THAT]
     alpha = prm[P_ALPHA]
     ic = inear
     if iprm[I_FROM_NEWEST] != 0:
@@ -375,11 +367,24 @@ def apf_extend(
     nd = math.sqrt(nd)
     if not nd > 1e-12:  # no force (e.g. at the attractor): no guided direction
         return RANDOM_STEP
+    anew = -1
     for j in range(d):
         x[j] = min(max(pc[j] + step * fdir[j] / nd, lo[j]), hi[j])
-    if not dist(pc, x) > 0.0:
-        return -1
-    return ic
+    lx = dist(pc, x)
+    if lx > 0.0 and pitch_ok(pc, x, prm[P_TAN_PITCH]):  # too steep: like a blocked step
+        c = ta.cost[ic] + lx
+        tx = node_time(a_goal, c, speed, t_hat)
+        cnt[C_CHECKS] += 1
+        j = blocking_obstacle_nb(data, pc, x, ta.time[ic], tx)
+        if j == NO_HIT:
+            anew = add_node(ta, x, ic, c, tx, True)
+        elif j >= 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
+            amplify_nb(amp, amp_iter, j, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER])
+            cnt[C_AMP] += 1
+    if anew < 0 and iprm[I_FALLBACK] != 0:
+        cnt[C_FALLBACK] += 1
+        return RANDOM_STEP
+    return anew
 
 
 @_inline
@@ -463,7 +468,6 @@ def bidir_chunk(
     sat = iprm[I_MODE] == MODE_SAT
     mixture = iprm[I_COMBINE] == COMBINE_MIXTURE
     alpha = prm[P_ALPHA]
-    fallback = iprm[I_FALLBACK] != 0
     need = 2 * max_chain + 4
     q = stack_vec(d)
     x = stack_vec(d)
@@ -513,21 +517,9 @@ def bidir_chunk(
         # sat-rrt's APF step, replaced by the random step when blocked
         # (fallback) or without a force
         inear = nearest(ta, q)
-        # one loop with ONE call site of extend_edge (numba inlines a helper
-        # again at every call site, with the collision kernels' calls in it),
-        # the tree and the step chosen by ``stage``: -1 SAT-RRT's APF step of
-        # T_a, 0 T_a's random step (birrt, rrt-connect, sat-rrt's random step
-        # with probability alpha (combine="mixture"), after a blocked APF step
-        # with fallback or without a force), 1 the switch to T_b, 2 T_b's steps
-        # towards T_a's newest node (one, or CONNECT's up to max_chain)
-        stage = 0
-        anew = -1
-        tr = ta
-        side = a_goal
-        i = inear
-        tgt = q
+        anew = RANDOM_STEP
         if sat and not (mixture and coin < alpha):
-            r = apf_extend(
+            anew = apf_extend(
                 data,
                 ts,
                 ta,
@@ -549,14 +541,16 @@ def bidir_chunk(
                 x,
                 fdir,
             )
-            if r >= 0:
-                stage = -1
-                i = r
-            elif r == -1:  # a zero-length step: blocked
-                if fallback:
-                    cnt[C_FALLBACK] += 1
-                else:
-                    stage = 1
+        # --- 2. (random step) and 3. extend T_b towards the newest node of T_a:
+        # one loop with ONE call site of steer + extend_edge, the tree chosen by
+        # ``stage`` (numba inlines a helper again at every call site, and the
+        # collision kernels' calls with it): stage 0 is T_a's random step, 2 are
+        # T_b's steps (one, or CONNECT's up to max_chain), 1 the switch between.
+        stage = 0 if anew == RANDOM_STEP else 1
+        tr = ta
+        side = a_goal
+        i = inear
+        tgt = q
         b = inear
         an = inear
         steps = max_chain if connect else 1
@@ -586,25 +580,8 @@ def bidir_chunk(
                     break
                 i = b
             nw = -1
-            cnt[C_HIT] = NO_HIT
-            if stage == -1 or steer(tr.pos[i], tgt, step, x) > 0.0:
-                nw = extend_edge(data, tr, side, i, x, speed, t_hat, cnt, tan_pitch, stage == -1)
-            if stage == -1:
-                if nw < 0:
-                    h = cnt[C_HIT]
-                    if h >= 0 and amp.shape[0] > 0:  # amplification (paper 001 §2.2)
-                        amplify_nb(
-                            amp, amp_iter, h, prm[P_LAM], prm[P_CAP], prm[P_GAMMA], cnt[C_ITER]
-                        )
-                        cnt[C_AMP] += 1
-                    if fallback:
-                        cnt[C_FALLBACK] += 1
-                        stage = 0
-                        i = inear
-                        continue
-                anew = nw
-                stage = 1
-                continue
+            if steer(tr.pos[i], tgt, step, x) > 0.0:
+                nw = extend_edge(data, tr, side, i, x, speed, t_hat, cnt, tan_pitch)
             if stage == 0:
                 anew = nw
                 stage = 1
