@@ -356,3 +356,20 @@ def test_de_casteljau_and_hodograph_helpers(p: int, seed: int) -> None:
     assert not ops.hodograph(ctrl, p + 1).any()
     with pytest.raises(ValueError, match="strictly increasing"):
         ops.BezierPieces([0.0, 0.0], ctrl[:1])
+
+
+@given(st.integers(2, 7), st.floats(0.05, 0.95), st.integers(0, 10_000))
+@settings(max_examples=40, deadline=None)
+def test_split_bezier_halves_trace_the_same_curve(k: int, u: float, seed: int) -> None:
+    """``[0, u]`` and ``[u, 1]`` of a split piece, re-parameterised, equal the piece there."""
+    ctrl = np.random.default_rng(seed).normal(size=(k, 3))
+    left, right = ops.split_bezier(ctrl, u)
+    w = np.linspace(0.0, 1.0, 17)
+    whole = ops.de_casteljau(np.repeat(ctrl[None], 17, axis=0), w * u)
+    np.testing.assert_allclose(
+        ops.de_casteljau(np.repeat(left[None], 17, axis=0), w), whole, atol=1e-12
+    )
+    whole = ops.de_casteljau(np.repeat(ctrl[None], 17, axis=0), u + w * (1 - u))
+    np.testing.assert_allclose(
+        ops.de_casteljau(np.repeat(right[None], 17, axis=0), w), whole, atol=1e-12
+    )

@@ -215,6 +215,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from trajopt.core.bspline_ops import split_bezier
 from trajopt.core.curve import BSplineCurve, PiecewiseBezier, bernstein
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
@@ -1631,15 +1632,6 @@ def _rest_curvature(turn: float, delta: float) -> float:
     return hi / delta
 
 
-def _split_at(c: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
-    """de Casteljau at ``u``: control points (p + 1, d) of ``[0, u]`` and ``[u, 1]``."""
-    rows = [c]
-    while rows[-1].shape[0] > 1:
-        r = rows[-1]
-        rows.append((1.0 - u) * r[:-1] + u * r[1:])
-    return np.stack([r[0] for r in rows]), np.stack([r[-1] for r in rows[::-1]])
-
-
 def _tangent_figures(
     dense: _Dense,
     kind: str,
@@ -1773,9 +1765,9 @@ def _trajectory_curvature(
     for i in keep:
         c = ctrl[i]
         if hi[i] < 1.0:
-            c = _split_at(c, float(hi[i]))[0]
+            c = split_bezier(c, float(hi[i]))[0]
         if lo[i] > 0.0:
-            c = _split_at(c, float(lo[i] / hi[i]))[1]
+            c = split_bezier(c, float(lo[i] / hi[i]))[1]
         subs.append(c)
     fb = FigureBound(0.0, -1, 0.0, 0.0, 0, False)
     if subs:

@@ -89,6 +89,7 @@ __all__ = [
     "evaluate",
     "hodograph",
     "local_basis",
+    "split_bezier",
 ]
 
 #: Gauss-Legendre orders of the length quadrature (estimate = |I_hi - I_lo|, I_hi returned).
@@ -559,6 +560,30 @@ def de_casteljau(ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
     for _ in range(ctrl.shape[1] - 1):
         b = b[:, :-1] + w * (b[:, 1:] - b[:, :-1])
     return b[:, 0]
+
+
+def split_bezier(ctrl: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
+    """Split one Bezier piece at ``u`` by de Casteljau's algorithm.
+
+    Parameters
+    ----------
+    ctrl : numpy.ndarray, shape (k, d)
+        Control points of the piece (degree ``k - 1``).
+    u : float
+        Split parameter in [0, 1].
+
+    Returns
+    -------
+    left, right : numpy.ndarray, shape (k, d) each
+        Control points of ``[0, u]`` and ``[u, 1]``, each re-parameterised to
+        [0, 1]: the same curve, and (as convex combinations of ``ctrl``) inside
+        its control polygon's hull.
+    """
+    rows = [ctrl]
+    while rows[-1].shape[0] > 1:
+        r = rows[-1]
+        rows.append((1.0 - u) * r[:-1] + u * r[1:])
+    return np.stack([r[0] for r in rows]), np.stack([r[-1] for r in rows[::-1]])
 
 
 class BezierPieces:

@@ -98,7 +98,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from trajopt.core.bspline_ops import hodograph
+from trajopt.core.bspline_ops import hodograph, split_bezier
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
@@ -635,15 +635,7 @@ def _split_pieces(
             h.append(lay.h[i])
             continue
         for src, dst in ((ctrl[i], new_c), (lay.init[i], new_i)):
-            p01, p12, p23 = (
-                0.5 * (src[0] + src[1]),
-                0.5 * (src[1] + src[2]),
-                0.5 * (src[2] + src[3]),
-            )
-            p012, p123 = 0.5 * (p01 + p12), 0.5 * (p12 + p23)
-            mid = 0.5 * (p012 + p123)
-            dst.append(np.stack([src[0], p01, p012, mid]))
-            dst.append(np.stack([mid, p123, p23, src[3]]))
+            dst.extend(split_bezier(src, 0.5))
         owner += [lay.owner[i], lay.owner[i]]
         h += [0.5 * lay.h[i], 0.5 * lay.h[i]]
     lay.owner = np.array(owner)
