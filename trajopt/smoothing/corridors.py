@@ -201,14 +201,86 @@ class _Boxes:
     vel: np.ndarray
 
 
-_SHAPE_CACHE: dict[int, tuple[Any, list[ObstacleShape], _Boxes]] = {}
+@dataclass(frozen=True)
+class _Group:
+    """The static obstacles of one kind, their candidate proxies stacked and padded.
+
+    Padding repeats a vertex, an edge or a support point already there (its candidates
+    are duplicates, which never change the arg max: the first maximum is kept) or adds
+    zero normals (dropped like any zero-length candidate), so the batched
+    :func:`_planes_static` picks exactly the normal :func:`separating_plane` picks.
+    """
+
+    kind: str
+    ids: np.ndarray  # obstacle indices (K,)
+    center: np.ndarray  # (K, d)
+    radius: np.ndarray  # (K,)
+    rot: np.ndarray  # (K, d, d)
+    half: np.ndarray  # (K, d)
+    points: np.ndarray  # (K, P, d)
+    verts: np.ndarray  # (K, V, d)
+    edges: np.ndarray  # (K, E, 2, d)
+    normals: np.ndarray  # (K, F, d)
+
+
+def _pad_rows(arrs: list[np.ndarray], zero: bool = False) -> np.ndarray:
+    """Stack (k_i, ...) arrays to (K, max k_i, ...), padding by the first row (or zeros)."""
+    m = max(len(a) for a in arrs)
+    out = []
+    for a in arrs:
+        if len(a) < m:
+            fill = np.zeros_like(a[:1]) if zero or not len(a) else a[:1]
+            if not len(a):
+                fill = np.zeros((1, *a.shape[1:]))
+            a = np.concatenate([a, np.repeat(fill, m - len(a), axis=0)])
+        out.append(a)
+    return np.stack(out)
+
+
+def _groups(shapes: list[ObstacleShape]) -> tuple[list[_Group], np.ndarray]:
+    """Groups of the static non-ball obstacles by kind (balls too, with their closed form),
+    and each obstacle's group (-1: moving or without edges, left to the per-obstacle path)."""
+    of = np.full(len(shapes), -1, dtype=np.int64)
+    groups: list[_Group] = []
+    for kind in ("ball", "box", "poly", "cylinder"):
+        ids = [
+            i
+            for i, sh in enumerate(shapes)
+            if sh.kind == kind and sh.velocity is None and (kind == "ball" or len(sh.edges))
+        ]
+        if not ids:
+            continue
+        sel = [shapes[i] for i in ids]
+        g = _Group(
+            kind,
+            np.array(ids, dtype=np.int64),
+            np.stack([sh.center for sh in sel]),
+            np.array([sh.radius for sh in sel]),
+            np.stack([sh.rot for sh in sel]),
+            np.stack([sh.half for sh in sel]),
+            _pad_rows([sh.points for sh in sel]),
+            _pad_rows([sh.verts for sh in sel]),
+            _pad_rows([sh.edges for sh in sel]),
+            _pad_rows([sh.normals for sh in sel], zero=True),
+        )
+        of[g.ids] = len(groups)
+        groups.append(g)
+    return groups, of
+
+
+_SHAPE_CACHE: dict[int, tuple[Any, list[ObstacleShape], _Boxes, Any]] = {}
 
 
 def _cached(scene: Scene) -> tuple[list[ObstacleShape], _Boxes]:
+    hit = _cached_all(scene)
+    return hit[0], hit[1]
+
+
+def _cached_all(scene: Scene) -> tuple[list[ObstacleShape], _Boxes, tuple[list[_Group], Any]]:
     key = id(scene)
     hit = _SHAPE_CACHE.get(key)
     if hit is not None and hit[0] is scene:
-        return hit[1], hit[2]
+        return hit[1], hit[2], hit[3]
     shapes = [_shape(ob) for ob in scene.obstacles]
     d = scene.dim
     boxes = _Boxes(
@@ -218,10 +290,11 @@ def _cached(scene: Scene) -> tuple[list[ObstacleShape], _Boxes]:
             -1, d
         ),
     )
+    groups = _groups(shapes)
     if len(_SHAPE_CACHE) > 16:
         _SHAPE_CACHE.clear()
-    _SHAPE_CACHE[key] = (scene, shapes, boxes)
-    return shapes, boxes
+    _SHAPE_CACHE[key] = (scene, shapes, boxes, groups)
+    return shapes, boxes, groups
 
 
 def shapes_of(scene: Scene) -> list[ObstacleShape]:
@@ -380,6 +453,97 @@ def separating_plane(
     return n, c, float(g[k]) - clearance
 
 
+def _closest_batch(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`_closest_on_segments` on stacked arrays (..., d), broadcasting."""
+    e = b - a
+    ee = np.sum(e * e, axis=-1)
+    t = np.sum((p - a) * e, axis=-1) / np.where(ee > 0.0, ee, 1.0)
+    return np.asarray(a + np.clip(t, 0.0, 1.0)[..., None] * e)
+
+
+def _cross_batch(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (3) of broadcast arrays."""
+    u, v = np.broadcast_arrays(u, v)
+    return np.stack(
+        [
+            u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+            u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+            u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def _support_batch(g: _Group, sel: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """:func:`support` of the static obstacles ``g.ids[sel]`` at their own normals ``n`` (K, C, d)."""
+    c = g.center[sel]
+    if g.kind == "box":
+        nr = np.einsum("kcd,kdj->kcj", n, g.rot[sel])
+        return np.asarray(
+            np.einsum("kcd,kd->kc", n, c) + np.einsum("kcj,kj->kc", np.abs(nr), g.half[sel])
+        )
+    if g.kind == "cylinder":
+        return np.asarray(
+            np.einsum("kcd,kd->kc", n[..., :2], c[:, :2])
+            + g.radius[sel][:, None] * np.linalg.norm(n[..., :2], axis=2)
+            + n[..., 2] * c[:, None, 2]
+            + np.abs(n[..., 2]) * g.half[sel][:, None, 2]
+        )
+    return np.asarray(np.max(np.einsum("kcd,kpd->kcp", n, g.points[sel]), axis=2))
+
+
+def _planes_static(
+    g: _Group, sel: np.ndarray, a: np.ndarray, b: np.ndarray, clearance: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`separating_plane` of the static obstacles ``g.ids[sel]`` at once.
+
+    The same candidates in the same order (per obstacle, padded by duplicates, see
+    :class:`_Group`), the same support and the same first arg max, vectorised over
+    the obstacles.  Returns ``n`` (K, d), ``c`` (K,) and a mask (K,) of the obstacles
+    that need the per-obstacle path (a ball whose centre lies on the segment).
+    """
+    d = a.shape[0]
+    seg = b - a
+    if g.kind == "ball":
+        cen = g.center[sel]
+        p = _closest_batch(cen, a, b)
+        n = p - cen
+        nn = np.linalg.norm(n, axis=1)
+        fall = ~(nn > 0.0)
+        n = n / np.where(fall, 1.0, nn)[:, None]
+        c = np.einsum("kd,kd->k", n, cen) + g.radius[sel] * np.linalg.norm(n, axis=1) + clearance
+        return n, c, fall
+    V, E, N = g.verts[sel], g.edges[sel], g.normals[sel]
+    ea, eb = E[:, :, 0], E[:, :, 1]
+    cands = [
+        N,
+        a - V,
+        b - V,
+        _closest_batch(V, a, b) - V,
+        a - _closest_batch(a, ea, eb),
+        b - _closest_batch(b, ea, eb),
+    ]
+    K = len(sel)
+    if d == 3:
+        cr = _cross_batch(eb - ea, seg)
+        ax = _cross_batch(_cross_batch(seg, a - g.center[sel]), seg)
+        cands += [cr, -cr, -ax[:, None, :]]
+    else:
+        perp = np.array([-seg[1], seg[0]])
+        cands += [np.broadcast_to(perp, (K, 1, 2)), np.broadcast_to(-perp, (K, 1, 2))]
+    C = np.concatenate(cands, axis=1)
+    nrm = np.linalg.norm(C, axis=2)
+    scale = np.maximum(np.max(nrm, axis=1), 1e-300)
+    keep = nrm > 1e-12 * scale[:, None]
+    Cn = C / np.where(keep, nrm, 1.0)[..., None]
+    h = _support_batch(g, sel, Cn)
+    gap = np.minimum(Cn @ a, Cn @ b) - h
+    gap = np.where(keep, gap, -np.inf)
+    k = np.argmax(gap, axis=1)
+    rows = np.arange(K)
+    return Cn[rows, k], h[rows, k] + clearance, np.zeros(K, dtype=bool)
+
+
 @dataclass(frozen=True)
 class Corridor:
     """A convex polytope ``{x : A x <= c}`` around the segment ``[a, b]`` (see the module doc).
@@ -483,7 +647,7 @@ def build_corridor(
     lo_box = np.maximum(lo, blo)
     hi_box = np.minimum(hi, bhi)
     movers = False
-    shapes, boxes = _cached(scene)
+    shapes, boxes, (groups, group_of) = _cached_all(scene)
     slo, shi = boxes.lo - clearance, boxes.hi + clearance
     if window is not None:
         o0, o1 = boxes.vel * window[0], boxes.vel * window[1]
@@ -493,15 +657,28 @@ def build_corridor(
         raise ValueError("build_corridor: moving obstacles need a time window")
     # boxes disjoint from the local box are disjoint from the corridor
     near = np.flatnonzero(np.all(shi >= lo_box, axis=1) & np.all(slo <= hi_box, axis=1))
-    for i in near.tolist():
-        sh = shapes[i]
+    # static obstacles of one kind at once (the same planes as separating_plane), the rest
+    # (movers, degenerate shapes) one by one; rows in obstacle order
+    ob_n = np.zeros((len(near), d))
+    ob_c = np.zeros(len(near))
+    done = np.zeros(len(near), dtype=bool)
+    gnear = group_of[near] if len(near) else near
+    for gi, g in enumerate(groups):
+        pos = np.flatnonzero(gnear == gi)
+        if not len(pos):
+            continue
+        sel = np.searchsorted(g.ids, near[pos])
+        n_g, c_g, fall = _planes_static(g, sel, a, b, clearance)
+        ob_n[pos], ob_c[pos] = n_g, c_g
+        done[pos] = ~fall
+    for j in np.flatnonzero(~done).tolist():
+        sh = shapes[int(near[j])]
         n, c, _ = separating_plane(sh, a, b, clearance, window)
-        rows_a.append(-n)
-        rows_c.append(-c)
-        rows_i.append(i)
+        ob_n[j], ob_c[j] = n, c
         movers = movers or sh.velocity is not None
-    A = np.array(rows_a)
-    cc = np.array(rows_c)
+    A = np.concatenate([np.array(rows_a), -ob_n])
+    cc = np.concatenate([np.array(rows_c), -ob_c])
+    rows_i.extend(near.tolist())
     room = float(np.min(cc[None, :] - np.stack([a, b]) @ A.T))
     return Corridor(
         # keep the window whenever one was given: movers filtered out above as "not near" were
