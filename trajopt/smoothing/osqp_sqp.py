@@ -151,7 +151,19 @@ class OsqpOptions:
         Tried when ``solver`` neither returns a verified solution nor proves the QP
         infeasible (OSQP at its iteration limit, an "inaccurate" status, residuals
         that break the QP); used only if installed; ``None``: never.  Rounds it
-        solved are counted in ``info["fallback_rounds"]``.
+        solved are counted in ``info["fallback_rounds"]``.  ``"clarabel"`` is called
+        directly (the ``clarabel`` package, the rows qpsolvers would give it), without
+        importing qpsolvers.
+    linearised_fallback_first : bool
+        Give the QPs of the linearised rounds (pitch and curvature rows, elastic slacks) to
+        ``fallback_solver`` first, ``solver`` only if it fails; round 0 (the bare corridor
+        QP) stays ``solver``'s.  True by default: OSQP solved none of the 27 linearised QPs of
+        paper001-3d-simple and -2d-complex (bench routes) within its 1,000 iterations, with any
+        of rho 0.001-10, sigma, alpha, scaling 0-25, a quadratic term on the slacks or a
+        rescaled objective (some converge after 2,500-6,500 iterations, some not in 20,000:
+        the l1 cost of the slacks leaves ADMM's dual residual at 0.03-0.5), and each failed
+        attempt cost 25-75 ms of CPU before Clarabel solved the QP in 12-60 ms.  Counted in
+        ``info["fallback_rounds"]``; False: ``solver`` first (the sticky rule still applies).
     max_iterations : int
         SQP rounds at most (>= 1; round 0 has no curvature linearisation).
     continuity : int
@@ -210,6 +222,7 @@ class OsqpOptions:
 
     solver: str = "osqp"
     fallback_solver: str | None = "clarabel"
+    linearised_fallback_first: bool = True
     max_iterations: int = 6
     continuity: int = 2
     pieces_per_corridor: int = 2
@@ -294,6 +307,10 @@ class OsqpOptions:
             raise _bad("reparametrise", "must be a bool", self.reparametrise)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
+        if not isinstance(self.linearised_fallback_first, bool):
+            raise _bad(
+                "linearised_fallback_first", "must be a bool", self.linearised_fallback_first
+            )
 
 
 # --------------------------------------------------------------------------- layout
@@ -788,6 +805,8 @@ def _solve(
     try:
         if solver == "osqp":
             found, x_sol, raw = _solve_osqp(qp, x0, settings)
+        elif solver == "clarabel":
+            found, x_sol, raw = _solve_clarabel(qp, settings)
         else:
             found, x_sol, raw = _solve_qpsolvers(qp, solver, x0, settings)
     except Exception as exc:  # a solver crash is an outcome, not misuse
@@ -854,6 +873,40 @@ def _solve_osqp(
     return bool(found), x, str(res.info.status)
 
 
+def _solve_clarabel(qp: QPData, settings: dict[str, Any]) -> tuple[bool, np.ndarray | None, str]:
+    """One Clarabel solve, called directly: ``(found, x, raw status)``.
+
+    The same conic form qpsolvers' clarabel path builds (so the same solution): rows
+    ``A x + s = b`` with ``s`` in the zero cone, then ``G``, ``-I`` (``-lb``), ``I``
+    (``ub``) with ``s >= 0``; ``found`` is ``Solved`` (never trusted: the caller checks
+    the residuals), ``raw`` the status name ("Solved", "AlmostSolved", "PrimalInfeasible").
+    Calling it directly saves qpsolvers' import (all its backends) and its conversions.
+    """
+    import clarabel
+    from scipy.sparse import eye, vstack
+
+    n = qp.q.shape[0]
+    mats, rhs = [qp.G], [qp.h]
+    if qp.lb is not None:
+        mats.append(-eye(n, format="csc"))
+        rhs.append(-qp.lb)
+    if qp.ub is not None:
+        mats.append(eye(n, format="csc"))
+        rhs.append(qp.ub)
+    G = vstack(mats, format="csc") if len(mats) > 1 else qp.G
+    h = np.concatenate(rhs)
+    cones = [clarabel.ZeroConeT(qp.b.shape[0]), clarabel.NonnegativeConeT(h.shape[0])]
+    st = clarabel.DefaultSettings()
+    for key, value in settings.items():
+        setattr(st, key, value)
+    solver = clarabel.DefaultSolver(
+        qp.P, qp.q, vstack([qp.A, G], format="csc"), np.concatenate([qp.b, h]), cones, st
+    )
+    res = solver.solve()
+    found = res.status == clarabel.SolverStatus.Solved
+    return bool(found), np.asarray(res.x, dtype=float), str(res.status)
+
+
 def _solve_qpsolvers(
     qp: QPData, solver: str, x0: np.ndarray | None, settings: dict[str, Any]
 ) -> tuple[bool, np.ndarray | None, str]:
@@ -870,11 +923,11 @@ def _solve_qpsolvers(
 
 
 def _installed(solver: str) -> bool:
-    """Whether QP solver ``solver`` can be used; ``"osqp"`` without importing qpsolvers."""
-    if solver == "osqp":
+    """Whether QP solver ``solver`` can be used; osqp and clarabel without importing qpsolvers."""
+    if solver in ("osqp", "clarabel"):
         import importlib.util
 
-        return importlib.util.find_spec("osqp") is not None
+        return importlib.util.find_spec(solver) is not None
     import qpsolvers
 
     return solver in qpsolvers.available_solvers
@@ -1420,9 +1473,13 @@ def _solve_verified(
     """
     solvers = [opts.solver]
     fb = opts.fallback_solver
-    if info.get("sticky_fallback"):
-        # ``solver`` already gave up on a linearised QP of this smoothing: its successors
-        # are as hard, so the fallback (known to be installed) goes first
+    if info.get("sticky_fallback") or (
+        opts.linearised_fallback_first and fb and fb != opts.solver and _linearised(qp)
+        and _installed(fb)
+    ):  # fmt: skip
+        # ``solver`` already gave up on a linearised QP of this smoothing (its successors are
+        # as hard), or a linearised QP, which OSQP does not solve within its cap: the
+        # fallback goes first
         solvers = [fb, opts.solver]
     elif fb and fb != opts.solver:
         solvers.append(fb)  # checked for (and qpsolvers imported) only when it is needed
