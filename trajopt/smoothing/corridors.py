@@ -60,6 +60,7 @@ __all__ = [
     "Corridor",
     "ObstacleShape",
     "build_corridor",
+    "build_corridors",
     "chebyshev_center",
     "shapes_of",
     "support",
@@ -499,10 +500,14 @@ def _planes_static(
 
     The same candidates in the same order (per obstacle, padded by duplicates, see
     :class:`_Group`), the same support and the same first arg max, vectorised over
-    the obstacles.  Returns ``n`` (K, d), ``c`` (K,) and a mask (K,) of the obstacles
-    that need the per-obstacle path (a ball whose centre lies on the segment).
+    the obstacles.  ``a``, ``b``: one segment (d,) for all, or one per obstacle (K, d).
+    Returns ``n`` (K, d), ``c`` (K,) and a mask (K,) of the obstacles that need the
+    per-obstacle path (a ball whose centre lies on the segment).
     """
-    d = a.shape[0]
+    K = len(sel)
+    d = a.shape[-1]
+    a = np.broadcast_to(a, (K, d))
+    b = np.broadcast_to(b, (K, d))
     seg = b - a
     if g.kind == "ball":
         cen = g.center[sel]
@@ -515,29 +520,29 @@ def _planes_static(
         return n, c, fall
     V, E, N = g.verts[sel], g.edges[sel], g.normals[sel]
     ea, eb = E[:, :, 0], E[:, :, 1]
+    a1, b1 = a[:, None, :], b[:, None, :]
     cands = [
         N,
-        a - V,
-        b - V,
-        _closest_batch(V, a, b) - V,
-        a - _closest_batch(a, ea, eb),
-        b - _closest_batch(b, ea, eb),
+        a1 - V,
+        b1 - V,
+        _closest_batch(V, a1, b1) - V,
+        a1 - _closest_batch(a1, ea, eb),
+        b1 - _closest_batch(b1, ea, eb),
     ]
-    K = len(sel)
     if d == 3:
-        cr = _cross_batch(eb - ea, seg)
+        cr = _cross_batch(eb - ea, seg[:, None, :])
         ax = _cross_batch(_cross_batch(seg, a - g.center[sel]), seg)
         cands += [cr, -cr, -ax[:, None, :]]
     else:
-        perp = np.array([-seg[1], seg[0]])
-        cands += [np.broadcast_to(perp, (K, 1, 2)), np.broadcast_to(-perp, (K, 1, 2))]
+        perp = np.stack([-seg[:, 1], seg[:, 0]], axis=1)[:, None, :]
+        cands += [perp, -perp]
     C = np.concatenate(cands, axis=1)
     nrm = np.linalg.norm(C, axis=2)
     scale = np.maximum(np.max(nrm, axis=1), 1e-300)
     keep = nrm > 1e-12 * scale[:, None]
     Cn = C / np.where(keep, nrm, 1.0)[..., None]
     h = _support_batch(g, sel, Cn)
-    gap = np.minimum(Cn @ a, Cn @ b) - h
+    gap = np.minimum(np.einsum("kcd,kd->kc", Cn, a), np.einsum("kcd,kd->kc", Cn, b)) - h
     gap = np.where(keep, gap, -np.inf)
     k = np.argmax(gap, axis=1)
     rows = np.arange(K)
@@ -618,9 +623,17 @@ def build_corridor(
     -------
     Corridor
     """
-    d = scene.dim
     a = np.asarray(a, float)
     b = np.asarray(b, float)
+    rows_a, rows_c, rows_i, lo_box, hi_box = _box_rows(scene, a, b, pad)
+    return _finish(scene, a, b, clearance, window, rows_a, rows_c, rows_i, lo_box, hi_box)
+
+
+def _box_rows(
+    scene: Scene, a: np.ndarray, b: np.ndarray, pad: float
+) -> tuple[list[np.ndarray], list[float], list[int], np.ndarray, np.ndarray]:
+    """Rows of ``B_loc ∩ W ∩ Z`` (2 d of them) and the box ``B_loc ∩ W`` (lo, hi)."""
+    d = scene.dim
     lo = np.minimum(a, b) - pad
     hi = np.maximum(a, b) + pad
     blo = np.asarray(scene.bounds_min, float)
@@ -644,8 +657,23 @@ def build_corridor(
             rows_a.append(sign * eye[j])
             rows_c.append(sign * val)
             rows_i.append(kind)
-    lo_box = np.maximum(lo, blo)
-    hi_box = np.minimum(hi, bhi)
+    return rows_a, rows_c, rows_i, np.maximum(lo, blo), np.minimum(hi, bhi)
+
+
+def _finish(
+    scene: Scene,
+    a: np.ndarray,
+    b: np.ndarray,
+    clearance: float,
+    window: tuple[float, float] | None,
+    rows_a: list[np.ndarray],
+    rows_c: list[float],
+    rows_i: list[int],
+    lo_box: np.ndarray,
+    hi_box: np.ndarray,
+) -> Corridor:
+    """The obstacle rows of one corridor (see :func:`build_corridor`)."""
+    d = scene.dim
     movers = False
     shapes, boxes, (groups, group_of) = _cached_all(scene)
     slo, shi = boxes.lo - clearance, boxes.hi + clearance
@@ -686,6 +714,75 @@ def build_corridor(
         A=A, c=cc, a=a, b=b, window=window,
         rows=np.array(rows_i, dtype=np.int64), room=room, movers=movers,
     )  # fmt: skip
+
+
+def build_corridors(
+    scene: Scene, a: np.ndarray, b: np.ndarray, clearance: float, pad: np.ndarray
+) -> list[Corridor]:
+    """:func:`build_corridor` of the segments ``[a_s, b_s]`` (S, d) with pads (S,), no window.
+
+    The same corridors (rows, order and values) as ``S`` calls of :func:`build_corridor`:
+    the separating planes of all (segment, static obstacle) pairs are computed at once
+    per obstacle kind (:func:`_planes_static`), which saves numpy's per-call overhead.
+
+    Raises
+    ------
+    ValueError
+        ``scene`` has moving obstacles (they need a time window: use :func:`build_corridor`).
+    """
+    d = scene.dim
+    a = np.asarray(a, float).reshape(-1, d)
+    b = np.asarray(b, float).reshape(-1, d)
+    pad = np.broadcast_to(np.asarray(pad, float), (len(a),))
+    shapes, boxes, (groups, group_of) = _cached_all(scene)
+    if len(shapes) and np.any(boxes.vel != 0.0):
+        raise ValueError("build_corridors: moving obstacles need a time window")
+    heads = [_box_rows(scene, a[k], b[k], float(pad[k])) for k in range(len(a))]
+    if not heads:
+        return []
+    lo_box = np.stack([h[3] for h in heads])
+    hi_box = np.stack([h[4] for h in heads])
+    slo, shi = boxes.lo - clearance, boxes.hi + clearance
+    near = np.all(shi[None] >= lo_box[:, None], axis=2) & np.all(
+        slo[None] <= hi_box[:, None], axis=2
+    )
+    si, oi = np.nonzero(near)  # by segment, then obstacle index: each corridor's row order
+    ob_n = np.zeros((len(si), d))
+    ob_c = np.zeros(len(si))
+    done = np.zeros(len(si), dtype=bool)
+    gp = group_of[oi] if len(oi) else oi
+    for gi, g in enumerate(groups):
+        pos = np.flatnonzero(gp == gi)
+        if not len(pos):
+            continue
+        sel = np.searchsorted(g.ids, oi[pos])
+        n_g, c_g, fall = _planes_static(g, sel, a[si[pos]], b[si[pos]], clearance)
+        ob_n[pos], ob_c[pos] = n_g, c_g
+        done[pos] = ~fall
+    for j in np.flatnonzero(~done).tolist():
+        n, c, _ = separating_plane(shapes[int(oi[j])], a[si[j]], b[si[j]], clearance, None)
+        ob_n[j], ob_c[j] = n, c
+    starts = np.searchsorted(si, np.arange(len(a) + 1))
+    out = []
+    for k, (rows_a, rows_c, rows_i, _, _) in enumerate(heads):
+        j0, j1 = starts[k], starts[k + 1]
+        A = np.concatenate([np.array(rows_a), -ob_n[j0:j1]])
+        cc = np.concatenate([np.array(rows_c), -ob_c[j0:j1]])
+        ends = np.stack([a[k], b[k]])
+        room = float(np.min(cc[None, :] - ends @ A.T))
+        out.append(
+            Corridor(
+                A=A,
+                c=cc,
+                a=a[k].copy(),
+                b=b[k].copy(),
+                window=None,
+                rows=np.array(rows_i + oi[j0:j1].tolist(), dtype=np.int64),
+                room=room,
+                movers=False,
+            )
+        )
+    return out
 
 
 def chebyshev_center(corridor: Corridor) -> tuple[np.ndarray, float]:

@@ -102,7 +102,7 @@ from trajopt.core.bspline_ops import hodograph, split_bezier
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
-from trajopt.smoothing.corridors import Corridor, build_corridor
+from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors
 from trajopt.smoothing.result import BackendOutput
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -423,14 +423,18 @@ def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
 
     d, n = lay.dim, lay.n
     g2, g1 = bernstein_gram(2), bernstein_gram(1)
+    h = np.asarray(lay.h, dtype=float)[:, None, None]
+    # the 4 x 4 block of every piece at once (n, 4, 4), summed into the shared points
+    blocks = (
+        opts.w_length / h * (D1.T @ g2 @ D1)
+        + opts.w_accel / h**3 * (D2.T @ g1 @ D2)
+        + opts.w_jerk / h**5 * (D3.T @ D3)
+    )
+    idx = 3 * np.arange(n)[:, None] + np.arange(4)
+    rr = np.broadcast_to(idx[:, :, None], (n, 4, 4)).ravel()
+    cc = np.broadcast_to(idx[:, None, :], (n, 4, 4)).ravel()
     base = np.zeros((3 * n + 1, 3 * n + 1))
-    for i, hi in enumerate(lay.h):
-        m = (
-            opts.w_length / hi * D1.T @ g2 @ D1
-            + opts.w_accel / hi**3 * D2.T @ g1 @ D2
-            + opts.w_jerk / hi**5 * D3.T @ D3
-        )
-        base[3 * i : 3 * i + 4, 3 * i : 3 * i + 4] += m
+    np.add.at(base, (rr, cc), blocks.ravel())
     P = kron(csc_matrix(2.0 * base), speye(d), format="csc")  # qpsolvers: 1/2 x'Px
     return P, np.zeros(P.shape[0])
 
@@ -443,22 +447,35 @@ def _equalities(
     for j in range(d):
         rows.add(np.array([_var(0, 0, d) + j]), np.array([1.0]), start[j])
         rows.add(np.array([_var(n - 1, 3, d) + j]), np.array([1.0]), goal[j])
-    for i in range(n - 1):
-        h0, h1 = lay.h[i], lay.h[i + 1]
-        for j in range(d):
-            p = [_var(i, k, d) + j for k in range(4)]
-            q = [_var(i + 1, k, d) + j for k in range(4)]
-            # (P3 - P2)/h0 = (Q1 - Q0)/h1, scaled by h1
-            rows.add(
-                np.array([p[3], p[2], q[1], q[0]]), np.array([h1 / h0, -h1 / h0, -1.0, 1.0]), 0.0
-            )
-            if continuity >= 2:
-                r2 = (h1 / h0) ** 2
-                rows.add(
-                    np.array([p[3], p[2], p[1], q[2], q[1], q[0]]),
-                    np.array([r2, -2 * r2, r2, -1.0, 2.0, -1.0]),
-                    0.0,
-                )
+    if n > 1:
+        # per joint i and axis j (in that order): (P3 - P2)/h0 = (Q1 - Q0)/h1 scaled by h1,
+        # then (C2) (P3 - 2 P2 + P1)/h0^2 = (Q2 - 2 Q1 + Q0)/h1^2 scaled by h1^2
+        i = np.arange(n - 1)
+        r = np.asarray(lay.h[1:] / lay.h[:-1], dtype=float)
+        pk = 3 * i[:, None] + np.arange(4)  # points of piece i (n-1, 4)
+        qk = pk + 3  # points of piece i + 1
+        ax = np.arange(d)
+        m = n - 1
+        c1 = np.stack([pk[:, 3], pk[:, 2], qk[:, 1], qk[:, 0]], axis=1)  # (m, 4)
+        v1 = np.stack([r, -r, -np.ones(m), np.ones(m)], axis=1)
+        cols1 = c1[:, None, :] * d + ax[None, :, None]  # (m, d, 4)
+        vals1 = np.broadcast_to(v1[:, None, :], (m, d, 4))
+        if continuity >= 2:
+            r2 = r * r
+            c2 = np.stack([pk[:, 3], pk[:, 2], pk[:, 1], qk[:, 2], qk[:, 1], qk[:, 0]], axis=1)
+            v2 = np.stack([r2, -2 * r2, r2, -np.ones(m), 2 * np.ones(m), -np.ones(m)], axis=1)
+            cols2 = c2[:, None, :] * d + ax[None, :, None]  # (m, d, 6)
+            vals2 = np.broadcast_to(v2[:, None, :], (m, d, 6))
+            # interleave: the C1 row then the C2 row of each (joint, axis); pad C1 to 6 columns
+            # with explicit zeros (dropped by ``matrix``)
+            pad_c = np.concatenate([cols1, cols1[..., :2]], axis=2)
+            pad_v = np.concatenate([vals1, np.zeros((m, d, 2))], axis=2)
+            cols = np.stack([pad_c, cols2], axis=2).reshape(-1, 6)
+            vals = np.stack([pad_v, vals2], axis=2).reshape(-1, 6)
+        else:
+            cols = cols1.reshape(-1, 4)
+            vals = np.ascontiguousarray(vals1).reshape(-1, 4)
+        rows.add_bulk(cols, vals, np.zeros(len(cols)))
     return rows.matrix(), rows.rhs_array()
 
 
@@ -505,6 +522,14 @@ def _inequalities(
         pend_v.append(vec)
         pend_r.append(rhs)
 
+    def emit(pi: np.ndarray, coef: np.ndarray, vec: np.ndarray, rhs: np.ndarray) -> None:
+        """Rows ``sum_k coef[r, k] * (vec[r] . P_{pi[r],k}) <= rhs[r]`` (arrays (R,), (R, 4),
+        (R, d), (R,)): what ``add_linear`` + ``flush`` give, built at once."""
+        cols = (3 * pi[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
+        vals = (coef[:, :, None] * vec[:, None, :]).reshape(len(pi), -1)
+        rows.add_bulk(cols.reshape(len(pi), -1), vals, rhs)
+        norms.extend(np.linalg.norm(vals, axis=1).tolist())
+
     def flush() -> None:
         if not pend_i:
             return
@@ -526,28 +551,30 @@ def _inequalities(
         tan_p = math.tan(problem.max_pitch_rad)
     s0 = len(rows)
     if tan_p is not None:
-        for i in range(n):
-            ch = ref[i, 3] - ref[i, 0]
-            uxy = ch[:2]
-            nu = np.linalg.norm(uxy)
-            if nu <= 1e-12 * max(np.linalg.norm(ch), 1e-300):
-                cor = lay.corridors[lay.owner[i]]
-                uxy = (cor.b - cor.a)[:2]
-                nu = np.linalg.norm(uxy)
-                if nu == 0.0:
-                    uxy, nu = np.array([1.0, 0.0]), 1.0
-            u = np.array([uxy[0] / nu, uxy[1] / nu, 0.0])
-            ti = tan_p
-            if opts.homotopy > 0.0 and prev is not None:
+        ch = ref[:, 3] - ref[:, 0]  # (n, 3)
+        uxy = ch[:, :2].copy()
+        nu = np.linalg.norm(uxy, axis=1)
+        for i in np.flatnonzero(nu <= 1e-12 * np.maximum(np.linalg.norm(ch, axis=1), 1e-300)):
+            cor = lay.corridors[lay.owner[i]]
+            uxy[i] = (cor.b - cor.a)[:2]
+            nu[i] = np.linalg.norm(uxy[i])
+            if nu[i] == 0.0:
+                uxy[i], nu[i] = np.array([1.0, 0.0]), 1.0
+        u = np.column_stack([uxy[:, 0] / nu, uxy[:, 1] / nu, np.zeros(n)])
+        ti = np.full(n, tan_p)
+        if opts.homotopy > 0.0 and prev is not None:
+            for i in range(n):
                 q = D1 @ prev[i]
-                along = q @ u
+                along = q @ u[i]
                 if np.all(along > 0.0):
-                    ti = max(tan_p, opts.homotopy * float(np.max(np.abs(q[:, 2]) / along)))
-            for k in range(3):
-                for sgn in (1.0, -1.0):
-                    vec = sgn * np.array([0.0, 0.0, 1.0]) - ti * u
-                    add_linear(i, D1[k], vec, 0.0)
-    flush()
+                    ti[i] = max(tan_p, opts.homotopy * float(np.max(np.abs(q[:, 2]) / along)))
+        # per piece, for k in 0..2 and sign +, -: D1[k] . (sign e_z - tan u) <= 0
+        ez = np.array([0.0, 0.0, 1.0])
+        vp = ez[None, :] - ti[:, None] * u
+        vm = -ez[None, :] - ti[:, None] * u
+        vec = np.stack([vp, vm, vp, vm, vp, vm], axis=1).reshape(-1, 3)
+        coef = np.tile(np.repeat(D1, 2, axis=0), (n, 1))
+        emit(np.repeat(np.arange(n), 6), coef, vec, np.zeros(6 * n))
     mark("pitch", s0)
 
     # curvature and turn cone around the previous iterate's chord direction
@@ -555,27 +582,38 @@ def _inequalities(
     s0 = len(rows)
     if use.get("curvature", False) and math.isfinite(kmax) and prev is not None:
         mdirs, beta = ball_directions(d)
-        kprev = _piece_curvature_sampled(prev)
-        for i in range(n):
+        ki = np.full(n, kmax)
+        if opts.homotopy > 0.0:
             # homotopy: a piece far above the limit is first asked for a fraction of its excess
-            ki = max(kmax, opts.homotopy * float(kprev[i]))
-            u = _chord_dir(prev[i])
-            q = D1 @ prev[i]
-            vmin = float(np.min(q @ u))
-            chord = float(np.linalg.norm(prev[i, 3] - prev[i, 0]))
-            v = (
-                opts.speed_floor * vmin
-                if vmin > 0.0
-                else 0.5 * opts.speed_floor * max(chord, 1e-12)
-            )
-            v = max(v, 0.25 * opts.speed_floor * chord)
-            rho = ki * v * v
-            for k in range(3):
-                add_linear(i, D1[k], -u, -v)
-            for k in range(2):
-                for m in mdirs:
-                    add_linear(i, D2[k], m, beta * rho)
-    flush()
+            ki = np.maximum(kmax, opts.homotopy * _piece_curvature_sampled(prev))
+        u = _chord_dirs(prev)  # (n, d)
+        q = np.einsum("kj,njd->nkd", D1, prev)  # hodograph points (n, 3, d)
+        vmin = np.min(np.einsum("nkd,nd->nk", q, u), axis=1)
+        chord = np.linalg.norm(prev[:, 3] - prev[:, 0], axis=1)
+        v = np.where(
+            vmin > 0.0,
+            opts.speed_floor * vmin,
+            0.5 * opts.speed_floor * np.maximum(chord, 1e-12),
+        )
+        v = np.maximum(v, 0.25 * opts.speed_floor * chord)
+        rho = ki * v * v
+        nd = mdirs.shape[0]
+        per = 3 + 2 * nd
+        # per piece: 3 speed rows D1[k] . (-u) <= -v, then for k in 0, 1 the ball rows
+        # D2[k] . m_l <= beta rho
+        coef = np.concatenate([D1, np.repeat(D2, nd, axis=0)])  # (per, 4)
+        vec = np.empty((n, per, d))
+        vec[:, :3] = -u[:, None, :]
+        vec[:, 3:] = np.tile(mdirs, (2, 1))[None]
+        rhs = np.empty((n, per))
+        rhs[:, :3] = -v[:, None]
+        rhs[:, 3:] = (beta * rho)[:, None]
+        emit(
+            np.repeat(np.arange(n), per),
+            np.tile(coef, (n, 1)),
+            vec.reshape(-1, d),
+            rhs.ravel(),
+        )
     mark("curvature", s0)
 
     s0 = len(rows)
@@ -672,6 +710,16 @@ def _arc_widths(ctrl: np.ndarray, floor: float = 0.05) -> np.ndarray:
     lens = _piece_lengths(ctrl)
     lens = np.maximum(lens, floor * max(float(np.mean(lens)), 1e-300))
     return np.asarray(lens / lens.sum())
+
+
+def _chord_dirs(ctrl: np.ndarray) -> np.ndarray:
+    """:func:`_chord_dir` of every piece of ``ctrl`` (n, 4, d): unit chords (n, d)."""
+    ch = ctrl[:, 3] - ctrl[:, 0]
+    nrm = np.linalg.norm(ch, axis=1)
+    out = ch / np.where(nrm > 0.0, nrm, 1.0)[:, None]
+    for i in np.flatnonzero(~(nrm > 0.0)):
+        out[i] = _chord_dir(ctrl[i])
+    return out
 
 
 def _chord_dir(ctrl: np.ndarray) -> np.ndarray:
@@ -1125,10 +1173,25 @@ def _segments_with_corridors(
         todo.append(_Item(w[k], w[k + 1], ta, tb, opts.pieces_per_corridor, 0.0, False))
     cors: list[Corridor] = []
     items: list[_Item] = []
+    first: list[Corridor] = []
+    if times is None and todo:
+        # no time axis: the first corridor of every item at once (the same corridors as
+        # build_corridor's, its separating planes batched over all segments)
+        first = build_corridors(
+            sc,
+            np.array([it.a for it in todo]),
+            np.array([it.b for it in todo]),
+            r,
+            np.array([_pad(opts, problem, float(np.linalg.norm(it.b - it.a))) for it in todo]),
+        )
+    first.reverse()
     while todo:
         it = todo.pop(0)
         L = float(np.linalg.norm(it.b - it.a))
-        cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+        if first:
+            cor = first.pop()
+        else:
+            cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
         if it.corner:
             for _ in range(3):
                 if cor.room >= -tol_room:
