@@ -122,6 +122,11 @@ _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
         # thousands (measured: 24 of 48 SQP QPs solved, all within 4,000, most within 600):
         # a stalled one goes to the fallback solver instead of costing 0.3-3 s
         "max_iter": 1000,
+        # Ruiz equilibration: 2 passes instead of OSQP's 10.  On the 41 round-0 (corridor)
+        # QPs of paper001-3d-simple and -2d-complex (bench routes) OSQP then solves 40
+        # within the cap (before 30) in 300 iterations (median; before 600), and the
+        # smoothings of -2d-complex need the fallback on 17 QPs instead of 23
+        "scaling": 2,
         "verbose": False,
     },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
