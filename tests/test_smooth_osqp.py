@@ -86,6 +86,8 @@ def test_options_validate_with_the_field_name() -> None:
         OsqpOptions(knot_splits=-1)
     with pytest.raises(InvalidParameterError, match=r"osqp\.reparametrise"):
         OsqpOptions(reparametrise=1)  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameterError, match=r"osqp\.linearised_fallback_first"):
+        OsqpOptions(linearised_fallback_first="yes")  # type: ignore[arg-type]
 
 
 @settings(max_examples=25, deadline=None)
@@ -276,12 +278,18 @@ def test_default_osqp_smoothing_does_not_import_qpsolvers(monkeypatch: pytest.Mo
     )
     calls: list[str] = []
     real = m._solve_qpsolvers
+    real_clarabel = m._solve_clarabel
 
     def spy(qp, solver, x0, settings):  # type: ignore[no-untyped-def]
         calls.append(solver)
         return real(qp, solver, x0, settings)
 
+    def spy_clarabel(qp, settings):  # type: ignore[no-untyped-def]
+        calls.append("clarabel")
+        return real_clarabel(qp, settings)
+
     monkeypatch.setattr(m, "_solve_qpsolvers", spy)
+    monkeypatch.setattr(m, "_solve_clarabel", spy_clarabel)
     r = trajopt.smooth(w, sc, "osqp")
     assert r.ok, r.message
     assert calls == [], "the demo needed the fallback solver: pick another path for this test"
@@ -513,3 +521,62 @@ def test_movers_without_cruise_speed_are_invalid_input() -> None:
     r = trajopt.smooth(np.array([[5.0, 50.0], [95.0, 50.0]]), sc, "osqp")
     assert r.status is Status.INVALID_INPUT
     assert "cruise_speed" in r.message
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), dim=st.sampled_from([2, 3]))
+def test_batched_corridors_are_the_per_obstacle_ones(seed: int, dim: int) -> None:
+    """build_corridors (planes batched over segments and obstacles of a kind) gives, row for row,
+    the corridors of build_corridor, whose obstacle rows are separating_plane's (the reference)."""
+    from trajopt.smoothing.corridors import build_corridors, separating_plane
+
+    rng = np.random.default_rng(seed)
+    obs = [_obstacle(k % (3 if dim == 2 else 4), rng, dim, False) for k in range(7)]
+    sc = scene_from_dict(
+        {
+            "version": 1,
+            "name": "batched-corridors",
+            "bounds": {"min": [0.0] * dim, "max": [100.0] * dim},
+            "start": [1.0] * dim,
+            "goal": [99.0] * dim,
+            "vehicle": {"radius": 1.0, "cruise_speed": 5},
+            "obstacles": [ob.to_dict() for ob in obs],
+        }
+    )
+    r = 1.5
+    a = rng.uniform(5, 95, size=(9, dim))
+    b = a + rng.normal(size=(9, dim)) * 15.0
+    b[0] = a[0]  # a point
+    pads = rng.uniform(1.0, 30.0, size=9)
+    batch = build_corridors(sc, a, b, r, pads)
+    shapes = shapes_of(sc)
+    for k in range(9):
+        one = build_corridor(sc, a[k], b[k], r, pad=float(pads[k]))
+        assert np.array_equal(one.rows, batch[k].rows)
+        assert np.allclose(one.A, batch[k].A, rtol=0, atol=1e-12)
+        assert np.allclose(one.c, batch[k].c, rtol=1e-12, atol=1e-12)
+        for j in np.flatnonzero(one.rows >= 0):
+            n, c, _ = separating_plane(shapes[int(one.rows[j])], a[k], b[k], r)
+            assert np.allclose(-one.A[j], n, rtol=0, atol=1e-12)
+            assert abs(-one.c[j] - c) <= 1e-12 * (1 + abs(c))
+
+
+def test_direct_clarabel_is_the_qpsolvers_clarabel() -> None:
+    """Clarabel called directly solves the same conic problem as qpsolvers' clarabel path."""
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.problem import SmoothProblem
+
+    sc = _scene_3d()
+    prob = SmoothProblem(PATH_3D, sc)
+    opts = OsqpOptions()
+    cors, items = m._segments_with_corridors(prob, opts)
+    lay = m._layout(prob, opts, cors, items)
+    qp = m.build_qp(lay, None, prob, opts, {}, trust=False)
+    _, x, _ = m._solve(qp, "osqp", None)
+    prev = m._snap(lay, x, *(((w - lay.origin) / lay.scale) for w in (sc.start, sc.goal)), 2)
+    qp = m.build_qp(lay, prev, prob, opts, {"pitch": True, "curvature": True}, trust=True)
+    f1, x1, r1 = m._solve_clarabel(qp, {"verbose": False})
+    f2, x2, r2 = m._solve_qpsolvers(qp, "clarabel", None, {"verbose": False})
+    assert (f1, r1) == (f2, r2) and f1
+    assert x1 is not None and x2 is not None
+    assert np.max(np.abs(x1 - np.asarray(x2))) <= 1e-9

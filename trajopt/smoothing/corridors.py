@@ -660,6 +660,38 @@ def _box_rows(
     return rows_a, rows_c, rows_i, np.maximum(lo, blo), np.minimum(hi, bhi)
 
 
+def _box_rows_batch(
+    scene: Scene, a: np.ndarray, b: np.ndarray, pad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_box_rows` of segments (S, d) at once: the rows ``A`` (2 d, d), their
+    right-hand sides (S, 2 d) and kinds (S, 2 d), and the boxes lo, hi (S, d)."""
+    d = scene.dim
+    lo = np.minimum(a, b) - pad[:, None]
+    hi = np.maximum(a, b) + pad[:, None]
+    blo = np.asarray(scene.bounds_min, float)
+    bhi = np.asarray(scene.bounds_max, float)
+    m_up = bhi[None, :] <= hi
+    up = np.where(m_up, bhi[None, :], hi)
+    k_up = np.where(m_up, ROW_BOUNDS, ROW_LOCAL)
+    m_dn = blo[None, :] >= lo
+    dn = np.where(m_dn, blo[None, :], lo)
+    k_dn = np.where(m_dn, ROW_BOUNDS, ROW_LOCAL)
+    if d >= 3 and scene.altitude is not None:
+        h0, h1 = scene.altitude
+        eps = 1e-9 * max(abs(h0), abs(h1), 1.0)
+        m = (h1 - eps) <= up[:, 2]
+        up[:, 2] = np.where(m, h1 - eps, up[:, 2])
+        k_up[:, 2] = np.where(m, ROW_ALTITUDE, k_up[:, 2])
+        m = (h0 + eps) >= dn[:, 2]
+        dn[:, 2] = np.where(m, h0 + eps, dn[:, 2])
+        k_dn[:, 2] = np.where(m, ROW_ALTITUDE, k_dn[:, 2])
+    eye = np.eye(d)
+    A = np.stack([eye, -eye], axis=1).reshape(2 * d, d)  # rows +e_j, -e_j for j = 0..d-1
+    c = np.stack([up, -dn], axis=2).reshape(-1, 2 * d)
+    kinds = np.stack([k_up, k_dn], axis=2).reshape(-1, 2 * d)
+    return A, c, kinds, np.maximum(lo, blo), np.minimum(hi, bhi)
+
+
 def _finish(
     scene: Scene,
     a: np.ndarray,
@@ -737,11 +769,9 @@ def build_corridors(
     shapes, boxes, (groups, group_of) = _cached_all(scene)
     if len(shapes) and np.any(boxes.vel != 0.0):
         raise ValueError("build_corridors: moving obstacles need a time window")
-    heads = [_box_rows(scene, a[k], b[k], float(pad[k])) for k in range(len(a))]
-    if not heads:
+    if not len(a):
         return []
-    lo_box = np.stack([h[3] for h in heads])
-    hi_box = np.stack([h[4] for h in heads])
+    A_box, c_box, k_box, lo_box, hi_box = _box_rows_batch(scene, a, b, pad)
     slo, shi = boxes.lo - clearance, boxes.hi + clearance
     near = np.all(shi[None] >= lo_box[:, None], axis=2) & np.all(
         slo[None] <= hi_box[:, None], axis=2
@@ -764,10 +794,11 @@ def build_corridors(
         ob_n[j], ob_c[j] = n, c
     starts = np.searchsorted(si, np.arange(len(a) + 1))
     out = []
-    for k, (rows_a, rows_c, rows_i, _, _) in enumerate(heads):
+    for k in range(len(a)):
         j0, j1 = starts[k], starts[k + 1]
-        A = np.concatenate([np.array(rows_a), -ob_n[j0:j1]])
-        cc = np.concatenate([np.array(rows_c), -ob_c[j0:j1]])
+        A = np.concatenate([A_box, -ob_n[j0:j1]])
+        cc = np.concatenate([c_box[k], -ob_c[j0:j1]])
+        rows_i = k_box[k].tolist()
         ends = np.stack([a[k], b[k]])
         room = float(np.min(cc[None, :] - ends @ A.T))
         out.append(

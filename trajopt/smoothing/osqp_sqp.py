@@ -90,6 +90,7 @@ moving obstacles without ``vehicle.cruise_speed`` (no time windows).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 import warnings
@@ -423,8 +424,7 @@ class _Rows:
 
 
 def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
-    from scipy.sparse import csc_matrix, kron
-    from scipy.sparse import eye as speye
+    from scipy.sparse import csc_matrix
 
     d, n = lay.dim, lay.n
     g2, g1 = bernstein_gram(2), bernstein_gram(1)
@@ -438,9 +438,17 @@ def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
     idx = 3 * np.arange(n)[:, None] + np.arange(4)
     rr = np.broadcast_to(idx[:, :, None], (n, 4, 4)).ravel()
     cc = np.broadcast_to(idx[:, None, :], (n, 4, 4)).ravel()
-    base = np.zeros((3 * n + 1, 3 * n + 1))
-    np.add.at(base, (rr, cc), blocks.ravel())
-    P = kron(csc_matrix(2.0 * base), speye(d), format="csc")  # qpsolvers: 1/2 x'Px
+    # kron(base, I_d) directly: entry (r, c) of base on the d diagonal positions (r d + j, c d + j);
+    # csc_matrix sums the duplicates at the shared joints
+    ax = np.arange(d)
+    m = 3 * n + 1
+    P = csc_matrix(
+        (
+            np.repeat(2.0 * blocks.ravel(), d),
+            (np.add.outer(rr * d, ax).ravel(), np.add.outer(cc * d, ax).ravel()),
+        ),
+        shape=(m * d, m * d),
+    )  # qpsolvers: 1/2 x'Px
     return P, np.zeros(P.shape[0])
 
 
@@ -975,8 +983,12 @@ def _solve_qpsolvers(
     return bool(sol.found), sol.x, _raw_status(sol)
 
 
+@functools.cache
 def _installed(solver: str) -> bool:
-    """Whether QP solver ``solver`` can be used; osqp and clarabel without importing qpsolvers."""
+    """Whether QP solver ``solver`` can be used; osqp and clarabel without importing qpsolvers.
+
+    Cached per process (``importlib.util.find_spec`` walks ``sys.path``: ~0.1-0.3 ms a call,
+    several calls per smoothing)."""
     if solver in ("osqp", "clarabel"):
         import importlib.util
 
