@@ -580,3 +580,14 @@ def test_direct_clarabel_is_the_qpsolvers_clarabel() -> None:
     assert (f1, r1) == (f2, r2) and f1
     assert x1 is not None and x2 is not None
     assert np.max(np.abs(x1 - np.asarray(x2))) <= 1e-9
+
+
+def test_corridor_growth_keeps_the_certificate_and_never_lengthens() -> None:
+    """grow_corridors: corridors rebuilt around the curve, kept only when the curve gets shorter."""
+    sc = _scene_2d()
+    base = trajopt.smooth(PATH_2D, sc, "osqp")
+    grown = trajopt.smooth(PATH_2D, sc, "osqp", grow_corridors=2)
+    assert base.ok and grown.ok, grown.message
+    assert grown.curve.length() <= base.curve.length() * (1 + 1e-9)
+    with pytest.raises(InvalidParameterError, match=r"osqp\.grow_corridors"):
+        OsqpOptions(grow_corridors=-1)

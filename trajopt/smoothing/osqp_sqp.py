@@ -170,6 +170,12 @@ class OsqpOptions:
         the l1 cost of the slacks leaves ADMM's dual residual at 0.03-0.5), and each failed
         attempt cost 25-75 ms of CPU before Clarabel solved the QP in 12-60 ms.  Counted in
         ``info["fallback_rounds"]``; False: ``solver`` first (the sticky rule still applies).
+    grow_corridors : int
+        Passes of corridor growth along the curve after a round-0 (corridor QP) iterate that
+        passes the sampled gate, static corridors only (:func:`_grow`: each corridor rebuilt
+        around the curve's own chord, the QP solved again, kept when shorter); >= 0, 0: off.
+        On paper001-3d-corridor (bench routes) 3 passes shorten the curves by 0.6 % (median;
+        up to 8.8 %) for about 3 more QPs per path, so it is off by default.
     max_iterations : int
         SQP rounds at most (>= 1; round 0 has no curvature linearisation).
     continuity : int
@@ -229,6 +235,7 @@ class OsqpOptions:
     solver: str = "osqp"
     fallback_solver: str | None = "clarabel"
     linearised_fallback_first: bool = True
+    grow_corridors: int = 0
     max_iterations: int = 6
     continuity: int = 2
     pieces_per_corridor: int = 2
@@ -267,6 +274,7 @@ class OsqpOptions:
             ("corner_pieces", 1),
             ("refine_layouts", 0),
             ("knot_splits", 0),
+            ("grow_corridors", 0),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -1486,6 +1494,16 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
                 continue
         kmax = problem.max_curvature * lay.scale
         turn = problem.max_turn_rad if opts.turn_cone else None
+        if (
+            opts.grow_corridors
+            and not linearise
+            and all(c.window is None for c in lay.corridors)
+            and _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn)
+        ):
+            t, tc = time.perf_counter(), time.process_time()
+            ctrl = _grow(problem, opts, lay, ctrl, start, goal, info, kmax, turn)
+            x_prev = _shared(ctrl).ravel()
+            _acc(timings, cpu, "solve", t, tc)
         if not _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn):
             lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
             if np.any(slack > 0.0) and splits < opts.knot_splits:
@@ -1534,6 +1552,64 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
         f"no certified curve after max_iterations={opts.max_iterations} SQP rounds",
         info,
     )  # fmt: skip
+
+
+def _grow(
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    lay: _Layout,
+    ctrl: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    info: dict[str, Any],
+    kmax: float,
+    turn: float | None,
+) -> np.ndarray:
+    """Corridor growth along the curve (``grow_corridors`` passes, static corridors, round 0).
+
+    Each corridor is rebuilt around the curve's own chord in it (from the first control point
+    of its first piece to the last of its last piece) instead of the polyline's segment; the
+    separating planes then face the curve's shortcut.  A new corridor is kept only when it
+    holds every current control point of its pieces (so the current curve stays feasible),
+    the corridor QP is solved again (warm-started) and its solution kept only when it passes
+    the sampled gate and is shorter.  The corridors are sound by the same construction, and
+    the result is certified as any other.  Updates ``lay.corridors`` in place; returns the
+    control points (n, 4, d).
+    """
+    d = lay.dim
+    length = float(np.sum(_piece_lengths(ctrl)))
+    use = {"pitch": False, "curvature": False, "turn": False}
+    for _ in range(opts.grow_corridors):
+        a, b, pads = [], [], []
+        for k, cor in enumerate(lay.corridors):
+            idx = np.flatnonzero(lay.owner == k)
+            a.append(lay.origin + lay.scale * ctrl[idx[0], 0])
+            b.append(lay.origin + lay.scale * ctrl[idx[-1], 3])
+            pads.append(_pad(opts, problem, float(np.linalg.norm(cor.b - cor.a))))
+        new = build_corridors(
+            problem.scene, np.array(a), np.array(b), problem.clearance, np.array(pads)
+        )
+        old = list(lay.corridors)
+        changed = 0
+        for k, cor in enumerate(new):
+            pts = lay.origin + lay.scale * ctrl[lay.owner == k].reshape(-1, d)
+            if bool(np.all(cor.contains(pts))):
+                lay.corridors[k] = cor
+                changed += 1
+        if not changed:
+            break
+        qp = build_qp(lay, None, problem, opts, use, trust=False)
+        status, c2, _, _ = _solve_verified(qp, lay, start, goal, opts, _shared(ctrl).ravel(), info)
+        if status != "ok" or c2 is None or not _round0_fine(c2, kmax, problem.max_pitch_rad, turn):
+            lay.corridors[:] = old
+            break
+        l2 = float(np.sum(_piece_lengths(c2)))
+        if l2 >= length:
+            lay.corridors[:] = old
+            break
+        ctrl, length = c2, l2
+        info["corridors_grown"] = info.get("corridors_grown", 0) + changed
+    return ctrl
 
 
 def _solve_verified(
