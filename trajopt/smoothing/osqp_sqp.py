@@ -58,9 +58,10 @@ curvature and pitch pass and its curve certifies, it is returned, else pitch
 and curvature are linearised around it, and so on for at most
 ``max_iterations`` rounds (a round that only rebuilt mover corridors does not
 linearise).  A QP is solved by ``solver`` (osqp by default, called directly;
-any other name through qpsolvers, imported only then;
-``fallback_solver`` when it neither solves nor proves infeasibility) and its
-solution checked against the true (un-tightened) constraints: the solver's
+clarabel called directly too; any other name through qpsolvers, imported only
+then; ``fallback_solver`` when it neither solves nor proves infeasibility, and
+first for the linearised rounds' QPs, which OSQP does not solve within its
+iteration cap: ``linearised_fallback_first``) and its solution checked against the true (un-tightened) constraints: the solver's
 "solved" is never trusted.  The
 inequalities are tightened by ``tol`` (relative to the scale) for the solver,
 so that a solution within the solver's tolerance still meets the true ones.
