@@ -169,8 +169,10 @@ class OsqpOptions:
         of rho 0.001-10, sigma, alpha, scaling 0-25, a quadratic term on the slacks or a
         rescaled objective (some converge after 2,500-6,500 iterations, some not in 20,000:
         the l1 cost of the slacks leaves ADMM's dual residual at 0.03-0.5), and each failed
-        attempt cost 25-75 ms of CPU before Clarabel solved the QP in 12-60 ms.  Counted in
-        ``info["fallback_rounds"]``; False: ``solver`` first (the sticky rule still applies).
+        attempt cost 25-75 ms of CPU before Clarabel solved the QP in 12-60 ms.  Only with
+        ``solver="osqp"`` (the measured case): a solver chosen by name goes first for every
+        QP.  Counted in ``info["fallback_rounds"]``; False: ``solver`` first (the sticky rule
+        still applies).
     grow_corridors : int
         Passes of corridor growth along the curve after a round-0 (corridor QP) iterate that
         passes the sampled gate, static corridors only (:func:`_grow`: each corridor rebuilt
@@ -1634,8 +1636,8 @@ def _solve_verified(
     solvers = [opts.solver]
     fb = opts.fallback_solver
     if info.get("sticky_fallback") or (
-        opts.linearised_fallback_first and fb and fb != opts.solver and _linearised(qp)
-        and _installed(fb)
+        opts.linearised_fallback_first and opts.solver == "osqp" and fb and fb != opts.solver
+        and _linearised(qp) and _installed(fb)
     ):  # fmt: skip
         # ``solver`` already gave up on a linearised QP of this smoothing (its successors are
         # as hard), or a linearised QP, which OSQP does not solve within its cap: the
