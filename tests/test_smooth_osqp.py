@@ -524,14 +524,15 @@ def test_movers_without_cruise_speed_are_invalid_input() -> None:
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**31 - 1), dim=st.sampled_from([2, 3]))
-def test_batched_corridors_are_the_per_obstacle_ones(seed: int, dim: int) -> None:
+@given(seed=st.integers(0, 2**31 - 1), dim=st.sampled_from([2, 3]), moving=st.booleans())
+def test_batched_corridors_are_the_per_obstacle_ones(seed: int, dim: int, moving: bool) -> None:
     """build_corridors (planes batched over segments and obstacles of a kind) gives, row for row,
-    the corridors of build_corridor, whose obstacle rows are separating_plane's (the reference)."""
+    the corridors of build_corridor, whose obstacle rows are separating_plane's (the reference);
+    with a mover, each segment's own window."""
     from trajopt.smoothing.corridors import build_corridors, separating_plane
 
     rng = np.random.default_rng(seed)
-    obs = [_obstacle(k % (3 if dim == 2 else 4), rng, dim, False) for k in range(7)]
+    obs = [_obstacle(k % (3 if dim == 2 else 4), rng, dim, moving and k == 0) for k in range(7)]
     sc = scene_from_dict(
         {
             "version": 1,
@@ -548,15 +549,19 @@ def test_batched_corridors_are_the_per_obstacle_ones(seed: int, dim: int) -> Non
     b = a + rng.normal(size=(9, dim)) * 15.0
     b[0] = a[0]  # a point
     pads = rng.uniform(1.0, 30.0, size=9)
-    batch = build_corridors(sc, a, b, r, pads)
+    t0 = rng.uniform(0.0, 10.0, size=9)
+    wins = [(float(t), float(t + 5.0)) for t in t0] if moving else None
+    batch = build_corridors(sc, a, b, r, pads, wins)
     shapes = shapes_of(sc)
     for k in range(9):
-        one = build_corridor(sc, a[k], b[k], r, pad=float(pads[k]))
+        w = None if wins is None else wins[k]
+        one = build_corridor(sc, a[k], b[k], r, pad=float(pads[k]), window=w)
         assert np.array_equal(one.rows, batch[k].rows)
+        assert (one.window, one.movers) == (batch[k].window, batch[k].movers)
         assert np.allclose(one.A, batch[k].A, rtol=0, atol=1e-12)
         assert np.allclose(one.c, batch[k].c, rtol=1e-12, atol=1e-12)
         for j in np.flatnonzero(one.rows >= 0):
-            n, c, _ = separating_plane(shapes[int(one.rows[j])], a[k], b[k], r)
+            n, c, _ = separating_plane(shapes[int(one.rows[j])], a[k], b[k], r, w)
             assert np.allclose(-one.A[j], n, rtol=0, atol=1e-12)
             assert abs(-one.c[j] - c) <= 1e-12 * (1 + abs(c))
 

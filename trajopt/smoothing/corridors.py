@@ -749,33 +749,48 @@ def _finish(
 
 
 def build_corridors(
-    scene: Scene, a: np.ndarray, b: np.ndarray, clearance: float, pad: np.ndarray
+    scene: Scene,
+    a: np.ndarray,
+    b: np.ndarray,
+    clearance: float,
+    pad: np.ndarray,
+    windows: list[tuple[float, float] | None] | None = None,
 ) -> list[Corridor]:
-    """:func:`build_corridor` of the segments ``[a_s, b_s]`` (S, d) with pads (S,), no window.
+    """:func:`build_corridor` of the segments ``[a_s, b_s]`` (S, d) with pads (S,) and windows.
 
     The same corridors (rows, order and values) as ``S`` calls of :func:`build_corridor`:
     the separating planes of all (segment, static obstacle) pairs are computed at once
-    per obstacle kind (:func:`_planes_static`), which saves numpy's per-call overhead.
+    per obstacle kind (:func:`_planes_static`), which saves numpy's per-call overhead;
+    moving obstacles get theirs one by one, swept over each segment's window.
 
     Raises
     ------
     ValueError
-        ``scene`` has moving obstacles (they need a time window: use :func:`build_corridor`).
+        ``scene`` has moving obstacles and a segment has no window.
     """
     d = scene.dim
     a = np.asarray(a, float).reshape(-1, d)
     b = np.asarray(b, float).reshape(-1, d)
     pad = np.broadcast_to(np.asarray(pad, float), (len(a),))
+    wins: list[tuple[float, float] | None] = (
+        list(windows) if windows is not None else [None] * len(a)
+    )
     shapes, boxes, (groups, group_of) = _cached_all(scene)
-    if len(shapes) and np.any(boxes.vel != 0.0):
+    moving = bool(len(shapes)) and bool(np.any(boxes.vel != 0.0))
+    if moving and any(w is None for w in wins):
         raise ValueError("build_corridors: moving obstacles need a time window")
     if not len(a):
         return []
     A_box, c_box, k_box, lo_box, hi_box = _box_rows_batch(scene, a, b, pad)
-    slo, shi = boxes.lo - clearance, boxes.hi + clearance
-    near = np.all(shi[None] >= lo_box[:, None], axis=2) & np.all(
-        slo[None] <= hi_box[:, None], axis=2
-    )
+    slo = np.broadcast_to(boxes.lo - clearance, (len(a), *boxes.lo.shape))
+    shi = np.broadcast_to(boxes.hi + clearance, (len(a), *boxes.hi.shape))
+    if moving:
+        t = np.array([w for w in wins], dtype=float)  # (S, 2)
+        o0 = boxes.vel[None] * t[:, 0, None, None]
+        o1 = boxes.vel[None] * t[:, 1, None, None]
+        slo = slo + np.minimum(o0, o1)
+        shi = shi + np.maximum(o0, o1)
+    near = np.all(shi >= lo_box[:, None], axis=2) & np.all(slo <= hi_box[:, None], axis=2)
     si, oi = np.nonzero(near)  # by segment, then obstacle index: each corridor's row order
     ob_n = np.zeros((len(si), d))
     ob_c = np.zeros(len(si))
@@ -789,9 +804,12 @@ def build_corridors(
         n_g, c_g, fall = _planes_static(g, sel, a[si[pos]], b[si[pos]], clearance)
         ob_n[pos], ob_c[pos] = n_g, c_g
         done[pos] = ~fall
+    mov = np.zeros(len(si), dtype=bool)
     for j in np.flatnonzero(~done).tolist():
-        n, c, _ = separating_plane(shapes[int(oi[j])], a[si[j]], b[si[j]], clearance, None)
+        sh = shapes[int(oi[j])]
+        n, c, _ = separating_plane(sh, a[si[j]], b[si[j]], clearance, wins[int(si[j])])
         ob_n[j], ob_c[j] = n, c
+        mov[j] = sh.velocity is not None
     starts = np.searchsorted(si, np.arange(len(a) + 1))
     out = []
     for k in range(len(a)):
@@ -807,10 +825,10 @@ def build_corridors(
                 c=cc,
                 a=a[k].copy(),
                 b=b[k].copy(),
-                window=None,
+                window=wins[k],
                 rows=np.array(rows_i + oi[j0:j1].tolist(), dtype=np.int64),
                 room=room,
-                movers=False,
+                movers=bool(np.any(mov[j0:j1])),
             )
         )
     return out

@@ -1201,23 +1201,25 @@ def _segments_with_corridors(
         todo.append(_Item(w[k], w[k + 1], ta, tb, opts.pieces_per_corridor, 0.0, False))
     cors: list[Corridor] = []
     items: list[_Item] = []
-    first: list[Corridor] = []
-    if times is None and todo:
-        # no time axis: the first corridor of every item at once (the same corridors as
-        # build_corridor's, its separating planes batched over all segments)
-        first = build_corridors(
+    # the first corridor of every item at once (the same corridors as build_corridor's, the
+    # separating planes of the static obstacles batched over all segments)
+    first: dict[int, Corridor] = {}
+    if todo:
+        batch = build_corridors(
             sc,
             np.array([it.a for it in todo]),
             np.array([it.b for it in todo]),
             r,
             np.array([_pad(opts, problem, float(np.linalg.norm(it.b - it.a))) for it in todo]),
+            [win(it.ta, it.tb) for it in todo],
         )
-    first.reverse()
+        first = {id(it): cor for it, cor in zip(todo, batch, strict=True)}
     while todo:
         it = todo.pop(0)
         L = float(np.linalg.norm(it.b - it.a))
-        if first:
-            cor = first.pop()
+        pre = first.pop(id(it), None)
+        if pre is not None:
+            cor = pre
         else:
             cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
         if it.corner:
