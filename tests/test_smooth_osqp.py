@@ -533,6 +533,10 @@ def test_batched_corridors_are_the_per_obstacle_ones(seed: int, dim: int, moving
 
     rng = np.random.default_rng(seed)
     obs = [_obstacle(k % (3 if dim == 2 else 4), rng, dim, moving and k == 0) for k in range(7)]
+    # polytopes of very different sizes: batched in groups by size, padded within a group
+    poly = Polygon if dim == 2 else Polyhedron
+    for npts in (5, 60):
+        obs.append(poly(rng.uniform(40, 60, size=dim) + rng.normal(size=(npts, dim)) * 5))
     sc = scene_from_dict(
         {
             "version": 1,
@@ -588,11 +592,89 @@ def test_direct_clarabel_is_the_qpsolvers_clarabel() -> None:
 
 
 def test_corridor_growth_keeps_the_certificate_and_never_lengthens() -> None:
-    """grow_corridors: corridors rebuilt around the curve, kept only when the curve gets shorter."""
-    sc = _scene_2d()
-    base = trajopt.smooth(PATH_2D, sc, "osqp")
-    grown = trajopt.smooth(PATH_2D, sc, "osqp", grow_corridors=2)
+    """grow_corridors: corridors rebuilt around the curve, kept only when the curve gets shorter
+    and certifies (on this 3D scene some corridors grow: the curve must be strictly shorter)."""
+    sc = _scene_3d()
+    base = trajopt.smooth(PATH_3D, sc, "osqp")
+    grown = trajopt.smooth(PATH_3D, sc, "osqp", grow_corridors=2)
     assert base.ok and grown.ok, grown.message
-    assert grown.curve.length() <= base.curve.length() * (1 + 1e-9)
+    assert grown.info.get("corridors_grown", 0) > 0
+    assert grown.curve.length() < base.curve.length() * (1 - 1e-6)
     with pytest.raises(InvalidParameterError, match=r"osqp\.grow_corridors"):
         OsqpOptions(grow_corridors=-1)
+
+
+def test_polytope_groups_pad_at_most_twofold() -> None:
+    """Static polytopes are grouped by size, so padding at most doubles any member's arrays
+    (one big polyhedron must not inflate the work for every small one)."""
+    from trajopt.smoothing.corridors import _cached_all
+
+    rng = np.random.default_rng(3)
+    obs = [Polyhedron(rng.uniform(20, 80, size=3) + rng.normal(size=(4, 3))) for _ in range(6)]
+    obs.append(Polyhedron(rng.uniform(20, 80, size=3) + rng.normal(size=(300, 3)) * 5))
+    sc = scene_from_dict(
+        {
+            "version": 1,
+            "name": "poly-sizes",
+            "bounds": {"min": [0.0] * 3, "max": [100.0] * 3},
+            "start": [1.0] * 3,
+            "goal": [99.0] * 3,
+            "obstacles": [ob.to_dict() for ob in obs],
+        }
+    )
+    shapes, _, (groups, group_of) = _cached_all(sc)
+    assert len({int(g) for g in group_of}) >= 2
+    for i, sh in enumerate(shapes):
+        g = groups[int(group_of[i])]
+        for mine, padded in ((sh.points, g.points), (sh.edges, g.edges)):
+            assert padded.shape[1] <= 2 * max(len(mine), 1)
+
+
+@pytest.mark.parametrize(
+    ("raw", "proof"),
+    [
+        ("primal infeasible", True),
+        ("PrimalInfeasible", True),
+        ("infeasible", True),
+        ("primal infeasible inaccurate", False),
+        ("AlmostPrimalInfeasible", False),
+        ("DualInfeasible", False),
+        ("dual infeasible", False),
+        ("AlmostDualInfeasible", False),
+        ("maximum iterations reached", False),
+        ("MaxIterations", False),
+    ],
+)
+def test_only_a_proof_of_primal_infeasibility_is_infeasible(raw: str, proof: bool) -> None:
+    """An approximate or dual verdict is "unsolved" (the next solver gets its turn)."""
+    from trajopt.smoothing import osqp_sqp as m
+
+    assert m._proves_infeasible(raw) is proof
+
+
+@pytest.mark.parametrize("first", [True, False])
+def test_linearised_qps_go_to_the_fallback_first(
+    monkeypatch: pytest.MonkeyPatch, first: bool
+) -> None:
+    """With solver osqp, linearised rounds' QPs go to clarabel first (unless
+    linearised_fallback_first=False); round 0's QP always to osqp first."""
+    from trajopt.smoothing import osqp_sqp as m
+
+    calls: list[tuple[str, bool]] = []
+    real = m._solve
+
+    def spy(qp, solver, x0, precise=False):  # type: ignore[no-untyped-def]
+        calls.append((solver, m._linearised(qp)))
+        return real(qp, solver, x0, precise)
+
+    monkeypatch.setattr(m, "_solve", spy)
+    sc = _scene_2d(min_turn_radius=40)  # too tight for round 0's curve: linearised rounds
+    r = trajopt.smooth(PATH_2D, sc, "osqp", linearised_fallback_first=first)
+    assert r.ok, r.message
+    firsts = {}
+    for name, lin in calls:
+        firsts.setdefault(lin, name)
+    assert firsts[False] == "osqp"
+    assert True in firsts, "this path needs linearised rounds"
+    assert firsts[True] == ("clarabel" if first else "osqp")
+    assert r.info["qp_solvers"][0] == "osqp"

@@ -230,27 +230,26 @@ def _pad_rows(arrs: list[np.ndarray], zero: bool = False) -> np.ndarray:
     out = []
     for a in arrs:
         if len(a) < m:
-            fill = np.zeros_like(a[:1]) if zero or not len(a) else a[:1]
-            if not len(a):
-                fill = np.zeros((1, *a.shape[1:]))
+            fill = np.zeros_like(a[:1]) if zero else a[:1]
             a = np.concatenate([a, np.repeat(fill, m - len(a), axis=0)])
         out.append(a)
     return np.stack(out)
 
 
 def _groups(shapes: list[ObstacleShape]) -> tuple[list[_Group], np.ndarray]:
-    """Groups of the static non-ball obstacles by kind (balls too, with their closed form),
-    and each obstacle's group (-1: moving or without edges, left to the per-obstacle path)."""
+    """Groups of the static obstacles by kind (polytopes also by size), and each obstacle's
+    group (-1: moving or without edges, left to the per-obstacle path)."""
     of = np.full(len(shapes), -1, dtype=np.int64)
     groups: list[_Group] = []
-    for kind in ("ball", "box", "poly", "cylinder"):
-        ids = [
-            i
-            for i, sh in enumerate(shapes)
-            if sh.kind == kind and sh.velocity is None and (kind == "ball" or len(sh.edges))
-        ]
-        if not ids:
-            continue
+    buckets: dict[tuple[str, int], list[int]] = {}
+    for i, sh in enumerate(shapes):
+        if sh.velocity is None and (sh.kind == "ball" or len(sh.edges)):
+            # polytopes by size (powers of two), so that padding at most doubles the work
+            size = max(len(sh.points), len(sh.edges), len(sh.normals), 1)
+            key = (sh.kind, math.ceil(math.log2(size)) if sh.kind == "poly" else 0)
+            buckets.setdefault(key, []).append(i)
+    order = {"ball": 0, "box": 1, "poly": 2, "cylinder": 3}
+    for (kind, _), ids in sorted(buckets.items(), key=lambda kv: (order[kv[0][0]], kv[0][1])):
         sel = [shapes[i] for i in ids]
         g = _Group(
             kind,
@@ -415,6 +414,11 @@ def _candidates(
     nrm = np.linalg.norm(c, axis=1)
     scale = max(float(np.max(nrm)) if len(nrm) else 0.0, 1e-300)
     keep = nrm > 1e-12 * scale
+    if not np.any(keep):
+        # no direction at all (a point segment at a ball's centre): the coordinate axes,
+        # sound like any unit normal (the corridor then reports the segment outside)
+        eye = np.eye(d)
+        return np.concatenate([eye, -eye])
     return np.asarray(c[keep] / nrm[keep][:, None])
 
 
@@ -623,48 +627,17 @@ def build_corridor(
     -------
     Corridor
     """
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
-    rows_a, rows_c, rows_i, lo_box, hi_box = _box_rows(scene, a, b, pad)
-    return _finish(scene, a, b, clearance, window, rows_a, rows_c, rows_i, lo_box, hi_box)
-
-
-def _box_rows(
-    scene: Scene, a: np.ndarray, b: np.ndarray, pad: float
-) -> tuple[list[np.ndarray], list[float], list[int], np.ndarray, np.ndarray]:
-    """Rows of ``B_loc ∩ W ∩ Z`` (2 d of them) and the box ``B_loc ∩ W`` (lo, hi)."""
-    d = scene.dim
-    lo = np.minimum(a, b) - pad
-    hi = np.maximum(a, b) + pad
-    blo = np.asarray(scene.bounds_min, float)
-    bhi = np.asarray(scene.bounds_max, float)
-    rows_a: list[np.ndarray] = []
-    rows_c: list[float] = []
-    rows_i: list[int] = []
-    eye = np.eye(d)
-    for j in range(d):
-        for sign, val_loc, val_b in ((1.0, hi[j], bhi[j]), (-1.0, lo[j], blo[j])):
-            kind = ROW_LOCAL
-            val = val_loc
-            if (sign > 0 and val_b <= val_loc) or (sign < 0 and val_b >= val_loc):
-                val, kind = val_b, ROW_BOUNDS
-            if j == 2 and scene.altitude is not None:
-                h0, h1 = scene.altitude
-                eps = 1e-9 * max(abs(h0), abs(h1), 1.0)
-                band = (h1 - eps) if sign > 0 else (h0 + eps)
-                if (sign > 0 and band <= val) or (sign < 0 and band >= val):
-                    val, kind = band, ROW_ALTITUDE
-            rows_a.append(sign * eye[j])
-            rows_c.append(sign * val)
-            rows_i.append(kind)
-    return rows_a, rows_c, rows_i, np.maximum(lo, blo), np.minimum(hi, bhi)
+    a = np.asarray(a, float).reshape(1, -1)
+    b = np.asarray(b, float).reshape(1, -1)
+    return build_corridors(scene, a, b, clearance, np.array([float(pad)]), [window])[0]
 
 
 def _box_rows_batch(
     scene: Scene, a: np.ndarray, b: np.ndarray, pad: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_box_rows` of segments (S, d) at once: the rows ``A`` (2 d, d), their
-    right-hand sides (S, 2 d) and kinds (S, 2 d), and the boxes lo, hi (S, d)."""
+    """Rows of ``B_loc ∩ W ∩ Z`` of segments (S, d) at once: ``A`` (2 d, d) (rows ``+e_j``,
+    ``-e_j``), their right-hand sides (S, 2 d) and kinds (S, 2 d), and the boxes
+    ``B_loc ∩ W`` lo, hi (S, d)."""
     d = scene.dim
     lo = np.minimum(a, b) - pad[:, None]
     hi = np.maximum(a, b) + pad[:, None]
@@ -690,62 +663,6 @@ def _box_rows_batch(
     c = np.stack([up, -dn], axis=2).reshape(-1, 2 * d)
     kinds = np.stack([k_up, k_dn], axis=2).reshape(-1, 2 * d)
     return A, c, kinds, np.maximum(lo, blo), np.minimum(hi, bhi)
-
-
-def _finish(
-    scene: Scene,
-    a: np.ndarray,
-    b: np.ndarray,
-    clearance: float,
-    window: tuple[float, float] | None,
-    rows_a: list[np.ndarray],
-    rows_c: list[float],
-    rows_i: list[int],
-    lo_box: np.ndarray,
-    hi_box: np.ndarray,
-) -> Corridor:
-    """The obstacle rows of one corridor (see :func:`build_corridor`)."""
-    d = scene.dim
-    movers = False
-    shapes, boxes, (groups, group_of) = _cached_all(scene)
-    slo, shi = boxes.lo - clearance, boxes.hi + clearance
-    if window is not None:
-        o0, o1 = boxes.vel * window[0], boxes.vel * window[1]
-        slo = slo + np.minimum(o0, o1)
-        shi = shi + np.maximum(o0, o1)
-    elif len(shapes) and np.any(boxes.vel != 0.0):
-        raise ValueError("build_corridor: moving obstacles need a time window")
-    # boxes disjoint from the local box are disjoint from the corridor
-    near = np.flatnonzero(np.all(shi >= lo_box, axis=1) & np.all(slo <= hi_box, axis=1))
-    # static obstacles of one kind at once (the same planes as separating_plane), the rest
-    # (movers, degenerate shapes) one by one; rows in obstacle order
-    ob_n = np.zeros((len(near), d))
-    ob_c = np.zeros(len(near))
-    done = np.zeros(len(near), dtype=bool)
-    gnear = group_of[near] if len(near) else near
-    for gi, g in enumerate(groups):
-        pos = np.flatnonzero(gnear == gi)
-        if not len(pos):
-            continue
-        sel = np.searchsorted(g.ids, near[pos])
-        n_g, c_g, fall = _planes_static(g, sel, a, b, clearance)
-        ob_n[pos], ob_c[pos] = n_g, c_g
-        done[pos] = ~fall
-    for j in np.flatnonzero(~done).tolist():
-        sh = shapes[int(near[j])]
-        n, c, _ = separating_plane(sh, a, b, clearance, window)
-        ob_n[j], ob_c[j] = n, c
-        movers = movers or sh.velocity is not None
-    A = np.concatenate([np.array(rows_a), -ob_n])
-    cc = np.concatenate([np.array(rows_c), -ob_c])
-    rows_i.extend(near.tolist())
-    room = float(np.min(cc[None, :] - np.stack([a, b]) @ A.T))
-    return Corridor(
-        # keep the window whenever one was given: movers filtered out above as "not near" were
-        # judged over it, so the curve's times must still be checked against it
-        A=A, c=cc, a=a, b=b, window=window,
-        rows=np.array(rows_i, dtype=np.int64), room=room, movers=movers,
-    )  # fmt: skip
 
 
 def build_corridors(
@@ -797,13 +714,16 @@ def build_corridors(
     done = np.zeros(len(si), dtype=bool)
     gp = group_of[oi] if len(oi) else oi
     for gi, g in enumerate(groups):
-        pos = np.flatnonzero(gp == gi)
-        if not len(pos):
-            continue
-        sel = np.searchsorted(g.ids, oi[pos])
-        n_g, c_g, fall = _planes_static(g, sel, a[si[pos]], b[si[pos]], clearance)
-        ob_n[pos], ob_c[pos] = n_g, c_g
-        done[pos] = ~fall
+        pos_all = np.flatnonzero(gp == gi)
+        # pairs per call: its arrays (pairs x candidates x support points) stay ~ 2e6 floats
+        cands = g.normals.shape[1] + 3 * g.verts.shape[1] + 2 * g.edges.shape[1] + 3
+        step = max(1, 2_000_000 // (cands * max(g.points.shape[1], 1)))
+        for k0 in range(0, len(pos_all), step):
+            pos = pos_all[k0 : k0 + step]
+            sel = np.searchsorted(g.ids, oi[pos])
+            n_g, c_g, fall = _planes_static(g, sel, a[si[pos]], b[si[pos]], clearance)
+            ob_n[pos], ob_c[pos] = n_g, c_g
+            done[pos] = ~fall
     mov = np.zeros(len(si), dtype=bool)
     for j in np.flatnonzero(~done).tolist():
         sh = shapes[int(oi[j])]

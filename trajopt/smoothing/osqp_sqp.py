@@ -61,7 +61,8 @@ linearise).  A QP is solved by ``solver`` (osqp by default, called directly;
 clarabel called directly too; any other name through qpsolvers, imported only
 then; ``fallback_solver`` when it neither solves nor proves infeasibility, and
 first for the linearised rounds' QPs, which OSQP does not solve within its
-iteration cap: ``linearised_fallback_first``) and its solution checked against the true (un-tightened) constraints: the solver's
+iteration cap: ``linearised_fallback_first``) and its solution checked against
+the true (un-tightened) constraints: the solver's
 "solved" is never trusted.  The
 inequalities are tightened by ``tol`` (relative to the scale) for the solver,
 so that a solution within the solver's tolerance still meets the true ones.
@@ -557,13 +558,7 @@ def _inequalities(
     def flush() -> None:
         if not pend_i:
             return
-        pi = np.array(pend_i)
-        coef = np.array(pend_c)  # (R, 4)
-        vec = np.array(pend_v)  # (R, d)
-        cols = (3 * pi[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
-        vals = (coef[:, :, None] * vec[:, None, :]).reshape(len(pi), -1)
-        rows.add_bulk(cols.reshape(len(pi), -1), vals, np.array(pend_r))
-        norms.extend(np.linalg.norm(vals, axis=1).tolist())
+        emit(np.array(pend_i), np.array(pend_c), np.array(pend_v), np.array(pend_r))
         pend_i.clear()
         pend_c.clear()
         pend_v.clear()
@@ -891,14 +886,28 @@ def _solve(
         if x.shape == qp.q.shape and np.all(np.isfinite(x)):
             return "ok", x, raw
     if not found or x_sol is None:
-        low = raw.lower()
-        if "inaccurate" not in low and ("infeas" in low or ("primal" in low and "inf" in low)):
+        if _proves_infeasible(raw):
             return "infeasible", None, raw
-        return "unsolved", None, raw  # e.g. osqp's "maximum iterations reached"
+        # e.g. osqp's "maximum iterations reached", clarabel's "AlmostPrimalInfeasible" or a
+        # dual infeasibility (an unbounded QP): no proof, the next solver gets its turn
+        return "unsolved", None, raw
     x = np.asarray(x_sol, dtype=float)
     if x.shape != qp.q.shape or not np.all(np.isfinite(x)):
         return "solver_error", None, raw
     return "ok", x, raw
+
+
+def _proves_infeasible(raw: str) -> bool:
+    """True when a raw status is a proof of primal infeasibility.
+
+    osqp's "primal infeasible", clarabel's "PrimalInfeasible", or another solver's status
+    naming infeasibility; never an approximate verdict ("inaccurate", "Almost...") nor a
+    dual infeasibility (an unbounded problem, not an empty one).
+    """
+    low = raw.lower().replace(" ", "").replace("_", "")
+    if any(w in low for w in ("inaccurate", "almost", "dual")):
+        return False
+    return "infeas" in low
 
 
 def _osqp_constraints(qp: QPData) -> tuple[Any, np.ndarray, np.ndarray]:
@@ -1284,14 +1293,14 @@ def _check_residuals(
 ) -> str | None:
     """None when the snapped solution meets the sound constraints, else a message."""
     eq = qp.A @ x_raw - qp.b
-    if eq.size and float(np.max(np.abs(eq))) > tol:
+    if eq.size and not float(np.max(np.abs(eq))) <= tol:  # NaN fails too
         return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
     x = _shared(ctrl).ravel()
     if qp.n_slack:
         x = np.concatenate([x, np.maximum(x_raw[len(x) :], 0.0)])  # more slack only loosens
     viol = qp.G @ x - qp.h_true
-    if viol.size and float(np.max(viol)) > 1e-12:
-        k = int(np.argmax(viol))
+    if viol.size and not float(np.max(viol)) <= 1e-12:  # NaN fails too
+        k = int(np.argmax(np.where(np.isnan(viol), np.inf, viol)))
         fam = next((f for f, s in qp.families.items() if s.start <= k < s.stop), "?")
         return f"{fam} constraint residual {float(viol[k]):.3g} > 0 (row {k})"
     return None
@@ -1508,9 +1517,21 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             and _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn)
         ):
             t, tc = time.perf_counter(), time.process_time()
-            ctrl = _grow(problem, opts, lay, ctrl, start, goal, info, kmax, turn)
-            x_prev = _shared(ctrl).ravel()
+            saved = list(lay.corridors)
+            grown = _grow(problem, opts, lay, ctrl, start, goal, info, kmax, turn)
             _acc(timings, cpu, "solve", t, tc)
+            if grown is not ctrl:
+                # kept only when it certifies: else the round-0 curve and its corridors go on
+                t, tc = time.perf_counter(), time.process_time()
+                cert_g = certify(_curve(lay, grown), problem.scene)
+                _acc(timings, cpu, "certificate", t, tc)
+                if cert_g.ok:
+                    ctrl = grown
+                    x_prev = _shared(ctrl).ravel()
+                else:
+                    lay.corridors[:] = saved
+                    info.pop("corridors_grown", None)
+                    info["growth_rejected"] = True
         if not _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn):
             lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
             if np.any(slack > 0.0) and splits < opts.knot_splits:
@@ -1580,20 +1601,21 @@ def _grow(
     separating planes then face the curve's shortcut.  A new corridor is kept only when it
     holds every current control point of its pieces (so the current curve stays feasible),
     the corridor QP is solved again (warm-started) and its solution kept only when it passes
-    the sampled gate and is shorter.  The corridors are sound by the same construction, and
-    the result is certified as any other.  Updates ``lay.corridors`` in place; returns the
-    control points (n, 4, d).
+    the sampled gate and is shorter.  The corridors are sound by the same construction; the
+    caller keeps the grown curve only when it certifies (else it restores the corridors and
+    the round-0 curve).  Updates ``lay.corridors`` in place; returns the control points
+    (n, 4, d), the very ``ctrl`` object when nothing grew.
     """
     d = lay.dim
     length = float(np.sum(_piece_lengths(ctrl)))
     use = {"pitch": False, "curvature": False, "turn": False}
     for _ in range(opts.grow_corridors):
         a, b, pads = [], [], []
-        for k, cor in enumerate(lay.corridors):
+        for k in range(len(lay.corridors)):
             idx = np.flatnonzero(lay.owner == k)
             a.append(lay.origin + lay.scale * ctrl[idx[0], 0])
             b.append(lay.origin + lay.scale * ctrl[idx[-1], 3])
-            pads.append(_pad(opts, problem, float(np.linalg.norm(cor.b - cor.a))))
+            pads.append(_pad(opts, problem, float(np.linalg.norm(b[-1] - a[-1]))))
         new = build_corridors(
             problem.scene, np.array(a), np.array(b), problem.clearance, np.array(pads)
         )
@@ -1607,6 +1629,7 @@ def _grow(
         if not changed:
             break
         qp = build_qp(lay, None, problem, opts, use, trust=False)
+        info["growth_qps"] = info.get("growth_qps", 0) + 1
         status, c2, _, _ = _solve_verified(qp, lay, start, goal, opts, _shared(ctrl).ravel(), info)
         if status != "ok" or c2 is None or not _round0_fine(c2, kmax, problem.max_pitch_rad, turn):
             lay.corridors[:] = old
@@ -1667,11 +1690,14 @@ def _solve_verified(
             if msg_r is None:
                 if name != opts.solver:
                     info["fallback_rounds"] = info.get("fallback_rounds", 0) + 1
+                info.setdefault("qp_solvers", []).append(name)
                 return "ok", ctrl, raw, ""
             status = "solver_error"
             msg = f"QP solver {name!r} reported {raw!r} but the solution breaks the QP: {msg_r}"
         elif status == "infeasible":
             return status, None, raw, f"QP solver {name!r}: {raw}"
+        elif status == "solver_error":
+            msg = f"QP solver {name!r} failed: {raw}"
         if (
             name == opts.solver
             and len(solvers) > 1
@@ -1680,8 +1706,6 @@ def _solve_verified(
             and _installed(fb)
         ):
             info["sticky_fallback"] = True
-        elif status == "solver_error":
-            msg = f"QP solver {name!r} failed: {raw}"
     return status, None, raw, msg
 
 
