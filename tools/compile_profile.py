@@ -38,6 +38,11 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", default=None, help="NUMBA_CACHE_DIR (default: a fresh empty one)")
     ap.add_argument("--top", type=int, default=40, help="rows printed")
+    ap.add_argument(
+        "--tree",
+        action="store_true",
+        help="also print the compiles in start order, nested, with their start (process CPU s)",
+    )
     ap.add_argument("args", nargs=argparse.REMAINDER, help="trajopt arguments after --")
     ns = ap.parse_args(argv)
     args = ns.args[1:] if ns.args[:1] == ["--"] else ns.args
@@ -49,13 +54,17 @@ def main(argv: list[str]) -> int:
     stack: list[list] = []
     rows: list[dict] = []
     totals = {"compile": 0.0, "n": 0}
+    order: list[tuple[int, float, int]] = []  # (depth, start CPU, index into rows once ended)
+    pc0 = time.process_time()
 
     class _Compile(event.Listener):  # type: ignore[misc]
         def on_start(self, ev):
-            stack.append([time.thread_time(), 0.0, time.perf_counter(), 0.0, 0.0])
+            order.append((len(stack), time.process_time() - pc0, -1))
+            stack.append([time.thread_time(), 0.0, time.perf_counter(), 0.0, 0.0, len(order) - 1])
 
         def on_end(self, ev):
-            t0, child, w0, child_wall, own_llvm = stack.pop()
+            t0, child, w0, child_wall, own_llvm, k = stack.pop()
+            order[k] = (order[k][0], order[k][1], len(rows))
             dt = time.thread_time() - t0
             dw = time.perf_counter() - w0
             if stack:
@@ -112,6 +121,13 @@ def main(argv: list[str]) -> int:
         rc = exc.code if isinstance(exc.code, int) else 1
     wall = time.perf_counter() - w0
     cpu = time.process_time() - c0
+    if ns.tree:
+        print(f"\n{'start':>7s}  {'compile (nested)':60s} {'incl':>7s} {'excl':>7s}")
+        for depth, start, k in order:
+            if k >= 0:
+                r = rows[k]
+                label = "  " * depth + r["name"].rsplit(".", 1)[-1]
+                print(f"{start:7.2f}  {label[:60]:60s} {r['incl']:7.2f} {r['excl']:7.2f}")
     rows.sort(key=lambda r: -r["excl"])
     print(f"\n{'function':60s} {'incl':>7s} {'excl':>7s} {'typing':>7s} {'lower':>7s} {'llvm':>7s}")
     for r in rows[: ns.top]:

@@ -464,6 +464,7 @@ def plan_and_prune(
 ) -> Planned:
     """The front end: plan, then prune once (module docstring)."""
     import sampling
+    from trajopt import coldstart
     from trajopt.core.path import polyline_length
 
     params = dict(params or {})
@@ -475,9 +476,13 @@ def plan_and_prune(
         # the pipeline, which prunes once, in the planner's mode.
         params["prune"] = False
     problem = sampling.Problem.from_scene(scene)
+    # a first run (empty numba cache) compiles on two cores (trajopt.coldstart); warm: one probe
+    cold = coldstart.begin(problem.checker, scene, planner, problem.speed)
     res = sampling.plan(
         scene, planner=planner, seed=seed, budget=budget, stop=stop, problem=problem, **params
     )
+    if cold is not None:
+        cold.planned(pruning=res.path is not None)
     plan = PlanStage(
         status=Status(res.status),
         time_s=float(res.time_s),

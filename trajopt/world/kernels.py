@@ -1594,6 +1594,88 @@ ENTRY_POINTS = (
 
 
 # ---------------------------------------------------------------------------
+# Compiling the internal kernels ahead of their callers (a cold first run).
+# ---------------------------------------------------------------------------
+#: The internal kernels :func:`internal_signature` knows, in an order in
+#: which each one's compiled callees come first.
+INTERNAL_KERNELS = ("_sdf", "_candidate", "_segment_core", "_point_free", "_near", "_nearest")
+
+
+def internal_signature(name: str, data: tuple[Any, ...]) -> tuple[Any, ...]:
+    """The argument types of the one specialisation of internal kernel ``name``.
+
+    The types the compiled callers pass (``point_free_nb``, ``segment_free_nb``,
+    ``obstacles_near_nb``, ``distance_nb``, :func:`_candidate_if_near` and the
+    narrow-phase calls): ``numba.typeof(data)``, scalars as ``int64`` /
+    ``float64``, scratch and output arrays as writable C arrays, and the
+    compile-time options ``first`` / ``brute`` as ``None``.  Compiling a kernel
+    for this signature (:func:`precompile`) is the very compile its first
+    caller would trigger, so that caller then finds it (in memory or in
+    numba's cache) instead of compiling it.  ``tests/test_coldstart.py``
+    checks that a planner compiles no other specialisation.
+
+    Raises
+    ------
+    KeyError
+        ``name`` is not one of :data:`INTERNAL_KERNELS`.
+    """
+    from numba import typeof
+
+    td = typeof(data)
+    f1 = types.float64[::1]
+    f2 = types.float64[:, ::1]
+    i1 = types.int64[::1]
+    f8, i8, none = types.float64, types.int64, types.none
+    if name == "_sdf":
+        g = (D_KIND, D_CENTER, D_RADIUS, D_HALF, D_ROT, D_FACE_PTR, D_FACE_N, D_FACE_O)
+        g = (*g, D_EDGE_PTR, D_EDGE_A, D_EDGE_B)
+        geom = types.BaseTuple.from_types([td.types[k] for k in g])
+        return (geom, i8, f1, f1)
+    sigs = {
+        "_candidate": (td, i8, f1, f1, f8, f8, f1, f1, none),
+        "_segment_core": (td, f1, f1, f8, f8, none, none, f1, f1, f1, f1),
+        "_point_free": (td, f1, f8, none),
+        "_near": (td, f1, f8, f8, i1, f1, f2, f1, f1, none),
+        "_nearest": (td, f1, f8, f1, f1, f1, none),
+    }
+    return sigs[name]
+
+
+def is_compiled_or_cached(name: str, data: tuple[Any, ...]) -> bool:
+    """True when internal kernel ``name`` needs no compile in this process.
+
+    Compiled here already, or present in numba's on-disk cache for this
+    source (the cache index, read without loading the code: about a
+    millisecond).  Any failure to tell (a numba without these internals, a
+    cache that cannot be read) answers True, i.e. "nothing to do": the
+    caller then compiles as usual.
+    """
+    disp = globals()[name]
+    try:
+        sig = internal_signature(name, data)
+        if sig in disp.overloads:
+            return True
+        cache = disp._cache
+        key = cache._index_key(tuple(sig), disp.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # a probe: never fail the caller
+        return True
+
+
+def precompile(data: tuple[Any, ...], names: tuple[str, ...]) -> None:
+    """Compile (or load from numba's cache) the internal kernels ``names``.
+
+    Each for its one specialisation (:func:`internal_signature`); a kernel's
+    compiled callees are compiled with it.  Used by a first run to compile
+    the kernels in parallel with, or ahead of, the planner that calls them
+    (``trajopt.coldstart``); the result is the same machine code as the
+    planner's own compile would give.
+    """
+    for name in names:
+        globals()[name].compile(internal_signature(name, data))
+
+
+# ---------------------------------------------------------------------------
 # Building the data tuple (numpy: nothing here is compiled).
 # ---------------------------------------------------------------------------
 def _cell_range(x: np.ndarray, lo: np.ndarray, inv: float, n: np.ndarray) -> np.ndarray:
