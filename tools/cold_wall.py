@@ -51,15 +51,17 @@ sys.exit(main(sys.argv[1:]))
 def _estimate(log: str, main_cpu: float) -> tuple[float, float, float]:
     """(estimated idle 2-core wall, helper CPU, measured wait) from one run's log."""
     fork = 0.0
+    main_pid = None
     helper: dict[str, float] = {}
     waits: list[tuple[str, float]] = []
     waited = 0.0
     for line in log.splitlines():
-        if m := re.search(r"main fork at ([\d.]+)", line):
-            fork = float(m.group(1))
-        elif m := re.search(r"helper (\w) at ([\d.]+)", line):
+        pid, _, rest = line.partition(" ")
+        if m := re.match(r"main fork at ([\d.]+)", rest):
+            fork, main_pid = float(m.group(1)), pid
+        elif m := re.match(r"helper (\w) at ([\d.]+)", rest):
             helper[m.group(1)] = float(m.group(2))
-        elif m := re.search(r"main wait (\w) at ([\d.]+) s CPU: ([\d.]+) s", line):
+        elif (m := re.match(r"wait (\w) at ([\d.]+) s CPU: ([\d.]+) s", rest)) and pid == main_pid:
             waits.append((m.group(1), float(m.group(2))))
             waited += float(m.group(3))
     extra = 0.0
@@ -73,6 +75,7 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--modes", nargs="+", default=["1", "0"], help="TRAJOPT_COLD_HELPER values")
+    ap.add_argument("--logs", default=None, help="directory to keep each run's TRAJOPT_COLD_LOG in")
     ap.add_argument("args", nargs=argparse.REMAINDER, help="trajopt arguments after --")
     ns = ap.parse_args(argv)
     args = ns.args[1:] if ns.args[:1] == ["--"] else ns.args
@@ -98,6 +101,10 @@ def main(argv: list[str]) -> int:
                 text = f.read()
             m = re.search(r"self cpu ([\d.]+)", text)
             cpu = float(m.group(1)) if m else ru.ru_utime + ru.ru_stime
+            if ns.logs:
+                os.makedirs(ns.logs, exist_ok=True)
+                with open(os.path.join(ns.logs, f"run-{len(os.listdir(ns.logs))}-helper{mode}.log"), "w") as f:
+                    f.write(text)
             os.unlink(log)
             est, hcpu, waited = _estimate(text, cpu)
             rc = os.waitstatus_to_exitcode(status)

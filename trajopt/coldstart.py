@@ -9,17 +9,23 @@ kernels are not in numba's cache yet:
 * a **helper** (``os.fork`` of this process, so it starts at once, with everything imported
   and the checker built) compiles, in the order the planner will ask for them, the segment
   kernel (``_segment_core`` with ``_candidate``; it takes ``_sdf`` from this process, below),
-  then for the bidirectional planners the tree's nearest-node query (``sampling.tree.nearest``)
-  and the APF's obstacle query (``_near``), then the pruner (``sampling.prune`` of a
-  one-waypoint path).  numba writes each to its on-disk cache as soon as it is compiled, and
-  the helper reports each step through a pipe;
+  then, for the bidirectional planners, the tree's nearest-node query
+  (``sampling.tree.nearest``) and the point kernel (``_point_free``), then the pruner
+  (``sampling.prune`` of a one-waypoint path).  numba writes each to its on-disk cache as soon
+  as it is compiled, and the helper reports each step through a pipe;
 * meanwhile **this process** compiles the narrow phase ``_sdf`` (and tells the helper, whose
-  lookup of ``_sdf`` waits for it instead of compiling it again) and the point kernel
-  ``_point_free``, then plans.  When the planner's compile reaches a function the helper is
-  still compiling, its cache lookup waits for the helper (:meth:`ColdStart._wait_on_miss`) and
-  loads it instead of compiling it a second time;
+  lookup of ``_sdf`` waits for it instead of compiling it again), then the APF's obstacle query
+  ``_near`` (bidirectional planners) or the point kernel ``_point_free`` (the others), then
+  plans.  When the planner's compile reaches a function the helper is still compiling, its
+  cache lookup waits for the helper (:meth:`ColdStart._wait_on_miss`) and loads it instead of
+  compiling it a second time;
 * after planning, :meth:`ColdStart.planned` waits (a bounded time) for the helper's pruner,
   which then loads from the cache.
+
+The split follows the order in which ``bidir_chunk``'s compile asks for its callees (segment
+kernel, ``nearest``, ``_near``, ``_point_free``) and their compile times
+(``tools/compile_profile.py --tree``), so that each is ready, here or in the cache, when asked
+for.
 
 The result is bit for bit what a serial first run gives: the helper compiles the same
 specialisations (:func:`trajopt.world.kernels.internal_signature`) from the same source with the
@@ -210,8 +216,8 @@ def _helper(checker: Any, scene: Any, speed: float, near: bool, wfd: int, rfd: i
             arrays = tree.Tree(d, np.zeros(d), np.ones(d)).arrays
             tree.nearest.compile((typeof(arrays), types.float64[::1]))
             step(b"t")
-            kernels.precompile(data, ("_near",))
-            step(b"n")
+            kernels.precompile(data, ("_point_free",))
+            step(b"f")
         start = np.array(scene.start, dtype=float).reshape(1, -1)
         try:
             sampling.prune(start, checker, speed=speed, max_pitch_deg=scene.vehicle.max_pitch_deg)
@@ -298,7 +304,7 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
                 from sampling import tree
 
                 cold._wait_on_miss(tree.nearest, b"t")
-                cold._wait_on_miss(kernels._near, b"n")
+                cold._wait_on_miss(kernels._point_free, b"f")
         except Exception:  # no hook: the planner compiles what it misses itself
             pass
         kernels.precompile(data, ("_sdf",))
@@ -308,5 +314,7 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
             pass
     finally:
         os.close(wfd2)  # the helper sees the end of the pipe: it stops waiting for "d"
-    kernels.precompile(data, ("_point_free",))
+    # the bidirectional chunk asks for _near before _point_free: this process compiles the one
+    # it needs first, the helper the other
+    kernels.precompile(data, ("_near",) if near else ("_point_free",))
     return cold

@@ -119,6 +119,12 @@ makes later runs load it instead) is governed by three rules:
   dead code to numba), so the planners' kernels do not compile the
   ``first_hit`` refinement or the brute-force loops that only
   :func:`first_hit_batch` and the tests use.
+* The internal kernels can be compiled ahead of their callers, for the
+  exact specialisation the callers will ask for
+  (:func:`internal_signature`, :func:`precompile`), and numba's cache can be
+  probed without loading anything (:func:`is_compiled_or_cached`): a first
+  run compiles the segment kernel in a helper process while the main process
+  compiles the point kernel and the planner (``trajopt.coldstart``).
 """
 
 from __future__ import annotations
