@@ -60,6 +60,7 @@ __all__ = [
     "Corridor",
     "ObstacleShape",
     "build_corridor",
+    "build_corridors",
     "chebyshev_center",
     "shapes_of",
     "support",
@@ -201,14 +202,86 @@ class _Boxes:
     vel: np.ndarray
 
 
-_SHAPE_CACHE: dict[int, tuple[Any, list[ObstacleShape], _Boxes]] = {}
+@dataclass(frozen=True)
+class _Group:
+    """The static obstacles of one kind, their candidate proxies stacked and padded.
+
+    Padding repeats a vertex, an edge or a support point already there (its candidates
+    are duplicates, which never change the arg max: the first maximum is kept) or adds
+    zero normals (dropped like any zero-length candidate), so the batched
+    :func:`_planes_static` picks exactly the normal :func:`separating_plane` picks.
+    """
+
+    kind: str
+    ids: np.ndarray  # obstacle indices (K,)
+    center: np.ndarray  # (K, d)
+    radius: np.ndarray  # (K,)
+    rot: np.ndarray  # (K, d, d)
+    half: np.ndarray  # (K, d)
+    points: np.ndarray  # (K, P, d)
+    verts: np.ndarray  # (K, V, d)
+    edges: np.ndarray  # (K, E, 2, d)
+    normals: np.ndarray  # (K, F, d)
+
+
+def _pad_rows(arrs: list[np.ndarray], zero: bool = False) -> np.ndarray:
+    """Stack (k_i, ...) arrays to (K, max k_i, ...), padding by the first row (or zeros)."""
+    m = max(len(a) for a in arrs)
+    out = []
+    for a in arrs:
+        if len(a) < m:
+            fill = np.zeros_like(a[:1]) if zero or not len(a) else a[:1]
+            if not len(a):
+                fill = np.zeros((1, *a.shape[1:]))
+            a = np.concatenate([a, np.repeat(fill, m - len(a), axis=0)])
+        out.append(a)
+    return np.stack(out)
+
+
+def _groups(shapes: list[ObstacleShape]) -> tuple[list[_Group], np.ndarray]:
+    """Groups of the static non-ball obstacles by kind (balls too, with their closed form),
+    and each obstacle's group (-1: moving or without edges, left to the per-obstacle path)."""
+    of = np.full(len(shapes), -1, dtype=np.int64)
+    groups: list[_Group] = []
+    for kind in ("ball", "box", "poly", "cylinder"):
+        ids = [
+            i
+            for i, sh in enumerate(shapes)
+            if sh.kind == kind and sh.velocity is None and (kind == "ball" or len(sh.edges))
+        ]
+        if not ids:
+            continue
+        sel = [shapes[i] for i in ids]
+        g = _Group(
+            kind,
+            np.array(ids, dtype=np.int64),
+            np.stack([sh.center for sh in sel]),
+            np.array([sh.radius for sh in sel]),
+            np.stack([sh.rot for sh in sel]),
+            np.stack([sh.half for sh in sel]),
+            _pad_rows([sh.points for sh in sel]),
+            _pad_rows([sh.verts for sh in sel]),
+            _pad_rows([sh.edges for sh in sel]),
+            _pad_rows([sh.normals for sh in sel], zero=True),
+        )
+        of[g.ids] = len(groups)
+        groups.append(g)
+    return groups, of
+
+
+_SHAPE_CACHE: dict[int, tuple[Any, list[ObstacleShape], _Boxes, Any]] = {}
 
 
 def _cached(scene: Scene) -> tuple[list[ObstacleShape], _Boxes]:
+    hit = _cached_all(scene)
+    return hit[0], hit[1]
+
+
+def _cached_all(scene: Scene) -> tuple[list[ObstacleShape], _Boxes, tuple[list[_Group], Any]]:
     key = id(scene)
     hit = _SHAPE_CACHE.get(key)
     if hit is not None and hit[0] is scene:
-        return hit[1], hit[2]
+        return hit[1], hit[2], hit[3]
     shapes = [_shape(ob) for ob in scene.obstacles]
     d = scene.dim
     boxes = _Boxes(
@@ -218,10 +291,11 @@ def _cached(scene: Scene) -> tuple[list[ObstacleShape], _Boxes]:
             -1, d
         ),
     )
+    groups = _groups(shapes)
     if len(_SHAPE_CACHE) > 16:
         _SHAPE_CACHE.clear()
-    _SHAPE_CACHE[key] = (scene, shapes, boxes)
-    return shapes, boxes
+    _SHAPE_CACHE[key] = (scene, shapes, boxes, groups)
+    return shapes, boxes, groups
 
 
 def shapes_of(scene: Scene) -> list[ObstacleShape]:
@@ -380,6 +454,101 @@ def separating_plane(
     return n, c, float(g[k]) - clearance
 
 
+def _closest_batch(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`_closest_on_segments` on stacked arrays (..., d), broadcasting."""
+    e = b - a
+    ee = np.sum(e * e, axis=-1)
+    t = np.sum((p - a) * e, axis=-1) / np.where(ee > 0.0, ee, 1.0)
+    return np.asarray(a + np.clip(t, 0.0, 1.0)[..., None] * e)
+
+
+def _cross_batch(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (3) of broadcast arrays."""
+    u, v = np.broadcast_arrays(u, v)
+    return np.stack(
+        [
+            u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+            u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+            u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def _support_batch(g: _Group, sel: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """:func:`support` of the static obstacles ``g.ids[sel]`` at their own normals ``n`` (K, C, d)."""
+    c = g.center[sel]
+    if g.kind == "box":
+        nr = np.einsum("kcd,kdj->kcj", n, g.rot[sel])
+        return np.asarray(
+            np.einsum("kcd,kd->kc", n, c) + np.einsum("kcj,kj->kc", np.abs(nr), g.half[sel])
+        )
+    if g.kind == "cylinder":
+        return np.asarray(
+            np.einsum("kcd,kd->kc", n[..., :2], c[:, :2])
+            + g.radius[sel][:, None] * np.linalg.norm(n[..., :2], axis=2)
+            + n[..., 2] * c[:, None, 2]
+            + np.abs(n[..., 2]) * g.half[sel][:, None, 2]
+        )
+    return np.asarray(np.max(np.einsum("kcd,kpd->kcp", n, g.points[sel]), axis=2))
+
+
+def _planes_static(
+    g: _Group, sel: np.ndarray, a: np.ndarray, b: np.ndarray, clearance: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`separating_plane` of the static obstacles ``g.ids[sel]`` at once.
+
+    The same candidates in the same order (per obstacle, padded by duplicates, see
+    :class:`_Group`), the same support and the same first arg max, vectorised over
+    the obstacles.  ``a``, ``b``: one segment (d,) for all, or one per obstacle (K, d).
+    Returns ``n`` (K, d), ``c`` (K,) and a mask (K,) of the obstacles that need the
+    per-obstacle path (a ball whose centre lies on the segment).
+    """
+    K = len(sel)
+    d = a.shape[-1]
+    a = np.broadcast_to(a, (K, d))
+    b = np.broadcast_to(b, (K, d))
+    seg = b - a
+    if g.kind == "ball":
+        cen = g.center[sel]
+        p = _closest_batch(cen, a, b)
+        n = p - cen
+        nn = np.linalg.norm(n, axis=1)
+        fall = ~(nn > 0.0)
+        n = n / np.where(fall, 1.0, nn)[:, None]
+        c = np.einsum("kd,kd->k", n, cen) + g.radius[sel] * np.linalg.norm(n, axis=1) + clearance
+        return n, c, fall
+    V, E, N = g.verts[sel], g.edges[sel], g.normals[sel]
+    ea, eb = E[:, :, 0], E[:, :, 1]
+    a1, b1 = a[:, None, :], b[:, None, :]
+    cands = [
+        N,
+        a1 - V,
+        b1 - V,
+        _closest_batch(V, a1, b1) - V,
+        a1 - _closest_batch(a1, ea, eb),
+        b1 - _closest_batch(b1, ea, eb),
+    ]
+    if d == 3:
+        cr = _cross_batch(eb - ea, seg[:, None, :])
+        ax = _cross_batch(_cross_batch(seg, a - g.center[sel]), seg)
+        cands += [cr, -cr, -ax[:, None, :]]
+    else:
+        perp = np.stack([-seg[:, 1], seg[:, 0]], axis=1)[:, None, :]
+        cands += [perp, -perp]
+    C = np.concatenate(cands, axis=1)
+    nrm = np.linalg.norm(C, axis=2)
+    scale = np.maximum(np.max(nrm, axis=1), 1e-300)
+    keep = nrm > 1e-12 * scale[:, None]
+    Cn = C / np.where(keep, nrm, 1.0)[..., None]
+    h = _support_batch(g, sel, Cn)
+    gap = np.minimum(np.einsum("kcd,kd->kc", Cn, a), np.einsum("kcd,kd->kc", Cn, b)) - h
+    gap = np.where(keep, gap, -np.inf)
+    k = np.argmax(gap, axis=1)
+    rows = np.arange(K)
+    return Cn[rows, k], h[rows, k] + clearance, np.zeros(K, dtype=bool)
+
+
 @dataclass(frozen=True)
 class Corridor:
     """A convex polytope ``{x : A x <= c}`` around the segment ``[a, b]`` (see the module doc).
@@ -454,9 +623,17 @@ def build_corridor(
     -------
     Corridor
     """
-    d = scene.dim
     a = np.asarray(a, float)
     b = np.asarray(b, float)
+    rows_a, rows_c, rows_i, lo_box, hi_box = _box_rows(scene, a, b, pad)
+    return _finish(scene, a, b, clearance, window, rows_a, rows_c, rows_i, lo_box, hi_box)
+
+
+def _box_rows(
+    scene: Scene, a: np.ndarray, b: np.ndarray, pad: float
+) -> tuple[list[np.ndarray], list[float], list[int], np.ndarray, np.ndarray]:
+    """Rows of ``B_loc ∩ W ∩ Z`` (2 d of them) and the box ``B_loc ∩ W`` (lo, hi)."""
+    d = scene.dim
     lo = np.minimum(a, b) - pad
     hi = np.maximum(a, b) + pad
     blo = np.asarray(scene.bounds_min, float)
@@ -480,10 +657,57 @@ def build_corridor(
             rows_a.append(sign * eye[j])
             rows_c.append(sign * val)
             rows_i.append(kind)
-    lo_box = np.maximum(lo, blo)
-    hi_box = np.minimum(hi, bhi)
+    return rows_a, rows_c, rows_i, np.maximum(lo, blo), np.minimum(hi, bhi)
+
+
+def _box_rows_batch(
+    scene: Scene, a: np.ndarray, b: np.ndarray, pad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_box_rows` of segments (S, d) at once: the rows ``A`` (2 d, d), their
+    right-hand sides (S, 2 d) and kinds (S, 2 d), and the boxes lo, hi (S, d)."""
+    d = scene.dim
+    lo = np.minimum(a, b) - pad[:, None]
+    hi = np.maximum(a, b) + pad[:, None]
+    blo = np.asarray(scene.bounds_min, float)
+    bhi = np.asarray(scene.bounds_max, float)
+    m_up = bhi[None, :] <= hi
+    up = np.where(m_up, bhi[None, :], hi)
+    k_up = np.where(m_up, ROW_BOUNDS, ROW_LOCAL)
+    m_dn = blo[None, :] >= lo
+    dn = np.where(m_dn, blo[None, :], lo)
+    k_dn = np.where(m_dn, ROW_BOUNDS, ROW_LOCAL)
+    if d >= 3 and scene.altitude is not None:
+        h0, h1 = scene.altitude
+        eps = 1e-9 * max(abs(h0), abs(h1), 1.0)
+        m = (h1 - eps) <= up[:, 2]
+        up[:, 2] = np.where(m, h1 - eps, up[:, 2])
+        k_up[:, 2] = np.where(m, ROW_ALTITUDE, k_up[:, 2])
+        m = (h0 + eps) >= dn[:, 2]
+        dn[:, 2] = np.where(m, h0 + eps, dn[:, 2])
+        k_dn[:, 2] = np.where(m, ROW_ALTITUDE, k_dn[:, 2])
+    eye = np.eye(d)
+    A = np.stack([eye, -eye], axis=1).reshape(2 * d, d)  # rows +e_j, -e_j for j = 0..d-1
+    c = np.stack([up, -dn], axis=2).reshape(-1, 2 * d)
+    kinds = np.stack([k_up, k_dn], axis=2).reshape(-1, 2 * d)
+    return A, c, kinds, np.maximum(lo, blo), np.minimum(hi, bhi)
+
+
+def _finish(
+    scene: Scene,
+    a: np.ndarray,
+    b: np.ndarray,
+    clearance: float,
+    window: tuple[float, float] | None,
+    rows_a: list[np.ndarray],
+    rows_c: list[float],
+    rows_i: list[int],
+    lo_box: np.ndarray,
+    hi_box: np.ndarray,
+) -> Corridor:
+    """The obstacle rows of one corridor (see :func:`build_corridor`)."""
+    d = scene.dim
     movers = False
-    shapes, boxes = _cached(scene)
+    shapes, boxes, (groups, group_of) = _cached_all(scene)
     slo, shi = boxes.lo - clearance, boxes.hi + clearance
     if window is not None:
         o0, o1 = boxes.vel * window[0], boxes.vel * window[1]
@@ -493,15 +717,28 @@ def build_corridor(
         raise ValueError("build_corridor: moving obstacles need a time window")
     # boxes disjoint from the local box are disjoint from the corridor
     near = np.flatnonzero(np.all(shi >= lo_box, axis=1) & np.all(slo <= hi_box, axis=1))
-    for i in near.tolist():
-        sh = shapes[i]
+    # static obstacles of one kind at once (the same planes as separating_plane), the rest
+    # (movers, degenerate shapes) one by one; rows in obstacle order
+    ob_n = np.zeros((len(near), d))
+    ob_c = np.zeros(len(near))
+    done = np.zeros(len(near), dtype=bool)
+    gnear = group_of[near] if len(near) else near
+    for gi, g in enumerate(groups):
+        pos = np.flatnonzero(gnear == gi)
+        if not len(pos):
+            continue
+        sel = np.searchsorted(g.ids, near[pos])
+        n_g, c_g, fall = _planes_static(g, sel, a, b, clearance)
+        ob_n[pos], ob_c[pos] = n_g, c_g
+        done[pos] = ~fall
+    for j in np.flatnonzero(~done).tolist():
+        sh = shapes[int(near[j])]
         n, c, _ = separating_plane(sh, a, b, clearance, window)
-        rows_a.append(-n)
-        rows_c.append(-c)
-        rows_i.append(i)
+        ob_n[j], ob_c[j] = n, c
         movers = movers or sh.velocity is not None
-    A = np.array(rows_a)
-    cc = np.array(rows_c)
+    A = np.concatenate([np.array(rows_a), -ob_n])
+    cc = np.concatenate([np.array(rows_c), -ob_c])
+    rows_i.extend(near.tolist())
     room = float(np.min(cc[None, :] - np.stack([a, b]) @ A.T))
     return Corridor(
         # keep the window whenever one was given: movers filtered out above as "not near" were
@@ -509,6 +746,92 @@ def build_corridor(
         A=A, c=cc, a=a, b=b, window=window,
         rows=np.array(rows_i, dtype=np.int64), room=room, movers=movers,
     )  # fmt: skip
+
+
+def build_corridors(
+    scene: Scene,
+    a: np.ndarray,
+    b: np.ndarray,
+    clearance: float,
+    pad: np.ndarray,
+    windows: list[tuple[float, float] | None] | None = None,
+) -> list[Corridor]:
+    """:func:`build_corridor` of the segments ``[a_s, b_s]`` (S, d) with pads (S,) and windows.
+
+    The same corridors (rows, order and values) as ``S`` calls of :func:`build_corridor`:
+    the separating planes of all (segment, static obstacle) pairs are computed at once
+    per obstacle kind (:func:`_planes_static`), which saves numpy's per-call overhead;
+    moving obstacles get theirs one by one, swept over each segment's window.
+
+    Raises
+    ------
+    ValueError
+        ``scene`` has moving obstacles and a segment has no window.
+    """
+    d = scene.dim
+    a = np.asarray(a, float).reshape(-1, d)
+    b = np.asarray(b, float).reshape(-1, d)
+    pad = np.broadcast_to(np.asarray(pad, float), (len(a),))
+    wins: list[tuple[float, float] | None] = (
+        list(windows) if windows is not None else [None] * len(a)
+    )
+    shapes, boxes, (groups, group_of) = _cached_all(scene)
+    moving = bool(len(shapes)) and bool(np.any(boxes.vel != 0.0))
+    if moving and any(w is None for w in wins):
+        raise ValueError("build_corridors: moving obstacles need a time window")
+    if not len(a):
+        return []
+    A_box, c_box, k_box, lo_box, hi_box = _box_rows_batch(scene, a, b, pad)
+    slo = np.broadcast_to(boxes.lo - clearance, (len(a), *boxes.lo.shape))
+    shi = np.broadcast_to(boxes.hi + clearance, (len(a), *boxes.hi.shape))
+    if moving:
+        t = np.array([w for w in wins], dtype=float)  # (S, 2)
+        o0 = boxes.vel[None] * t[:, 0, None, None]
+        o1 = boxes.vel[None] * t[:, 1, None, None]
+        slo = slo + np.minimum(o0, o1)
+        shi = shi + np.maximum(o0, o1)
+    near = np.all(shi >= lo_box[:, None], axis=2) & np.all(slo <= hi_box[:, None], axis=2)
+    si, oi = np.nonzero(near)  # by segment, then obstacle index: each corridor's row order
+    ob_n = np.zeros((len(si), d))
+    ob_c = np.zeros(len(si))
+    done = np.zeros(len(si), dtype=bool)
+    gp = group_of[oi] if len(oi) else oi
+    for gi, g in enumerate(groups):
+        pos = np.flatnonzero(gp == gi)
+        if not len(pos):
+            continue
+        sel = np.searchsorted(g.ids, oi[pos])
+        n_g, c_g, fall = _planes_static(g, sel, a[si[pos]], b[si[pos]], clearance)
+        ob_n[pos], ob_c[pos] = n_g, c_g
+        done[pos] = ~fall
+    mov = np.zeros(len(si), dtype=bool)
+    for j in np.flatnonzero(~done).tolist():
+        sh = shapes[int(oi[j])]
+        n, c, _ = separating_plane(sh, a[si[j]], b[si[j]], clearance, wins[int(si[j])])
+        ob_n[j], ob_c[j] = n, c
+        mov[j] = sh.velocity is not None
+    starts = np.searchsorted(si, np.arange(len(a) + 1))
+    out = []
+    for k in range(len(a)):
+        j0, j1 = starts[k], starts[k + 1]
+        A = np.concatenate([A_box, -ob_n[j0:j1]])
+        cc = np.concatenate([c_box[k], -ob_c[j0:j1]])
+        rows_i = k_box[k].tolist()
+        ends = np.stack([a[k], b[k]])
+        room = float(np.min(cc[None, :] - ends @ A.T))
+        out.append(
+            Corridor(
+                A=A,
+                c=cc,
+                a=a[k].copy(),
+                b=b[k].copy(),
+                window=wins[k],
+                rows=np.array(rows_i + oi[j0:j1].tolist(), dtype=np.int64),
+                room=room,
+                movers=bool(np.any(mov[j0:j1])),
+            )
+        )
+    return out
 
 
 def chebyshev_center(corridor: Corridor) -> tuple[np.ndarray, float]:
