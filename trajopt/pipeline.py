@@ -476,11 +476,18 @@ def plan_and_prune(
         # the pipeline, which prunes once, in the planner's mode.
         params["prune"] = False
     problem = sampling.Problem.from_scene(scene)
-    # a first run (empty numba cache) compiles on two cores (trajopt.coldstart); warm: one probe
+    # a first run (empty numba cache) compiles on two cores (trajopt.coldstart); warm: one probe.
+    # Bad planner parameters fail first, before anything compiles.
+    spec.resolve(params)
     cold = coldstart.begin(problem.checker, scene, planner, problem.speed)
-    res = sampling.plan(
-        scene, planner=planner, seed=seed, budget=budget, stop=stop, problem=problem, **params
-    )
+    try:
+        res = sampling.plan(
+            scene, planner=planner, seed=seed, budget=budget, stop=stop, problem=problem, **params
+        )
+    except BaseException:
+        if cold is not None:
+            cold.close()
+        raise
     if cold is not None:
         cold.planned(pruning=res.path is not None)
     plan = PlanStage(
