@@ -80,13 +80,17 @@ def main(argv: list[str]) -> int:
     ns = ap.parse_args(argv)
     args = ns.args[1:] if ns.args[:1] == ["--"] else ns.args
     print(f"trajopt {' '.join(args)}")
-    print(f"{'helper':>6s} {'wall':>7s} {'main CPU':>9s} {'helper CPU':>11s} {'waited':>7s} {'est. idle':>10s} {'load':>5s}")
+    print(
+        f"{'helper':>6s} {'wall':>7s} {'main CPU':>9s} {'helper CPU':>11s} {'waited':>7s} {'est. idle':>10s} {'load':>5s}"
+    )
     for _ in range(ns.repeat):
         for mode in ns.modes:
             cache = tempfile.mkdtemp(prefix="numba-cold-")
             fd, log = tempfile.mkstemp(prefix="cold-log-")
             os.close(fd)
-            env = dict(os.environ, NUMBA_CACHE_DIR=cache, TRAJOPT_COLD_HELPER=mode, TRAJOPT_COLD_LOG=log)
+            env = dict(
+                os.environ, NUMBA_CACHE_DIR=cache, TRAJOPT_COLD_HELPER=mode, TRAJOPT_COLD_LOG=log
+            )
             load = os.getloadavg()[0]
             w0 = time.perf_counter()
             p = subprocess.Popen(
@@ -103,7 +107,9 @@ def main(argv: list[str]) -> int:
             cpu = float(m.group(1)) if m else ru.ru_utime + ru.ru_stime
             if ns.logs:
                 os.makedirs(ns.logs, exist_ok=True)
-                with open(os.path.join(ns.logs, f"run-{len(os.listdir(ns.logs))}-helper{mode}.log"), "w") as f:
+                with open(
+                    os.path.join(ns.logs, f"run-{len(os.listdir(ns.logs))}-helper{mode}.log"), "w"
+                ) as f:
                     f.write(text)
             os.unlink(log)
             est, hcpu, waited = _estimate(text, cpu)
