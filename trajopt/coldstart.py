@@ -169,11 +169,13 @@ class ColdStart:
         _log(f"main waited {self.waited_s:.3f} s, helper steps {seen!r}")
 
     def close(self) -> None:
-        """Stop listening; reap the helper if it has exited (it never outlives its work long)."""
+        """Stop listening; reap the helper (waiting only when it has reported its last step,
+        which it follows by ``os._exit`` at once; else only if it has exited already)."""
         self._unpatch()
+        done = b"p" in self._channel.seen  # its last step: it is leaving by os._exit now
         self._channel.close()
         try:
-            os.waitpid(self._pid, os.WNOHANG)
+            os.waitpid(self._pid, 0 if done else os.WNOHANG)
         except ChildProcessError:
             pass
 
