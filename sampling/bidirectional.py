@@ -80,6 +80,7 @@ status ``timeout``, no path.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -91,7 +92,9 @@ from sampling.api import PlannerOutput, Problem
 from sampling.fastcall import BoundChunk
 from sampling.registry import Param, register_planner
 from sampling.rrt import default_step
+from sampling.seeding import _I63, SeededStream
 from sampling.tree import (
+    FIRST_CHUNK,
     META_CAP,
     META_N,
     ChunkClock,
@@ -103,7 +106,9 @@ from sampling.tree import (
     nearest,
     needs_warmup,
     rand_uniform,
+    reset_nb,
     rng_state,
+    seed_state_nb,
     stack_vec,
     steer,
     write_path,
@@ -111,7 +116,7 @@ from sampling.tree import (
 from trajopt.core.status import Status
 from trajopt.world.kernels import NO_HIT, point_free_nb, segment_free_nb
 
-__all__ = ["BidirConfig", "run_bidirectional"]
+__all__ = ["BidirConfig", "BidirRun", "reusable_run", "run_bidirectional"]
 
 # modes of the compiled loop
 MODE_BRRT, MODE_CONNECT, MODE_SAT = 0, 1, 2
@@ -121,7 +126,14 @@ C_ITER, C_CHECKS, C_SWAP, C_JOINS, C_REJECT, C_GRAFT, C_AMP, C_APF, C_NEW_S, C_N
 C_S, C_G = 10, 11  # the connection found (node of T_s, node of T_g)
 C_FALLBACK = 12
 C_PATH = 13  # waypoints written to the path buffer when FOUND
-_N_CNT = 14
+# inputs of a call: iterations to run, and the start of a run (read, then zeroed)
+C_KITER = 14  # iterations of this chunk
+C_INIT = 15  # INIT_*: continue, or start a run (empty the trees, zero cnt, maybe seed)
+C_SEED = 16  # INIT_SEED: the seed (< 2**63) the xoshiro state is SplitMix64 of
+_N_CNT = 17
+
+# cnt[C_INIT]: continue the run / start one with ``rs`` as given / start one seeded from C_SEED
+INIT_NONE, INIT_STATE, INIT_SEED = 0, 1, 2
 
 # float64 parameters (``prm``)
 P_STEP, P_SPEED, P_THAT, P_ALPHA, P_D0, P_KS, P_KD, P_RHO, P_LAM, P_CAP, P_GAMMA = range(11)
@@ -427,7 +439,6 @@ def bidir_chunk(
     tg: TreeArrays,
     data: Any,
     rs: np.ndarray,
-    k_iter: int,
     lo: np.ndarray,
     hi: np.ndarray,
     start: np.ndarray,
@@ -442,9 +453,16 @@ def bidir_chunk(
     gbuf: np.ndarray,
     path: np.ndarray,
 ) -> tuple[int, int]:
-    """Run up to ``k_iter`` iterations; return ``(used, status)``.
+    """Run up to ``cnt[C_KITER]`` iterations; return ``(used, status)``.
 
-    The first call of a run (both trees empty) adds the roots, ``start`` to
+    With ``cnt[C_INIT] != INIT_NONE`` the call starts a run: it empties both
+    trees (:func:`sampling.tree.reset_nb`), zeroes ``cnt`` and the
+    amplification state (``amp = 1``, ``amp_iter = 0``) and, with
+    ``INIT_SEED``, sets ``rs`` to the SplitMix64 words of ``cnt[C_SEED]``
+    (:func:`sampling.tree.seed_state_nb`, the words
+    :class:`sampling.seeding.SeededStream` gives), so a repeated query costs
+    one call and no Python set-up.  The first call of a run (both trees
+    empty) then adds the roots, ``start`` to
     ``T_s`` and ``goal`` to ``T_g`` (time ``T_hat``), and joins them when they
     are within one step.  ``status`` is ``FOUND`` (connection in
     ``cnt[C_S], cnt[C_G]``; its ``cnt[C_PATH]`` waypoints written to ``path``,
@@ -459,6 +477,18 @@ def bidir_chunk(
     ``cnt[C_NEW_G]`` index nodes of them.
     """
     d = min(lo.shape[0], 3)
+    k_iter = cnt[C_KITER]
+    init = cnt[C_INIT]
+    if init != INIT_NONE:  # a new run on reused arrays
+        if init == INIT_SEED:
+            seed_state_nb(cnt[C_SEED], rs)
+        for j in range(cnt.shape[0]):
+            cnt[j] = 0
+        for r in range(2):  # (one call site: inlined once)
+            reset_nb(ts if r == 0 else tg)
+        for j in range(amp.shape[0]):
+            amp[j] = 1.0
+            amp_iter[j] = 0
     step = prm[P_STEP]
     speed = prm[P_SPEED]
     t_hat = prm[P_THAT]
@@ -642,27 +672,263 @@ class BidirConfig:
     max_pitch_deg: float | None = None
 
 
+class BidirRun:
+    """The arrays of :func:`bidir_chunk` for one problem and configuration, kept between runs.
+
+    Everything that does not change from query to query on one problem is
+    built once here -- the parameter arrays, the two trees, the path buffer,
+    the APF state and the argument tuple of the compiled chunk -- so a
+    repeated query (:meth:`solve`) costs a few lines of Python and, when it
+    ends in the first chunk (most easy queries), one compiled call that also
+    empties the trees and seeds the random state (``cnt[C_INIT]``).  Issue 9:
+    on a query of 10-100 iterations, interleaved with other work (cold
+    caches), every Python statement and every freshly allocated array of
+    the set-up costs 1-4 us.
+
+    Parameters
+    ----------
+    problem : Problem
+    cfg : BidirConfig
+    bound : bool
+        Call the chunk through :class:`sampling.fastcall.BoundChunk` (the
+        types resolved once: worth it only for an instance that is reused).
+    """
+
+    def __init__(self, problem: Problem, cfg: BidirConfig, bound: bool = True) -> None:
+        d = problem.dim
+        lo, hi = problem.lo, problem.hi
+        start, goal = problem.start, problem.goal
+        lo_l, hi_l = lo.tolist(), hi.tolist()
+        step = float(cfg.step) if cfg.step is not None else default_step(problem)
+        speed = float(problem.speed)
+        t_hat = math.dist(start.tolist(), goal.tolist()) / speed if math.isfinite(speed) else 0.0
+        max_chain = math.ceil(math.dist(lo_l, hi_l) / step) + 2
+        fp = [0.0] * _N_PRM
+        ip = [0] * _N_IPRM
+        fp[P_STEP], fp[P_SPEED], fp[P_THAT] = step, speed, t_hat
+        g = cfg.max_pitch_deg
+        fp[P_TAN_PITCH] = (
+            math.tan(math.radians(g)) if d == 3 and g is not None and g < 90 else math.inf
+        )
+        ip[I_MODE], ip[I_CONNECT], ip[I_MAX_CHAIN] = cfg.mode, int(cfg.connect), max_chain
+        n_obs = 0
+        if cfg.mode == MODE_SAT:
+            sat = cfg.sat
+            for key, idx in (
+                ("alpha", P_ALPHA),
+                ("d0", P_D0),
+                ("kappa_sparse", P_KS),
+                ("kappa_dense", P_KD),
+                ("rho_threshold", P_RHO),
+                ("lam", P_LAM),
+                ("cap", P_CAP),
+                ("gamma", P_GAMMA),
+            ):
+                fp[idx] = float(sat[key])
+            ip[I_ATTRACT_NEWEST] = int(bool(sat["attract_newest"]))
+            ip[I_FROM_NEWEST] = int(bool(sat["from_newest"]))
+            ip[I_COMBINE] = COMBINE_MIXTURE if sat["mixture"] else COMBINE_SUM
+            ip[I_FALLBACK] = int(bool(sat["fallback"]))
+            n_obs = int(problem.checker.packed.n)
+        if n_obs:
+            m = min(n_obs, 64)
+            apf: tuple[np.ndarray, ...] = (
+                np.ones(n_obs),
+                np.zeros(n_obs, np.int64),
+                np.empty(m, np.int64),
+                np.empty(m),
+                np.empty((m, d)),
+            )
+        else:  # no APF: the compiled loop never touches these (amp has length 0)
+            apf = _NO_APF[d]
+        self.cfg = cfg
+        self.problem = problem
+        self.step = step
+        self.t_hat = t_hat
+        self.need = 2 * max_chain + 4
+        self.prm = np.array(fp)
+        self.iprm = np.array(ip, np.int64)
+        self.cnt = np.zeros(_N_CNT, np.int64)
+        self.rs = np.ones(4, np.uint64)
+        self.apf = apf
+        self.ts = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
+        self.tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
+        self.path = np.empty((self.ts.cap + self.tg.cap, d))
+        self.call: Any = BoundChunk(bidir_chunk) if bound else bidir_chunk
+        #: The resolved planner parameters this run was built for (see :func:`reusable_run`).
+        self.params: dict[str, Any] | None = None
+        self._bind()
+
+    def _bind(self) -> None:
+        """(Re)build the argument tuple (after a tree grew or the path buffer was replaced)."""
+        p = self.problem
+        self.args = (
+            self.ts.arrays,
+            self.tg.arrays,
+            p.checker.data,
+            self.rs,
+            p.lo,
+            p.hi,
+            p.start,
+            p.goal,
+            self.prm,
+            self.iprm,
+            self.cnt,
+            *self.apf,
+            self.path,
+        )
+        # the smallest capacity of the two trees (both empty at the start of a run)
+        self.room0 = min(self.ts.cap, self.tg.cap)
+
+    def solve(self, rng: Any, budget: float) -> PlannerOutput:
+        """One run: grow ``T_s`` and ``T_g`` until they connect or the budget / limits end.
+
+        See :func:`run_bidirectional`; the trees of the previous run are
+        emptied (their capacity kept) and the path is the same as with
+        freshly allocated arrays.
+        """
+        t0 = time.perf_counter()  # the solve starts here: everything below is charged
+        cnt = self.cnt
+        cfg = self.cfg
+        if type(rng) is SeededStream and rng._state == rng.seed < _I63:
+            cnt[C_SEED] = rng.seed  # seeded inside the chunk (sampling.tree.seed_state_nb)
+            cnt[C_INIT] = INIT_SEED
+        else:
+            self.rs[:] = rng_state(rng)
+            cnt[C_INIT] = INIT_STATE
+        k = int(min(max(min(FIRST_CHUNK, budget / ChunkClock.SLOW_ITERATION), 8), 65536))
+        if cfg.max_iterations:
+            k = min(k, cfg.max_iterations)
+        found = False
+        used = 0
+        if needs_warmup(bidir_chunk):  # first call in this process: compilation is not charged
+            cnt[C_KITER] = 0
+            tp = time.perf_counter()
+            found = self.call(*self.args)[1] == FOUND  # empties, seeds, adds the roots
+            t0 += time.perf_counter() - tp
+        elif self.room0 >= min(k, 4096) + self.need:
+            # the usual case: the first chunk without any further Python
+            cnt[C_KITER] = k
+            used, status = self.call(*self.args)
+            found = status == FOUND
+        else:  # small max_nodes: the general loop below reserves first, as before
+            cnt[C_INIT] = INIT_NONE
+            self.ts.reset()
+            self.tg.reset()
+            cnt.fill(0)
+            self.rs[:] = rng_state(rng)
+            if self.apf[0].shape[0]:
+                self.apf[0].fill(1.0)
+                self.apf[1].fill(0)
+        t_first: float | None = None
+        message = "time budget spent"
+        if found:
+            waypoints = self.path[: int(cnt[C_PATH])].copy()
+            t_first = time.perf_counter() - t0
+        else:
+            clock = ChunkClock(budget)
+            clock.t0, clock.deadline = t0, t0 + float(budget)
+            if used:
+                clock._last = t0
+                clock.record(used)
+            found, message = self._grow(clock, used > 0)
+            waypoints = self.path[: int(cnt[C_PATH])].copy() if found else None
+            if found:
+                t_first = clock.now()
+        return self._output(waypoints, t_first, message)
+
+    def _grow(self, clock: ChunkClock, started: bool) -> tuple[bool, str]:
+        """The chunks after the first: ``(found, message)``."""
+        cfg = self.cfg
+        ts, tg = self.ts, self.tg
+        need = self.need
+        cnt = self.cnt
+        while True:
+            if started and clock.expired():  # (a first chunk adds the roots: it always runs)
+                return False, "time budget spent"
+            if cfg.max_iterations and clock.iterations >= cfg.max_iterations:
+                return False, "max_iterations reached"
+            k = clock.next_chunk()
+            if cfg.max_iterations:
+                k = min(k, cfg.max_iterations - clock.iterations)
+            caps = (ts.cap, tg.cap)
+            if ts.reserve(min(k, 4096) + need) < need or tg.reserve(min(k, 4096) + need) < need:
+                if caps != (ts.cap, tg.cap):
+                    self._bind()
+                return False, "max_nodes reached"
+            if self.path.shape[0] < ts.cap + tg.cap:
+                self.path = np.empty((ts.cap + tg.cap, self.path.shape[1]))
+            if caps != (ts.cap, tg.cap) or self.args[-1] is not self.path:
+                self._bind()
+            cnt[C_KITER] = k
+            used, status = self.call(*self.args)
+            started = True
+            clock.record(used)
+            if status == FOUND:
+                return True, ""
+
+    def _output(
+        self, waypoints: np.ndarray | None, t_first: float | None, message: str
+    ) -> PlannerOutput:
+        c = self.cnt.tolist()  # (one conversion instead of one numpy scalar per counter)
+        n_s = int(self.ts.arrays.meta[META_N])
+        n_g = int(self.tg.arrays.meta[META_N])
+        extra: dict[str, Any] = {
+            "step": self.step,
+            "nodes_start": n_s,
+            "nodes_goal": n_g,
+            "joins_tried": c[C_JOINS],
+            "st_rejections": c[C_REJECT],
+            "grafted": c[C_GRAFT],
+            "t_hat_s": self.t_hat,
+        }
+        if self.cfg.mode == MODE_SAT:
+            extra["apf_evaluations"] = c[C_APF]
+            extra["amplifications"] = c[C_AMP]
+            extra["fallback_steps"] = c[C_FALLBACK]
+            extra["d0"] = float(self.prm[P_D0])
+        if t_first is not None:
+            cost_history = [(t_first, float(self.prm[P_LENGTH]))]
+        else:
+            cost_history = []
+            extra["message"] = f"no path: {message}"
+        return PlannerOutput(
+            Status.OK if t_first is not None else Status.TIMEOUT,
+            waypoints,
+            c[C_ITER],
+            n_s + n_g,
+            c[C_CHECKS],
+            t_first,
+            cost_history,
+            extra,
+        )
+
+
 def run_bidirectional(
     problem: Problem,
     rng: np.random.Generator,
     budget: float,
     cfg: BidirConfig,
     reuse: bool = False,
+    key: str = "bidir",
 ) -> tuple[PlannerOutput, Tree, Tree]:
     """Grow ``T_s`` and ``T_g`` until they connect or the budget / limits end.
 
     Parameters
     ----------
     problem : Problem
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or sampling.seeding.SeededStream
     budget : float
         Seconds, from the start of the call (a first call's JIT compilation excluded).
     cfg : BidirConfig
     reuse : bool
-        Take the trees and the path buffer from ``problem.workspace`` (emptied,
-        capacity kept) and leave them there for the next call, instead of
-        allocating them (the registered planners do; the trees returned are
-        then overwritten by the next reusing call on the same problem).
+        Take the run's arrays (:class:`BidirRun`: trees, path buffer,
+        parameters, APF state) from ``problem.workspace[key]`` when they were
+        built for an equal ``cfg``, and leave them there for the next call,
+        instead of allocating them (the registered planners do; the trees
+        returned are then overwritten by the next reusing call).
+    key : str
+        Workspace entry of ``reuse`` (one per planner).
 
     Returns
     -------
@@ -671,173 +937,33 @@ def run_bidirectional(
         (k, d), m), or ``timeout`` without a path -- and the trees ``T_s``,
         ``T_g`` for inspection.
     """
-    clock = ChunkClock(budget)  # the solve starts here: everything below is charged
-    cold = needs_warmup(bidir_chunk)
-    if cold:  # first call in this process: compilation or cache load is not charged
-        clock.pause()
-    d = problem.dim
-    lo = problem.lo
-    hi = problem.hi
-    start = problem.start
-    goal = problem.goal
-    lo_l, hi_l = lo.tolist(), hi.tolist()
-    step = float(cfg.step) if cfg.step is not None else default_step(problem)
-    speed = float(problem.speed)
-    t_hat = math.dist(start.tolist(), goal.tolist()) / speed if math.isfinite(speed) else 0.0
-    data = problem.checker.data
-    max_chain = math.ceil(math.dist(lo_l, hi_l) / step) + 2
-    # parameters as Python lists first (numpy item assignment costs ~0.1 us each)
-    fp = [0.0] * _N_PRM
-    ip = [0] * _N_IPRM
-    fp[P_STEP], fp[P_SPEED], fp[P_THAT] = step, speed, t_hat
-    g = cfg.max_pitch_deg
-    fp[P_TAN_PITCH] = math.tan(math.radians(g)) if d == 3 and g is not None and g < 90 else math.inf
-    ip[I_MODE], ip[I_CONNECT], ip[I_MAX_CHAIN] = cfg.mode, int(cfg.connect), max_chain
-    n_obs = 0
-    if cfg.mode == MODE_SAT:
-        sat = cfg.sat
-        for key, idx in (
-            ("alpha", P_ALPHA),
-            ("d0", P_D0),
-            ("kappa_sparse", P_KS),
-            ("kappa_dense", P_KD),
-            ("rho_threshold", P_RHO),
-            ("lam", P_LAM),
-            ("cap", P_CAP),
-            ("gamma", P_GAMMA),
-        ):
-            fp[idx] = float(sat[key])
-        ip[I_ATTRACT_NEWEST] = int(bool(sat["attract_newest"]))
-        ip[I_FROM_NEWEST] = int(bool(sat["from_newest"]))
-        ip[I_COMBINE] = COMBINE_MIXTURE if sat["mixture"] else COMBINE_SUM
-        ip[I_FALLBACK] = int(bool(sat["fallback"]))
-        n_obs = int(problem.checker.packed.n)
-    prm = np.array(fp)
-    iprm = np.array(ip, np.int64)
-    if n_obs:
-        apf = problem.workspace.get("bidir_apf") if reuse else None
-        if apf is None or apf[0].shape[0] != n_obs:
-            m = min(n_obs, 64)
-            apf = (np.ones(n_obs), np.zeros(n_obs, np.int64), np.empty(m, np.int64), np.empty(m))
-            apf += (np.empty((m, d)),)
-            if reuse:
-                problem.workspace["bidir_apf"] = apf
-        else:
-            apf[0].fill(1.0)
-            apf[1].fill(0)
-        amp, amp_iter, ibuf, dbuf, gbuf = apf
-    else:  # no APF: the compiled loop never touches these
-        amp, amp_iter, ibuf, dbuf, gbuf = _NO_APF[d]
-    cnt = np.zeros(_N_CNT, np.int64)
+    run: BidirRun | None = problem.workspace.get(key) if reuse else None
+    if run is None or run.cfg != cfg:
+        run = BidirRun(problem, cfg, bound=reuse)
+        if reuse:
+            problem.workspace[key] = run
+    out = run.solve(rng, budget)
+    return out, run.ts, run.tg
 
-    ws = problem.workspace.get("bidir") if reuse else None
-    if ws is not None and ws[0].max_nodes == cfg.max_nodes:
-        ts, tg, path = ws
-        ts.reset()
-        tg.reset()
-    else:
-        ts = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
-        tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
-        path = np.empty((2 * ts.cap, d))
-    rs = rng_state(rng)
-    # bidir_chunk through its overload's entry point (sampling.fastcall): the
-    # argument layout is fixed per problem, so the types are resolved once
-    # (without reuse the plain dispatcher: resolving a layout used once would cost more)
-    call: Any = bidir_chunk
-    if reuse:
-        call = problem.workspace.get("bidir_call")
-        if call is None:
-            call = problem.workspace["bidir_call"] = BoundChunk(bidir_chunk)
 
-    def chunk(k: int) -> tuple[int, int]:
-        return call(  # type: ignore[no-any-return]
-            ts.arrays,
-            tg.arrays,
-            data,
-            rs,
-            k,
-            lo,
-            hi,
-            start,
-            goal,
-            prm,
-            iprm,
-            cnt,
-            amp,
-            amp_iter,
-            ibuf,
-            dbuf,
-            gbuf,
-            path,
-        )
+def reusable_run(
+    problem: Problem,
+    key: str,
+    params: dict[str, Any],
+    make_cfg: Any,
+) -> BidirRun:
+    """The :class:`BidirRun` of planner ``key`` on ``problem`` for resolved ``params``.
 
-    need = 2 * max_chain + 4
-    found = False
-    message = "time budget spent"
-    started = cold
-    if cold:
-        found = chunk(0)[1] == FOUND  # the roots (and their join when within one step)
-        clock.resume()
-    while not found:
-        if started and clock.expired():  # (the first chunk adds the roots: it always runs)
-            break
-        if cfg.max_iterations and clock.iterations >= cfg.max_iterations:
-            message = "max_iterations reached"
-            break
-        k = clock.next_chunk()
-        if cfg.max_iterations:
-            k = min(k, cfg.max_iterations - clock.iterations)
-        if ts.reserve(min(k, 4096) + need) < need or tg.reserve(min(k, 4096) + need) < need:
-            message = "max_nodes reached"
-            break
-        if path.shape[0] < ts.cap + tg.cap:
-            path = np.empty((ts.cap + tg.cap, d))
-        used, status = chunk(k)
-        started = True
-        clock.record(used)
-        if status == FOUND:
-            found = True
-            break
-    if reuse:
-        problem.workspace["bidir"] = (ts, tg, path)
-    waypoints = None
-    t_first: float | None = None
-    if found:
-        waypoints = path[: int(cnt[C_PATH])].copy()  # written by the chunk that found it
-        # time to the first solution: the path is extracted, as OMPL's solve returns it
-        t_first = clock.now()
-    c = cnt.tolist()  # (one conversion instead of one numpy scalar per counter)
-    n_s, n_g = ts.n, tg.n
-    extra: dict[str, Any] = {
-        "step": step,
-        "nodes_start": n_s,
-        "nodes_goal": n_g,
-        "joins_tried": c[C_JOINS],
-        "st_rejections": c[C_REJECT],
-        "grafted": c[C_GRAFT],
-        "t_hat_s": t_hat,
-    }
-    if cfg.mode == MODE_SAT:
-        extra["apf_evaluations"] = c[C_APF]
-        extra["amplifications"] = c[C_AMP]
-        extra["fallback_steps"] = c[C_FALLBACK]
-        extra["d0"] = float(prm[P_D0])
-    cost_history: list[tuple[float, float]] = []
-    if t_first is not None:
-        cost_history.append((t_first, float(prm[P_LENGTH])))
-    else:
-        extra["message"] = f"no path: {message}"
-    out = PlannerOutput(
-        status=Status.OK if found else Status.TIMEOUT,
-        waypoints=waypoints,
-        iterations=c[C_ITER],
-        nodes=n_s + n_g,
-        collision_checks=c[C_CHECKS],
-        time_to_first_s=t_first,
-        cost_history=cost_history,
-        extra=extra,
-    )
-    return out, ts, tg
+    Built with ``make_cfg(problem, params) -> BidirConfig`` and kept in
+    ``problem.workspace[key]`` when none was built for equal ``params``
+    (compared as dicts: the configuration is not rebuilt per call).
+    """
+    run: BidirRun | None = problem.workspace.get(key)
+    if run is None or run.params != params:
+        run = BidirRun(problem, make_cfg(problem, params))
+        run.params = dict(params)
+        problem.workspace[key] = run
+    return run
 
 
 # ----------------------------------------------------------------------------
@@ -873,10 +999,13 @@ def plan_birrt(
     other a step towards the first tree's newest node; the trees swap roles.
     ``stop`` is ignored (the first connection is returned).
     """
-    cfg = BidirConfig(
+    return reusable_run(problem, "birrt", params, _brrt_config).solve(rng, budget)
+
+
+def _brrt_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
+    return BidirConfig(
         MODE_BRRT, False, params["step"], params["max_nodes"], params["max_iterations"]
     )
-    return run_bidirectional(problem, rng, budget, cfg, reuse=True)[0]
 
 
 @register_planner(
@@ -893,7 +1022,10 @@ def plan_rrt_connect(
     other greedily (repeated steps) to the new node; swap.  ``stop`` is
     ignored (the first connection is returned).
     """
-    cfg = BidirConfig(
+    return reusable_run(problem, "rrt-connect", params, _connect_config).solve(rng, budget)
+
+
+def _connect_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
+    return BidirConfig(
         MODE_CONNECT, True, params["step"], params["max_nodes"], params["max_iterations"]
     )
-    return run_bidirectional(problem, rng, budget, cfg, reuse=True)[0]

@@ -153,7 +153,7 @@ from typing import Any
 import numpy as np
 
 from sampling.api import PlannerOutput, Problem
-from sampling.bidirectional import COMMON_PARAMS, MODE_SAT, BidirConfig, run_bidirectional
+from sampling.bidirectional import COMMON_PARAMS, MODE_SAT, BidirConfig, reusable_run
 from sampling.registry import Param, register_planner
 from sampling.rrt import default_step
 
@@ -289,7 +289,7 @@ def plan_sat_rrt(
     -------
     PlannerOutput
     """
-    return run_bidirectional(problem, rng, budget, sat_config(problem, params), reuse=True)[0]
+    return reusable_run(problem, "sat-rrt", params, sat_config).solve(rng, budget)
 
 
 def sat_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:

@@ -333,6 +333,51 @@ def rebuild_grid(tr: TreeArrays) -> None:
             grid_insert(tr, i)
 
 
+@_inline
+def reset_nb(tr: TreeArrays) -> None:
+    """Empty the tree in compiled code, keeping its arrays (what :meth:`Tree.reset` does).
+
+    Only the grid cells that hold a node are cleared while the tree is small
+    (a full clear of ``grid_head`` touches every cell: kilobytes a repeated
+    easy query need not bring into the cache).
+    """
+    n = tr.meta[META_N]
+    if 8 * tr.meta[META_NGRID] < tr.grid_head.shape[0]:
+        for i in range(n):
+            if tr.in_grid[i]:
+                tr.grid_head[_cell_of(tr, tr.pos[i])] = -1
+    else:
+        for c in range(tr.grid_head.shape[0]):
+            tr.grid_head[c] = -1
+    tr.meta[META_N] = 0
+    tr.meta[META_NGRID] = 0
+    tr.meta[META_VISITED] = 0
+
+
+@_inline
+def seed_state_nb(seed: int, s: np.ndarray) -> None:
+    """Set the xoshiro256** state ``s`` (uint64, 4) to SplitMix64 of ``seed`` (0 <= seed < 2**63).
+
+    The words of :func:`sampling.seeding.splitmix64_words` (``x += 0x9E3779B97F4A7C15;
+    z = (x ^ x >> 30) * 0xBF58476D1CE4E5B9; z = (z ^ z >> 27) * 0x94D049BB133111EB;
+    z ^ z >> 31``), as :func:`rng_state` takes them from a fresh
+    :class:`sampling.seeding.SeededStream` (all-zero words become ``s[0] = 1``).
+    """
+    x = np.uint64(seed)
+    nz = False
+    for i in range(4):
+        x = x + np.uint64(0x9E3779B97F4A7C15)
+        z = x
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        z = z ^ (z >> np.uint64(31))
+        s[i] = z
+        if z != np.uint64(0):
+            nz = True
+    if not nz:
+        s[0] = np.uint64(1)
+
+
 @_kernel
 def append_node(tr: TreeArrays, p: np.ndarray, parent: int, cost: float, t: float) -> int:
     """Append a node, not indexed in the grid, and return its index (see :func:`add_node`).
