@@ -236,30 +236,36 @@ def plan(
     elapsed = time.perf_counter() - t0
     path = None
     status = out.status if type(out.status) is Status else Status(out.status)
+    seed = int(seed)
     if status is Status.OK and out.waypoints is not None:
         path = _make_path(
             out.waypoints,
             planner,
-            int(seed),
+            seed,
             {"nodes": out.nodes, "iterations": out.iterations, "time_s": elapsed},
         )
     hist = out.cost_history
-    return _make_frozen(
-        PlanResult,
-        status=status,
-        path=path,
-        planner=planner,
-        seed=int(seed),
-        params=resolved,
-        iterations=out.iterations,
-        nodes=out.nodes,
-        collision_checks=out.collision_checks,
-        time_s=elapsed,
-        time_to_first_s=out.time_to_first_s,
-        cost_history=np.array(hist, dtype=float).reshape(-1, 2) if hist else np.zeros((0, 2)),
-        extra=out.extra,
-        message=str(out.extra.get("message", "")),
-    )
+    extra = out.extra
+    values = {
+        "status": status,
+        "path": path,
+        "planner": planner,
+        "seed": seed,
+        "params": resolved,
+        "iterations": out.iterations,
+        "nodes": out.nodes,
+        "collision_checks": out.collision_checks,
+        "time_s": elapsed,
+        "time_to_first_s": out.time_to_first_s,
+        "cost_history": np.array(hist, dtype=float).reshape(-1, 2) if hist else np.zeros((0, 2)),
+        "extra": extra,
+        "message": str(extra.get("message", "")) if "message" in extra else "",
+    }
+    if not _FAST_PLAN:
+        return PlanResult(**values)
+    res = object.__new__(PlanResult)
+    res.__dict__.update(values)
+    return res
 
 
 # Building the result without the frozen dataclasses' ``__init__`` (issue 9).
@@ -272,15 +278,22 @@ def plan(
 
 _PLAN_FIELDS = tuple(f.name for f in fields(PlanResult))
 _PATH_FIELDS = ("waypoints", "planner", "seed", "info")
-
-
-def _make_frozen(cls: type, **values: Any) -> Any:
-    """``cls(**values)`` for a frozen dataclass whose every field is in ``values``."""
-    if tuple(values) != _PLAN_FIELDS or cls is not PlanResult:
-        return cls(**values)
-    obj = object.__new__(cls)
-    obj.__dict__.update(values)
-    return obj
+#: ``plan`` writes PlanResult's attributes straight into the instance (its fields as expected).
+_FAST_PLAN = _PLAN_FIELDS == (
+    "status",
+    "path",
+    "planner",
+    "seed",
+    "params",
+    "iterations",
+    "nodes",
+    "collision_checks",
+    "time_s",
+    "time_to_first_s",
+    "cost_history",
+    "extra",
+    "message",
+) and not hasattr(PlanResult, "__slots__")
 
 
 def _path_fields_ok() -> bool:

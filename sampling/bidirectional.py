@@ -755,6 +755,9 @@ class BidirRun:
         self.tg = Tree(d, lo, hi, cap=1024, max_nodes=cfg.max_nodes)
         self.path = np.empty((self.ts.cap + self.tg.cap, d))
         self.call: Any = BoundChunk(bidir_chunk) if bound else bidir_chunk
+        #: The chunk's entry point once resolved (``bound`` only), called without type checks:
+        #: :meth:`_bind` builds every argument with fixed types (see sampling.fastcall).
+        self.fn: Any = None
         #: The resolved planner parameters this run was built for (see :func:`reusable_run`).
         self.params: dict[str, Any] | None = None
         self._bind()
@@ -809,7 +812,12 @@ class BidirRun:
         elif self.room0 >= min(k, 4096) + self.need:
             # the usual case: the first chunk without any further Python
             cnt[C_KITER] = k
-            used, status = self.call(*self.args)
+            fn = self.fn
+            if fn is not None:  # the argument tuple is built here: its types never change
+                used, status = fn(*self.args)
+            else:
+                used, status = self.call(*self.args)
+                self.fn = getattr(self.call, "entry", None)
             found = status == FOUND
         else:  # small max_nodes: the general loop below reserves first, as before
             cnt[C_INIT] = INIT_NONE

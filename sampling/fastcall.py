@@ -71,6 +71,15 @@ class BoundChunk:
         self._types = tuple(map(type, args))
         return out
 
+    @property
+    def entry(self) -> Any:
+        """The resolved callable (the overload's entry point), ``None`` before the first call.
+
+        For a caller that builds its argument tuple itself, once, and so can
+        skip the per-call type comparison (:class:`sampling.bidirectional.BidirRun`).
+        """
+        return self._call
+
     def _resolve(self, args: tuple[Any, ...]) -> Any:
         d = self.dispatcher
         try:

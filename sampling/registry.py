@@ -123,6 +123,11 @@ class PlannerSpec:
         5-15 us per call, most of :func:`sampling.plan`'s fixed cost on an easy
         query (issue 9); a failing set is never cached, so it raises every time.
         """
+        if not given:  # the defaults (the common call): no key to build
+            hit = _DEFAULTS.get(self.name)
+            if hit is None or hit[0] is not self:
+                hit = _DEFAULTS[self.name] = (self, self._resolve({}))
+            return dict(hit[1])
         try:
             # (the type is part of the key: 1 == 1.0 == True, but they validate differently)
             key = (self.name, id(self), tuple(sorted((k, type(v), v) for k, v in given.items())))
@@ -153,6 +158,8 @@ class PlannerSpec:
 _PLANNERS: dict[str, PlannerSpec] = {}
 #: ``(planner, id(spec), sorted (name, type, value))`` -> resolved parameters (see ``resolve``).
 _RESOLVED: dict[tuple[Any, ...], dict[str, Any]] = {}
+#: planner name -> (its spec, its default parameters) (``resolve({})``).
+_DEFAULTS: dict[str, tuple[PlannerSpec, dict[str, Any]]] = {}
 
 
 def register_planner(

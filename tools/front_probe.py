@@ -3,7 +3,7 @@
 Usage::
 
     PYTHONPATH=$PWD python tools/front_probe.py rrt-connect [-p step=...] [--seeds 20]
-        [--scenes env1,simple,threat,cube,corridor,map,spheres,moving] [--no-ompl]
+        [--scenes env1,simple,threat,cube,corridor,map,spheres,moving,corridor3d] [--no-ompl]
 
 For each scene and seed: one OMPL RRTConnect run (exact whole-edge ``MotionValidator``,
 as in ``trajopt bench vs-ompl``), then one ``sampling.plan`` call with the given planner and
@@ -35,6 +35,8 @@ def _benches(names: list[str]) -> list[tuple[str, V.Bench]]:
             out.append((k, V.Bench(*V._builtin("paper000-env1"))))
         elif k == "simple":
             out.append((k, V.Bench(*V._builtin("paper001-3d-simple"))))
+        elif k == "corridor3d":
+            out.append((k, V.Bench(*V._builtin("paper001-3d-corridor"))))
     suite = dict(zip(KEYS[2:], V.suite_benches(), strict=True))
     out += [(k, suite[k]) for k in names if k in suite]
     return out
