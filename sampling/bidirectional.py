@@ -130,7 +130,8 @@ C_PATH = 13  # waypoints written to the path buffer when FOUND
 C_KITER = 14  # iterations of this chunk
 C_INIT = 15  # INIT_*: continue, or start a run (empty the trees, zero cnt, maybe seed)
 C_SEED = 16  # INIT_SEED: the seed (< 2**63) the xoshiro state is SplitMix64 of
-_N_CNT = 17
+C_RETRY = 17  # blocked steps retried at the short length (P_RETRY)
+_N_CNT = 18
 
 # cnt[C_INIT]: continue the run / start one with ``rs`` as given / start one seeded from C_SEED
 INIT_NONE, INIT_STATE, INIT_SEED = 0, 1, 2
@@ -139,7 +140,8 @@ INIT_NONE, INIT_STATE, INIT_SEED = 0, 1, 2
 P_STEP, P_SPEED, P_THAT, P_ALPHA, P_D0, P_KS, P_KD, P_RHO, P_LAM, P_CAP, P_GAMMA = range(11)
 P_LENGTH = 11  # output: length of the path written when FOUND (m)
 P_TAN_PITCH = 12  # tan(max_pitch_deg) of the pitch-limited extension (inf: off)
-_N_PRM = 13
+P_RETRY = 13  # a blocked step longer than this is retried once at this length (0: off)
+_N_PRM = 14
 
 # int64 parameters (``iprm``)
 I_MODE, I_CONNECT, I_ATTRACT_NEWEST, I_MAX_CHAIN, I_FROM_NEWEST, I_COMBINE, I_FALLBACK = range(7)
@@ -493,6 +495,7 @@ def bidir_chunk(
     speed = prm[P_SPEED]
     t_hat = prm[P_THAT]
     tan_pitch = prm[P_TAN_PITCH]
+    retry = prm[P_RETRY]
     connect = iprm[I_CONNECT] != 0
     max_chain = iprm[I_MAX_CHAIN]
     sat = iprm[I_MODE] == MODE_SAT
@@ -610,8 +613,15 @@ def bidir_chunk(
                     break
                 i = b
             nw = -1
-            if steer(tr.pos[i], tgt, step, x) > 0.0:
-                nw = extend_edge(data, tr, side, i, x, speed, t_hat, cnt, tan_pitch)
+            sl = step
+            while True:  # a blocked step is retried once at the short length P_RETRY
+                moved = steer(tr.pos[i], tgt, sl, x)
+                if moved > 0.0:
+                    nw = extend_edge(data, tr, side, i, x, speed, t_hat, cnt, tan_pitch)
+                if nw >= 0 or not (retry > 0.0 and sl > retry and moved > retry):
+                    break
+                cnt[C_RETRY] += 1
+                sl = retry
             if stage == 0:
                 anew = nw
                 stage = 1
@@ -661,6 +671,9 @@ class BidirConfig:
         Pitch limit of every new edge and join (paper 001 §1.1, 3D only):
         an edge with ``|dz| > tan(max_pitch_deg) |dxy|`` is rejected like a
         blocked one (not projected into the cone); ``None``: no limit.
+    retry_step : float
+        A blocked random or CONNECT step longer than this is tried once more
+        at this length (m) in the same direction (0: off).
     """
 
     mode: int
@@ -670,6 +683,7 @@ class BidirConfig:
     max_iterations: int = 0
     sat: dict[str, Any] = field(default_factory=dict)
     max_pitch_deg: float | None = None
+    retry_step: float = 0.0
 
 
 class BidirRun:
@@ -702,8 +716,11 @@ class BidirRun:
         step = float(cfg.step) if cfg.step is not None else default_step(problem)
         speed = float(problem.speed)
         t_hat = math.dist(start.tolist(), goal.tolist()) / speed if math.isfinite(speed) else 0.0
-        max_chain = math.ceil(math.dist(lo_l, hi_l) / step) + 2
+        retry = float(cfg.retry_step) if 0.0 < cfg.retry_step < step else 0.0
+        # (CONNECT's steps, which may all be retried ones)
+        max_chain = math.ceil(math.dist(lo_l, hi_l) / (retry or step)) + 2
         fp = [0.0] * _N_PRM
+        fp[P_RETRY] = retry
         ip = [0] * _N_IPRM
         fp[P_STEP], fp[P_SPEED], fp[P_THAT] = step, speed, t_hat
         g = cfg.max_pitch_deg
@@ -890,6 +907,9 @@ class BidirRun:
             "grafted": c[C_GRAFT],
             "t_hat_s": self.t_hat,
         }
+        if self.prm[P_RETRY] > 0.0:
+            extra["retry_step"] = float(self.prm[P_RETRY])
+            extra["retried_steps"] = c[C_RETRY]
         if self.cfg.mode == MODE_SAT:
             extra["apf_evaluations"] = c[C_APF]
             extra["amplifications"] = c[C_AMP]
@@ -992,6 +1012,43 @@ COMMON_PARAMS = (
     Param("max_iterations", 0, "1", lo=0, doc="iteration limit, 0 = none (budget only)"),
 )
 
+#: Default edge length of ``rrt-connect`` as a fraction of the sampling-box diagonal D:
+#: OMPL RRTConnect's default range (0.2 x the space's maximum extent, which is D for a box).
+CONNECT_RANGE = 0.2
+
+#: ``rrt-connect``'s parameters: :data:`COMMON_PARAMS` with OMPL's range as the default step.
+CONNECT_PARAMS = (
+    Param(
+        "step",
+        None,
+        "m",
+        lo=0.0,
+        lo_open=True,
+        doc="edge length (range) delta; default 0.2 x the sampling-box diagonal (OMPL's range)",
+    ),
+    Param(
+        "retry_step",
+        0.0,
+        "m",
+        lo=0.0,
+        doc="a blocked step longer than this is retried once at this length (e.g. 1/20 of the "
+        "sampling-box diagonal for narrow passages); 0 = off",
+    ),
+    *COMMON_PARAMS[1:],
+)
+
+
+def connect_step(problem: Problem) -> float:
+    """Default edge length of ``rrt-connect``: ``CONNECT_RANGE`` x the sampling-box diagonal (m).
+
+    OMPL RRTConnect's default range.  Measured against the former default
+    D/20 (``tools/front_probe.py``, 20 seeds interleaved with OMPL; see
+    docs/benchmarks.md, issue 9 third round): 4-9x fewer nodes and 1.3-2x
+    less time to the first solution on the easy scenes, unchanged on the
+    narrow corridors (60 / 30 seeds: 25.7 vs 24.2 ms, 22.3 vs 23.6 ms).
+    """
+    return CONNECT_RANGE * math.dist(problem.lo.tolist(), problem.hi.tolist())
+
 
 @register_planner(
     "birrt",
@@ -1018,7 +1075,7 @@ def _brrt_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
 
 @register_planner(
     "rrt-connect",
-    params=COMMON_PARAMS,
+    params=CONNECT_PARAMS,
     summary="RRT-Connect (Kuffner & LaValle 2000): EXTEND + greedy CONNECT",
 )
 def plan_rrt_connect(
@@ -1028,12 +1085,20 @@ def plan_rrt_connect(
 
     EXTEND one tree towards a uniform sample; unless trapped, CONNECT the
     other greedily (repeated steps) to the new node; swap.  ``stop`` is
-    ignored (the first connection is returned).
+    ignored (the first connection is returned).  The default step (range)
+    is OMPL RRTConnect's, 0.2 x the sampling-box diagonal
+    (:func:`connect_step`); ``birrt`` and ``sat-rrt`` keep D/20.
     """
     return reusable_run(problem, "rrt-connect", params, _connect_config).solve(rng, budget)
 
 
 def _connect_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
+    step = params["step"] if params["step"] is not None else connect_step(problem)
     return BidirConfig(
-        MODE_CONNECT, True, params["step"], params["max_nodes"], params["max_iterations"]
+        MODE_CONNECT,
+        True,
+        step,
+        params["max_nodes"],
+        params["max_iterations"],
+        retry_step=float(params["retry_step"]),
     )

@@ -21,6 +21,7 @@ from sampling.registry import get_planner
 from sampling.shortcut import densify, shorten
 from trajopt.core.errors import InvalidParameterError
 from trajopt.core.path import Path
+from trajopt.core.status import Status
 from trajopt.world.collision import CollisionChecker
 from trajopt.world.scene import scene_from_dict
 
@@ -191,3 +192,52 @@ def test_reused_problem_gives_fresh_results() -> None:
             b = plan(scene, planner, seed=seed, budget=60.0, max_iterations=5000)
             np.testing.assert_array_equal(a.path.waypoints, b.path.waypoints)
             assert (a.iterations, a.nodes) == (b.iterations, b.nodes)
+
+
+def test_compiled_seeding_of_a_run_is_rng_state() -> None:
+    # the chunk seeds its xoshiro state itself (INIT_SEED): the words rng_state takes
+    from sampling.tree import rng_state, seed_state_nb
+
+    seeding.warm()
+    for seed in (0, 1, 7, 12345, 2**40 + 3, 2**63 - 1):
+        got = np.zeros(4, np.uint64)
+        seed_state_nb(seed, got)
+        assert got.tolist() == rng_state(seeding.SeededStream(seed)).tolist()
+
+
+def test_rrt_connect_default_step_is_ompl_range() -> None:
+    scene = _open_scene()
+    res = plan(scene, "rrt-connect", seed=3, budget=60.0, max_iterations=5000)
+    assert res.status == Status.OK
+    assert res.extra["step"] == pytest.approx(0.2 * np.hypot(100.0, 100.0))
+    seg = np.linalg.norm(np.diff(res.path.waypoints, axis=0), axis=1)
+    assert seg.max() <= res.extra["step"] + 1e-9
+    certify_path(scene, res.path.waypoints)
+
+
+def test_retry_step_keeps_edges_within_the_step_and_is_used() -> None:
+    scene = _open_scene()
+    retried = 0
+    for seed in range(5):
+        res = plan(
+            scene, "rrt-connect", seed=seed, budget=60.0, max_iterations=5000, retry_step=5.0
+        )
+        assert res.status == Status.OK and res.extra["retry_step"] == 5.0
+        seg = np.linalg.norm(np.diff(res.path.waypoints, axis=0), axis=1)
+        assert seg.max() <= res.extra["step"] + 1e-9
+        certify_path(scene, res.path.waypoints)
+        retried += res.extra["retried_steps"]
+    assert retried > 0  # blocked long steps next to the walls were retried
+    off = plan(scene, "rrt-connect", seed=0, budget=60.0, max_iterations=5000)
+    assert "retried_steps" not in off.extra
+
+
+def test_bench_key_names_planner_parameters(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from trajopt.bench import vs_ompl as V
+    from trajopt.bench.records import RunLog
+
+    runner = V.Runner(RunLog(tmp_path / "r.jsonl"), 1)
+    bench = V.Bench(_open_scene(), "two walls")
+    a = runner._key(bench, "trajopt", "rrt-connect", "first", 1.0, False, "", 0)
+    b = runner._key(bench, "trajopt", "rrt-connect", "first", 1.0, False, "", 0, (("step", 7.0),))
+    assert a != b and "params=step=7.0" in b

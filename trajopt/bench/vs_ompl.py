@@ -657,8 +657,15 @@ def run_key(
     )
 
 
-def ours_record(bench: Bench, planner: str, seed: int, budget: float, stop: str) -> dict[str, Any]:
-    """Run ``sampling.plan`` once; the record (no waypoints).
+def ours_record(
+    bench: Bench,
+    planner: str,
+    seed: int,
+    budget: float,
+    stop: str,
+    params: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Run ``sampling.plan`` once (with planner ``params``, if any); the record (no waypoints).
 
     The scene's prepared problem (:attr:`Bench.problem`) is passed in, so the
     collision checker is built once per scene and reused by every seed --
@@ -668,7 +675,9 @@ def ours_record(bench: Bench, planner: str, seed: int, budget: float, stop: str)
 
     problem = bench.problem
     t0 = time.perf_counter()
-    res = sampling.plan(bench.scene, planner, seed=seed, budget=budget, stop=stop, problem=problem)
+    res = sampling.plan(
+        bench.scene, planner, seed=seed, budget=budget, stop=stop, problem=problem, **(params or {})
+    )
     call = time.perf_counter() - t0
     ok = str(res.status) == "ok" and res.path is not None
     invalid = exact_check(bench.problem.checker, res.path.waypoints) if ok else None
@@ -776,6 +785,7 @@ class Runner:
         budget: float,
         simplify: bool = False,
         motion: str = "exact",
+        params: dict[str, Any] | None = None,
     ) -> list[dict[str, Any]]:
         """The records of seeds ``0 .. seeds-1`` of one configuration.
 
@@ -792,6 +802,8 @@ class Runner:
             OMPL only: ``simplifyMax`` after the run.
         motion : {"exact", "discrete"}
             OMPL only: the peer configuration (see :data:`PEERS`).
+        params : dict, optional
+            Ours only: planner parameters (part of the record key).
 
         Returns
         -------
@@ -800,7 +812,10 @@ class Runner:
             appended) -- after one unrecorded warm-up run when anything is
             measured.
         """
-        return self.interleaved(bench, [(impl, planner, stop, budget, simplify, motion)])[0]
+        cfg: tuple[Any, ...] = (impl, planner, stop, budget, simplify, motion)
+        if params:
+            cfg += (tuple(sorted(params.items())),)
+        return self.interleaved(bench, [cfg])[0]
 
     def _key(
         self,
@@ -812,8 +827,11 @@ class Runner:
         simplify: bool,
         motion: str,
         seed: int,
+        params: tuple[tuple[str, Any], ...] = (),
     ) -> str:
         tags = ["simplifyMax"] if simplify else []
+        if params:
+            tags.append("params=" + ",".join(f"{k}={v!r}" for k, v in params))
         if impl == "ompl":
             tags.append(f"motion={motion}")
             if motion == "discrete" and self.ompl_callback != "kernel":
@@ -821,20 +839,21 @@ class Runner:
         return run_key(bench, impl, planner, stop, budget, seed, "|".join(tags))
 
     def interleaved(
-        self, bench: Bench, configs: Sequence[tuple[str, str, str, float, bool, str]]
+        self, bench: Bench, configs: Sequence[tuple[Any, ...]]
     ) -> list[list[dict[str, Any]]]:
         """The records of several configurations, run seed by seed in turn.
 
         ``configs`` are ``(impl, planner, stop, budget, simplify, motion)``
-        tuples (see :meth:`seeds_of`).  For seed 0 every configuration runs,
+        tuples, optionally followed by ours' parameters as sorted ``(name,
+        value)`` pairs (see :meth:`seeds_of`).  For seed 0 every configuration runs,
         then seed 1, ...: slow drifts of the machine's load hit every
         configuration alike.  Returns one list of records per configuration.
         """
-        keys = [[self._key(bench, *c, s) for s in range(self.seeds)] for c in configs]
+        keys = [[self._key(bench, *c[:6], s, *c[6:]) for s in range(self.seeds)] for c in configs]
         for c, ks in zip(configs, keys, strict=True):
             todo = [k for k in ks if k not in self.log]
             if todo:
-                impl, planner, stop, budget, _simp, motion = c
+                impl, planner, stop, budget, _simp, motion = c[:6]
                 self._say(
                     f"{bench.label}: {impl} {planner}"
                     + (f" ({motion})" if impl == "ompl" else "")
@@ -843,12 +862,14 @@ class Runner:
                 )
                 self._warmup(bench, impl, planner, motion)
 
-        def measure(c: tuple[str, str, str, float, bool, str], seed: int) -> dict[str, Any]:
-            impl, planner, stop, budget, simplify, motion = c
+        def measure(c: tuple[Any, ...], seed: int) -> dict[str, Any]:
+            impl, planner, stop, budget, simplify, motion = c[:6]
             if impl == "ompl":
                 return ompl_record(
                     bench, planner, seed, budget, stop, simplify, self.ompl_callback, motion
                 )
+            if c[6:]:
+                return ours_record(bench, planner, seed, budget, stop, params=dict(c[6]))
             return ours_record(bench, planner, seed, budget, stop)
 
         out: list[list[dict[str, Any]]] = [[] for _ in configs]
@@ -1088,10 +1109,20 @@ def _len(x: float) -> str:
 
 
 def _nodes_row(runner: Runner, bench: Bench, budget: float) -> Row:
+    """Paper 001's node counts: the three planners at one step, D/20 (sat-rrt's default).
+
+    ``rrt-connect``'s own default step is OMPL's range, 4x longer, which
+    needs fewer nodes for a reason that is not the algorithm; the paper
+    compares the algorithms at one step size.
+    """
+    from sampling.rrt import default_step
+
+    step = default_step(bench.problem)
     med = {}
     counts = {}
     for planner in ("sat-rrt", "goal-rrt", "rrt-connect"):
-        recs = runner.seeds_of(bench, "trajopt", planner, "first", budget)
+        params = {"step": step} if planner == "rrt-connect" else None
+        recs = runner.seeds_of(bench, "trajopt", planner, "first", budget, params=params)
         med[planner] = median_of(recs, "nodes")
         counts[planner] = _succ_text(recs)
     others = [med["goal-rrt"], med["rrt-connect"]]
@@ -1103,7 +1134,7 @@ def _nodes_row(runner: Runner, bench: Bench, budget: float) -> Row:
     ratio = _ratio(med["sat-rrt"], min(others)) if known else math.nan
     return (
         bench.label,
-        "nodes at first solution (median): sat-rrt vs goal-rrt vs rrt-connect",
+        "nodes at first solution (median), one step D/20: sat-rrt vs goal-rrt vs rrt-connect",
         text,
         "paper 001: SAT-RRT fewest",
         _fmt_ratio(ratio),
