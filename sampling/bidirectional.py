@@ -775,6 +775,8 @@ class BidirRun:
         #: The chunk's entry point once resolved (``bound`` only), called without type checks:
         #: :meth:`_bind` builds every argument with fixed types (see sampling.fastcall).
         self.fn: Any = None
+        self._k_budget = -1.0
+        self._k = 0
         #: The resolved planner parameters this run was built for (see :func:`reusable_run`).
         self.params: dict[str, Any] | None = None
         self._bind()
@@ -816,13 +818,17 @@ class BidirRun:
         else:
             self.rs[:] = rng_state(rng)
             cnt[C_INIT] = INIT_STATE
-        k = int(min(max(min(FIRST_CHUNK, budget / ChunkClock.SLOW_ITERATION), 8), 65536))
-        if cfg.max_iterations:
-            k = min(k, cfg.max_iterations)
+        if budget == self._k_budget:  # the first chunk's size (ChunkClock's), per budget
+            k = self._k
+        else:
+            k = int(min(max(min(FIRST_CHUNK, budget / ChunkClock.SLOW_ITERATION), 8), 65536))
+            if cfg.max_iterations:
+                k = min(k, cfg.max_iterations)
+            self._k_budget, self._k = budget, k
         found = False
         used = 0
-        if needs_warmup(bidir_chunk):  # first call in this process: compilation is not charged
-            cnt[C_KITER] = 0
+        if self.fn is None and needs_warmup(bidir_chunk):  # first call in this process:
+            cnt[C_KITER] = 0  # (compilation or cache load is not charged)
             tp = time.perf_counter()
             found = self.call(*self.args)[1] == FOUND  # empties, seeds, adds the roots
             t0 += time.perf_counter() - tp
