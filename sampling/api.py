@@ -44,9 +44,9 @@ class Problem:
         obstacles (arrival time = cumulative path length / speed); ``inf``
         when nothing moves, so every time is 0.
     workspace : dict
-        Per-problem scratch the planners reuse from call to call (trees and
-        buffers of the bidirectional planners, see
-        :func:`sampling.bidirectional.run_bidirectional`), so a repeated
+        Per-problem scratch the planners reuse from call to call (trees,
+        buffers and parameter arrays of the bidirectional planners, one
+        :class:`sampling.bidirectional.BidirRun` per planner), so a repeated
         ``sampling.plan(..., problem=problem)`` allocates nothing of its own
         size.  Not part of the problem's identity.
     """

@@ -802,14 +802,17 @@ class BidirRun:
         # the smallest capacity of the two trees (both empty at the start of a run)
         self.room0 = min(self.ts.cap, self.tg.cap)
 
-    def solve(self, rng: Any, budget: float) -> PlannerOutput:
+    def solve(self, rng: Any, budget: float, t0: float | None = None) -> PlannerOutput:
         """One run: grow ``T_s`` and ``T_g`` until they connect or the budget / limits end.
 
         See :func:`run_bidirectional`; the trees of the previous run are
         emptied (their capacity kept) and the path is the same as with
-        freshly allocated arrays.
+        freshly allocated arrays.  ``t0``: when the solve started
+        (``time.perf_counter()``; default now), e.g. before this run was
+        looked up or built (:func:`reusable_run`), so that is charged too.
         """
-        t0 = time.perf_counter()  # the solve starts here: everything below is charged
+        if t0 is None:
+            t0 = time.perf_counter()  # the solve starts here: everything below is charged
         cnt = self.cnt
         cfg = self.cfg
         if type(rng) is SeededStream and rng._state == rng.seed < _I63:
@@ -971,12 +974,13 @@ def run_bidirectional(
         (k, d), m), or ``timeout`` without a path -- and the trees ``T_s``,
         ``T_g`` for inspection.
     """
+    t0 = time.perf_counter()  # (building the run's arrays is charged)
     run: BidirRun | None = problem.workspace.get(key) if reuse else None
     if run is None or run.cfg != cfg:
         run = BidirRun(problem, cfg, bound=reuse)
         if reuse:
             problem.workspace[key] = run
-    out = run.solve(rng, budget)
+    out = run.solve(rng, budget, t0)
     return out, run.ts, run.tg
 
 
@@ -1070,7 +1074,8 @@ def plan_birrt(
     other a step towards the first tree's newest node; the trees swap roles.
     ``stop`` is ignored (the first connection is returned).
     """
-    return reusable_run(problem, "birrt", params, _brrt_config).solve(rng, budget)
+    t0 = time.perf_counter()  # the solve starts: looking up / building the run is charged
+    return reusable_run(problem, "birrt", params, _brrt_config).solve(rng, budget, t0)
 
 
 def _brrt_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:
@@ -1095,7 +1100,8 @@ def plan_rrt_connect(
     is OMPL RRTConnect's, 0.2 x the sampling-box diagonal
     (:func:`connect_step`); ``birrt`` and ``sat-rrt`` keep D/20.
     """
-    return reusable_run(problem, "rrt-connect", params, _connect_config).solve(rng, budget)
+    t0 = time.perf_counter()  # the solve starts: looking up / building the run is charged
+    return reusable_run(problem, "rrt-connect", params, _connect_config).solve(rng, budget, t0)
 
 
 def _connect_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:

@@ -148,6 +148,7 @@ Moving obstacles, budget, determinism and statistics: as in
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -289,7 +290,8 @@ def plan_sat_rrt(
     -------
     PlannerOutput
     """
-    return reusable_run(problem, "sat-rrt", params, sat_config).solve(rng, budget)
+    t0 = time.perf_counter()  # the solve starts: looking up / building the run is charged
+    return reusable_run(problem, "sat-rrt", params, sat_config).solve(rng, budget, t0)
 
 
 def sat_config(problem: Problem, params: dict[str, Any]) -> BidirConfig:

@@ -30,6 +30,7 @@ from pathcheck import (
 
 from sampling.api import Problem, plan
 from sampling.registry import get_planner
+from sampling.rrt import default_step
 from trajopt.core.errors import InvalidParameterError, SceneError
 from trajopt.core.status import Status
 from trajopt.world.reference import min_signed_distance
@@ -574,10 +575,14 @@ def test_paper001_node_counts() -> None:
     ]:
         scene = builtin(sc_name)
         med = {}
+        # one step for the three (D/20, sat-rrt's and goal-rrt's default; rrt-connect's own
+        # default is OMPL's range 0.2 D)
+        step = default_step(Problem.from_scene(scene))
         for name in ["goal-rrt", "rrt-connect", "sat-rrt"]:
             nodes = []
+            kw = {"step": step} if name == "rrt-connect" else {}
             for seed in range(20):
-                res = plan_fixed(scene, name, seed=seed)
+                res = plan_fixed(scene, name, seed=seed, **kw)
                 if res.status == Status.OK:
                     nodes.append(res.nodes)
             med[name] = float(np.median(nodes)) if nodes else np.inf

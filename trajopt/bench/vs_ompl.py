@@ -69,8 +69,8 @@ Figures
    ``improved-rrt-star`` within 1 s against OMPL ``RRTstar`` within 1 s.
    Target: at least OMPL's count.
 4. **Node counts** at the first solution, ``sat-rrt`` vs ``goal-rrt`` vs
-   ``rrt-connect`` on paper 001's 3D scenes (its claim: SAT-RRT needs the
-   fewest).  Medians over the successful runs.
+   ``rrt-connect`` on paper 001's 3D scenes, all at one step D/20 (its
+   claim: SAT-RRT needs the fewest).  Medians over the successful runs.
 5. **Scale**: median time to first solution with 2,000 obstacles divided by
    that with 20 (target <= 10x), for ``rrt-connect`` and ``sat-rrt``, with
    OMPL ``RRTConnect``'s ratio on the same scenes for context.  Both scenes
