@@ -58,9 +58,10 @@ curvature and pitch pass and its curve certifies, it is returned, else pitch
 and curvature are linearised around it, and so on for at most
 ``max_iterations`` rounds (a round that only rebuilt mover corridors does not
 linearise).  A QP is solved by ``solver`` (osqp by default, called directly;
-any other name through qpsolvers, imported only then;
-``fallback_solver`` when it neither solves nor proves infeasibility) and its
-solution checked against the true (un-tightened) constraints: the solver's
+clarabel called directly too; any other name through qpsolvers, imported only
+then; ``fallback_solver`` when it neither solves nor proves infeasibility, and
+first for the linearised rounds' QPs, which OSQP does not solve within its
+iteration cap: ``linearised_fallback_first``) and its solution checked against the true (un-tightened) constraints: the solver's
 "solved" is never trusted.  The
 inequalities are tightened by ``tol`` (relative to the scale) for the solver,
 so that a solution within the solver's tolerance still meets the true ones.
@@ -90,6 +91,7 @@ moving obstacles without ``vehicle.cruise_speed`` (no time windows).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 import warnings
@@ -102,7 +104,7 @@ from trajopt.core.bspline_ops import hodograph, split_bezier
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
-from trajopt.smoothing.corridors import Corridor, build_corridor
+from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors
 from trajopt.smoothing.result import BackendOutput
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -122,6 +124,11 @@ _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
         # thousands (measured: 24 of 48 SQP QPs solved, all within 4,000, most within 600):
         # a stalled one goes to the fallback solver instead of costing 0.3-3 s
         "max_iter": 1000,
+        # Ruiz equilibration: 2 passes instead of OSQP's 10.  On the 41 round-0 (corridor)
+        # QPs of paper001-3d-simple and -2d-complex (bench routes) OSQP then solves 40
+        # within the cap (before 30) in 300 iterations (median; before 600), and the
+        # smoothings of -2d-complex need the fallback on 17 QPs instead of 23
+        "scaling": 2,
         "verbose": False,
     },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
@@ -151,7 +158,27 @@ class OsqpOptions:
         Tried when ``solver`` neither returns a verified solution nor proves the QP
         infeasible (OSQP at its iteration limit, an "inaccurate" status, residuals
         that break the QP); used only if installed; ``None``: never.  Rounds it
-        solved are counted in ``info["fallback_rounds"]``.
+        solved are counted in ``info["fallback_rounds"]``.  ``"clarabel"`` is called
+        directly (the ``clarabel`` package, the rows qpsolvers would give it), without
+        importing qpsolvers.
+    linearised_fallback_first : bool
+        Give the QPs of the linearised rounds (pitch and curvature rows, elastic slacks) to
+        ``fallback_solver`` first, ``solver`` only if it fails; round 0 (the bare corridor
+        QP) stays ``solver``'s.  True by default: OSQP solved none of the 27 linearised QPs of
+        paper001-3d-simple and -2d-complex (bench routes) within its 1,000 iterations, with any
+        of rho 0.001-10, sigma, alpha, scaling 0-25, a quadratic term on the slacks or a
+        rescaled objective (some converge after 2,500-6,500 iterations, some not in 20,000:
+        the l1 cost of the slacks leaves ADMM's dual residual at 0.03-0.5), and each failed
+        attempt cost 25-75 ms of CPU before Clarabel solved the QP in 12-60 ms.  Only with
+        ``solver="osqp"`` (the measured case): a solver chosen by name goes first for every
+        QP.  Counted in ``info["fallback_rounds"]``; False: ``solver`` first (the sticky rule
+        still applies).
+    grow_corridors : int
+        Passes of corridor growth along the curve after a round-0 (corridor QP) iterate that
+        passes the sampled gate, static corridors only (:func:`_grow`: each corridor rebuilt
+        around the curve's own chord, the QP solved again, kept when shorter); >= 0, 0: off.
+        On paper001-3d-corridor (bench routes) 3 passes shorten the curves by 0.6 % (median;
+        up to 8.8 %) for about 3 more QPs per path, so it is off by default.
     max_iterations : int
         SQP rounds at most (>= 1; round 0 has no curvature linearisation).
     continuity : int
@@ -210,6 +237,8 @@ class OsqpOptions:
 
     solver: str = "osqp"
     fallback_solver: str | None = "clarabel"
+    linearised_fallback_first: bool = True
+    grow_corridors: int = 0
     max_iterations: int = 6
     continuity: int = 2
     pieces_per_corridor: int = 2
@@ -248,6 +277,7 @@ class OsqpOptions:
             ("corner_pieces", 1),
             ("refine_layouts", 0),
             ("knot_splits", 0),
+            ("grow_corridors", 0),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -294,6 +324,10 @@ class OsqpOptions:
             raise _bad("reparametrise", "must be a bool", self.reparametrise)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
+        if not isinstance(self.linearised_fallback_first, bool):
+            raise _bad(
+                "linearised_fallback_first", "must be a bool", self.linearised_fallback_first
+            )
 
 
 # --------------------------------------------------------------------------- layout
@@ -401,20 +435,31 @@ class _Rows:
 
 
 def _objective(lay: _Layout, opts: OsqpOptions) -> tuple[Any, np.ndarray]:
-    from scipy.sparse import csc_matrix, kron
-    from scipy.sparse import eye as speye
+    from scipy.sparse import csc_matrix
 
     d, n = lay.dim, lay.n
     g2, g1 = bernstein_gram(2), bernstein_gram(1)
-    base = np.zeros((3 * n + 1, 3 * n + 1))
-    for i, hi in enumerate(lay.h):
-        m = (
-            opts.w_length / hi * D1.T @ g2 @ D1
-            + opts.w_accel / hi**3 * D2.T @ g1 @ D2
-            + opts.w_jerk / hi**5 * D3.T @ D3
-        )
-        base[3 * i : 3 * i + 4, 3 * i : 3 * i + 4] += m
-    P = kron(csc_matrix(2.0 * base), speye(d), format="csc")  # qpsolvers: 1/2 x'Px
+    h = np.asarray(lay.h, dtype=float)[:, None, None]
+    # the 4 x 4 block of every piece at once (n, 4, 4), summed into the shared points
+    blocks = (
+        opts.w_length / h * (D1.T @ g2 @ D1)
+        + opts.w_accel / h**3 * (D2.T @ g1 @ D2)
+        + opts.w_jerk / h**5 * (D3.T @ D3)
+    )
+    idx = 3 * np.arange(n)[:, None] + np.arange(4)
+    rr = np.broadcast_to(idx[:, :, None], (n, 4, 4)).ravel()
+    cc = np.broadcast_to(idx[:, None, :], (n, 4, 4)).ravel()
+    # kron(base, I_d) directly: entry (r, c) of base on the d diagonal positions (r d + j, c d + j);
+    # csc_matrix sums the duplicates at the shared joints
+    ax = np.arange(d)
+    m = 3 * n + 1
+    P = csc_matrix(
+        (
+            np.repeat(2.0 * blocks.ravel(), d),
+            (np.add.outer(rr * d, ax).ravel(), np.add.outer(cc * d, ax).ravel()),
+        ),
+        shape=(m * d, m * d),
+    )  # qpsolvers: 1/2 x'Px
     return P, np.zeros(P.shape[0])
 
 
@@ -426,22 +471,35 @@ def _equalities(
     for j in range(d):
         rows.add(np.array([_var(0, 0, d) + j]), np.array([1.0]), start[j])
         rows.add(np.array([_var(n - 1, 3, d) + j]), np.array([1.0]), goal[j])
-    for i in range(n - 1):
-        h0, h1 = lay.h[i], lay.h[i + 1]
-        for j in range(d):
-            p = [_var(i, k, d) + j for k in range(4)]
-            q = [_var(i + 1, k, d) + j for k in range(4)]
-            # (P3 - P2)/h0 = (Q1 - Q0)/h1, scaled by h1
-            rows.add(
-                np.array([p[3], p[2], q[1], q[0]]), np.array([h1 / h0, -h1 / h0, -1.0, 1.0]), 0.0
-            )
-            if continuity >= 2:
-                r2 = (h1 / h0) ** 2
-                rows.add(
-                    np.array([p[3], p[2], p[1], q[2], q[1], q[0]]),
-                    np.array([r2, -2 * r2, r2, -1.0, 2.0, -1.0]),
-                    0.0,
-                )
+    if n > 1:
+        # per joint i and axis j (in that order): (P3 - P2)/h0 = (Q1 - Q0)/h1 scaled by h1,
+        # then (C2) (P3 - 2 P2 + P1)/h0^2 = (Q2 - 2 Q1 + Q0)/h1^2 scaled by h1^2
+        i = np.arange(n - 1)
+        r = np.asarray(lay.h[1:] / lay.h[:-1], dtype=float)
+        pk = 3 * i[:, None] + np.arange(4)  # points of piece i (n-1, 4)
+        qk = pk + 3  # points of piece i + 1
+        ax = np.arange(d)
+        m = n - 1
+        c1 = np.stack([pk[:, 3], pk[:, 2], qk[:, 1], qk[:, 0]], axis=1)  # (m, 4)
+        v1 = np.stack([r, -r, -np.ones(m), np.ones(m)], axis=1)
+        cols1 = c1[:, None, :] * d + ax[None, :, None]  # (m, d, 4)
+        vals1 = np.broadcast_to(v1[:, None, :], (m, d, 4))
+        if continuity >= 2:
+            r2 = r * r
+            c2 = np.stack([pk[:, 3], pk[:, 2], pk[:, 1], qk[:, 2], qk[:, 1], qk[:, 0]], axis=1)
+            v2 = np.stack([r2, -2 * r2, r2, -np.ones(m), 2 * np.ones(m), -np.ones(m)], axis=1)
+            cols2 = c2[:, None, :] * d + ax[None, :, None]  # (m, d, 6)
+            vals2 = np.broadcast_to(v2[:, None, :], (m, d, 6))
+            # interleave: the C1 row then the C2 row of each (joint, axis); pad C1 to 6 columns
+            # with explicit zeros (dropped by ``matrix``)
+            pad_c = np.concatenate([cols1, cols1[..., :2]], axis=2)
+            pad_v = np.concatenate([vals1, np.zeros((m, d, 2))], axis=2)
+            cols = np.stack([pad_c, cols2], axis=2).reshape(-1, 6)
+            vals = np.stack([pad_v, vals2], axis=2).reshape(-1, 6)
+        else:
+            cols = cols1.reshape(-1, 4)
+            vals = np.ascontiguousarray(vals1).reshape(-1, 4)
+        rows.add_bulk(cols, vals, np.zeros(len(cols)))
     return rows.matrix(), rows.rhs_array()
 
 
@@ -488,6 +546,14 @@ def _inequalities(
         pend_v.append(vec)
         pend_r.append(rhs)
 
+    def emit(pi: np.ndarray, coef: np.ndarray, vec: np.ndarray, rhs: np.ndarray) -> None:
+        """Rows ``sum_k coef[r, k] * (vec[r] . P_{pi[r],k}) <= rhs[r]`` (arrays (R,), (R, 4),
+        (R, d), (R,)): what ``add_linear`` + ``flush`` give, built at once."""
+        cols = (3 * pi[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
+        vals = (coef[:, :, None] * vec[:, None, :]).reshape(len(pi), -1)
+        rows.add_bulk(cols.reshape(len(pi), -1), vals, rhs)
+        norms.extend(np.linalg.norm(vals, axis=1).tolist())
+
     def flush() -> None:
         if not pend_i:
             return
@@ -509,28 +575,30 @@ def _inequalities(
         tan_p = math.tan(problem.max_pitch_rad)
     s0 = len(rows)
     if tan_p is not None:
-        for i in range(n):
-            ch = ref[i, 3] - ref[i, 0]
-            uxy = ch[:2]
-            nu = np.linalg.norm(uxy)
-            if nu <= 1e-12 * max(np.linalg.norm(ch), 1e-300):
-                cor = lay.corridors[lay.owner[i]]
-                uxy = (cor.b - cor.a)[:2]
-                nu = np.linalg.norm(uxy)
-                if nu == 0.0:
-                    uxy, nu = np.array([1.0, 0.0]), 1.0
-            u = np.array([uxy[0] / nu, uxy[1] / nu, 0.0])
-            ti = tan_p
-            if opts.homotopy > 0.0 and prev is not None:
+        ch = ref[:, 3] - ref[:, 0]  # (n, 3)
+        uxy = ch[:, :2].copy()
+        nu = np.linalg.norm(uxy, axis=1)
+        for i in np.flatnonzero(nu <= 1e-12 * np.maximum(np.linalg.norm(ch, axis=1), 1e-300)):
+            cor = lay.corridors[lay.owner[i]]
+            uxy[i] = (cor.b - cor.a)[:2]
+            nu[i] = np.linalg.norm(uxy[i])
+            if nu[i] == 0.0:
+                uxy[i], nu[i] = np.array([1.0, 0.0]), 1.0
+        u = np.column_stack([uxy[:, 0] / nu, uxy[:, 1] / nu, np.zeros(n)])
+        ti = np.full(n, tan_p)
+        if opts.homotopy > 0.0 and prev is not None:
+            for i in range(n):
                 q = D1 @ prev[i]
-                along = q @ u
+                along = q @ u[i]
                 if np.all(along > 0.0):
-                    ti = max(tan_p, opts.homotopy * float(np.max(np.abs(q[:, 2]) / along)))
-            for k in range(3):
-                for sgn in (1.0, -1.0):
-                    vec = sgn * np.array([0.0, 0.0, 1.0]) - ti * u
-                    add_linear(i, D1[k], vec, 0.0)
-    flush()
+                    ti[i] = max(tan_p, opts.homotopy * float(np.max(np.abs(q[:, 2]) / along)))
+        # per piece, for k in 0..2 and sign +, -: D1[k] . (sign e_z - tan u) <= 0
+        ez = np.array([0.0, 0.0, 1.0])
+        vp = ez[None, :] - ti[:, None] * u
+        vm = -ez[None, :] - ti[:, None] * u
+        vec = np.stack([vp, vm, vp, vm, vp, vm], axis=1).reshape(-1, 3)
+        coef = np.tile(np.repeat(D1, 2, axis=0), (n, 1))
+        emit(np.repeat(np.arange(n), 6), coef, vec, np.zeros(6 * n))
     mark("pitch", s0)
 
     # curvature and turn cone around the previous iterate's chord direction
@@ -538,27 +606,38 @@ def _inequalities(
     s0 = len(rows)
     if use.get("curvature", False) and math.isfinite(kmax) and prev is not None:
         mdirs, beta = ball_directions(d)
-        kprev = _piece_curvature_sampled(prev)
-        for i in range(n):
+        ki = np.full(n, kmax)
+        if opts.homotopy > 0.0:
             # homotopy: a piece far above the limit is first asked for a fraction of its excess
-            ki = max(kmax, opts.homotopy * float(kprev[i]))
-            u = _chord_dir(prev[i])
-            q = D1 @ prev[i]
-            vmin = float(np.min(q @ u))
-            chord = float(np.linalg.norm(prev[i, 3] - prev[i, 0]))
-            v = (
-                opts.speed_floor * vmin
-                if vmin > 0.0
-                else 0.5 * opts.speed_floor * max(chord, 1e-12)
-            )
-            v = max(v, 0.25 * opts.speed_floor * chord)
-            rho = ki * v * v
-            for k in range(3):
-                add_linear(i, D1[k], -u, -v)
-            for k in range(2):
-                for m in mdirs:
-                    add_linear(i, D2[k], m, beta * rho)
-    flush()
+            ki = np.maximum(kmax, opts.homotopy * _piece_curvature_sampled(prev))
+        u = _chord_dirs(prev)  # (n, d)
+        q = np.einsum("kj,njd->nkd", D1, prev)  # hodograph points (n, 3, d)
+        vmin = np.min(np.einsum("nkd,nd->nk", q, u), axis=1)
+        chord = np.linalg.norm(prev[:, 3] - prev[:, 0], axis=1)
+        v = np.where(
+            vmin > 0.0,
+            opts.speed_floor * vmin,
+            0.5 * opts.speed_floor * np.maximum(chord, 1e-12),
+        )
+        v = np.maximum(v, 0.25 * opts.speed_floor * chord)
+        rho = ki * v * v
+        nd = mdirs.shape[0]
+        per = 3 + 2 * nd
+        # per piece: 3 speed rows D1[k] . (-u) <= -v, then for k in 0, 1 the ball rows
+        # D2[k] . m_l <= beta rho
+        coef = np.concatenate([D1, np.repeat(D2, nd, axis=0)])  # (per, 4)
+        vec = np.empty((n, per, d))
+        vec[:, :3] = -u[:, None, :]
+        vec[:, 3:] = np.tile(mdirs, (2, 1))[None]
+        rhs = np.empty((n, per))
+        rhs[:, :3] = -v[:, None]
+        rhs[:, 3:] = (beta * rho)[:, None]
+        emit(
+            np.repeat(np.arange(n), per),
+            np.tile(coef, (n, 1)),
+            vec.reshape(-1, d),
+            rhs.ravel(),
+        )
     mark("curvature", s0)
 
     s0 = len(rows)
@@ -655,6 +734,16 @@ def _arc_widths(ctrl: np.ndarray, floor: float = 0.05) -> np.ndarray:
     lens = _piece_lengths(ctrl)
     lens = np.maximum(lens, floor * max(float(np.mean(lens)), 1e-300))
     return np.asarray(lens / lens.sum())
+
+
+def _chord_dirs(ctrl: np.ndarray) -> np.ndarray:
+    """:func:`_chord_dir` of every piece of ``ctrl`` (n, 4, d): unit chords (n, d)."""
+    ch = ctrl[:, 3] - ctrl[:, 0]
+    nrm = np.linalg.norm(ch, axis=1)
+    out = ch / np.where(nrm > 0.0, nrm, 1.0)[:, None]
+    for i in np.flatnonzero(~(nrm > 0.0)):
+        out[i] = _chord_dir(ctrl[i])
+    return out
 
 
 def _chord_dir(ctrl: np.ndarray) -> np.ndarray:
@@ -788,6 +877,8 @@ def _solve(
     try:
         if solver == "osqp":
             found, x_sol, raw = _solve_osqp(qp, x0, settings)
+        elif solver == "clarabel":
+            found, x_sol, raw = _solve_clarabel(qp, settings)
         else:
             found, x_sol, raw = _solve_qpsolvers(qp, solver, x0, settings)
     except Exception as exc:  # a solver crash is an outcome, not misuse
@@ -854,6 +945,40 @@ def _solve_osqp(
     return bool(found), x, str(res.info.status)
 
 
+def _solve_clarabel(qp: QPData, settings: dict[str, Any]) -> tuple[bool, np.ndarray | None, str]:
+    """One Clarabel solve, called directly: ``(found, x, raw status)``.
+
+    The same conic form qpsolvers' clarabel path builds (so the same solution): rows
+    ``A x + s = b`` with ``s`` in the zero cone, then ``G``, ``-I`` (``-lb``), ``I``
+    (``ub``) with ``s >= 0``; ``found`` is ``Solved`` (never trusted: the caller checks
+    the residuals), ``raw`` the status name ("Solved", "AlmostSolved", "PrimalInfeasible").
+    Calling it directly saves qpsolvers' import (all its backends) and its conversions.
+    """
+    import clarabel
+    from scipy.sparse import eye, vstack
+
+    n = qp.q.shape[0]
+    mats, rhs = [qp.G], [qp.h]
+    if qp.lb is not None:
+        mats.append(-eye(n, format="csc"))
+        rhs.append(-qp.lb)
+    if qp.ub is not None:
+        mats.append(eye(n, format="csc"))
+        rhs.append(qp.ub)
+    G = vstack(mats, format="csc") if len(mats) > 1 else qp.G
+    h = np.concatenate(rhs)
+    cones = [clarabel.ZeroConeT(qp.b.shape[0]), clarabel.NonnegativeConeT(h.shape[0])]
+    st = clarabel.DefaultSettings()
+    for key, value in settings.items():
+        setattr(st, key, value)
+    solver = clarabel.DefaultSolver(
+        qp.P, qp.q, vstack([qp.A, G], format="csc"), np.concatenate([qp.b, h]), cones, st
+    )
+    res = solver.solve()
+    found = res.status == clarabel.SolverStatus.Solved
+    return bool(found), np.asarray(res.x, dtype=float), str(res.status)
+
+
 def _solve_qpsolvers(
     qp: QPData, solver: str, x0: np.ndarray | None, settings: dict[str, Any]
 ) -> tuple[bool, np.ndarray | None, str]:
@@ -869,12 +994,16 @@ def _solve_qpsolvers(
     return bool(sol.found), sol.x, _raw_status(sol)
 
 
+@functools.cache
 def _installed(solver: str) -> bool:
-    """Whether QP solver ``solver`` can be used; ``"osqp"`` without importing qpsolvers."""
-    if solver == "osqp":
+    """Whether QP solver ``solver`` can be used; osqp and clarabel without importing qpsolvers.
+
+    Cached per process (``importlib.util.find_spec`` walks ``sys.path``: ~0.1-0.3 ms a call,
+    several calls per smoothing)."""
+    if solver in ("osqp", "clarabel"):
         import importlib.util
 
-        return importlib.util.find_spec("osqp") is not None
+        return importlib.util.find_spec(solver) is not None
     import qpsolvers
 
     return solver in qpsolvers.available_solvers
@@ -1072,10 +1201,27 @@ def _segments_with_corridors(
         todo.append(_Item(w[k], w[k + 1], ta, tb, opts.pieces_per_corridor, 0.0, False))
     cors: list[Corridor] = []
     items: list[_Item] = []
+    # the first corridor of every item at once (the same corridors as build_corridor's, the
+    # separating planes of the static obstacles batched over all segments)
+    first: dict[int, Corridor] = {}
+    if todo:
+        batch = build_corridors(
+            sc,
+            np.array([it.a for it in todo]),
+            np.array([it.b for it in todo]),
+            r,
+            np.array([_pad(opts, problem, float(np.linalg.norm(it.b - it.a))) for it in todo]),
+            [win(it.ta, it.tb) for it in todo],
+        )
+        first = {id(it): cor for it, cor in zip(todo, batch, strict=True)}
     while todo:
         it = todo.pop(0)
         L = float(np.linalg.norm(it.b - it.a))
-        cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+        pre = first.pop(id(it), None)
+        if pre is not None:
+            cor = pre
+        else:
+            cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
         if it.corner:
             for _ in range(3):
                 if cor.room >= -tol_room:
@@ -1284,7 +1430,9 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     ref_feasible = False  # lin_ref is the iterate of a linearised round (keeps the limits)
     rounds: list[str] = []
     info["rounds"] = rounds
-    x_prev: np.ndarray | None = None
+    # round 0 is warm-started at the layout's own control points (the polyline, in its
+    # corridors): 0.4-0.7 ms less OSQP per corridor QP on the bench routes, the same statuses
+    x_prev: np.ndarray | None = _shared(lay.init).ravel()
     raw = ""
     last_cert = None
     last_curve = None
@@ -1353,6 +1501,16 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
                 continue
         kmax = problem.max_curvature * lay.scale
         turn = problem.max_turn_rad if opts.turn_cone else None
+        if (
+            opts.grow_corridors
+            and not linearise
+            and all(c.window is None for c in lay.corridors)
+            and _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn)
+        ):
+            t, tc = time.perf_counter(), time.process_time()
+            ctrl = _grow(problem, opts, lay, ctrl, start, goal, info, kmax, turn)
+            x_prev = _shared(ctrl).ravel()
+            _acc(timings, cpu, "solve", t, tc)
         if not _round0_fine(ctrl, kmax, problem.max_pitch_rad, turn):
             lin_ref = ctrl  # breaks the turn radius or the pitch: linearise around it
             if np.any(slack > 0.0) and splits < opts.knot_splits:
@@ -1370,8 +1528,9 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
         last_cert, last_curve = cert, curve
         if cert.ok:
             xs = _shared(ctrl).ravel()
-            nx = len(xs)
-            info["objective"] = float(0.5 * xs @ (qp.P[:nx, :nx] @ xs))
+            # the slack block of P is zero: pad instead of slicing the sparse matrix
+            xf = np.concatenate([xs, np.zeros(qp.P.shape[0] - len(xs))])
+            info["objective"] = float(0.5 * xf @ (qp.P @ xf))
             return BackendOutput(curve, Status.OK, raw, it + 1, timings, "", info, cert)
         # The sampled gate passed but the certificate did not (a pitch or curvature spike between
         # samples): linearise around this iterate, or the next round would repeat the same QP.
@@ -1403,6 +1562,64 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     )  # fmt: skip
 
 
+def _grow(
+    problem: SmoothProblem,
+    opts: OsqpOptions,
+    lay: _Layout,
+    ctrl: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    info: dict[str, Any],
+    kmax: float,
+    turn: float | None,
+) -> np.ndarray:
+    """Corridor growth along the curve (``grow_corridors`` passes, static corridors, round 0).
+
+    Each corridor is rebuilt around the curve's own chord in it (from the first control point
+    of its first piece to the last of its last piece) instead of the polyline's segment; the
+    separating planes then face the curve's shortcut.  A new corridor is kept only when it
+    holds every current control point of its pieces (so the current curve stays feasible),
+    the corridor QP is solved again (warm-started) and its solution kept only when it passes
+    the sampled gate and is shorter.  The corridors are sound by the same construction, and
+    the result is certified as any other.  Updates ``lay.corridors`` in place; returns the
+    control points (n, 4, d).
+    """
+    d = lay.dim
+    length = float(np.sum(_piece_lengths(ctrl)))
+    use = {"pitch": False, "curvature": False, "turn": False}
+    for _ in range(opts.grow_corridors):
+        a, b, pads = [], [], []
+        for k, cor in enumerate(lay.corridors):
+            idx = np.flatnonzero(lay.owner == k)
+            a.append(lay.origin + lay.scale * ctrl[idx[0], 0])
+            b.append(lay.origin + lay.scale * ctrl[idx[-1], 3])
+            pads.append(_pad(opts, problem, float(np.linalg.norm(cor.b - cor.a))))
+        new = build_corridors(
+            problem.scene, np.array(a), np.array(b), problem.clearance, np.array(pads)
+        )
+        old = list(lay.corridors)
+        changed = 0
+        for k, cor in enumerate(new):
+            pts = lay.origin + lay.scale * ctrl[lay.owner == k].reshape(-1, d)
+            if bool(np.all(cor.contains(pts))):
+                lay.corridors[k] = cor
+                changed += 1
+        if not changed:
+            break
+        qp = build_qp(lay, None, problem, opts, use, trust=False)
+        status, c2, _, _ = _solve_verified(qp, lay, start, goal, opts, _shared(ctrl).ravel(), info)
+        if status != "ok" or c2 is None or not _round0_fine(c2, kmax, problem.max_pitch_rad, turn):
+            lay.corridors[:] = old
+            break
+        l2 = float(np.sum(_piece_lengths(c2)))
+        if l2 >= length:
+            lay.corridors[:] = old
+            break
+        ctrl, length = c2, l2
+        info["corridors_grown"] = info.get("corridors_grown", 0) + changed
+    return ctrl
+
+
 def _solve_verified(
     qp: QPData,
     lay: _Layout,
@@ -1420,9 +1637,13 @@ def _solve_verified(
     """
     solvers = [opts.solver]
     fb = opts.fallback_solver
-    if info.get("sticky_fallback"):
-        # ``solver`` already gave up on a linearised QP of this smoothing: its successors
-        # are as hard, so the fallback (known to be installed) goes first
+    if info.get("sticky_fallback") or (
+        opts.linearised_fallback_first and opts.solver == "osqp" and fb and fb != opts.solver
+        and _linearised(qp) and _installed(fb)
+    ):  # fmt: skip
+        # ``solver`` already gave up on a linearised QP of this smoothing (its successors are
+        # as hard), or a linearised QP, which OSQP does not solve within its cap: the
+        # fallback goes first
         solvers = [fb, opts.solver]
     elif fb and fb != opts.solver:
         solvers.append(fb)  # checked for (and qpsolvers imported) only when it is needed
