@@ -56,17 +56,24 @@ Goal bias ``p0`` (paper 000, §2.1)
 * ``rrt-star``: ``p0 = goal_bias``, default 0 (plain RRT*).
 * ``improved-rrt-star``, ``bias=``
 
-  - ``"uniform-p0"`` (default, the paper's): a fresh ``p0 ~ U(0, 1)`` every
+  - ``"uniform-p0"`` (the paper's, read literally): a fresh ``p0 ~ U(0, 1)`` every
     iteration, then the sample is the goal with probability ``p0``.  Note
     that, the draws being independent, the marginal probability of a goal
     sample is ``E[p0] = 1/2``: read literally, the paper's "dynamic" bias is
     statistically the same as a fixed bias of 0.5.  We implement it literally
     (two uniforms per iteration) so the random stream is the paper's.
   - ``"fixed"``: ``p0 = goal_bias`` (default 0.5, the same marginal rate).
-  - ``"decaying"``: ``p0_k = goal_bias * 2^(-k / bias_half_life)`` at
-    iteration ``k`` -- goal-greedy early (fast first solution), uniform later
-    (goal samples no longer help RRT* improve a path once the goal is
-    connected).
+  - ``"decaying"`` (default since issue 9's third round): ``p0_k = goal_bias *
+    2^(-k / bias_half_life)`` at iteration ``k`` (0.5 halving every 500) --
+    goal-greedy early (fast first solution), uniform later (goal samples no
+    longer help RRT* improve a path once the goal is connected, and in a
+    narrow passage they pile the tree against the wall).  A bias that really
+    changes during the run, as the paper's "dynamic" suggests.  Measured
+    (``tools/front_bias_length.py``, ``tools/front_probe.py``): the pruned
+    length at 0.2 s within -0.2 .. +0.12 % of ``uniform-p0`` on the seven
+    static ``vs-ompl`` scenes (20 seeds), and the slowest of 40 seeds on the
+    narrow corridors 74-86 ms (at most 10,410 iterations) instead of
+    430-560 ms (26,000-34,000).
 
 Moving obstacles
 ----------------
@@ -756,10 +763,11 @@ def plan_rrt_star(
         *_STAR,
         Param(
             "bias",
-            "uniform-p0",
+            "decaying",
             "",
             choices=("uniform-p0", "fixed", "decaying"),
-            doc="p0 ~ U(0,1) per iteration (paper 000 §2.1), fixed goal_bias, or decaying",
+            doc="p0 halving every bias_half_life iterations from goal_bias (default), "
+            "p0 ~ U(0,1) per iteration (paper 000 §2.1 read literally), or fixed goal_bias",
         ),
         Param(
             "goal_bias", 0.5, "1", lo=0.0, hi=1.0, doc="p0 for bias=fixed, p0 at k=0 for decaying"

@@ -62,7 +62,7 @@ def main() -> None:
     a = ap.parse_args()
     params = {k: _value(v) for k, v in (p.split("=", 1) for p in a.p)}
     print(f"{a.planner} {params} load {os.getloadavg()[0]:.2f}")
-    print("scene | OMPL ms | ours ms | ratio | fixed us | iters | nodes | ok")
+    print("scene | OMPL ms | ours ms | ratio | fixed us | iters | nodes | ok | ours max ms | iters max")
     for key, bench in _benches(a.scenes.split(",")):
         prob = bench.problem
         ompl_t: list[float] = []
@@ -104,7 +104,8 @@ def main() -> None:
         print(
             f"{key} | {mo * 1e3:.3f} | {mu * 1e3:.3f} | {mu / mo:.2f} | "
             f"{statistics.median(fixed) * 1e6 if fixed else float('nan'):.0f} | "
-            f"{statistics.median(its):.0f} | {statistics.median(nodes):.0f} | {ok}/{a.seeds}",
+            f"{statistics.median(its):.0f} | {statistics.median(nodes):.0f} | {ok}/{a.seeds} | "
+            f"{max(ours_t) * 1e3:.1f} | {max(its)}",
             flush=True,
         )
     print(f"load {os.getloadavg()[0]:.2f}")
