@@ -62,7 +62,9 @@ def main() -> None:
     a = ap.parse_args()
     params = {k: _value(v) for k, v in (p.split("=", 1) for p in a.p)}
     print(f"{a.planner} {params} load {os.getloadavg()[0]:.2f}")
-    print("scene | OMPL ms | ours ms | ratio | fixed us | iters | nodes | ok | ours max ms | iters max")
+    print(
+        "scene | OMPL ms | ours ms | ratio | fixed us | iters | nodes | ok | ours max ms | iters max"
+    )
     for key, bench in _benches(a.scenes.split(",")):
         prob = bench.problem
         ompl_t: list[float] = []
