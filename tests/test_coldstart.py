@@ -69,6 +69,7 @@ def _cold(tmp_path_factory: pytest.TempPathFactory, helper: str) -> dict:
     )
     res = json.loads(out.stdout.strip().splitlines()[-1])
     res["log"] = log.read_text() if log.exists() else ""
+    res["cache"] = str(cache)
     return res
 
 
@@ -114,7 +115,126 @@ def test_a_dead_helper_is_not_waited_for() -> None:
     if pid == 0:
         os._exit(3)
     os.close(wfd)
-    cold = coldstart.ColdStart(pid, rfd)
+    cold = coldstart.ColdStart(rfd)
     assert cold._channel.wait_for(b"s", 60.0) is False
     cold.planned(pruning=True)
-    assert cold._channel.eof  # it saw the end of the pipe, not the 60 s timeout
+    assert cold._channel.eof  # it saw the end of the pipe, not the timeout
+    os.waitpid(pid, 0)
+
+
+WARM = textwrap.dedent(
+    """
+    import sys
+    from trajopt import coldstart
+    from trajopt.scenes import load_builtin
+    import sampling
+
+    scene = load_builtin(sys.argv[1])
+    problem = sampling.Problem.from_scene(scene)
+    print(coldstart.begin(problem.checker, scene, sys.argv[2], problem.speed) is None)
+    """
+)
+
+
+def test_a_fresh_process_on_a_warm_cache_starts_no_helper(parallel: dict) -> None:
+    """The on-disk probe (not the in-memory one): a new process on the filled cache forks nothing."""
+    log = os.path.join(parallel["cache"], "warm.log")
+    env = dict(os.environ, NUMBA_CACHE_DIR=parallel["cache"], TRAJOPT_COLD_LOG=log)
+    out = subprocess.run(
+        [sys.executable, "-c", WARM, "paper001-3d-simple", "sat-rrt"],
+        env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "True"
+    assert not os.path.exists(log) or "main fork" not in open(log).read()
+
+
+def test_the_lookups_found_the_helpers_kernels(parallel: dict) -> None:
+    """Every wait of the main process ended in a cache hit (the helper compiled the very
+    specialisation the planner looked up), never in a second compile."""
+    lines = [ln for ln in parallel["log"].splitlines() if "after the wait" in ln]
+    assert all(ln.endswith("hit") for ln in lines), parallel["log"]
+
+
+def test_a_channel_reads_descriptors_above_1023() -> None:
+    """poll, not select: a caller with many files open gets a pipe numbered >= 1024."""
+    import resource
+
+    from trajopt import coldstart
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    target = 1100 if hard == resource.RLIM_INFINITY or hard > 1101 else hard - 1
+    if soft <= target:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (target + 1, hard))
+    rfd, wfd = os.pipe()
+    try:
+        high = os.dup2(rfd, target)
+        os.write(wfd, b"sd")
+        ch = coldstart._Channel(high)
+        assert ch.wait_for(b"d", 5.0) is True
+        ch.close()
+    finally:
+        os.close(rfd)
+        os.close(wfd)
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+
+
+def test_the_helper_is_detached() -> None:
+    """In the helper: the caller's signal handlers are gone, its files point at /dev/null."""
+    import signal
+
+    from trajopt import coldstart
+
+    old = signal.signal(signal.SIGUSR1, lambda *a: None)
+    held = open(__file__)  # a file of the caller's
+    rfd, wfd = os.pipe()
+    try:
+        pid = os.fork()
+        if pid == 0:
+            try:
+                coldstart._detach((wfd,))
+                signal.alarm(0)
+                res = {
+                    "usr1_default": signal.getsignal(signal.SIGUSR1) == signal.SIG_DFL,
+                    "held": os.readlink(f"/proc/self/fd/{held.fileno()}"),
+                    "stdout": os.readlink("/proc/self/fd/1"),
+                }
+                os.write(wfd, json.dumps(res).encode())
+            finally:
+                os._exit(0)
+        os.close(wfd)
+        wfd = -1
+        got = b""
+        while chunk := os.read(rfd, 4096):
+            got += chunk
+        os.waitpid(pid, 0)
+    finally:
+        signal.signal(signal.SIGUSR1, old)
+        held.close()
+        os.close(rfd)
+        if wfd >= 0:
+            os.close(wfd)
+    res = json.loads(got)
+    assert res == {"usr1_default": True, "held": os.devnull, "stdout": os.devnull}, res
+
+
+def test_no_zombie_is_left(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The helper is a grandchild (double fork): the caller has no child left to reap."""
+    from trajopt import coldstart
+    from trajopt.scenes import load_builtin
+
+    def quick(checker, scene, speed, near, wfd, rfd):  # type: ignore[no-untyped-def]
+        os.write(wfd, b"p")
+        os._exit(0)
+
+    monkeypatch.setattr(coldstart, "_helper", quick)
+    scene = load_builtin("demo")
+    fds = coldstart._fork_helper(None, scene, 1.0, False)
+    assert fds is not None
+    rfd, wfd2 = fds
+    os.close(wfd2)
+    ch = coldstart._Channel(rfd)
+    assert ch.wait_for(b"p", 30.0)
+    ch.close()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(-1, os.WNOHANG)

@@ -17,8 +17,8 @@ kernels are not in numba's cache yet:
   lookup of ``_sdf`` waits for it instead of compiling it again), then the APF's obstacle query
   ``_near`` (bidirectional planners) or the point kernel ``_point_free`` (the others), then
   plans.  When the planner's compile reaches a function the helper is still compiling, its
-  cache lookup waits for the helper (:meth:`ColdStart._wait_on_miss`) and loads it instead of
-  compiling it a second time;
+  cache lookup of that very specialisation waits for the helper (:func:`_hook_cache_lookup`)
+  and loads it instead of compiling it a second time;
 * after planning, :meth:`ColdStart.planned` waits (a bounded time) for the helper's pruner,
   which then loads from the cache.
 
@@ -35,33 +35,49 @@ one (``tests/test_coldstart.py`` compares the paths).
 Warm runs pay one probe of numba's cache index (about a millisecond,
 :func:`trajopt.world.kernels.is_compiled_or_cached`) and nothing else.  Nothing depends on the
 helper: if it cannot start, fails or is slow, this process compiles what is missing itself (at
-worst the helper's work was duplicated), after at most :data:`WAIT_KERNEL_S` per function and
-:data:`WAIT_PRUNE_S` of waiting.  ``TRAJOPT_COLD_HELPER=0`` disables the helper; so do platforms
-without ``os.fork``, numba's ``NUMBA_DISABLE_JIT``, and a caller running other Python threads
-(``fork`` copies only the calling thread).  The helper prints nothing, holds none of the
-caller's output pipes, leaves by ``os._exit`` (it never runs the caller's code or flushes its
-buffers) and is killed by an alarm after :data:`HELPER_LIFETIME_S` whatever happens.
+worst the helper's work was duplicated), after at most :data:`WAIT_TOTAL_S` of waiting in all
+(a wait that times out ends every later one).  ``TRAJOPT_COLD_HELPER=0`` disables the helper;
+so do platforms without ``os.fork``, numba's ``NUMBA_DISABLE_JIT``, a process allowed on fewer
+than two CPUs, and a caller running other Python threads (``fork`` copies only the calling
+thread; a lock another thread holds would stay locked in the helper).
+
+The helper is detached from the caller (:func:`_detach`): it is a grandchild (a double fork,
+so the init process reaps it and the caller never holds a zombie), every signal handler the
+caller installed is reset to the default (Ctrl-C stops it, none of the caller's handlers runs
+in it), every inherited file descriptor but its two pipes points at ``/dev/null`` (it holds
+none of the caller's files, pipes or sockets open, so a reader of the caller's output sees its
+end when the caller exits), the garbage collector does not see the caller's objects
+(``gc.freeze`` around the fork: no finaliser of the caller's runs twice), it leaves by
+``os._exit`` (never running the caller's code or flushing its buffers), stops at its next step
+once the caller has closed its end of the pipe, and is killed by an alarm after
+:data:`HELPER_LIFETIME_S` whatever happens.  If the caller is killed, the helper finishes its
+compile into the cache (at most that long) and exits.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import select
 import time
+import traceback
+import warnings
 from typing import Any
 
 #: Environment switch: ``0`` disables the helper process.
 ENV_SWITCH = "TRAJOPT_COLD_HELPER"
-#: Longest wait (s) for a kernel the helper is compiling, at the planner's lookup of it.
+#: Longest wait (s) for one kernel the helper is compiling, at the planner's lookup of it.
 WAIT_KERNEL_S = 20.0
 #: Longest wait (s) for the helper's pruner before pruning (compiling it here if need be).
 WAIT_PRUNE_S = 10.0
+#: Longest wait (s) for the helper in all, over every lookup and the pruner.
+WAIT_TOTAL_S = 30.0
 
 #: The helper is killed (SIGALRM) after this many seconds, whatever it is doing.
 HELPER_LIFETIME_S = 300
 
 #: Diagnostics (``tools/cold_wall.py``): a file to which the helper appends the CPU time
-#: (s) at each step, and this process the time it waited for the helper.
+#: (s) at each step (and the traceback if it fails), and this process its waits.
 ENV_LOG = "TRAJOPT_COLD_LOG"
 
 #: The bidirectional planners: their compiled chunk (``bidir_chunk``) calls the APF's obstacle
@@ -70,34 +86,42 @@ _NEAR_PLANNERS = frozenset({"sat-rrt", "rrt-connect", "birrt"})
 
 
 class _Channel:
-    """The reading end of a pipe of one-byte progress tokens."""
+    """The reading end of a pipe of one-byte progress tokens, with one budget for all waits."""
 
-    def __init__(self, fd: int) -> None:
+    def __init__(self, fd: int, budget_s: float = WAIT_TOTAL_S) -> None:
         self.fd = fd
         self.seen = b""
         self.eof = False
         self.waited_s = 0.0
+        self.budget_s = budget_s
 
     def wait_for(self, token: bytes, timeout: float) -> bool:
-        """Read until ``token`` arrived (True), the writer closed the pipe, or ``timeout``."""
+        """Read until ``token`` arrived (True), the writer closed the pipe, ``timeout`` or the
+        budget is spent (then every later wait returns at once)."""
         t0 = time.monotonic()
         c0 = time.process_time()
         got = False
         try:
-            got = self._read_until(token, t0 + timeout)
+            got = self._read_until(token, t0 + min(timeout, self.budget_s - self.waited_s))
             return got
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more will come
+            self.eof = True
+            return token in self.seen
         finally:
             dt = time.monotonic() - t0
             self.waited_s += dt
+            if not got and not self.eof:
+                self.budget_s = self.waited_s  # timed out: do not wait again
             _log(f"wait {token.decode()} at {c0:.3f} s CPU: {dt:.3f} s, got {got}")
 
     def _read_until(self, token: bytes, end: float) -> bool:
+        poller = select.poll()  # not select.select: that refuses descriptors >= 1024
+        poller.register(self.fd, select.POLLIN | select.POLLHUP)
         while token not in self.seen and not self.eof and self.fd >= 0:
             left = end - time.monotonic()
             if left <= 0.0:
                 return False
-            ready, _, _ = select.select([self.fd], [], [], left)
-            if not ready:
+            if not poller.poll(max(1, int(left * 1000.0))):
                 return False
             chunk = os.read(self.fd, 16)
             if chunk:
@@ -112,21 +136,32 @@ class _Channel:
             self.fd = -1
 
 
-def _wait_on_miss(dispatcher: Any, channel: _Channel, token: bytes, timeout: float) -> Any:
-    """Make ``dispatcher``'s cache lookup wait for ``token`` on ``channel`` on a miss.
+def _hook_cache_lookup(
+    dispatcher: Any, sig: tuple[Any, ...], channel: _Channel, token: bytes, timeout: float
+) -> Any:
+    """Make ``dispatcher``'s cache lookup of ``sig`` wait for ``token`` on ``channel`` on a miss.
 
     numba looks a function up in its cache just before compiling it; when the other process is
-    compiling that very function, waiting for it (at most ``timeout``) and looking again costs
-    less than compiling it a second time.  Returns the patched cache object (``del
-    cache.load_overload`` restores it).
+    compiling that very specialisation, waiting for it (at most ``timeout``) and looking again
+    costs less than compiling it a second time.  Another signature, or any failure of the wait,
+    is a plain miss.  Returns the patched cache object (``del cache.load_overload`` restores it).
     """
     cache = dispatcher._cache
     orig = cache.load_overload
+    want = tuple(sig)
 
-    def load_overload(sig: Any, target_context: Any) -> Any:
-        cres = orig(sig, target_context)
-        if cres is None and channel.wait_for(token, timeout):
-            cres = orig(sig, target_context)
+    def load_overload(lookup: Any, target_context: Any) -> Any:
+        cres = orig(lookup, target_context)
+        if cres is not None:
+            return cres
+        try:
+            if tuple(getattr(lookup, "args", lookup)) != want:
+                return None
+            if channel.wait_for(token, timeout):
+                cres = orig(lookup, target_context)
+                _log(f"lookup {token.decode()} after the wait: {'hit' if cres else 'miss'}")
+        except Exception:  # never let the helper break a compile
+            return None
         return cres
 
     cache.load_overload = load_overload
@@ -136,8 +171,7 @@ def _wait_on_miss(dispatcher: Any, channel: _Channel, token: bytes, timeout: flo
 class ColdStart:
     """The helper process of one first run (see the module docstring)."""
 
-    def __init__(self, pid: int, fd: int) -> None:
-        self._pid = pid
+    def __init__(self, fd: int) -> None:
         self._channel = _Channel(fd)
         self._patched: list[Any] = []
 
@@ -146,9 +180,11 @@ class ColdStart:
         """Time (s) this process has waited for the helper."""
         return self._channel.waited_s
 
-    def _wait_on_miss(self, dispatcher: Any, token: bytes) -> None:
-        """Hook ``dispatcher``'s cache lookup to wait for the helper's ``token`` (until :meth:`planned`)."""
-        self._patched.append(_wait_on_miss(dispatcher, self._channel, token, WAIT_KERNEL_S))
+    def _hook(self, dispatcher: Any, sig: tuple[Any, ...], token: bytes) -> None:
+        """Hook ``dispatcher``'s lookup of ``sig`` to wait for ``token`` (until :meth:`planned`)."""
+        self._patched.append(
+            _hook_cache_lookup(dispatcher, sig, self._channel, token, WAIT_KERNEL_S)
+        )
 
     def _unpatch(self) -> None:
         for cache in self._patched:
@@ -169,15 +205,9 @@ class ColdStart:
         _log(f"main waited {self.waited_s:.3f} s, helper steps {seen!r}")
 
     def close(self) -> None:
-        """Stop listening; reap the helper (waiting only when it has reported its last step,
-        which it follows by ``os._exit`` at once; else only if it has exited already)."""
+        """Undo the hooks and stop listening (the helper then stops at its next step)."""
         self._unpatch()
-        done = b"p" in self._channel.seen  # its last step: it is leaving by os._exit now
         self._channel.close()
-        try:
-            os.waitpid(self._pid, 0 if done else os.WNOHANG)
-        except ChildProcessError:
-            pass
 
     def __del__(self) -> None:
         if self._channel.fd >= 0:
@@ -191,8 +221,33 @@ def _log(line: str) -> None:
             f.write(f"{os.getpid()} {line}\n")
 
 
+def _detach(keep: tuple[int, ...]) -> None:
+    """In the helper: default signal handlers, every descriptor but ``keep`` on /dev/null, alarm."""
+    import signal
+
+    for sig in signal.valid_signals():
+        try:
+            if signal.getsignal(sig) not in (signal.SIG_DFL, None):
+                signal.signal(sig, signal.SIG_DFL)
+        except (OSError, ValueError, RuntimeError):  # not settable (SIGKILL, SIGSTOP, ...)
+            pass
+    null = os.open(os.devnull, os.O_RDWR)
+    try:
+        fds = [int(f) for f in os.listdir("/proc/self/fd")]
+    except OSError:  # no /proc: at least the standard streams
+        fds = [0, 1, 2]
+    for fd in fds:
+        if fd not in keep and fd != null:
+            try:
+                os.dup2(null, fd)  # not closed: a stale file object must not close a reused fd
+            except OSError:
+                pass
+    os.close(null)
+    signal.alarm(HELPER_LIFETIME_S)  # whatever happens, it does not outlive this
+
+
 def _helper(checker: Any, scene: Any, speed: float, near: bool, wfd: int, rfd: int) -> None:
-    """The helper's work; runs in the forked child, never returns to the caller."""
+    """The helper's work; runs in the forked grandchild, never returns to the caller."""
     code = 1
     c0 = time.process_time()
 
@@ -202,7 +257,6 @@ def _helper(checker: Any, scene: Any, speed: float, near: bool, wfd: int, rfd: i
 
     try:
         import numpy as np
-        from numba import typeof, types
 
         import sampling
         from sampling import tree
@@ -210,13 +264,14 @@ def _helper(checker: Any, scene: Any, speed: float, near: bool, wfd: int, rfd: i
 
         data = checker.data
         # this process's narrow phase: the main process compiles it first and says "d"
-        _wait_on_miss(kernels._sdf, _Channel(rfd), b"d", WAIT_KERNEL_S)
+        _hook_cache_lookup(
+            kernels._sdf, kernels.internal_signature("_sdf", data), _Channel(rfd), b"d",
+            WAIT_KERNEL_S,
+        )  # fmt: skip
         kernels.precompile(data, ("_segment_core",))
         step(b"s")
         if near:
-            d = int(checker.dim)
-            arrays = tree.Tree(d, np.zeros(d), np.ones(d)).arrays
-            tree.nearest.compile((typeof(arrays), types.float64[::1]))
+            tree.nearest.compile(_nearest_signature(checker))
             step(b"t")
             kernels.precompile(data, ("_point_free",))
             step(b"f")
@@ -227,8 +282,76 @@ def _helper(checker: Any, scene: Any, speed: float, near: bool, wfd: int, rfd: i
             pass
         step(b"p")
         code = 0
+    except BaseException:  # the caller compiles what is missing
+        _log("helper failed:\n" + traceback.format_exc())
     finally:
         os._exit(code)
+
+
+def _nearest_signature(checker: Any) -> tuple[Any, ...]:
+    """The one specialisation of ``sampling.tree.nearest`` the planners call."""
+    import numpy as np
+    from numba import typeof, types
+
+    from sampling import tree
+
+    d = int(checker.dim)
+    return (typeof(tree.Tree(d, np.zeros(d), np.ones(d)).arrays), types.float64[::1])
+
+
+def _may_fork() -> bool:
+    """The helper's preconditions (module docstring), cheapest first."""
+    if os.environ.get(ENV_SWITCH, "1") == "0" or not hasattr(os, "fork"):
+        return False
+    affinity = getattr(os, "sched_getaffinity", None)
+    if affinity is not None and len(affinity(0)) < 2:
+        return False  # one CPU: the two processes would take turns
+    import threading
+
+    if threading.active_count() != 1:
+        return False
+    from numba.core import config
+
+    return not config.DISABLE_JIT
+
+
+def _fork_helper(checker: Any, scene: Any, speed: float, near: bool) -> tuple[int, int] | None:
+    """Start the detached helper (double fork); ``(progress fd, "d" fd)`` or None."""
+    try:
+        rfd, wfd = os.pipe()  # helper -> main: progress
+        rfd2, wfd2 = os.pipe()  # main -> helper: "d", this process's _sdf is compiled
+    except OSError:
+        return None
+    gc.freeze()  # the helper's collector never sees (or finalises) the caller's objects
+    try:
+        with warnings.catch_warnings():
+            # Python >= 3.12 warns about fork in a process with OS threads (numpy's BLAS pool):
+            # the helper runs no BLAS and only this thread's compile, so it is safe here
+            warnings.simplefilter("ignore", DeprecationWarning)
+            pid = os.fork()
+    except OSError:
+        gc.unfreeze()
+        for fd in (rfd, wfd, rfd2, wfd2):
+            os.close(fd)
+        return None
+    if pid == 0:  # the intermediate child: fork the helper and leave at once
+        try:
+            if os.fork() != 0:
+                os._exit(0)
+            os.close(rfd)
+            os.close(wfd2)
+            _detach((wfd, rfd2))
+        except BaseException:
+            os._exit(1)
+        _helper(checker, scene, speed, near, wfd, rfd2)
+    gc.unfreeze()
+    os.close(wfd)
+    os.close(rfd2)
+    try:
+        os.waitpid(pid, 0)  # the intermediate child exits at once; the helper is init's
+    except ChildProcessError:
+        pass
+    return rfd, wfd2
 
 
 def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | None:
@@ -251,19 +374,9 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
     ColdStart or None
         ``None`` when there is nothing to do (the segment kernel is compiled or cached, the
         helper is disabled or cannot start); else the helper: call :meth:`ColdStart.planned`
-        after planning (before pruning).
+        after planning (before pruning), or :meth:`ColdStart.close` if planning fails.
     """
-    if os.environ.get(ENV_SWITCH, "1") == "0" or not hasattr(os, "fork"):
-        return None
-    import threading
-
-    if threading.active_count() != 1:
-        # a fork copies only this thread: a lock another thread holds (numba's compiler lock)
-        # would stay locked in the helper for ever
-        return None
-    from numba.core import config
-
-    if config.DISABLE_JIT:
+    if not _may_fork():
         return None
     from trajopt.world import kernels
 
@@ -271,52 +384,38 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
     if kernels.is_compiled_or_cached("_segment_core", data):
         return None
     near = planner in _NEAR_PLANNERS
-    try:
-        rfd, wfd = os.pipe()  # helper -> main: progress
-        rfd2, wfd2 = os.pipe()  # main -> helper: "d", this process's _sdf is compiled
-    except OSError:
+    fds = _fork_helper(checker, scene, speed, near)
+    if fds is None:
         return None
-    try:
-        pid = os.fork()
-    except OSError:
-        for fd in (rfd, wfd, rfd2, wfd2):
-            os.close(fd)
-        return None
-    if pid == 0:  # the helper: silent, and holding none of the caller's output pipes open
-        try:
-            os.close(rfd)
-            os.close(wfd2)
-            null = os.open(os.devnull, os.O_RDWR)
-            for fd in (0, 1, 2):
-                os.dup2(null, fd)
-            import signal
-
-            signal.alarm(HELPER_LIFETIME_S)  # whatever happens, it does not outlive this
-        except (OSError, ValueError):
-            os._exit(1)
-        _helper(checker, scene, speed, near, wfd, rfd2)
-    os.close(wfd)
-    os.close(rfd2)
+    rfd, wfd2 = fds
     _log(f"main fork at {time.process_time():.3f} s CPU")
-    cold = ColdStart(pid, rfd)
+    cold = ColdStart(rfd)
     try:
         try:
-            cold._wait_on_miss(kernels._segment_core, b"s")
+            cold._hook(
+                kernels._segment_core, kernels.internal_signature("_segment_core", data), b"s"
+            )
             if near:
                 from sampling import tree
 
-                cold._wait_on_miss(tree.nearest, b"t")
-                cold._wait_on_miss(kernels._point_free, b"f")
+                cold._hook(tree.nearest, _nearest_signature(checker), b"t")
+                cold._hook(
+                    kernels._point_free, kernels.internal_signature("_point_free", data), b"f"
+                )
         except Exception:  # no hook: the planner compiles what it misses itself
             pass
-        kernels.precompile(data, ("_sdf",))
         try:
-            os.write(wfd2, b"d")
-        except OSError:
-            pass
-    finally:
-        os.close(wfd2)  # the helper sees the end of the pipe: it stops waiting for "d"
-    # the bidirectional chunk asks for _near before _point_free: this process compiles the one
-    # it needs first, the helper the other
-    kernels.precompile(data, ("_near",) if near else ("_point_free",))
+            kernels.precompile(data, ("_sdf",))
+            try:
+                os.write(wfd2, b"d")
+            except OSError:
+                pass
+        finally:
+            os.close(wfd2)  # the helper sees the end of the pipe: it stops waiting for "d"
+        # the bidirectional chunk asks for _near before _point_free: this process compiles the
+        # one it needs first, the helper the other
+        kernels.precompile(data, ("_near",) if near else ("_point_free",))
+    except BaseException:  # Ctrl-C or a failure during this process's share: no hooks left
+        cold.close()
+        raise
     return cold
