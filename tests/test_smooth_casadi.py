@@ -258,3 +258,47 @@ def test_constraint_jacobian_matches_finite_differences(name: str) -> None:
     scale = np.maximum(1.0, np.abs(jac[rows]).max(axis=1, keepdims=True))
     err = np.abs(jac[rows] - num[rows]) / scale
     assert err.max() < h ** (1 / 3), err.max()
+
+
+@pytest.mark.parametrize("name", ["demo", "paper001-3d-simple"])
+def test_chained_jacobian_and_hessian_match_automatic_differentiation(name: str) -> None:
+    """The build's own constraint Jacobian and Lagrangian Hessian (taken per constraint point
+    w.r.t. the curve's value and derivatives there, then chained through the basis rows) agree
+    with casadi's automatic differentiation of the whole constraint vector and objective, and
+    the Jacobian with central differences (O(h^(1/3)) relative, h = 1e-6)."""
+    import casadi as ca
+
+    from trajopt.smoothing.casadi_nlp import _param_vector, _prepare
+
+    scene = load_builtin(name)
+    problem = SmoothProblem.from_path(pruned(name, 0), scene)
+    st_, ctrl, x, _, _, _ = _prepare(problem, CasadiOptions(n_control=12))
+    p, lbg, _ = _param_vector(st_, ctrl)
+    model = st_.model
+    rng = np.random.default_rng(5)
+    x = x + rng.normal(scale=1e-3, size=x.size)
+    lam_g = rng.normal(size=model.n_g)
+    lam_f = 0.7
+    xs = ca.SX.sym("x", x.size)
+    g = model.g_fun(xs, p)
+    f = model.f_fun(xs, p)
+    lag = lam_f * f + ca.dot(lam_g, g)
+    ref = ca.Function("ref", [xs], [ca.jacobian(g, xs), ca.hessian(lag, xs)[0]])
+    jac_ref, hess_ref = (np.asarray(v.full()) for v in ref(x))
+    _, jac = (np.asarray(v.full()) for v in model.jac_fun(x, p))
+    hess = np.asarray(model.hess_fun(x, p, lam_f, lam_g).full())
+    np.testing.assert_allclose(jac, jac_ref, rtol=1e-9, atol=1e-9 * np.abs(jac_ref).max())
+    np.testing.assert_allclose(
+        hess, np.triu(hess_ref), rtol=1e-9, atol=1e-9 * np.abs(hess_ref).max()
+    )
+    h = 1e-6
+    num = np.zeros_like(jac)
+    for i in range(x.size):
+        e = np.zeros(x.size)
+        e[i] = h
+        gp = np.asarray(model.g_fun(x + e, p)).ravel()
+        gm = np.asarray(model.g_fun(x - e, p)).ravel()
+        num[:, i] = (gp - gm) / (2 * h)
+    rows = np.flatnonzero(np.isfinite(lbg))
+    scale = np.maximum(1.0, np.abs(jac[rows]).max(axis=1, keepdims=True))
+    assert (np.abs(jac[rows] - num[rows]) / scale).max() < h ** (1 / 3)

@@ -125,6 +125,9 @@ class Model:
     blocks: dict[str, slice]
     n_g: int
     g_fun: Any
+    f_fun: Any
+    jac_fun: Any
+    hess_fun: Any
     build_s: float
 
 
@@ -139,6 +142,12 @@ def get_model(key: ModelKey) -> tuple[Model, bool]:
         _CACHE[kt] = model
         BUILD_COUNT[kt] = BUILD_COUNT.get(kt, 0) + 1
         return model, True
+
+
+def _add_block(ca: Any, H: Any, sl: slice, blk: Any) -> Any:
+    """``H[sl, sl] += blk`` (symbolic, sparse)."""
+    H[sl, sl] = H[sl, sl] + blk
+    return H
 
 
 def _build(key: ModelKey) -> Model:
@@ -179,10 +188,6 @@ def _build(key: ModelKey) -> Model:
     sc = mat("scalars")
     beta, tan2, invk2, cos_turn, w_len, w_legs, w_smooth = (sc[i] for i in range(len(SCALARS)))
 
-    def span_rows(i: int) -> Any:
-        j = min(i // m, n - 4)
-        return P[j : j + 4, :]
-
     def slot_value(xk: Any, row: Any) -> Any:
         xk = ca.reshape(xk, d, 1)
         row = ca.reshape(row, S, 1)
@@ -197,38 +202,52 @@ def _build(key: ModelKey) -> Model:
         mx = ca.mmax(tv)
         return mx + ca.log(ca.sum1(ca.exp(beta * (tv - mx)))) / beta - off
 
-    pos, d1, d2 = [], [], []
-    for i in range(ng):
-        Pj = span_rows(i)
-        pos.append(W0g[i, :] @ Pj)
-        d1.append(W1g[i, :] @ Pj)
-        d2.append(W2g[i, :] @ Pj)
-    for e in range(E):
-        pos.append(W0e[e, :] @ P)
-        d1.append(W1e[e, :] @ P)
-        d2.append(W2e[e, :] @ P)
+    # Per constraint point i: features z_i = (c, c', c'') at s_i (3d symbols), linear in
+    # the controls of its support, z_i = M_i P[j0 : j0 + nc] (M_i = [W0; W1; W2] (x) I_d).
+    # Every point constraint is written in z_i; its gradient and Hessian are taken w.r.t. z_i
+    # (3d variables, a small graph) and chained through M_i (exact: z is linear in x).
     npts = ng + E
+    support: list[tuple[int, int]] = []  # (first control, count)
+    wrows: list[tuple[Any, Any, Any]] = []
+    for i in range(ng):
+        j = min(i // m, n - 4)
+        support.append((j, 4))
+        wrows.append((W0g[i, :], W1g[i, :], W2g[i, :]))
+    for e in range(E):
+        support.append((0, n))
+        wrows.append((W0e[e, :], W1e[e, :], W2e[e, :]))
+    eye = ca.DM.eye(d)
+    zs, zexpr, mats = [], [], []
+    for i in range(npts):
+        j0, nc = support[i]
+        Mi = ca.vertcat(*(ca.kron(ca.reshape(w, 1, nc), eye) for w in wrows[i]))  # (3d, nc d)
+        z = ca.SX.sym(f"z{i}", 3 * d)
+        zs.append(z)
+        mats.append(Mi)
+        zexpr.append(Mi @ x[j0 * d : (j0 + nc) * d])
 
-    clr = []
+    clr, clr_pt = [], []  # expressions in z, and their point
     for i in range(npts):
         rows = SLg if i < ng else SLe
         base = i * K if i < ng else (i - ng) * K
         for k in range(K):
-            clr.append(slot_value(pos[i], rows[base + k, :]))
-    pitch = []
+            clr.append(slot_value(zs[i][0:d], rows[base + k, :]))
+            clr_pt.append(i)
+    pitch, pitch_pt = [], []
     if d == 3:
         for i in range(npts):
-            v = d1[i]
+            v = zs[i][d : 2 * d]
             pitch.append(tan2 * (v[0] ** 2 + v[1] ** 2) - v[2] ** 2)
-    curv = []
+            pitch_pt.append(i)
+    curv, curv_pt = [], []
     for i in range(npts):
-        v, a = d1[i], d2[i]
+        v, a = zs[i][d : 2 * d], zs[i][2 * d : 3 * d]
         if d == 3:
-            cr = ca.cross(ca.reshape(v, 3, 1), ca.reshape(a, 3, 1))
-            cr2 = ca.sumsqr(cr)
+            cr2 = ca.sumsqr(ca.cross(v, a))
         else:
             cr2 = (v[0] * a[1] - v[1] * a[0]) ** 2
         curv.append(1.0 - invk2 * cr2 / (ca.sumsqr(v) ** 3 + 1e-12))
+        curv_pt.append(i)
     turn = []
     eps_leg = 1e-12
     for i in range(n - 2):
@@ -238,32 +257,86 @@ def _build(key: ModelKey) -> Model:
         nb = ca.sqrt(ca.sumsqr(b) + eps_leg)
         turn.append(ca.dot(a, b) / (na * nb) - cos_turn)
 
-    # objective
-    length = 0
+    # objective: length by quadrature on features v_q = G1[q] P[j : j + 4], the quadratic
+    # terms directly (Q used on its band |i - j| <= 3 only: Q is banded, and a structurally
+    # dense Q would make the Hessian dense)
+    nxv = n * d
+    vq_syms, vq_expr, vq_mats, vq_first = [], [], [], []
+    length_terms = []
     for q in range(nq):
         j = q // N_GAUSS
-        v = G1[q, :] @ P[j : j + 4, :]
-        length = length + wq[q] * ca.sqrt(ca.sumsqr(v) + 1e-12)
+        Mq = ca.kron(ca.reshape(G1[q, :], 1, 4), eye)
+        vs = ca.SX.sym(f"v{q}", d)
+        vq_syms.append(vs)
+        vq_mats.append(Mq)
+        vq_first.append(j)
+        vq_expr.append(Mq @ x[j * d : (j + 4) * d])
+        length_terms.append(wq[q] * ca.sqrt(ca.sumsqr(vs) + 1e-12))
     legs = ca.sumsqr(P[1:, :] - P[:-1, :]) * (n - 1)
     smooth = 0
-    for k in range(d):
-        col = P[:, k]
-        smooth = smooth + ca.dot(col, Q @ col)
-    f = w_len * length + w_legs * legs + w_smooth * smooth
+    for a_ in range(n):
+        for b_ in range(max(0, a_ - 3), min(n, a_ + 4)):
+            smooth = smooth + Q[a_, b_] * ca.dot(P[a_, :], P[b_, :])
+    quad = w_legs * legs + w_smooth * smooth
 
     blocks: dict[str, slice] = {}
     groups = [
-        ("clearance", clr),
-        ("max_pitch_deg", pitch),
-        ("max_curvature", curv),
-        ("max_turn_deg", turn),
+        ("clearance", clr, clr_pt),
+        ("max_pitch_deg", pitch, pitch_pt),
+        ("max_curvature", curv, curv_pt),
+        ("max_turn_deg", turn, None),
     ]
     g_list: list[Any] = []
-    for name, items in groups:
+    owner: list[int] = []  # point of each row (-1: a row written in x)
+    for name, items, pts in groups:
         if items:
             blocks[name] = slice(len(g_list), len(g_list) + len(items))
             g_list.extend(items)
-    g = ca.vertcat(*g_list)
+            owner.extend(pts if pts is not None else [-1] * len(items))
+    n_g = len(g_list)
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", n_g)
+
+    # Jacobian rows and the Lagrangian's Hessian, chained through the features
+    jac_rows = []
+    for e_, i in zip(g_list, owner, strict=True):
+        if i < 0:
+            jac_rows.append(ca.jacobian(e_, x))
+            continue
+        j0, nc = support[i]
+        gz = ca.gradient(e_, zs[i]).T @ mats[i]  # (1, nc d)
+        jac_rows.append(ca.horzcat(ca.SX(1, j0 * d), gz, ca.SX(1, nxv - (j0 + nc) * d)))
+    J = ca.vertcat(*jac_rows)
+    per_point: list[Any] = [0] * npts
+    for r_, i in enumerate(owner):
+        if i >= 0:
+            per_point[i] = per_point[i] + lam_g[r_] * g_list[r_]
+    H = ca.SX(nxv, nxv)
+    for i in range(npts):
+        if isinstance(per_point[i], int):
+            continue
+        j0, nc = support[i]
+        Hz = ca.hessian(per_point[i], zs[i])[0]
+        blk = mats[i].T @ Hz @ mats[i]
+        sl_ = slice(j0 * d, (j0 + nc) * d)
+        H = _add_block(ca, H, sl_, blk)
+    for q in range(nq):
+        j = vq_first[q]
+        Hv = ca.hessian(lam_f * w_len * length_terms[q], vq_syms[q])[0]
+        sl_ = slice(j * d, (j + 4) * d)
+        H = _add_block(ca, H, sl_, vq_mats[q].T @ Hv @ vq_mats[q])
+    turn_rows = [r_ for r_, i in enumerate(owner) if i < 0]
+    lag_x = lam_f * quad + sum((lam_g[r_] * g_list[r_] for r_ in turn_rows), ca.SX(0))
+    H = H + ca.hessian(lag_x, x)[0]
+
+    # substitute the features
+    zsym = ca.vertcat(*zs, *vq_syms)
+    zval = ca.vertcat(*zexpr, *vq_expr)
+    length = sum(length_terms, ca.SX(0))
+    f_z = w_len * length + quad
+    g_z = ca.vertcat(*g_list)
+    f, g, J, Hs = ca.substitute([f_z, g_z, J, H], [zsym], [zval])
+    Hs = ca.triu(Hs)
     nlp = {"x": x, "p": p, "f": f, "g": g}
     opts = {
         "print_time": False,
@@ -287,15 +360,26 @@ def _build(key: ModelKey) -> Model:
     }
     opts.update({f"ipopt.{k}": v for k, v in key.ipopt})
 
+    jac_fun = ca.Function("trajopt_casadi_jac_g", [x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+    hess_fun = ca.Function(
+        "trajopt_casadi_hess_l", [x, p, lam_f, lam_g], [Hs],
+        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"],
+    )  # fmt: skip
+    opts["jac_g"] = jac_fun
+    opts["hess_lag"] = hess_fun
     solver = ca.nlpsol("trajopt_casadi", "ipopt", nlp, opts)
     g_fun = ca.Function("trajopt_casadi_g", [x, p], [g])
+    f_fun = ca.Function("trajopt_casadi_f", [x, p], [f])
     return Model(
         key=key,
         solver=solver,
         params=params,
         n_params=offset,
         blocks=blocks,
-        n_g=len(g_list),
+        n_g=n_g,
         g_fun=g_fun,
+        f_fun=f_fun,
+        jac_fun=jac_fun,
+        hess_fun=hess_fun,
         build_s=time.perf_counter() - t0,
     )
