@@ -32,7 +32,19 @@ Constraints ``g``, in order (each a block of :attr:`Model.blocks`):
   control-polygon legs ``a, b``.
 
 Objective: ``w_len \\int |c'| ds + w_legs (n - 1) sum |P_{i+1} - P_i|^2 +
-w_smooth \\int |c''|^2 ds``.
+w_smooth \\int |c''|^2 ds`` (``Q`` used on its band ``|i - j| <= 3``, where it is
+non-zero: a structurally dense ``Q`` made the Hessian dense).
+
+Derivatives (IPOPT's ``jac_g`` and ``hess_lag``, built here, not by casadi's AD
+of the whole graph): every point constraint is a function of the point's
+*features* ``z_i = (c(s_i), c'(s_i), c''(s_i))`` (``3 d`` numbers), which are linear
+in the controls of its span, ``z_i = M_i P_{j:j+4}``.  Its gradient and the
+point's Lagrangian Hessian are taken w.r.t. ``z_i`` (a small graph) and chained
+exactly, ``J_row = (dg/dz)^T M_i`` and ``H += M_i^T (sum_k lam_k d2 g_k / dz2) M_i``;
+likewise the length quadrature through ``c'`` at each Gauss point.  Casadi's
+Hessian of the flat graph sweeps the whole graph once per colour of the ``n d``
+variables; the chained form costs about 40 % of its instructions (demo: 294k against 738k, 2.6 against 4.9 ms per evaluation) and
+gives the same matrix (tested against casadi's AD and central differences).
 """
 
 from __future__ import annotations
@@ -114,6 +126,11 @@ class Model:
     n_g : int
     g_fun : casadi.Function
         ``(x, p) -> g`` (to name the violated limit of a failed solve).
+    f_fun : casadi.Function
+        ``(x, p) -> f`` (the objective).
+    jac_fun, hess_fun : casadi.Function
+        ``(x, p) -> (g, dg/dx)`` and ``(x, p, lam_f, lam_g) -> triu(d2 L / dx2)``, the
+        chained derivatives given to IPOPT.
     build_s : float
         Seconds the build took.
     """
