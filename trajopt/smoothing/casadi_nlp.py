@@ -67,6 +67,8 @@ __all__ = ["CasadiOptions", "smooth_casadi"]
 
 #: IPOPT statuses that report infeasibility.
 _INFEASIBLE = ("Infeasible_Problem_Detected",)
+#: IPOPT statuses of a solve that ended at a (local) solution.
+_SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: IPOPT statuses of an iteration or time cap.
 _CAPPED = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
 
@@ -119,6 +121,10 @@ class CasadiOptions:
         fraction of ``R + margin`` (default 0.01).
     knot_spacing : tuple of float or None
         Relative widths of the ``n - 3`` knot spans; ``None`` = uniform.
+    cold_retry : bool
+        When a refinement round's solve fails (iteration cap, restoration failure),
+        solve the same round once more from the last solved curve with zero multipliers
+        instead of going on from the failed iterate (default True).
     ipopt_options : dict or tuple of (name, value) pairs
         Extra IPOPT options (``{"mu_strategy": "monotone"}``); part of the
         cache key.
@@ -143,6 +149,7 @@ class CasadiOptions:
     limit_buffer: float = 0.01
     smooth_loss: float = 0.01
     knot_spacing: tuple[float, ...] | None = None
+    cold_retry: bool = True
     ipopt_options: Any = ()
 
     def __post_init__(self) -> None:
@@ -194,6 +201,8 @@ class CasadiOptions:
                 )
             object.__setattr__(self, "knot_spacing", tuple(float(x) for x in ks))
 
+        if not isinstance(self.cold_retry, bool):
+            raise _fail("cold_retry", "must be True or False", self.cold_retry)
         raw = self.ipopt_options
         items = raw.items() if isinstance(raw, dict) else raw
         try:
@@ -632,10 +641,23 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
         sol = st.model.solver(
             x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g
         )
-        t3 = time.perf_counter()
         stats = st.model.solver.stats()
         status_raw = str(stats.get("return_status", ""))
         iters = int(stats.get("iter_count", 0))
+        retried = False
+        if rnd > 0 and opts.cold_retry and status_raw not in _SOLVED:
+            # a refinement round that failed (typically its iteration cap, lost in the
+            # restoration phase from the warm multipliers): the same constraint set once more
+            # from the last solved curve with cold (zero) multipliers
+            sol = st.model.solver(
+                x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
+                lam_x0=np.zeros(x.size), lam_g0=np.zeros(st.model.n_g),
+            )  # fmt: skip
+            stats = st.model.solver.stats()
+            status_raw = str(stats.get("return_status", ""))
+            iters += int(stats.get("iter_count", 0))
+            retried = True
+        t3 = time.perf_counter()
         iterations += iters
         timings["setup"] += t2 - t1
         timings["solve"] += t3 - t2
@@ -644,7 +666,7 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
         lam_g = np.asarray(sol["lam_g"]).ravel()
         info_round: dict[str, Any] = {
             "status": status_raw, "iterations": iters, "active_points": int(st.active.sum()),
-            "solve_s": t3 - t2,
+            "solve_s": t3 - t2, "cold_retry": retried,
         }  # fmt: skip
         rounds.append(info_round)
         if not np.all(np.isfinite(x_new)):
