@@ -137,6 +137,8 @@ def test_options_are_validated() -> None:
         CasadiOptions(smooth_loss=1.5)
     with pytest.raises(InvalidParameterError, match=r"casadi\.ipopt_options"):
         CasadiOptions(ipopt_options={"mu_init": [1]})
+    with pytest.raises(InvalidParameterError, match=r"casadi\.cold_retry: must be True or False"):
+        CasadiOptions(cold_retry=1)
     with pytest.raises(InvalidParameterError, match=r"casadi\.nope: unknown option"):
         trajopt.smooth(
             np.array([[1.0, 1, 1], [9, 9, 9]]), load_builtin("demo"), method="casadi", nope=1
