@@ -48,7 +48,10 @@ class Problem:
         buffers and parameter arrays of the bidirectional planners, one
         :class:`sampling.bidirectional.BidirRun` per planner), so a repeated
         ``sampling.plan(..., problem=problem)`` allocates nothing of its own
-        size.  Not part of the problem's identity.
+        size.  Not part of the problem's identity, and never copied: a
+        ``dataclasses.replace`` of the problem starts with an empty one, and a
+        run found there is used only by the problem it was built for.  Not
+        thread-safe: plan on one problem from one thread at a time.
     """
 
     scene: Scene
@@ -58,7 +61,7 @@ class Problem:
     lo: np.ndarray
     hi: np.ndarray
     speed: float
-    workspace: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    workspace: dict[str, Any] = field(default_factory=dict, init=False, compare=False, repr=False)
 
     @property
     def dim(self) -> int:

@@ -846,11 +846,11 @@ class BidirRun:
                 self.fn = getattr(self.call, "entry", None)
             found = status == FOUND
         else:  # small max_nodes: the general loop below reserves first, as before
-            cnt[C_INIT] = INIT_NONE
+            if cnt[C_INIT] != INIT_STATE:  # the stream's words are not drawn yet: draw them once
+                self.rs[:] = rng_state(rng)
             self.ts.reset()
             self.tg.reset()
-            cnt.fill(0)
-            self.rs[:] = rng_state(rng)
+            cnt.fill(0)  # (C_INIT = INIT_NONE)
             if self.apf[0].shape[0]:
                 self.apf[0].fill(1.0)
                 self.apf[1].fill(0)
@@ -976,7 +976,7 @@ def run_bidirectional(
     """
     t0 = time.perf_counter()  # (building the run's arrays is charged)
     run: BidirRun | None = problem.workspace.get(key) if reuse else None
-    if run is None or run.cfg != cfg:
+    if run is None or run.problem is not problem or run.cfg != cfg:  # (a copied Problem)
         run = BidirRun(problem, cfg, bound=reuse)
         if reuse:
             problem.workspace[key] = run
@@ -997,7 +997,9 @@ def reusable_run(
     (compared as dicts: the configuration is not rebuilt per call).
     """
     run: BidirRun | None = problem.workspace.get(key)
-    if run is None or run.params != params:
+    # a run binds its problem's start, goal, bounds and checker: never another problem's
+    # (``copy.copy`` of a Problem shares the workspace dict)
+    if run is None or run.problem is not problem or run.params != params:
         run = BidirRun(problem, make_cfg(problem, params))
         run.params = dict(params)
         problem.workspace[key] = run

@@ -796,13 +796,18 @@ def plan_rrt_star(
             "(sampling.shortcut; not in paper 000)",
         ),
     ),
-    summary="improved RRT* (paper 000): dynamic goal bias p0 + greedy pruning",
+    summary="improved RRT* (paper 000): goal bias (default decaying) + greedy pruning",
 )
 def plan_improved_rrt_star(
     problem: Problem, rng: np.random.Generator, budget: float, stop: str, params: dict[str, Any]
 ) -> PlannerOutput:
     """Improved RRT* of paper 000: RRT* + dynamic goal bias (§2.1) + greedy pruning (§2.2).
 
+    The default goal bias is ``bias="decaying"`` (goal-greedy early, uniform later), this
+    project's choice, not the paper's literal reading: the paper's per-iteration
+    ``p0 ~ U(0, 1)`` (``bias="uniform-p0"``) makes half of all samples the goal, which in a
+    narrow corridor piles extensions against the wall (20 seeds there: slowest 427-562 ms
+    against 74-86 ms, with the same pruned lengths at 0.2 s; ``docs/planners.md``).
     The Bezier smoothing of §2.3 belongs to the back end, not here.  With
     ``prune=True`` the returned waypoints are the pruned path; the tree's
     (unpruned) cost stays in ``cost_history`` and ``extra["unpruned_length"]``.

@@ -556,7 +556,7 @@ def _scan_cell(tr: TreeArrays, c: int, q: np.ndarray, best: int, bd: float) -> t
         for k in range(d):
             e = tr.pos[i, k] - q[k]
             s += e * e
-        if s < bd:
+        if s < bd or (s == bd and i < best):  # ties: the lowest index, as the linear scan
             bd = s
             best = i
         i = tr.cell_next[i]
@@ -635,7 +635,7 @@ def nearest(tr: TreeArrays, q: np.ndarray) -> int:
                     bound = min(bound, q[i] - (tr.glo[i] + (ci - k) * cs))
                 if ci + k < ri - 1:
                     bound = min(bound, tr.glo[i] + (ci + k + 1) * cs - q[i])
-            if best >= 0 and bd <= bound * bound:
+            if best >= 0 and bd < bound * bound:  # strict: a tie beyond could have a lower index
                 break
             if visited > ng:
                 linear = True

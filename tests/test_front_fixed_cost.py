@@ -241,3 +241,59 @@ def test_bench_key_names_planner_parameters(tmp_path) -> None:  # type: ignore[n
     a = runner._key(bench, "trajopt", "rrt-connect", "first", 1.0, False, "", 0)
     b = runner._key(bench, "trajopt", "rrt-connect", "first", 1.0, False, "", 0, (("step", 7.0),))
     assert a != b and "params=step=7.0" in b
+
+
+def test_grown_trees_give_fresh_results() -> None:
+    """After a run that grew the trees (another grid resolution), a seed gives the fresh
+    problem's path: nearest-node ties go to the lowest index in the grid scan as in the
+    linear one (sat-rrt seed 19 after seed 0 in the corridor used to differ)."""
+    from sampling.api import Problem
+    from trajopt.scenes import load_builtin
+
+    scene = load_builtin("paper001-3d-corridor")
+    reused = Problem.from_scene(scene)
+    for seed in (0, 19):
+        a = plan(scene, "sat-rrt", seed=seed, budget=60.0, problem=reused, max_iterations=20000)
+    b = plan(scene, "sat-rrt", seed=19, budget=60.0, max_iterations=20000)
+    assert a.status == b.status == Status.OK
+    np.testing.assert_array_equal(a.path.waypoints, b.path.waypoints)
+    assert (a.iterations, a.nodes) == (b.iterations, b.nodes)
+
+
+def test_a_copied_problem_plans_its_own_query() -> None:
+    """A run binds its problem's start, goal and checker: a replaced or copied problem never
+    plans the original's query (it used to return the original's path, even another scene's)."""
+    import copy
+    import dataclasses
+
+    from sampling.api import Problem
+
+    scene = _open_scene()
+    p1 = Problem.from_scene(scene)
+    plan(scene, "rrt-connect", seed=0, budget=60.0, problem=p1, max_iterations=5000)
+    moved = dataclasses.replace(p1, start=p1.start + np.array([10.0, 0.0]))
+    assert moved.workspace == {} and moved.workspace is not p1.workspace
+    res = plan(scene, "rrt-connect", seed=0, budget=60.0, problem=moved, max_iterations=5000)
+    np.testing.assert_array_equal(res.path.waypoints[0], moved.start)
+    twin = copy.copy(p1)  # shares the workspace dict: the run is rebuilt for it
+    twin_res = plan(scene, "rrt-connect", seed=1, budget=60.0, problem=twin, max_iterations=5000)
+    fresh = plan(scene, "rrt-connect", seed=1, budget=60.0, max_iterations=5000)
+    np.testing.assert_array_equal(twin_res.path.waypoints, fresh.path.waypoints)
+
+
+def test_small_room_draws_the_stream_once() -> None:
+    """With a numpy Generator (the planner function's own rng argument), a max_nodes small
+    enough for the reserving loop gives the same path as a large one (the stream's words
+    were drawn twice there)."""
+    from sampling.api import Problem
+
+    scene = _open_scene()
+    spec = get_planner("rrt-connect")
+    paths = []
+    for max_nodes in (200_000, 400):
+        problem = Problem.from_scene(scene)
+        params = spec.resolve({"max_iterations": 5000, "max_nodes": max_nodes})
+        out = spec.fn(problem, np.random.default_rng(3), 60.0, "first", params)
+        assert out.waypoints is not None and out.nodes < 400
+        paths.append(out.waypoints)
+    np.testing.assert_array_equal(paths[0], paths[1])
