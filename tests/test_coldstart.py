@@ -30,7 +30,10 @@ PROBE = textwrap.dedent(
     import sampling
 
     scene = load_builtin(sys.argv[1])
-    out = plan_and_prune(scene, planner=sys.argv[2], seed=3, budget=5.0)
+    # an iteration limit decides the run; the budget only guards against a hang
+    out = plan_and_prune(
+        scene, planner=sys.argv[2], seed=3, budget=600.0, params={"max_iterations": 20000}
+    )
     problem = sampling.Problem.from_scene(scene)
     data = problem.checker.data
     sigs = {}

@@ -38,10 +38,7 @@ def main() -> None:
         f"code fingerprint {V.code_fingerprint()}; {time.perf_counter() - t0:.0f} s; "
         f"load average before {load0[0]:.2f}, after {os.getloadavg()[0]:.2f}"
     )
-    print("| " + " | ".join(V.COLUMNS) + " |")
-    print("|" + "---|" * len(V.COLUMNS))
-    for row in rows:
-        print("| " + " | ".join(c.replace("|", "/") for c in row) + " |")
+    print("\n".join(V.markdown_table(rows)))
 
 
 if __name__ == "__main__":

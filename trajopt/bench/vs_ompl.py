@@ -1568,16 +1568,20 @@ def run(
         f"{os.cpu_count()} CPUs, OMPL {ompl_version} (validity callback: "
         f"{st.ompl_callback}).",
         "",
-        "| " + " | ".join(COLUMNS) + " |",
-        "|" + "---|" * len(COLUMNS),
+        *markdown_table(rows),
     ]
-    md += ["| " + " | ".join(c.replace("|", "/") for c in row) + " |" for row in rows]
     if notes:
         md += [""] + [f"- {n}" for n in notes]
     text = "\n".join(md) + "\n"
     for n in notes:
         out_con.print(n)
     return text
+
+
+def markdown_table(rows: list[Row]) -> list[str]:
+    """The suite's table in Markdown: the header of :data:`COLUMNS`, then one line per row."""
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    return lines + ["| " + " | ".join(c.replace("|", "/") for c in row) + " |" for row in rows]
 
 
 def _ompl_version() -> str:

@@ -1437,6 +1437,7 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     speed = problem.scene.vehicle.cruise_speed
     lin_ref: np.ndarray | None = None
     ref_feasible = False  # lin_ref is the iterate of a linearised round (keeps the limits)
+    grown_cert: tuple[np.ndarray, Any, Any] | None = None  # a grown curve and its certificate
     rounds: list[str] = []
     info["rounds"] = rounds
     # round 0 is warm-started at the layout's own control points (the polyline, in its
@@ -1523,11 +1524,13 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
             if grown is not ctrl:
                 # kept only when it certifies: else the round-0 curve and its corridors go on
                 t, tc = time.perf_counter(), time.process_time()
-                cert_g = certify(_curve(lay, grown), problem.scene)
+                curve_g = _curve(lay, grown)
+                cert_g = certify(curve_g, problem.scene)
                 _acc(timings, cpu, "certificate", t, tc)
                 if cert_g.ok:
                     ctrl = grown
                     x_prev = _shared(ctrl).ravel()
+                    grown_cert = (grown, curve_g, cert_g)  # reused below, not certified twice
                 else:
                     lay.corridors[:] = saved
                     info.pop("corridors_grown", None)
@@ -1542,10 +1545,13 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
                 splits += 1
                 _note_split(info, lay, splits)
             continue
-        t, tc = time.perf_counter(), time.process_time()
-        curve = _curve(lay, ctrl)
-        cert = certify(curve, problem.scene)
-        _acc(timings, cpu, "certificate", t, tc)
+        if grown_cert is not None and grown_cert[0] is ctrl:
+            curve, cert = grown_cert[1], grown_cert[2]
+        else:
+            t, tc = time.perf_counter(), time.process_time()
+            curve = _curve(lay, ctrl)
+            cert = certify(curve, problem.scene)
+            _acc(timings, cpu, "certificate", t, tc)
         last_cert, last_curve = cert, curve
         if cert.ok:
             xs = _shared(ctrl).ravel()
