@@ -1,8 +1,9 @@
 """A first run's compile helper (``trajopt.coldstart``): same results, same specialisations.
 
 Two cold runs of the same plan in fresh processes, each from its own empty numba cache: one
-with the helper process (the default), one without (``TRAJOPT_COLD_HELPER=0``, the serial
-compile).  No timing is asserted (the figures are ``tools/cold_wall.py``'s); what is asserted
+with the helper process and numba's pipeline shortcuts (``trajopt.world.fastcompile``; both the
+default), one without either (``TRAJOPT_COLD_HELPER=0 TRAJOPT_FAST_COMPILE=0``: numba's own
+serial compile).  No timing is asserted (the figures are ``tools/cold_wall.py``'s); what is asserted
 holds however fast or slow the helper is: the paths are bit for bit the same, every internal
 kernel the planner uses has one specialisation and it is the one
 ``kernels.internal_signature`` names (so the helper compiles exactly what the planner looks
@@ -26,7 +27,7 @@ PROBE = textwrap.dedent(
     from trajopt import coldstart
     from trajopt.pipeline import plan_and_prune
     from trajopt.scenes import load_builtin
-    from trajopt.world import kernels
+    from trajopt.world import fastcompile, kernels
     import sampling
 
     scene = load_builtin(sys.argv[1])
@@ -48,6 +49,7 @@ PROBE = textwrap.dedent(
         "pruned": out.pruned.tolist(),
         "sigs": sigs,
         "warm_helper": again is not None,
+        "fast": fastcompile._installed,
     }))
     """
 )
@@ -61,6 +63,9 @@ def _cold(tmp_path_factory: pytest.TempPathFactory, helper: str) -> dict:
         NUMBA_CACHE_DIR=str(cache),
         TRAJOPT_COLD_HELPER=helper,
         TRAJOPT_COLD_LOG=str(log),
+        # the serial run is numba's own pipeline too (trajopt.world.fastcompile off): the paths
+        # compiled with the helper and the shortcuts must be those of the plain serial compile
+        TRAJOPT_FAST_COMPILE=helper,
     )
     out = subprocess.run(
         [sys.executable, "-c", PROBE, "paper001-3d-simple", "sat-rrt"],
@@ -89,6 +94,10 @@ def parallel(tmp_path_factory: pytest.TempPathFactory) -> dict:
 def test_the_helper_ran(parallel: dict, serial: dict) -> None:
     assert "helper s" in parallel["log"] and "main fork" in parallel["log"], parallel["log"]
     assert serial["log"] == "", serial["log"]
+
+
+def test_the_shortcuts_were_on_in_the_parallel_run_only(parallel: dict, serial: dict) -> None:
+    assert parallel["fast"] is True and serial["fast"] is False
 
 
 def test_same_paths_bit_for_bit(parallel: dict, serial: dict) -> None:
@@ -226,13 +235,13 @@ def test_no_zombie_is_left(monkeypatch: pytest.MonkeyPatch) -> None:
     from trajopt import coldstart
     from trajopt.scenes import load_builtin
 
-    def quick(checker, scene, speed, near, wfd, rfd):  # type: ignore[no-untyped-def]
+    def quick(checker, scene, speed, steps, mine, wfd, rfd):  # type: ignore[no-untyped-def]
         os.write(wfd, b"p")
         os._exit(0)
 
     monkeypatch.setattr(coldstart, "_helper", quick)
     scene = load_builtin("demo")
-    fds = coldstart._fork_helper(None, scene, 1.0, False)
+    fds = coldstart._fork_helper(None, scene, 1.0, (), ())
     assert fds is not None
     rfd, wfd2 = fds
     os.close(wfd2)

@@ -7,25 +7,28 @@ start-up").  :func:`begin` splits that work over two processes when, and only wh
 kernels are not in numba's cache yet:
 
 * a **helper** (``os.fork`` of this process, so it starts at once, with everything imported
-  and the checker built) compiles, in the order the planner will ask for them, the segment
-  kernel (``_segment_core`` with ``_candidate``; it takes ``_sdf`` from this process, below),
-  then, for the bidirectional planners, the tree's nearest-node query
-  (``sampling.tree.nearest``) and the point kernel (``_point_free``), then the pruner
+  and the checker built) compiles, in the order the planner will ask for them, its share of
+  :data:`SPLITS` (always the segment kernel, ``_segment_core`` with ``_candidate``, taking
+  ``_sdf`` from this process; for the bidirectional planners also the tree's nearest-node query
+  ``sampling.tree.nearest`` and the point kernel ``_point_free``), then the pruner
   (``sampling.prune`` of a one-waypoint path).  numba writes each to its on-disk cache as soon
-  as it is compiled, and the helper reports each step through a pipe;
-* meanwhile **this process** compiles the narrow phase ``_sdf`` (and tells the helper, whose
-  lookup of ``_sdf`` waits for it instead of compiling it again), then the APF's obstacle query
-  ``_near`` (bidirectional planners) or the point kernel ``_point_free`` (the others), then
-  plans.  When the planner's compile reaches a function the helper is still compiling, its
-  cache lookup of that very specialisation waits for the helper (:func:`_hook_cache_lookup`)
-  and loads it instead of compiling it a second time;
+  as it is compiled, and the helper reports each step through a pipe (:data:`TOKENS`);
+* meanwhile **this process** compiles its share, the narrow phase ``_sdf`` first (and tells the
+  helper after each, whose lookup of ``_sdf`` waits for it instead of compiling it again), then
+  the APF's obstacle query ``_near`` (bidirectional planners) or the point kernel and
+  ``nearest`` (the single-tree planners), then plans.  When the
+  planner's compile reaches a function the helper is still compiling, its cache lookup of that
+  very specialisation waits for the helper (:func:`_hook_cache_lookup`) and loads it instead of
+  compiling it a second time;
 * after planning, :meth:`ColdStart.planned` waits (a bounded time) for the helper's pruner,
   which then loads from the cache.
 
-The split follows the order in which ``bidir_chunk``'s compile asks for its callees (segment
-kernel, ``nearest``, ``_near``, ``_point_free``) and their compile times
-(``tools/compile_profile.py --tree``), so that each is ready, here or in the cache, when asked
-for.
+The split follows the order in which the planner's chunk asks for its callees and their compile
+times (``tools/compile_profile.py --tree``): the segment kernel chain (``_sdf`` ->
+``_candidate`` -> ``_segment_core``) is the longest and asked for first, so this process
+compiles what it can before its chunk asks for it, and the helper the rest.  Both processes
+also use :mod:`trajopt.world.fastcompile` (two shortcuts in numba's pipeline, installed on a
+first run only).
 
 The result is bit for bit what a serial first run gives: the helper compiles the same
 specialisations (:func:`trajopt.world.kernels.internal_signature`) from the same source with the
@@ -80,9 +83,42 @@ HELPER_LIFETIME_S = 300
 #: (s) at each step (and the traceback if it fails), and this process its waits.
 ENV_LOG = "TRAJOPT_COLD_LOG"
 
-#: The bidirectional planners: their compiled chunk (``bidir_chunk``) calls the APF's obstacle
-#: query (``obstacles_near_nb``), and asks for ``nearest`` right after the segment kernel.
-_NEAR_PLANNERS = frozenset({"sat-rrt", "rrt-connect", "birrt"})
+#: One-byte token of each compiled step (the pipe's progress reports): the internal kernels
+#: (``trajopt.world.kernels``), the tree's nearest-node query and the pruner.
+TOKENS: dict[str, bytes] = {
+    "_sdf": b"d",
+    "_segment_core": b"s",  # with _candidate
+    "nearest": b"t",
+    "_point_free": b"f",
+    "_near": b"n",
+    "prune": b"p",
+}
+
+#: The split of a first run's compile, per planner kind: (what this process compiles before
+#: planning, in order; what the helper compiles, in order, before the pruner).  Both follow the
+#: order in which the planner's chunk asks for its callees and their compile times
+#: (``tools/compile_profile.py --tree``), so that each is ready when asked for: the segment
+#: kernel chain (``_sdf`` -> ``_candidate`` -> ``_segment_core``, the longest, asked for first)
+#: is split at ``_sdf``; this process compiles as much as it can before its chunk asks for the
+#: segment kernel, the helper the rest and then the pruner (needed after planning only).
+SPLITS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    # the bidirectional chunk asks for the segment kernel, nearest, _near, _point_free
+    "bidirectional": (("_sdf", "_near"), ("_segment_core", "nearest", "_point_free")),
+    # the single-tree chunks (dynamic RRT's too): the segment kernel, nearest, _point_free
+    "single": (("_sdf", "_point_free", "nearest"), ("_segment_core",)),
+}
+
+#: Planner name -> its kind in :data:`SPLITS` (any other planner: ``"single"``).
+PLANNER_KIND: dict[str, str] = {
+    "sat-rrt": "bidirectional",
+    "rrt-connect": "bidirectional",
+    "birrt": "bidirectional",
+}
+
+
+def split_for(planner: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(this process's compiles, the helper's)`` for a first run of ``planner``."""
+    return SPLITS[PLANNER_KIND.get(planner, "single")]
 
 
 class _Channel:
@@ -246,8 +282,35 @@ def _detach(keep: tuple[int, ...]) -> None:
     signal.alarm(HELPER_LIFETIME_S)  # whatever happens, it does not outlive this
 
 
-def _helper(checker: Any, scene: Any, speed: float, near: bool, wfd: int, rfd: int) -> None:
-    """The helper's work; runs in the forked grandchild, never returns to the caller."""
+def _compile_step(name: str, checker: Any) -> None:
+    """Compile (or load from the cache) one step of :data:`SPLITS` for ``checker``'s data."""
+    if name == "nearest":
+        from sampling import tree
+
+        tree.nearest.compile(_nearest_signature(checker))
+    else:
+        from trajopt.world import kernels
+
+        kernels.precompile(checker.data, (name,))
+
+
+def _dispatcher_and_signature(name: str, checker: Any) -> tuple[Any, tuple[Any, ...]]:
+    """The dispatcher of step ``name`` and the one specialisation the planners ask for."""
+    if name == "nearest":
+        from sampling import tree
+
+        return tree.nearest, _nearest_signature(checker)
+    from trajopt.world import kernels
+
+    return getattr(kernels, name), kernels.internal_signature(name, checker.data)
+
+
+def _helper(
+    checker: Any, scene: Any, speed: float, steps: tuple[str, ...], mine: tuple[str, ...],
+    wfd: int, rfd: int,
+) -> None:  # fmt: skip
+    """The helper's work (``steps``; ``mine``: this process's); runs in the forked grandchild,
+    never returns to the caller."""
     code = 1
     c0 = time.process_time()
 
@@ -259,28 +322,22 @@ def _helper(checker: Any, scene: Any, speed: float, near: bool, wfd: int, rfd: i
         import numpy as np
 
         import sampling
-        from sampling import tree
-        from trajopt.world import kernels
 
-        data = checker.data
-        # this process's narrow phase: the main process compiles it first and says "d"
-        _hook_cache_lookup(
-            kernels._sdf, kernels.internal_signature("_sdf", data), _Channel(rfd), b"d",
-            WAIT_KERNEL_S,
-        )  # fmt: skip
-        kernels.precompile(data, ("_segment_core",))
-        step(b"s")
-        if near:
-            tree.nearest.compile(_nearest_signature(checker))
-            step(b"t")
-            kernels.precompile(data, ("_point_free",))
-            step(b"f")
+        # the main process's kernels (it says when each is compiled): a lookup of one of them
+        # waits for it instead of compiling it again
+        channel = _Channel(rfd)
+        for name in mine:
+            disp, sig = _dispatcher_and_signature(name, checker)
+            _hook_cache_lookup(disp, sig, channel, TOKENS[name], WAIT_KERNEL_S)
+        for name in steps:
+            _compile_step(name, checker)
+            step(TOKENS[name])
         start = np.array(scene.start, dtype=float).reshape(1, -1)
         try:
             sampling.prune(start, checker, speed=speed, max_pitch_deg=scene.vehicle.max_pitch_deg)
         except Exception:  # compiled all the same (the test is in the kernel)
             pass
-        step(b"p")
+        step(TOKENS["prune"])
         code = 0
     except BaseException:  # the caller compiles what is missing
         _log("helper failed:\n" + traceback.format_exc())
@@ -315,11 +372,13 @@ def _may_fork() -> bool:
     return not config.DISABLE_JIT
 
 
-def _fork_helper(checker: Any, scene: Any, speed: float, near: bool) -> tuple[int, int] | None:
+def _fork_helper(
+    checker: Any, scene: Any, speed: float, steps: tuple[str, ...], mine: tuple[str, ...]
+) -> tuple[int, int] | None:
     """Start the detached helper (double fork); ``(progress fd, "d" fd)`` or None."""
     try:
         rfd, wfd = os.pipe()  # helper -> main: progress
-        rfd2, wfd2 = os.pipe()  # main -> helper: "d", this process's _sdf is compiled
+        rfd2, wfd2 = os.pipe()  # main -> helper: the tokens of this process's compiles
     except OSError:
         return None
     gc.freeze()  # the helper's collector never sees (or finalises) the caller's objects
@@ -343,7 +402,7 @@ def _fork_helper(checker: Any, scene: Any, speed: float, near: bool) -> tuple[in
             _detach((wfd, rfd2))
         except BaseException:
             os._exit(1)
-        _helper(checker, scene, speed, near, wfd, rfd2)
+        _helper(checker, scene, speed, steps, mine, wfd, rfd2)
     gc.unfreeze()
     os.close(wfd)
     os.close(rfd2)
@@ -365,7 +424,7 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
     scene : trajopt.world.Scene
         Its start and pitch limit give the helper's one-waypoint pruning call.
     planner : str
-        The planner about to run: the bidirectional ones also need the APF's obstacle query.
+        The planner about to run: its kind chooses the split (:data:`SPLITS`).
     speed : float
         The pruner's speed argument (``sampling.Problem.speed``).
 
@@ -376,15 +435,16 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
         helper is disabled or cannot start); else the helper: call :meth:`ColdStart.planned`
         after planning (before pruning), or :meth:`ColdStart.close` if planning fails.
     """
-    if not _may_fork():
-        return None
-    from trajopt.world import kernels
+    from trajopt.world import fastcompile, kernels
 
     data = checker.data
     if kernels.is_compiled_or_cached("_segment_core", data):
         return None
-    near = planner in _NEAR_PLANNERS
-    fds = _fork_helper(checker, scene, speed, near)
+    fastcompile.install()  # a first run: two shortcuts in numba's pipeline (same results)
+    if not _may_fork():
+        return None
+    mine, steps = split_for(planner)
+    fds = _fork_helper(checker, scene, speed, steps, mine)
     if fds is None:
         return None
     rfd, wfd2 = fds
@@ -392,29 +452,21 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
     cold = ColdStart(rfd)
     try:
         try:
-            cold._hook(
-                kernels._segment_core, kernels.internal_signature("_segment_core", data), b"s"
-            )
-            if near:
-                from sampling import tree
-
-                cold._hook(tree.nearest, _nearest_signature(checker), b"t")
-                cold._hook(
-                    kernels._point_free, kernels.internal_signature("_point_free", data), b"f"
-                )
+            for name in steps:
+                disp, sig = _dispatcher_and_signature(name, checker)
+                cold._hook(disp, sig, TOKENS[name])
         except Exception:  # no hook: the planner compiles what it misses itself
             pass
         try:
-            kernels.precompile(data, ("_sdf",))
-            try:
-                os.write(wfd2, b"d")
-            except OSError:
-                pass
+            for name in mine:
+                _compile_step(name, checker)
+                try:
+                    os.write(wfd2, TOKENS[name])
+                except OSError:
+                    pass
+                _log(f"main {TOKENS[name].decode()} at {time.process_time():.3f} s CPU")
         finally:
-            os.close(wfd2)  # the helper sees the end of the pipe: it stops waiting for "d"
-        # the bidirectional chunk asks for _near before _point_free: this process compiles the
-        # one it needs first, the helper the other
-        kernels.precompile(data, ("_near",) if near else ("_point_free",))
+            os.close(wfd2)  # the helper sees the end of the pipe: it stops waiting for the main
     except BaseException:  # Ctrl-C or a failure during this process's share: no hooks left
         cold.close()
         raise
