@@ -17,11 +17,14 @@ compiles) and prints, per compiled function (one row per specialisation):
   is optimised and emitted again there);
 * ``llvm`` -- CPU time inside llvmlite's C library (parsing, optimisation, machine code) during
   this compile, nested compiles excluded; ``excl - llvm`` is numba's own Python work (typing,
-  inlining, lowering to LLVM IR text).
+  inlining, lowering to LLVM IR text);
+* with ``--passes N``, for the N costliest: every numba pass of at least 20 ms (wall; e.g.
+  ``inline_inlinables``, numba's IR inliner, and ``reconstruct_ssa``).
 
 Then the process totals: CPU time, compile time (outermost events), number of compiles.  The
 figures are the cold cost of one command; the process itself adds ``import numba`` and the
-pipeline's own work.
+pipeline's own work.  The command's first run uses ``trajopt.world.fastcompile``'s shortcuts as
+``trajopt`` does; ``TRAJOPT_FAST_COMPILE=0`` profiles numba's own pipeline.
 """
 
 from __future__ import annotations
@@ -42,6 +45,13 @@ def main(argv: list[str]) -> int:
         "--tree",
         action="store_true",
         help="also print the compiles in start order, nested, with their start (process CPU s)",
+    )
+    ap.add_argument(
+        "--passes",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also print numba's pass times (wall s, nested compiles included) of the N costliest",
     )
     ap.add_argument("args", nargs=argparse.REMAINDER, help="trajopt arguments after --")
     ns = ap.parse_args(argv)
@@ -77,10 +87,12 @@ def main(argv: list[str]) -> int:
             name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}"
             typing = lower = 0.0
             llvm = own_llvm
+            passes: dict[str, float] = {}
             try:
                 cres = disp.overloads[tuple(ev.data["args"])]
                 md = cres.metadata or {}
                 for key, times in md.get("pipeline_times", {}).get("nopython", {}).items():
+                    passes[key.split("_", 1)[-1]] = times.run
                     if "nopython_type_inference" in key:
                         typing += times.run
                     elif "native_lowering" in key:
@@ -96,6 +108,7 @@ def main(argv: list[str]) -> int:
                     "typing": typing,
                     "lower": lower,
                     "llvm": llvm,
+                    "passes": passes,
                 }
             )
 
@@ -135,6 +148,11 @@ def main(argv: list[str]) -> int:
             f"{r['name'][-60:]:60s} {r['incl']:7.2f} {r['excl']:7.2f} {r['typing']:7.2f} "
             f"{r['lower']:7.2f} {r['llvm']:7.2f}"
         )
+    for r in rows[: ns.passes]:
+        print(f"\nnumba passes of {r['name']} (wall s, nested compiles included):")
+        for key, t in r["passes"].items():
+            if t >= 0.02:
+                print(f"  {key:50s} {t:7.2f}")
     ru = resource.getrusage(resource.RUSAGE_SELF)
     print(
         f"\nrc {rc}; command wall {wall:.1f} s, CPU {cpu:.1f} s; compile CPU {totals['compile']:.1f} s "
