@@ -114,7 +114,10 @@ from sampling.tree import (
     write_path,
 )
 from trajopt.core.status import Status
+from trajopt.world import numba_boot
 from trajopt.world.kernels import NO_HIT, point_free_nb, segment_free_nb
+
+numba_boot.ensure()  # before any of this module's functions can compile
 
 __all__ = ["BidirConfig", "BidirRun", "reusable_run", "run_bidirectional"]
 

@@ -78,7 +78,10 @@ from sampling.tree import (
     write_path,
 )
 from trajopt.core.status import Status
+from trajopt.world import numba_boot
 from trajopt.world.kernels import segment_free_nb
+
+numba_boot.ensure()  # before any of this module's functions can compile
 
 __all__ = ["plan_dynamic_rrt", "trim_invalid"]
 

@@ -62,7 +62,10 @@ from numba import njit
 
 from sampling.tree import _inline
 from trajopt.core.errors import InvalidParameterError
+from trajopt.world import numba_boot
 from trajopt.world.kernels import segment_free_nb
+
+numba_boot.ensure()  # before any of this module's functions can compile
 
 __all__ = ["prune"]
 

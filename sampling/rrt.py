@@ -139,7 +139,10 @@ from sampling.tree import (
     write_path,
 )
 from trajopt.core.status import Status
+from trajopt.world import numba_boot
 from trajopt.world.kernels import point_free_nb, segment_free_nb
+
+numba_boot.ensure()  # before any of this module's functions can compile
 
 __all__ = ["default_step", "gamma_rrt_star", "run_single_tree"]
 

@@ -24,6 +24,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from trajopt.world import numba_boot
+
+numba_boot.ensure()  # before any of this module's functions can compile
+
 __all__ = ["WARMED", "SeededStream", "splitmix64_words", "warm"]
 
 _M64 = (1 << 64) - 1

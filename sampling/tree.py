@@ -115,6 +115,9 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 from sampling.seeding import SeededStream
+from trajopt.world import numba_boot
+
+numba_boot.ensure()  # before any of this module's functions can compile
 
 #: Indices into :attr:`TreeArrays.meta`.
 META_N, META_NGRID, META_CAP, META_VISITED = 0, 1, 2, 3

@@ -15,6 +15,10 @@ import math
 import numpy as np
 from numba import njit
 
+from trajopt.world import numba_boot
+
+numba_boot.ensure()  # before any of this module's functions can compile
+
 __all__ = ["apf_command", "build_rows", "turn_rows", "worst_violation"]
 
 

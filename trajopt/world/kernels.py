@@ -138,7 +138,10 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
+from trajopt.world import numba_boot
 from trajopt.world.obstacles import BALL, BOX, CYLINDER, POLYTOPE, PackedObstacles
+
+numba_boot.ensure()  # before any of this module's functions can compile
 
 __all__ = [
     "BOUNDS_HIT",

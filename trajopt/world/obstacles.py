@@ -22,6 +22,8 @@ from typing import Any, ClassVar, NamedTuple, Self, cast
 
 import numpy as np
 
+from trajopt.world import hull_cache
+
 # Re-exported: the hull construction lives in trajopt.world.hull.
 from trajopt.world.hull import MERGE_TOL_REL as MERGE_TOL_REL
 from trajopt.world.hull import MIN_RELATIVE_WIDTH as MIN_RELATIVE_WIDTH
@@ -496,26 +498,47 @@ def _rotations_2d(angles_deg: list[float]) -> np.ndarray:
     return rot
 
 
-def _build_deferred(obstacles: list[Obstacle]) -> None:
-    """Build the faces of the not yet built :meth:`Polyhedron.deferred` 3D obstacles at once.
+def _build_deferred(obstacles: list[Obstacle]) -> list[Polyhedron]:
+    """Faces of the not yet built :meth:`Polyhedron.deferred` obstacles: cached, or at once.
 
-    :func:`~trajopt.world.hull.convex_hull_faces_many` gives, bit for bit, the
-    faces each :attr:`Polyhedron.hull` would build (the loader screened them
-    for flatness).  On a self-check failure nothing is stored here: the
-    per-obstacle loop of :func:`pack_obstacles` then builds them one by one and
-    raises naming the first failing obstacle.
+    Up to :data:`~trajopt.world.hull_cache.MAX_ENTRIES_PER_SCENE` of them are
+    first looked up in the on-disk cache (:mod:`trajopt.world.hull_cache`:
+    an entry is used only when it verifies as the hull of the points).  The
+    remaining 3D ones are built by
+    :func:`~trajopt.world.hull.convex_hull_faces_many`, which gives, bit for
+    bit, the faces each :attr:`Polyhedron.hull` would build (the loader
+    screened them for flatness).  On a self-check failure nothing is stored
+    here: the per-obstacle loop of :func:`pack_obstacles` then builds them one
+    by one and raises naming the first failing obstacle.
+
+    Returns
+    -------
+    list of Polyhedron
+        The obstacles to store in the cache once their faces are built (the
+        cache misses), empty when the cache is off or the scene too large.
     """
     todo = [
-        ob for ob in obstacles if type(ob) is Polyhedron and ob.__dict__.get("_hull", 0) is None
+        ob for ob in obstacles if isinstance(ob, Polyhedron) and ob.__dict__.get("_hull", 0) is None
     ]
-    if len(todo) < 2:
-        return
+    missed: list[Polyhedron] = []
+    if todo and len(todo) <= hull_cache.MAX_ENTRIES_PER_SCENE and hull_cache.enabled():
+        for ob in todo:
+            h = hull_cache.load(ob.points)
+            if h is None:
+                missed.append(ob)
+            else:
+                object.__setattr__(ob, "_hull", h)
+        todo = missed
+    todo3 = [ob for ob in todo if type(ob) is Polyhedron]
+    if len(todo3) < 2:
+        return missed
     try:
-        faces = convex_hull_faces_many([ob.points for ob in todo])
+        faces = convex_hull_faces_many([ob.points for ob in todo3])
     except (HullSelfCheckError, ValueError):
-        return
-    for ob, h in zip(todo, faces, strict=True):
+        return missed
+    for ob, h in zip(todo3, faces, strict=True):
         object.__setattr__(ob, "_hull", h)
+    return missed
 
 
 def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -> PackedObstacles:
@@ -639,7 +662,7 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
         aabb_lo[idx] = c0 - ext
         aabb_hi[idx] = c0 + ext
 
-    _build_deferred([obstacles[i] for i in others])
+    to_cache = _build_deferred([obstacles[i] for i in others])
     # Polyhedron.aabb(0.0) of the static polyhedra at once: min / max of points + 0.0
     static = [
         i for i in others if type(obstacles[i]) is Polyhedron and obstacles[i].velocity is None
@@ -688,6 +711,8 @@ def pack_obstacles(obstacles: list[Obstacle] | tuple[Obstacle, ...], dim: int) -
             hulls.append(h)
             n_faces[i] = len(h.normals)
         n_verts[i] = len(other_verts[-1])
+    for ob in to_cache:
+        hull_cache.store(ob.points, ob.hull)
 
     vert_ptr = np.zeros(n + 1, dtype=np.int64)
     vert_ptr[1:] = np.cumsum(n_verts)

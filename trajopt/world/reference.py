@@ -27,15 +27,20 @@ Oriented box (box, rectangle)
     half extents): ``phi = min(max_i e_i, 0) + |max(e, 0)|``.
 Convex polytope (polyhedron, polygon): the convex hull ``H`` of the raw ``points``
     This module does **not** read ``Polyhedron.hull`` (the merged faces the
-    kernels read): it runs its own ``scipy.spatial.ConvexHull`` on the raw
-    points (centred on their mean), once per obstacle (cached), and uses
-    qhull's triangulated facets as they are.  With the facet planes
+    kernels read): it builds its own hull of the raw points (centred on their
+    mean), once per obstacle (cached).  Up to :data:`ENUMERATE_MAX` points it
+    enumerates the facets itself (:func:`_enumerated_hull`: every triple, in
+    2D every pair, whose plane has all points on one side; the points on each
+    such plane fanned over their own 2D hull), so that a start needs no scipy;
+    above that, or when a triple is too ill-conditioned to classify, it runs
+    ``scipy.spatial.ConvexHull`` and uses qhull's triangulated facets as they
+    are.  With the facet planes
     ``a_t . y + c_t = 0`` (unit outward ``a_t``) and ``y = x - centre``:
     inside (``s = max_t (a_t . y + c_t) <= 0``): ``phi = s`` (the complement
     of an intersection of half-spaces is the union of their complements);
-    outside: ``phi = max(min_t dist(y, T_t), s)`` over qhull's triangles
+    outside: ``phi = max(min_t dist(y, T_t), s)`` over the hull's triangles
     ``T_t`` (2D: its edge segments), the closed-form point-triangle distance:
-    the facet-plane distance (qhull's hyperplane) when the projection of
+    the facet-plane distance (the facet's own plane) when the projection of
     ``y`` has non-negative barycentric coordinates, else the nearest of the
     three edge segments.  The nearest point of ``H`` to an outside point lies
     on its boundary, which the triangles cover, so the minimum is exact; ``s``
@@ -48,6 +53,7 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Sequence
+from itertools import combinations
 from typing import NamedTuple
 
 import numpy as np
@@ -92,32 +98,162 @@ class _RefHull(NamedTuple):
 _HULLS: dict[int, _RefHull] = {}
 
 
+#: Largest point count whose hull :func:`_ref_hull` enumerates itself (``C(n, 3)``
+#: triples against ``n`` points: 9,880 x 40 at the limit, a few ms); above it, qhull.
+ENUMERATE_MAX = 40
+
+#: Largest classification uncertainty of an accepted facet plane, relative to
+#: the points' spread ``L``: a triple whose rounding bound exceeds it, and that
+#: is not clearly separated from the points, sends the obstacle to qhull.
+_PLANE_TOL = 1e-9
+
+_EPS = float(np.finfo(float).eps)
+
+
+def _fan_2d(uv: np.ndarray) -> np.ndarray:
+    """Indices of the convex hull of ``uv`` (m, 2) counter-clockwise (Andrew's monotone chain)."""
+    order = np.lexsort((uv[:, 1], uv[:, 0]))
+
+    def chain(idx: np.ndarray) -> list[int]:
+        out: list[int] = []
+        for k in idx:
+            while len(out) >= 2:
+                o, a = uv[out[-2]], uv[out[-1]]
+                if (a[0] - o[0]) * (uv[k, 1] - o[1]) - (a[1] - o[1]) * (uv[k, 0] - o[0]) > 0.0:
+                    break
+                out.pop()
+            out.append(int(k))
+        return out
+
+    lower, upper = chain(order), chain(order[::-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=np.int64)
+
+
+def _enumerated_hull(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Facets of the hull of the centred points ``y`` (n, d) by enumeration, or ``None``.
+
+    A facet plane of a convex hull passes through ``d`` of the points and has
+    all others on one side; conversely every such plane supports the hull.
+    For every ``d``-subset (3D: triples, 2D: pairs) the unit normal ``a`` and
+    the values ``v_k = a . (y_k - y_i)`` are computed, with the rounding bound
+    ``delta = 8 eps L (1 + L^(d-1) / |n|)`` (``n`` the unnormalised normal,
+    ``L = 2 max |y_k|`` bounds every difference).  A subset is *rejected*
+    when points lie beyond ``delta`` on both sides, *accepted* when all
+    ``v_k <= delta`` (``a`` outward; or all ``>= -delta``, flipped) and
+    ``delta <= _PLANE_TOL L``; otherwise (a near-degenerate subset that is
+    not clearly rejected, or a flat point set) the function returns ``None``
+    and the caller uses qhull.  So every facet of the true hull is found
+    (its vertex subsets are exactly supporting) and every accepted plane
+    supports the hull to within ``_PLANE_TOL L``.  Each distinct on-plane set
+    (``|v_k| <= delta``) becomes one face: 3D, its points projected on the
+    plane, their 2D hull fanned into triangles; 2D, the segment between the
+    two extreme points along the line.
+
+    Returns
+    -------
+    normals : (T, d) unit outward; offsets : (T,) with ``a . y + c <= 0`` inside;
+    tri : (T, d, d) vertex rows of each facet triangle (2D: segment).
+    """
+    n, d = y.shape
+    if n < d + 1:
+        return None
+    L = 2.0 * float(np.abs(y).max())
+    if L == 0.0:
+        return None
+    if d == 3:
+        i, j, k = np.array(list(combinations(range(n), 3))).T
+        e0, e1 = y[j] - y[i], y[k] - y[i]
+        nrm = np.cross(e0, e1)
+        big = L * L
+    else:
+        i, j = np.array(list(combinations(range(n), 2))).T
+        e = y[j] - y[i]
+        nrm = np.stack([e[:, 1], -e[:, 0]], axis=1)
+        big = L
+    size = np.linalg.norm(nrm, axis=1)
+    keep = size > 0.0  # an exactly degenerate subset spans no plane: every facet has another
+    i, nrm, size = i[keep], nrm[keep], size[keep]
+    a = nrm / size[:, None]
+    v = a @ y.T - np.einsum("td,td->t", a, y[i])[:, None]  # (S, n)
+    delta = 8.0 * _EPS * L * (1.0 + big / size)
+    vmax, vmin = v.max(axis=1), v.min(axis=1)
+    rejected = (vmax > delta) & (vmin < -delta)
+    if np.any(~rejected & (delta > _PLANE_TOL * L)):
+        return None  # an ill-conditioned subset that might be a facet: qhull decides
+    outward = vmax <= delta
+    inward = vmin >= -delta
+    if np.any(outward & inward):
+        return None  # all points on one plane: flat (the loader refuses these)
+    acc = np.flatnonzero(~rejected)
+    sign = np.where(outward[acc], 1.0, -1.0)
+    on = np.abs(v[acc]) <= delta[acc][:, None]
+    normals_out: list[np.ndarray] = []
+    offsets_out: list[float] = []
+    tris: list[np.ndarray] = []
+    seen: set[bytes] = set()
+    for r in np.argsort(-size[acc], kind="stable"):  # best-conditioned plane of each face first
+        key = on[r].tobytes()
+        if key in seen:
+            continue
+        seen.add(key)
+        s = acc[r]
+        an = sign[r] * a[s]
+        c = -float(an @ y[i[s]])
+        idx = np.flatnonzero(on[r])
+        if d == 2:
+            t = y[idx] @ np.array([an[1], -an[0]])
+            faces = [np.stack([y[idx[np.argmin(t)]], y[idx[np.argmax(t)]]])]
+        else:
+            rel = y[idx] - y[idx[0]]
+            rel_in = rel - np.outer(rel @ an, an)  # in the plane
+            far = np.linalg.norm(rel_in, axis=1)
+            u = rel_in[int(np.argmax(far))] / far.max()  # far.max() > 0: the subset spans it
+            w = np.cross(an, u)
+            ring = idx[_fan_2d(np.stack([rel @ u, rel @ w], axis=1))]
+            if ring.size < 3:
+                return None
+            faces = [
+                np.stack([y[ring[0]], y[ring[q]], y[ring[q + 1]]]) for q in range(1, ring.size - 1)
+            ]
+        for f in faces:
+            normals_out.append(an)
+            offsets_out.append(c)
+            tris.append(f)
+    return np.array(normals_out), np.array(offsets_out), np.array(tris)
+
+
 def _ref_hull(ob: Polyhedron) -> _RefHull:
-    """The reference's own qhull of ``ob.points``, computed once per obstacle object."""
+    """The reference's own hull of ``ob.points``, computed once per obstacle object."""
     key = id(ob)
     h = _HULLS.get(key)
     if h is not None:
         return h
-    from scipy.spatial import ConvexHull
-
     pts = np.asarray(ob.points, dtype=float)
     centre = pts.mean(axis=0)
-    hull = ConvexHull(pts - centre)
-    eq = hull.equations
-    d = pts.shape[1]
-    scale = np.linalg.norm(eq[:, :d], axis=1)
-    h = _RefHull(
-        centre=centre,
-        normals=eq[:, :d] / scale[:, None],
-        offsets=eq[:, d] / scale,
-        tri=hull.points[hull.simplices],
-    )
+    y = pts - centre
+    found = _enumerated_hull(y) if pts.shape[0] <= ENUMERATE_MAX else None
+    if found is not None:
+        normals, offsets, tri = found
+    else:
+        normals, offsets, tri = _qhull_facets(y)
+    h = _RefHull(centre=centre, normals=normals, offsets=offsets, tri=tri)
     try:
         weakref.finalize(ob, _HULLS.pop, key, None)
     except TypeError:  # not weakly referenceable (a subclass with __slots__): no cache
         return h
     _HULLS[key] = h
     return h
+
+
+def _qhull_facets(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit outward normals, offsets and simplices of qhull's hull of ``y`` (n, d)."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(y)
+    eq = hull.equations
+    d = y.shape[1]
+    scale = np.linalg.norm(eq[:, :d], axis=1)
+    return eq[:, :d] / scale[:, None], eq[:, d] / scale, hull.points[hull.simplices]
 
 
 def _seg_dist_pairs(y: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -134,7 +270,7 @@ def _tri_dist(y: np.ndarray, tri: np.ndarray, plane: np.ndarray) -> np.ndarray:
     """Closed-form distance from each point ``y`` (n, 3) to each triangle ``tri`` (T, 3, 3), (n, T).
 
     ``plane`` (n, T) holds the signed distances of the points to the facet
-    planes (qhull's hyperplanes, accurate even for sliver triangles, whose
+    planes (the hull's facet planes, accurate even for sliver triangles, whose
     own cross product is not).  The projection of ``y`` is inside the
     triangle when its barycentric coordinates, from the sub-areas
     ``(e0 x w) . n / |n|^2`` and ``(w x e1) . n / |n|^2`` with ``n = e0 x e1``,

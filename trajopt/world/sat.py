@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from trajopt.world import kernels as K
+from trajopt.world import numba_boot
 from trajopt.world.obstacles import (
     BALL,
     BOX,
@@ -58,6 +59,8 @@ from trajopt.world.obstacles import (
     Sphere,
     convex_hull_faces,
 )
+
+numba_boot.ensure()  # before any of this module's functions can compile
 
 __all__ = [
     "sat_is_free",

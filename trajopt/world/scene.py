@@ -102,7 +102,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from trajopt.core.errors import SceneError
 from trajopt.core.nesting import MAX_NESTING_DEPTH, depth_rule, json_depth_violation, value_depth
-from trajopt.world.hull import certainly_solid
+from trajopt.world import hull_cache
+from trajopt.world.hull import HullFaces, certainly_solid
 from trajopt.world.obstacles import (
     KINDS_2D,
     KINDS_3D,
@@ -950,14 +951,30 @@ class _Builder:
             return None
         return self.build_hull(cls, loc, pts, common)
 
+    def _hull_cache_on(self) -> bool:
+        """The on-disk hull cache serves scenes of at most its per-scene number of obstacles."""
+        n = len(self.doc.obstacles or ())
+        return n <= hull_cache.MAX_ENTRIES_PER_SCENE and hull_cache.enabled()
+
+    def _cached_hull(self, pts: np.ndarray) -> HullFaces | None:
+        return hull_cache.load(pts) if self._hull_cache_on() else None
+
     def build_hull(
         self, cls: type[Obstacle], loc: tuple[Any, ...], pts: np.ndarray, common: dict[str, Any]
     ) -> Obstacle:
         """The hull obstacle built at once; its construction errors as one line at ``loc``."""
         d = self.dim
         vl = (*loc, "vertices")
+        cached = self._cached_hull(pts)
+        if cached is not None:  # verified as the hull of pts, built before by the same code
+            ob = cls.deferred(pts, **common)  # type: ignore[attr-defined]
+            object.__setattr__(ob, "_hull", cached)
+            return cast(Obstacle, ob)
         try:
-            return cls(points=pts, **common)  # type: ignore[call-arg]
+            built = cls(points=pts, **common)  # type: ignore[call-arg]
+            if self._hull_cache_on():
+                hull_cache.store(pts, built.hull)  # type: ignore[attr-defined]
+            return built
         except FlatHullError as exc:  # flat, or thinner than MIN_RELATIVE_WIDTH x diameter
             raise self.fail(vl, str(exc), show=False) from None
         except HullSelfCheckError as exc:
