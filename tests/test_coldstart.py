@@ -250,3 +250,25 @@ def test_no_zombie_is_left(monkeypatch: pytest.MonkeyPatch) -> None:
     ch.close()
     with pytest.raises(ChildProcessError):
         os.waitpid(-1, os.WNOHANG)
+
+
+def test_every_split_is_complete_and_disjoint() -> None:
+    """Each planner kind's split names every step once, on one side, the narrow phase first;
+    every step has a token and a dispatcher with the one signature the planners ask for (no
+    compile here: the types only)."""
+    import sampling
+    from trajopt import coldstart
+    from trajopt.scenes import load_builtin
+
+    checker = sampling.Problem.from_scene(load_builtin("demo")).checker
+    for kind, (mine, helper) in coldstart.SPLITS.items():
+        assert not set(mine) & set(helper), kind
+        assert "_segment_core" in helper and "_sdf" in mine + helper, kind
+        assert mine[:1] == ("_sdf",) or helper[:1] == ("_sdf",), kind  # the chain's first link
+        for name in mine + helper:
+            assert name in coldstart.TOKENS, name
+            disp, sig = coldstart._dispatcher_and_signature(name, checker)
+            assert hasattr(disp, "compile") and len(sig) > 0, name
+    assert coldstart.split_for("no-such-planner") == coldstart.SPLITS["single"]
+    assert coldstart.split_for("sat-rrt") == coldstart.SPLITS["bidirectional"]
+    assert len(set(coldstart.TOKENS.values())) == len(coldstart.TOKENS)

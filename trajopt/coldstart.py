@@ -33,7 +33,8 @@ first run only).
 The result is bit for bit what a serial first run gives: the helper compiles the same
 specialisations (:func:`trajopt.world.kernels.internal_signature`) from the same source with the
 same options, and a caller links a cached function's LLVM module exactly as a freshly compiled
-one (``tests/test_coldstart.py`` compares the paths).
+one; the shortcuts change no floating-point result (``tests/test_coldstart.py`` compares the
+paths with those of numba's plain serial compile: no helper, no shortcuts).
 
 Warm runs pay one probe of numba's cache index (about a millisecond,
 :func:`trajopt.world.kernels.is_compiled_or_cached`) and nothing else.  Nothing depends on the
