@@ -43,6 +43,11 @@ PROBE = textwrap.dedent(
         if disp.overloads:
             want = kernels.internal_signature(name, data)
             sigs[name] = [list(map(str, k)) == list(map(str, want)) for k in disp.overloads]
+    from sampling import tree
+    small = {
+        name: [list(map(str, k)) == list(map(str, want)) for k in getattr(tree, name).overloads]
+        for name, want in coldstart.small_signatures(problem.checker).items()
+    }
     again = coldstart.begin(problem.checker, scene, sys.argv[2], problem.speed)
     print(json.dumps({
         "raw": out.raw.tolist(),
@@ -50,6 +55,7 @@ PROBE = textwrap.dedent(
         "sigs": sigs,
         "warm_helper": again is not None,
         "fast": fastcompile._installed,
+        "small": small,
     }))
     """
 )
@@ -112,6 +118,18 @@ def test_one_specialisation_each_the_named_one(run: str, request: pytest.Fixture
     # the point and segment kernels are used by every planner
     assert {"_sdf", "_point_free", "_segment_core"} <= set(sigs), sigs
     assert all(v == [True] for v in sigs.values()), sigs
+
+
+@pytest.mark.parametrize("run", ["parallel", "serial"])
+def test_the_helpers_small_functions_are_the_planners(
+    run: str, request: pytest.FixtureRequest
+) -> None:
+    """The tree's small functions the helper compiles first are the very specialisations the
+    planner uses (one each), so the planner loads them instead of compiling them."""
+    res = request.getfixturevalue(run)
+    assert all(v == [True] for v in res["small"].values()), res["small"]
+    if run == "parallel":
+        assert "helper m" in res["log"] and "small functions skipped" not in res["log"], res["log"]
 
 
 def test_a_warm_process_starts_no_helper(parallel: dict) -> None:

@@ -11,8 +11,11 @@ kernels are not in numba's cache yet:
   :data:`SPLITS` (always the segment kernel, ``_segment_core`` with ``_candidate``, taking
   ``_sdf`` from this process; for the bidirectional planners also the tree's nearest-node query
   ``sampling.tree.nearest`` and the point kernel ``_point_free``), then the pruner
-  (``sampling.prune`` of a one-waypoint path).  numba writes each to its on-disk cache as soon
-  as it is compiled, and the helper reports each step through a pipe (:data:`TOKENS`);
+  (``sampling.prune`` of a one-waypoint path); and first, while this process compiles
+  ``_sdf``, the tree's small compiled functions and the seeding kernel
+  (:func:`small_signatures`), which the chunk's typing would compile otherwise.  numba writes
+  each to its on-disk cache as soon as it is compiled, and the helper reports each step through
+  a pipe (:data:`TOKENS`);
 * meanwhile **this process** compiles its share, the narrow phase ``_sdf`` first (and tells the
   helper after each, whose lookup of ``_sdf`` waits for it instead of compiling it again), then
   the APF's obstacle query ``_near`` (bidirectional planners) or the point kernel and
@@ -92,6 +95,7 @@ TOKENS: dict[str, bytes] = {
     "nearest": b"t",
     "_point_free": b"f",
     "_near": b"n",
+    "small": b"m",  # the tree's small functions (_compile_small)
     "prune": b"p",
 }
 
@@ -295,6 +299,42 @@ def _compile_step(name: str, checker: Any) -> None:
         kernels.precompile(checker.data, (name,))
 
 
+def small_signatures(checker: Any) -> dict[str, tuple[Any, ...]]:
+    """The tree's small compiled functions (``sampling.tree``) and the one specialisation the
+    planners' chunks ask for: a tree's arrays, C-contiguous float64 points, the generator's
+    uint64 state (``tests/test_coldstart.py`` checks that the planner uses exactly these)."""
+    import numpy as np
+    from numba import typeof, types
+
+    from sampling import tree
+
+    d = int(checker.dim)
+    arrays = typeof(tree.Tree(d, np.zeros(d), np.ones(d)).arrays)
+    vec = types.float64[::1]
+    return {
+        "dist": (vec, vec),
+        "steer": (vec, vec, types.float64, vec),
+        "rand_uniform": (types.uint64[::1],),
+        "grid_insert": (arrays, types.int64),
+        "append_node": (arrays, vec, types.int64, types.float64, types.float64),
+    }
+
+
+def _compile_small(checker: Any) -> None:
+    """Compile :func:`small_signatures` and the seeding kernel (``sampling.seeding.warm``).
+
+    Any failure (a changed signature) only skips them: the chunk's typing compiles what it misses.
+    """
+    try:
+        from sampling import seeding, tree
+
+        seeding.warm()
+        for name, sig in small_signatures(checker).items():
+            getattr(tree, name).compile(sig)
+    except Exception:
+        _log("helper: small functions skipped:\n" + traceback.format_exc())
+
+
 def _dispatcher_and_signature(name: str, checker: Any) -> tuple[Any, tuple[Any, ...]]:
     """The dispatcher of step ``name`` and the one specialisation the planners ask for."""
     if name == "nearest":
@@ -330,6 +370,12 @@ def _helper(
         for name in mine:
             disp, sig = _dispatcher_and_signature(name, checker)
             _hook_cache_lookup(disp, sig, channel, TOKENS[name], WAIT_KERNEL_S)
+        if mine[:1] == ("_sdf",):
+            # while this process compiles _sdf (which the helper's segment kernel needs first):
+            # the small functions the chunk's typing would compile, into the cache before it
+            # asks for them (about 1-1.5 s of the main's path)
+            _compile_small(checker)
+            step(TOKENS["small"])
         for name in steps:
             _compile_step(name, checker)
             step(TOKENS[name])
