@@ -124,12 +124,12 @@ def test_one_specialisation_each_the_named_one(run: str, request: pytest.Fixture
 def test_the_helpers_small_functions_are_the_planners(
     run: str, request: pytest.FixtureRequest
 ) -> None:
-    """The tree's small functions the helper compiles first are the very specialisations the
-    planner uses (one each), so the planner loads them instead of compiling them."""
+    """The tree's small functions the helper compiles first for the single-tree planners
+    (``small_signatures``) are the very specialisations the chunks use (one each; checked here on
+    the bidirectional chunk, which calls all of them), so a planner loads them."""
     res = request.getfixturevalue(run)
     assert all(v == [True] for v in res["small"].values()), res["small"]
-    if run == "parallel":
-        assert "helper m" in res["log"] and "small functions skipped" not in res["log"], res["log"]
+    assert "small functions skipped" not in res["log"], res["log"]
 
 
 def test_a_warm_process_starts_no_helper(parallel: dict) -> None:
@@ -282,9 +282,12 @@ def test_every_split_is_complete_and_disjoint() -> None:
     for kind, (mine, helper) in coldstart.SPLITS.items():
         assert not set(mine) & set(helper), kind
         assert "_segment_core" in helper and "_sdf" in mine + helper, kind
-        assert mine[:1] == ("_sdf",) or helper[:1] == ("_sdf",), kind  # the chain's first link
+        assert mine[:1] == ("_sdf",), kind  # the chain's first link, this process's first
         for name in mine + helper:
             assert name in coldstart.TOKENS, name
+            if name == "small":
+                assert set(coldstart.small_signatures(checker)) and name not in mine, kind
+                continue
             disp, sig = coldstart._dispatcher_and_signature(name, checker)
             assert hasattr(disp, "compile") and len(sig) > 0, name
     assert coldstart.split_for("no-such-planner") == coldstart.SPLITS["single"]

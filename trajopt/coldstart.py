@@ -11,9 +11,9 @@ kernels are not in numba's cache yet:
   :data:`SPLITS` (always the segment kernel, ``_segment_core`` with ``_candidate``, taking
   ``_sdf`` from this process; for the bidirectional planners also the tree's nearest-node query
   ``sampling.tree.nearest`` and the point kernel ``_point_free``), then the pruner
-  (``sampling.prune`` of a one-waypoint path); and first, while this process compiles
-  ``_sdf``, the tree's small compiled functions and the seeding kernel
-  (:func:`small_signatures`), which the chunk's typing would compile otherwise.  numba writes
+  (``sampling.prune`` of a one-waypoint path); for the single-tree planners it first compiles,
+  while this process compiles ``_sdf``, the tree's small compiled functions and the seeding
+  kernel (:func:`small_signatures`), which the chunk's typing would compile otherwise.  numba writes
   each to its on-disk cache as soon as it is compiled, and the helper reports each step through
   a pipe (:data:`TOKENS`);
 * meanwhile **this process** compiles its share, the narrow phase ``_sdf`` first (and tells the
@@ -110,7 +110,10 @@ SPLITS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # the bidirectional chunk asks for the segment kernel, nearest, _near, _point_free
     "bidirectional": (("_sdf", "_near"), ("_segment_core", "nearest", "_point_free")),
     # the single-tree chunks (dynamic RRT's too): the segment kernel, nearest, _point_free
-    "single": (("_sdf", "_point_free", "nearest"), ("_segment_core",)),
+    # ("small": while this process compiles _sdf, the helper compiles the tree's small
+    # functions, which the chunk's typing would compile; not for the bidirectional planners,
+    # whose helper is late for _point_free already)
+    "single": (("_sdf", "_point_free", "nearest"), ("small", "_segment_core")),
 }
 
 #: Planner name -> its kind in :data:`SPLITS` (any other planner: ``"single"``).
@@ -289,7 +292,9 @@ def _detach(keep: tuple[int, ...]) -> None:
 
 def _compile_step(name: str, checker: Any) -> None:
     """Compile (or load from the cache) one step of :data:`SPLITS` for ``checker``'s data."""
-    if name == "nearest":
+    if name == "small":
+        _compile_small(checker)
+    elif name == "nearest":
         from sampling import tree
 
         tree.nearest.compile(_nearest_signature(checker))
@@ -370,12 +375,6 @@ def _helper(
         for name in mine:
             disp, sig = _dispatcher_and_signature(name, checker)
             _hook_cache_lookup(disp, sig, channel, TOKENS[name], WAIT_KERNEL_S)
-        if mine[:1] == ("_sdf",):
-            # while this process compiles _sdf (which the helper's segment kernel needs first):
-            # the small functions the chunk's typing would compile, into the cache before it
-            # asks for them (about 1-1.5 s of the main's path)
-            _compile_small(checker)
-            step(TOKENS["small"])
         for name in steps:
             _compile_step(name, checker)
             step(TOKENS[name])
@@ -500,6 +499,12 @@ def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | N
     try:
         try:
             for name in steps:
+                if name == "small":
+                    from sampling import tree
+
+                    for fn, sig in small_signatures(checker).items():
+                        cold._hook(getattr(tree, fn), sig, TOKENS[name])
+                    continue
                 disp, sig = _dispatcher_and_signature(name, checker)
                 cold._hook(disp, sig, TOKENS[name])
         except Exception:  # no hook: the planner compiles what it misses itself
