@@ -584,11 +584,70 @@ def test_direct_clarabel_is_the_qpsolvers_clarabel() -> None:
     _, x, _ = m._solve(qp, "osqp", None)
     prev = m._snap(lay, x, *(((w - lay.origin) / lay.scale) for w in (sc.start, sc.goal)), 2)
     qp = m.build_qp(lay, prev, prob, opts, {"pitch": True, "curvature": True}, trust=True)
-    f1, x1, r1 = m._solve_clarabel(qp, {"verbose": False})
+    f1, x1, r1 = m._solve_clarabel(qp, {"verbose": False}, cones=False)
     f2, x2, r2 = m._solve_qpsolvers(qp, "clarabel", None, {"verbose": False})
     assert (f1, r1) == (f2, r2) and f1
     assert x1 is not None and x2 is not None
     assert np.max(np.abs(x1 - np.asarray(x2))) <= 1e-9
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_curvature_cones_match_cvxpy_and_bound_the_hull(dim: int) -> None:
+    """The linearised QP with its curvature balls as second-order cones (Clarabel) has the
+    optimum of the same model in cvxpy (rows without the replaced polytope rows, plus
+    ``|w| <= rho + sigma``), its solution passes the exact residual check, every
+    second-derivative control point lies in its ball, and the cone form is never more
+    constrained than the inner polytope (objective <= the polytope QP's)."""
+    import cvxpy as cp
+
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.constraints import D2
+    from trajopt.smoothing.problem import SmoothProblem
+
+    if dim == 3:
+        sc, path = _scene_3d(), PATH_3D
+    else:
+        sc, path = _scene_2d(), PATH_2D
+    prob = SmoothProblem(path, sc)
+    opts = OsqpOptions()
+    cors, items = m._segments_with_corridors(prob, opts)
+    lay = m._layout(prob, opts, cors, items)
+    qp = m.build_qp(lay, None, prob, opts, {}, trust=False)
+    _, x, _ = m._solve(qp, "osqp", None)
+    ends = [(w - lay.origin) / lay.scale for w in (sc.start, sc.goal)]
+    prev = m._snap(lay, x, *ends, 2)
+    use = {"pitch": True, "curvature": True}
+    qp = m.build_qp(lay, prev, prob, opts, use, trust=False)
+    assert qp.cones is not None
+    assert qp.cones.replaces.size == 2 * lay.n * m.ball_directions(dim)[0].shape[0]
+    f, xc, raw = m._solve_clarabel(qp, dict(m._SOLVER_DEFAULTS["clarabel"]))
+    assert f and xc is not None, raw
+    ctrl = m._snap(lay, xc, *ends, 2)
+    assert m._check_residuals(qp, lay, ctrl, xc, 1e3 * opts.tol, cones=True) is None
+    # the hull argument: |w_{i,k}| <= rho_i + sigma_i for the snapped control points
+    rho = qp.cones.h_true[:: qp.cones.dim][::2]
+    sig = np.maximum(xc[qp.slack_cols["curvature"]], 0.0)
+    w = np.einsum("kj,njd->nkd", D2, ctrl)
+    assert np.all(np.linalg.norm(w, axis=2) <= (rho + sig)[:, None] + 1e-9)
+    # cvxpy: the same conic model
+    keep = np.ones(qp.G.shape[0], dtype=bool)
+    keep[qp.cones.replaces] = False
+    z = cp.Variable(qp.P.shape[0])
+    Gc, hc, k = qp.cones.G.toarray(), qp.cones.h, qp.cones.dim
+    cons = [qp.G.toarray()[keep] @ z <= qp.h[keep], qp.A.toarray() @ z == qp.b]
+    for j in range(0, Gc.shape[0], k):
+        s = hc[j : j + k] - Gc[j : j + k] @ z
+        cons.append(cp.norm(s[1:]) <= s[0])
+    P = qp.P.toarray()
+    pr = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(P)) + qp.q @ z), cons)
+    pr.solve(solver=cp.CLARABEL)
+    assert pr.status == "optimal"
+    ours = float(0.5 * xc @ P @ xc + qp.q @ xc)
+    assert abs(ours - float(pr.value)) <= 1e-6 * abs(float(pr.value)) + 1e-9
+    # the polytope is inside the ball: the cone QP's optimum is not worse
+    f2, xp, _ = m._solve_clarabel(qp, {"verbose": False}, cones=False)
+    assert f2 and xp is not None
+    assert ours <= float(0.5 * xp @ P @ xp + qp.q @ xp) + 1e-7 * abs(ours)
 
 
 def test_corridor_growth_keeps_the_certificate_and_never_lengthens() -> None:

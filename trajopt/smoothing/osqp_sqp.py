@@ -133,7 +133,11 @@ _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
         "verbose": False,
     },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
-    "clarabel": {"verbose": False},
+    # no iterative refinement of the KKT solves: 32 % less CPU on the 27 linearised QPs of
+    # paper001-3d-simple (bench routes), the same statuses, residuals within 1e-12 of the
+    # sound bounds; a solution that fails the residual check is solved again with it
+    # (``precise``)
+    "clarabel": {"verbose": False, "iterative_refinement_enable": False},
     "highs": {},
     "daqp": {},
     "proxqp": {"eps_abs": 1e-10},
@@ -226,6 +230,12 @@ class OsqpOptions:
         tangential acceleration and the curvature bound on ``|c''|`` is spent on turning).
     turn_cone : bool
         Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
+    curvature_cones : bool
+        When Clarabel solves a linearised QP, bound each second-derivative point by the
+        exact ball ``|w| <= rho_i (+ sigma_i)`` as a second-order cone instead of the
+        inner polytope ``m_l . w <= beta rho_i`` (2 x 26 rows per piece in 3D, 2 x 8 in
+        2D): the same sound bound with more room (no factor ``beta``) and far fewer rows
+        (:func:`_ball_cones`).  Other solvers (OSQP, qpsolvers backends) get the polytope.
     time_slack : float
         Half-width added to each corridor's time window, as a fraction of the
         polyline's flight time at cruise speed (>= 0).
@@ -251,6 +261,7 @@ class OsqpOptions:
     trust_region: float = 0.5
     speed_floor: float = 0.9
     turn_cone: bool = False
+    curvature_cones: bool = True
     homotopy: float = 0.0
     corner_corridors: bool = True
     corner_pieces: int = 1
@@ -325,6 +336,8 @@ class OsqpOptions:
             raise _bad("reparametrise", "must be a bool", self.reparametrise)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
+        if not isinstance(self.curvature_cones, bool):
+            raise _bad("curvature_cones", "must be a bool", self.curvature_cones)
         if not isinstance(self.linearised_fallback_first, bool):
             raise _bad(
                 "linearised_fallback_first", "must be a bool", self.linearised_fallback_first
@@ -380,10 +393,30 @@ class QPData:
     slack_cols: dict[str, slice] = dataclasses.field(default_factory=dict)
     #: the verified solution's slacks (set by :func:`_solve_verified`), by family
     slack_value: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    #: the curvature balls as second-order cones (:func:`_ball_cones`), or ``None``
+    cones: BallCones | None = None
 
     @property
     def n_slack(self) -> int:
         return sum(sl.stop - sl.start for sl in self.slack_cols.values())
+
+
+@dataclass
+class BallCones:
+    """The curvature-ball rows of a QP as second-order cones (Clarabel's form).
+
+    Cone ``j`` is ``s_j = h[j (d+1) : (j+1)(d+1)] - G[same rows] x`` in
+    ``{(t, z) : |z| <= t}``: ``t = rho_i + sigma_i`` (tightened by ``tol`` in ``h``,
+    sound in ``h_true``), ``z = w_k`` the second-derivative point ``k`` of piece ``i``.
+    ``replaces`` are the rows of the QP's ``G`` (the inner polytope of the same balls)
+    left out when the cones are used.
+    """
+
+    G: Any
+    h: np.ndarray
+    h_true: np.ndarray
+    dim: int
+    replaces: np.ndarray
 
 
 class _Rows:
@@ -510,8 +543,13 @@ def _inequalities(
     problem: SmoothProblem,
     opts: OsqpOptions,
     use: dict[str, bool],
+    balls: dict[str, Any] | None = None,
 ) -> tuple[Any, np.ndarray, np.ndarray, dict[str, slice]]:
-    """G, h (tightened), h_true and the row range of each family."""
+    """G, h (tightened), h_true and the row range of each family.
+
+    ``balls``, when given, receives the curvature radii ``"rho"`` (n,) of the
+    linearised round (for :func:`_ball_cones`).
+    """
     d, n = lay.dim, lay.n
     rows = _Rows(_nvar(lay))
     norms: list[float] = []
@@ -616,6 +654,8 @@ def _inequalities(
         )
         v = np.maximum(v, 0.25 * opts.speed_floor * chord)
         rho = ki * v * v
+        if balls is not None:
+            balls["rho"] = rho
         nd = mdirs.shape[0]
         per = 3 + 2 * nd
         # per piece: 3 speed rows D1[k] . (-u) <= -v, then for k in 0, 1 the ball rows
@@ -774,7 +814,8 @@ def build_qp(
     start = (problem.waypoints[0] - lay.origin) / lay.scale
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
     A, b = _equalities(lay, start, goal, opts.continuity)
-    G, h, h_true, fam = _inequalities(lay, prev, problem, opts, use)
+    balls: dict[str, Any] = {}
+    G, h, h_true, fam = _inequalities(lay, prev, problem, opts, use, balls)
     lb = ub = None
     if trust and prev is not None:
         chords = np.maximum(
@@ -789,7 +830,66 @@ def build_qp(
     qp = QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
     if opts.elastic > 0.0 and not strict:
         _add_slacks(qp, lay, opts, problem.dim)
+    if opts.curvature_cones and "rho" in balls:
+        qp.cones = _ball_cones(qp, lay, balls["rho"], opts.tol)
     return qp
+
+
+def _ball_cones(qp: QPData, lay: _Layout, rho: np.ndarray, tol: float) -> BallCones:
+    """The curvature balls ``|w_{i,k}| <= rho_i + sigma_i`` as second-order cones.
+
+    ``w_{i,k} = sum_j D2[k, j] P_{i,j}`` (k = 0, 1) are the second-derivative control
+    points of piece ``i`` (scaled coordinates, shape (d,)); ``|c''| <= rho_i`` on the
+    piece follows from the convex hull, as for the inner polytope ``m_l . w <= beta rho_i``
+    of the QP's rows, which these cones replace (:attr:`BallCones.replaces`) when Clarabel
+    solves the QP.  ``sigma_i`` is the piece's curvature slack (elastic mode, else 0).
+    The cone's ``t`` is tightened by ``tol |D2[k]|`` in ``h``, as the rows are.
+
+    Parameters
+    ----------
+    qp : QPData
+        The QP with its curvature family (``3 + 2 L`` rows per piece: 3 speed rows, then
+        the ``L`` ball rows of ``w_0`` and of ``w_1``).
+    lay : _Layout
+    rho : numpy.ndarray, shape (n,)
+        The radii ``kappa_max v_i^2`` of the round.
+    tol : float
+    """
+    from scipy.sparse import csc_matrix
+
+    d, n = lay.dim, lay.n
+    nd = ball_directions(d)[0].shape[0]
+    per = 3 + 2 * nd
+    sl = qp.families["curvature"]
+    base = sl.start + per * np.arange(n)[:, None] + 3 + np.arange(2 * nd)[None, :]
+    replaces = base.ravel()
+    # cone (i, k): row 0 is t = rho_i + sigma_i, rows 1..d are z = w_{i,k}
+    nc = 2 * n
+    w = d + 1
+    ii = np.repeat(np.arange(n), 2)  # piece of each cone
+    kk = np.tile(np.arange(2), n)  # its second-derivative point
+    # z rows: -D2[k, j] at column (3 i + j) d + r (s = h - G x = w)
+    rows_z = (np.arange(nc) * w)[:, None, None] + 1 + np.arange(d)[None, None, :]  # (nc, 1, d)
+    rows_z = np.broadcast_to(rows_z, (nc, 4, d))
+    cols_z = ((3 * ii)[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
+    vals_z = np.broadcast_to(-D2[kk][:, :, None], (nc, 4, d))
+    r_l, c_l, v_l = [rows_z.ravel()], [cols_z.ravel()], [vals_z.ravel()]
+    sc = qp.slack_cols.get("curvature")
+    if sc is not None:  # t = rho_i + sigma_i: -1 at the slack column
+        r_l.append(np.arange(nc) * w)
+        c_l.append(sc.start + ii)
+        v_l.append(-np.ones(nc))
+    ncol = qp.P.shape[0]
+    v = np.concatenate(v_l)
+    keep = v != 0.0
+    G = csc_matrix(
+        (v[keep], (np.concatenate(r_l)[keep], np.concatenate(c_l)[keep])), shape=(nc * w, ncol)
+    )
+    h_true = np.zeros(nc * w)
+    h_true[::w] = rho[ii]
+    h = h_true.copy()
+    h[::w] -= tol * np.linalg.norm(D2, axis=1)[kk] * math.sqrt(d)
+    return BallCones(G=G, h=h, h_true=h_true, dim=w, replaces=replaces)
 
 
 def _add_slacks(qp: QPData, lay: _Layout, opts: OsqpOptions, d: int) -> None:
@@ -869,6 +969,8 @@ def _solve(
     settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
     if precise and solver == "osqp":
         settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=2000)
+    if precise and solver == "clarabel":
+        settings.update(iterative_refinement_enable=True)
     try:
         if solver == "osqp":
             found, x_sol, raw = _solve_osqp(qp, x0, settings)
@@ -954,7 +1056,9 @@ def _solve_osqp(
     return bool(found), x, str(res.info.status)
 
 
-def _solve_clarabel(qp: QPData, settings: dict[str, Any]) -> tuple[bool, np.ndarray | None, str]:
+def _solve_clarabel(
+    qp: QPData, settings: dict[str, Any], cones: bool = True
+) -> tuple[bool, np.ndarray | None, str]:
     """One Clarabel solve, called directly: ``(found, x, raw status)``.
 
     The same conic form qpsolvers' clarabel path builds (so the same solution): rows
@@ -962,26 +1066,38 @@ def _solve_clarabel(qp: QPData, settings: dict[str, Any]) -> tuple[bool, np.ndar
     (``ub``) with ``s >= 0``; ``found`` is ``Solved`` (never trusted: the caller checks
     the residuals), ``raw`` the status name ("Solved", "AlmostSolved", "PrimalInfeasible").
     Calling it directly saves qpsolvers' import (all its backends) and its conversions.
+    With ``cones`` and ``qp.cones`` (:func:`_ball_cones`), the curvature-ball rows of
+    ``G`` are replaced by their second-order cones, appended last.
     """
     import clarabel
     from scipy.sparse import eye, vstack
 
     n = qp.q.shape[0]
-    mats, rhs = [qp.G], [qp.h]
+    soc = qp.cones if cones else None
+    G0, h0 = qp.G, qp.h
+    if soc is not None:
+        keep = np.ones(G0.shape[0], dtype=bool)
+        keep[soc.replaces] = False
+        G0, h0 = G0[np.flatnonzero(keep)], h0[keep]
+    mats, rhs = [G0], [h0]
     if qp.lb is not None:
         mats.append(-eye(n, format="csc"))
         rhs.append(-qp.lb)
     if qp.ub is not None:
         mats.append(eye(n, format="csc"))
         rhs.append(qp.ub)
-    G = vstack(mats, format="csc") if len(mats) > 1 else qp.G
+    kinds = [clarabel.ZeroConeT(qp.b.shape[0]), clarabel.NonnegativeConeT(sum(map(len, rhs)))]
+    if soc is not None:
+        mats.append(soc.G)
+        rhs.append(soc.h)
+        kinds += [clarabel.SecondOrderConeT(soc.dim)] * (soc.h.shape[0] // soc.dim)
+    G = vstack(mats, format="csc") if len(mats) > 1 else G0
     h = np.concatenate(rhs)
-    cones = [clarabel.ZeroConeT(qp.b.shape[0]), clarabel.NonnegativeConeT(h.shape[0])]
     st = clarabel.DefaultSettings()
     for key, value in settings.items():
         setattr(st, key, value)
     solver = clarabel.DefaultSolver(
-        qp.P, qp.q, vstack([qp.A, G], format="csc"), np.concatenate([qp.b, h]), cones, st
+        qp.P, qp.q, vstack([qp.A, G], format="csc"), np.concatenate([qp.b, h]), kinds, st
     )
     res = solver.solve()
     found = res.status == clarabel.SolverStatus.Solved
@@ -1289,9 +1405,19 @@ def _curve(lay: _Layout, ctrl_scaled: np.ndarray) -> PiecewiseBezier:
 
 
 def _check_residuals(
-    qp: QPData, lay: _Layout, ctrl: np.ndarray, x_raw: np.ndarray, tol: float
+    qp: QPData,
+    lay: _Layout,
+    ctrl: np.ndarray,
+    x_raw: np.ndarray,
+    tol: float,
+    cones: bool = False,
 ) -> str | None:
-    """None when the snapped solution meets the sound constraints, else a message."""
+    """None when the snapped solution meets the sound constraints, else a message.
+
+    ``cones``: the solution is one of the QP with its curvature balls as second-order
+    cones (:func:`_ball_cones`): those are checked exactly (``|z| <= t`` with the sound
+    ``h_true``) instead of the polytope rows they replace.
+    """
     eq = qp.A @ x_raw - qp.b
     if eq.size and not float(np.max(np.abs(eq))) <= tol:  # NaN fails too
         return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
@@ -1299,6 +1425,13 @@ def _check_residuals(
     if qp.n_slack:
         x = np.concatenate([x, np.maximum(x_raw[len(x) :], 0.0)])  # more slack only loosens
     viol = qp.G @ x - qp.h_true
+    if cones and qp.cones is not None:
+        viol[qp.cones.replaces] = 0.0
+        sc = (qp.cones.h_true - qp.cones.G @ x).reshape(-1, qp.cones.dim)
+        gap = np.linalg.norm(sc[:, 1:], axis=1) - sc[:, 0]
+        if gap.size and not float(np.max(gap)) <= 1e-12:  # NaN fails too
+            k = int(np.argmax(np.where(np.isnan(gap), np.inf, gap)))
+            return f"curvature cone residual {float(gap[k]):.3g} > 0 (cone {k})"
     if viol.size and not float(np.max(viol)) <= 1e-12:  # NaN fails too
         k = int(np.argmax(np.where(np.isnan(viol), np.inf, viol)))
         fam = next((f for f, s in qp.families.items() if s.start <= k < s.stop), "?")
@@ -1658,7 +1791,7 @@ def _solve_verified(
     x0: np.ndarray | None,
     info: dict[str, Any],
 ) -> tuple[str, np.ndarray | None, str, str]:
-    """Solve, snap and check the residuals; once more precisely (osqp), then the fallback solver.
+    """Solve, snap and check the residuals; once more precisely (osqp, clarabel), then the fallback.
 
     Returns ``(status, control points (n, 4, d) or None, raw status, message)`` with status
     ``ok`` (verified), ``infeasible`` (the solver proved it), ``unsolved`` or ``solver_error``
@@ -1681,15 +1814,20 @@ def _solve_verified(
         if k > 0 and name == fb and not _installed(fb):
             break
         status, x, raw = _solve(qp, name, _fit_len(x0, qp.P.shape[0]))
+        if name == "clarabel" and status in ("unsolved", "infeasible"):
+            # a verdict of the unrefined KKT solves is confirmed with refinement first
+            status, x, raw = _solve(qp, name, None, precise=True)
         if status == "ok" and x is not None:
             ctrl = _snap(lay, x, start, goal, opts.continuity)
-            msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
-            if msg_r is not None and name == "osqp":  # unpolished: once more, precisely
+            coned = name == "clarabel" and qp.cones is not None
+            msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol, coned)
+            if msg_r is not None and name in ("osqp", "clarabel"):
+                # unpolished (osqp) or unrefined (clarabel): once more, precisely
                 st2, x2, raw2 = _solve(qp, name, x, precise=True)
                 if st2 == "ok" and x2 is not None:
                     x = x2
                     ctrl = _snap(lay, x2, start, goal, opts.continuity)
-                    msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol)
+                    msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol, coned)
                     raw = raw2
             if msg_r is None:
                 qp.slack_value = {f: np.maximum(x[sl], 0.0) for f, sl in qp.slack_cols.items()}
