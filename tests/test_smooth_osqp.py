@@ -737,3 +737,71 @@ def test_linearised_qps_go_to_the_fallback_first(
     assert True in firsts, "this path needs linearised rounds"
     assert firsts[True] == ("clarabel" if first else "osqp")
     assert r.info["qp_solvers"][0] == "osqp"
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), dim=st.sampled_from([2, 3]))
+def test_irredundant_rows_keep_the_same_corridor(seed: int, dim: int) -> None:
+    """``irredundant`` drops only rows the others imply (checked by an LP: max a_r x over the
+    kept rows <= c_r) and keeps every row an LP finds needed; real corridors of random
+    segments among many obstacles, with duplicated rows and box-only corridors."""
+    from scipy.optimize import linprog
+
+    from trajopt.smoothing.corridors import build_corridors, irredundant
+
+    rng = np.random.default_rng(seed)
+    obs = [_obstacle(k % (3 if dim == 2 else 4), rng, dim, False) for k in range(12)]
+    sc = scene_from_dict(
+        {
+            "version": 1,
+            "name": "irredundant",
+            "bounds": {"min": [0.0] * dim, "max": [100.0] * dim},
+            "start": [1.0] * dim,
+            "goal": [99.0] * dim,
+            "vehicle": {"radius": 1.0},
+            "obstacles": [ob.to_dict() for ob in obs],
+        }
+    )
+    a = rng.uniform(5, 95, size=(6, dim))
+    b = a + rng.normal(size=(6, dim)) * 15.0
+    cors = build_corridors(sc, a, b, 1.5, rng.uniform(2.0, 30.0, size=6))
+    for cor in cors:
+        A, c = cor.A, cor.c
+        if len(A) > 2 * dim and rng.random() < 0.5:  # a duplicated obstacle row
+            A, c = np.vstack([A, A[-1:]]), np.concatenate([c, c[-1:]])
+        keep = irredundant(A, c, 1e-9 * 100.0)
+        if cor.room < 0.0:
+            continue
+        free = [(None, None)] * dim
+        for r in range(len(A)):
+            others = np.delete(np.arange(len(A)), r)
+            if not keep[r]:  # implied by the kept rows
+                res = linprog(-A[r], A_ub=A[keep], b_ub=c[keep], bounds=free)
+                assert res.status == 0
+                assert -res.fun <= c[r] + 1e-7, (r, -res.fun, c[r])
+            else:
+                # a kept row touches the corridor (a vertex on its plane): without it the
+                # polytope reaches its plane at least
+                res = linprog(-A[r], A_ub=A[others], b_ub=c[others], bounds=free)
+                assert res.status in (0, 3)  # 3: unbounded without it (a box row)
+                assert res.status == 3 or -res.fun >= c[r] - 1e-6
+
+
+def test_pruned_rows_give_the_same_qp_solution() -> None:
+    """prune_rows drops only redundant corridor rows: the round-0 QP has the same optimum."""
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.problem import SmoothProblem
+
+    sc = _scene_3d()
+    prob = SmoothProblem(PATH_3D, sc)
+    vals = []
+    for prune in (False, True):
+        opts = OsqpOptions(prune_rows=prune)
+        cors, items = m._segments_with_corridors(prob, opts)
+        lay = m._layout(prob, opts, cors, items)
+        qp = m.build_qp(lay, None, prob, opts, {}, trust=False)
+        f, x, raw = m._solve_clarabel(qp, {"verbose": False})
+        assert f and x is not None, raw
+        vals.append((qp.G.shape[0], float(0.5 * x @ (qp.P @ x) + qp.q @ x)))
+    assert vals[1][0] <= vals[0][0]
+    assert abs(vals[0][1] - vals[1][1]) <= 1e-6 * abs(vals[0][1])

@@ -45,6 +45,8 @@ Choice of the normals (a heuristic: soundness does not depend on it)
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -62,6 +64,7 @@ __all__ = [
     "build_corridor",
     "build_corridors",
     "chebyshev_center",
+    "irredundant",
     "shapes_of",
     "support",
 ]
@@ -752,6 +755,131 @@ def build_corridors(
             )
         )
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _triples(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Index arrays ``i < j < k`` of all triples of ``m`` rows."""
+    t = np.array(list(itertools.combinations(range(m), 3)), dtype=np.intp).reshape(-1, 3)
+    for a in (t[:, 0], t[:, 1], t[:, 2]):
+        a.setflags(write=False)
+    return t[:, 0], t[:, 1], t[:, 2]
+
+
+def irredundant(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """Rows of a corridor ``{x : A x <= c}`` (d = 2 or 3) that may bound it.
+
+    Two exact steps, each dropping only rows whose removal leaves the polytope unchanged:
+
+    1. *Pairs with the box.*  The corridor's first ``2 d`` rows are its box
+       ``lo <= x <= hi`` (:func:`build_corridors`).  Row ``r`` is dropped when the box cut
+       by one other row ``q`` lies inside it: by LP duality, for any ``lambda >= 0``,
+       ``max {a_r x : x in box, a_q x <= c_q} <= lambda c_q + max_{x in box} (a_r -
+       lambda a_q) . x``, evaluated at ``lambda = 0`` and at the breakpoints
+       ``a_rj / a_qj``; dropped when some value is ``<= c_r - tol``.  (Rows that drop
+       each other this way both contain the box, so dropping all such rows is safe.)
+    2. *Vertices.*  Among the remaining rows, every ``d`` rows with independent normals
+       meet in a point; the points inside the polytope (within ``tol``) are its vertices,
+       and a row on whose plane no vertex lies (within ``tol``) defines no facet, so it is
+       dropped (a facet of a full-dimensional polytope carries at least ``d`` vertices).
+
+    Every tolerance errs on the side of keeping a row.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (m, d)
+        Unit row normals; rows ``0 .. 2d-1`` the box rows ``+e_0, -e_0, +e_1, ...``
+        (else only step 2 is applied).
+    c : numpy.ndarray, shape (m,)
+    tol : float
+        Length tolerance (the units of ``c``), e.g. ``1e-9`` of the polytope's size.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (m,)
+        True for the rows to keep; all True for another dimension, or when the rows
+        have no vertex (an empty polytope: nothing is dropped).
+    """
+    A = np.asarray(A, float)
+    c = np.asarray(c, float)
+    m, d = A.shape
+    keep = np.ones(m, dtype=bool)
+    if d not in (2, 3) or m <= d + 1:
+        return keep
+    eye = np.eye(d)
+    box = np.stack([eye, -eye], axis=1).reshape(2 * d, d)
+    if m > 2 * d and np.array_equal(A[: 2 * d], box):
+        hi, lo = c[0 : 2 * d : 2], -c[1 : 2 * d : 2]
+        if np.all(lo <= hi):
+            keep = _pairwise_keep(A, c, lo, hi, tol)
+            keep[: 2 * d] = True
+    idx = np.flatnonzero(keep)
+    if len(idx) > d + 1:
+        sub = _vertex_keep(A[idx], c[idx], tol)
+        keep[idx[~sub]] = False
+    return keep
+
+
+def _pairwise_keep(
+    A: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float
+) -> np.ndarray:
+    """Step 1 of :func:`irredundant`: False for the rows the box and one other row cut off."""
+    m = A.shape[0]
+    # lambda candidates for each ordered pair (r, q): 0 and a_rj / a_qj > 0, (m, m, d + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = A[:, None, :] / A[None, :, :]
+    pos = np.isfinite(ratio) & (ratio > 0.0)
+    lam = np.concatenate([np.zeros((m, m, 1)), np.where(pos, ratio, 0.0)], axis=2)
+    g = A[:, None, None, :] - lam[..., None] * A[None, :, None, :]  # (m, m, d+1, d)
+    sup = np.sum(np.maximum(g * hi, g * lo), axis=3)  # max over the box
+    f = lam * c[None, :, None] + sup
+    best = np.min(f, axis=2)  # (m, m): an upper bound of max a_r x over box ∩ {q}
+    np.fill_diagonal(best, np.inf)
+    return np.asarray(~np.any(best <= (c - tol)[:, None], axis=1))
+
+
+def _vertex_keep(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """Step 2 of :func:`irredundant`: True for the rows some vertex lies on."""
+    m, d = A.shape
+    keep = np.ones(m, dtype=bool)
+    if d == 2:
+        i, j = _pairs(m)
+        det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
+        ok = np.abs(det) > 1e-12
+        i, j, det = i[ok], j[ok], det[ok]
+        x = np.empty((len(i), 2))
+        x[:, 0] = (c[i] * A[j, 1] - c[j] * A[i, 1]) / det
+        x[:, 1] = (A[i, 0] * c[j] - A[j, 0] * c[i]) / det
+    else:
+        i, j, k = _triples(m)
+        # all pairwise cross products once: C[p, q] = A_p x A_q, (m, m, 3)
+        a0, a1, a2 = A[:, 0], A[:, 1], A[:, 2]
+        C = np.empty((m, m, 3))
+        C[:, :, 0] = a1[:, None] * a2[None, :] - a2[:, None] * a1[None, :]
+        C[:, :, 1] = a2[:, None] * a0[None, :] - a0[:, None] * a2[None, :]
+        C[:, :, 2] = a0[:, None] * a1[None, :] - a1[:, None] * a0[None, :]
+        jk = C[j, k]
+        det = np.einsum("nd,nd->n", A[i], jk)
+        ok = np.abs(det) > 1e-12
+        # Cramer: x = (c_i A_j x A_k + c_j A_k x A_i + c_k A_i x A_j) / det
+        num = c[i, None] * jk + c[j, None] * C[k, i] + c[k, None] * C[i, j]
+        x = num[ok] / det[ok, None]
+    if not len(x):
+        return keep
+    ax = np.einsum("nd,md->nm", x, A)  # (points, m)
+    vert = np.all(ax <= c + tol, axis=1)
+    if not np.any(vert):
+        return keep
+    return np.asarray(np.any(ax[vert] >= c - tol, axis=0))
+
+
+@functools.lru_cache(maxsize=64)
+def _pairs(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays ``i < j`` of all pairs of ``m`` rows."""
+    i, j = np.triu_indices(m, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
 
 
 def chebyshev_center(corridor: Corridor) -> tuple[np.ndarray, float]:

@@ -105,7 +105,7 @@ from trajopt.core.bspline_ops import hodograph, split_bezier
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
-from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors
+from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors, irredundant
 from trajopt.smoothing.result import BackendOutput
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -230,6 +230,10 @@ class OsqpOptions:
         tangential acceleration and the curvature bound on ``|c''|`` is spent on turning).
     turn_cone : bool
         Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
+    prune_rows : bool
+        Leave the redundant rows of each corridor out of the QPs (no vertex of the corridor
+        on their plane, :func:`~trajopt.smoothing.corridors.irredundant`): the same feasible
+        set with about half the corridor rows on the paper-001 scenes.
     curvature_cones : bool
         When Clarabel solves a linearised QP, bound each second-derivative point by the
         exact ball ``|w| <= rho_i (+ sigma_i)`` as a second-order cone instead of the
@@ -262,6 +266,7 @@ class OsqpOptions:
     speed_floor: float = 0.9
     turn_cone: bool = False
     curvature_cones: bool = True
+    prune_rows: bool = True
     homotopy: float = 0.0
     corner_corridors: bool = True
     corner_pieces: int = 1
@@ -338,6 +343,8 @@ class OsqpOptions:
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
         if not isinstance(self.curvature_cones, bool):
             raise _bad("curvature_cones", "must be a bool", self.curvature_cones)
+        if not isinstance(self.prune_rows, bool):
+            raise _bad("prune_rows", "must be a bool", self.prune_rows)
         if not isinstance(self.linearised_fallback_first, bool):
             raise _bad(
                 "linearised_fallback_first", "must be a bool", self.linearised_fallback_first
@@ -356,10 +363,35 @@ class _Layout:
     origin: np.ndarray
     scale: float
     dim: int
+    #: corridor rows kept in the QP (:func:`_corridor_rows`), by ``id`` of the corridor
+    kept: dict[int, tuple[Corridor, np.ndarray, np.ndarray]] = dataclasses.field(
+        default_factory=dict
+    )
 
     @property
     def n(self) -> int:
         return int(self.owner.shape[0])
+
+
+def _corridor_rows(lay: _Layout, cor: Corridor, prune: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, c)`` of a corridor in the layout's scaled coordinates, its redundant rows dropped.
+
+    With ``prune`` the rows on which no vertex of the corridor lies
+    (:func:`~trajopt.smoothing.corridors.irredundant`) are left out: the polytope, and so
+    every QP's feasible set, is the same (on the bench routes of paper001-3d-simple 48 %
+    of the rows, of -2d-complex 61 %, all redundant by an LP test too).  Cached per
+    corridor object for the rounds of a smoothing.
+    """
+    hit = lay.kept.get(id(cor))
+    if hit is not None and hit[0] is cor:
+        return hit[1], hit[2]
+    A, c = cor.A, cor.c
+    if prune:
+        keep = irredundant(A, c, 1e-9 * lay.scale)
+        A, c = A[keep], c[keep]
+    out = (A, (c - A @ lay.origin) / lay.scale)
+    lay.kept[id(cor)] = (cor, *out)
+    return out
 
 
 def _var(i: int, k: int, d: int) -> int:
@@ -563,8 +595,7 @@ def _inequalities(
     s0 = len(rows)
     for kc, cor in enumerate(lay.corridors):
         idx = np.flatnonzero(lay.owner == kc)
-        A = cor.A
-        c = (cor.c - A @ lay.origin) / lay.scale
+        A, c = _corridor_rows(lay, cor, opts.prune_rows)
         m = A.shape[0]
         pts = np.arange(3 * int(idx[0]), 3 * int(idx[-1]) + 4)
         cols = (pts[:, None, None] * d + np.arange(d)[None, None, :]).repeat(m, axis=1)
@@ -1553,6 +1584,9 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     t, tc = time.perf_counter(), time.process_time()
     cors, items = _segments_with_corridors(problem, opts)
     lay = _layout(problem, opts, cors, items)
+    if opts.prune_rows:
+        for cor in cors:  # the corridors' rows for the QPs (cached), timed as corridor work
+            _corridor_rows(lay, cor, True)
     _acc(timings, cpu, "corridors", t, tc)
     info: dict[str, Any] = {
         "corridors": len(cors),
