@@ -65,6 +65,7 @@ __all__ = [
     "build_corridors",
     "chebyshev_center",
     "irredundant",
+    "irredundant_many",
     "shapes_of",
     "support",
 ]
@@ -800,77 +801,118 @@ def irredundant(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
         True for the rows to keep; all True for another dimension, or when the rows
         have no vertex (an empty polytope: nothing is dropped).
     """
-    A = np.asarray(A, float)
-    c = np.asarray(c, float)
-    m, d = A.shape
-    keep = np.ones(m, dtype=bool)
-    if d not in (2, 3) or m <= d + 1:
-        return keep
+    return irredundant_many([A], [c], tol)[0]
+
+
+def irredundant_many(As: list[np.ndarray], cs: list[np.ndarray], tol: float) -> list[np.ndarray]:
+    """:func:`irredundant` of several polytopes of one dimension at once (the same masks).
+
+    Each step runs once over all of them, padded to the largest row count with copies
+    of a row already there (a copy drops nothing -- the pair bound of a row with its
+    copy is the row itself, not below it -- and adds no vertex, only repeats), which
+    saves numpy's per-call overhead: the corridors of a route cost one pass.
+    """
+    out = [np.ones(len(c), dtype=bool) for c in cs]
+    if not As:
+        return out
+    d = np.asarray(As[0]).shape[1]
+    if d not in (2, 3):
+        return out
     eye = np.eye(d)
     box = np.stack([eye, -eye], axis=1).reshape(2 * d, d)
-    if m > 2 * d and np.array_equal(A[: 2 * d], box):
-        hi, lo = c[0 : 2 * d : 2], -c[1 : 2 * d : 2]
-        if np.all(lo <= hi):
-            keep = _pairwise_keep(A, c, lo, hi, tol)
-            keep[: 2 * d] = True
-    idx = np.flatnonzero(keep)
-    if len(idx) > d + 1:
-        sub = _vertex_keep(A[idx], c[idx], tol)
-        keep[idx[~sub]] = False
-    return keep
+    # step 1 over the polytopes with their box rows first
+    sel = [
+        q
+        for q, (A, c) in enumerate(zip(As, cs, strict=True))
+        if len(c) > 2 * d
+        and np.array_equal(np.asarray(A)[: 2 * d], box)
+        and np.all(-np.asarray(c)[1 : 2 * d : 2] <= np.asarray(c)[0 : 2 * d : 2])
+    ]
+    if sel:
+        M = max(len(cs[q]) for q in sel)
+        Ap, cp = _padded([As[q] for q in sel], [cs[q] for q in sel], M)
+        keep1 = _pairwise_keep(Ap, cp, tol)
+        for r, q in enumerate(sel):
+            out[q] = keep1[r, : len(cs[q])]
+            out[q][: 2 * d] = True
+    # step 2 over the remaining rows of every polytope with more than d + 1 of them
+    idx = [np.flatnonzero(k) for k in out]
+    sel2 = [q for q in range(len(As)) if len(idx[q]) > d + 1]
+    if sel2:
+        M2 = max(len(idx[q]) for q in sel2)
+        Ap, cp = _padded(
+            [np.asarray(As[q])[idx[q]] for q in sel2], [np.asarray(cs[q])[idx[q]] for q in sel2], M2
+        )
+        keep2 = _vertex_keep(Ap, cp, tol)
+        for r, q in enumerate(sel2):
+            k2 = keep2[r, : len(idx[q])]
+            out[q][idx[q][~k2]] = False
+    return out
 
 
-def _pairwise_keep(
-    A: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float
-) -> np.ndarray:
-    """Step 1 of :func:`irredundant`: False for the rows the box and one other row cut off."""
-    m = A.shape[0]
-    # lambda candidates for each ordered pair (r, q): 0 and a_rj / a_qj > 0, (m, m, d + 1)
+def _padded(As: list[np.ndarray], cs: list[np.ndarray], M: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stack polytopes to (K, M, d), (K, M), padding each with copies of its first row."""
+    d = np.asarray(As[0]).shape[1]
+    A = np.empty((len(As), M, d))
+    c = np.empty((len(As), M))
+    for r, (Ai, ci) in enumerate(zip(As, cs, strict=True)):
+        m = len(ci)
+        A[r, :m], c[r, :m] = Ai, ci
+        A[r, m:], c[r, m:] = Ai[0], ci[0]
+    return A, c
+
+
+def _pairwise_keep(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """Step 1 of :func:`irredundant` for (K, M, d) polytopes whose rows ``0 .. 2d-1`` are
+    their boxes: False for the rows the box and one other row cut off, (K, M)."""
+    K, M, d = A.shape
+    hi = c[:, 0 : 2 * d : 2]  # (K, d)
+    lo = -c[:, 1 : 2 * d : 2]
+    # lambda candidates for each ordered pair (r, q): 0 and a_rj / a_qj > 0, (K, M, M, d + 1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = A[:, None, :] / A[None, :, :]
+        ratio = A[:, :, None, :] / A[:, None, :, :]
     pos = np.isfinite(ratio) & (ratio > 0.0)
-    lam = np.concatenate([np.zeros((m, m, 1)), np.where(pos, ratio, 0.0)], axis=2)
-    g = A[:, None, None, :] - lam[..., None] * A[None, :, None, :]  # (m, m, d+1, d)
-    sup = np.sum(np.maximum(g * hi, g * lo), axis=3)  # max over the box
-    f = lam * c[None, :, None] + sup
-    best = np.min(f, axis=2)  # (m, m): an upper bound of max a_r x over box ∩ {q}
-    np.fill_diagonal(best, np.inf)
-    return np.asarray(~np.any(best <= (c - tol)[:, None], axis=1))
+    lam = np.concatenate([np.zeros((K, M, M, 1)), np.where(pos, ratio, 0.0)], axis=3)
+    g = A[:, :, None, None, :] - lam[..., None] * A[:, None, :, None, :]  # (K, M, M, d+1, d)
+    sup = np.sum(np.maximum(g * hi[:, None, None, None, :], g * lo[:, None, None, None, :]), axis=4)
+    f = lam * c[:, None, :, None] + sup
+    best = np.min(f, axis=3)  # (K, M, M): an upper bound of max a_r x over box ∩ {q}
+    best[:, np.arange(M), np.arange(M)] = np.inf
+    return np.asarray(~np.any(best <= (c - tol)[:, :, None], axis=2))
 
 
 def _vertex_keep(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
-    """Step 2 of :func:`irredundant`: True for the rows some vertex lies on."""
-    m, d = A.shape
-    keep = np.ones(m, dtype=bool)
+    """Step 2 of :func:`irredundant` for (K, M, d) polytopes: True for the rows some vertex
+    lies on (every row of a polytope without a vertex), (K, M)."""
+    K, M, d = A.shape
     if d == 2:
-        i, j = _pairs(m)
-        det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
+        i, j = _pairs(M)
+        Ai, Aj, ci, cj = A[:, i], A[:, j], c[:, i], c[:, j]
+        det = Ai[..., 0] * Aj[..., 1] - Ai[..., 1] * Aj[..., 0]  # (K, T)
         ok = np.abs(det) > 1e-12
-        i, j, det = i[ok], j[ok], det[ok]
-        x = np.empty((len(i), 2))
-        x[:, 0] = (c[i] * A[j, 1] - c[j] * A[i, 1]) / det
-        x[:, 1] = (A[i, 0] * c[j] - A[j, 0] * c[i]) / det
+        den = np.where(ok, det, 1.0)
+        x = np.empty((K, len(i), 2))
+        x[..., 0] = (ci * Aj[..., 1] - cj * Ai[..., 1]) / den
+        x[..., 1] = (Ai[..., 0] * cj - Aj[..., 0] * ci) / den
     else:
-        i, j, k = _triples(m)
-        # all pairwise cross products once: C[p, q] = A_p x A_q, (m, m, 3)
-        a0, a1, a2 = A[:, 0], A[:, 1], A[:, 2]
-        C = np.empty((m, m, 3))
-        C[:, :, 0] = a1[:, None] * a2[None, :] - a2[:, None] * a1[None, :]
-        C[:, :, 1] = a2[:, None] * a0[None, :] - a0[:, None] * a2[None, :]
-        C[:, :, 2] = a0[:, None] * a1[None, :] - a1[:, None] * a0[None, :]
-        jk = C[j, k]
-        det = np.einsum("nd,nd->n", A[i], jk)
+        i, j, k = _triples(M)
+        a0, a1, a2 = A[..., 0], A[..., 1], A[..., 2]
+        C = np.empty((K, M, M, 3))  # C[:, p, q] = A_p x A_q
+        C[..., 0] = a1[:, :, None] * a2[:, None, :] - a2[:, :, None] * a1[:, None, :]
+        C[..., 1] = a2[:, :, None] * a0[:, None, :] - a0[:, :, None] * a2[:, None, :]
+        C[..., 2] = a0[:, :, None] * a1[:, None, :] - a1[:, :, None] * a0[:, None, :]
+        jk = C[:, j, k]  # (K, T, 3)
+        det = np.einsum("ktd,ktd->kt", A[:, i], jk)
         ok = np.abs(det) > 1e-12
+        den = np.where(ok, det, 1.0)
         # Cramer: x = (c_i A_j x A_k + c_j A_k x A_i + c_k A_i x A_j) / det
-        num = c[i, None] * jk + c[j, None] * C[k, i] + c[k, None] * C[i, j]
-        x = num[ok] / det[ok, None]
-    if not len(x):
-        return keep
-    ax = np.einsum("nd,md->nm", x, A)  # (points, m)
-    vert = np.all(ax <= c + tol, axis=1)
-    if not np.any(vert):
-        return keep
-    return np.asarray(np.any(ax[vert] >= c - tol, axis=0))
+        num = c[:, i, None] * jk + c[:, j, None] * C[:, k, i] + c[:, k, None] * C[:, i, j]
+        x = num / den[..., None]
+    ax = np.einsum("ktd,kmd->ktm", x, A)  # (K, T, M)
+    vert = ok & np.all(ax <= c[:, None, :] + tol, axis=2)  # (K, T)
+    keep = np.any((ax >= c[:, None, :] - tol) & vert[..., None], axis=1)  # (K, M)
+    keep[~np.any(vert, axis=1)] = True  # no vertex: nothing is dropped
+    return np.asarray(keep)
 
 
 @functools.lru_cache(maxsize=64)

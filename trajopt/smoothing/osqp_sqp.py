@@ -105,7 +105,7 @@ from trajopt.core.bspline_ops import hodograph, split_bezier
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
-from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors, irredundant
+from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors, irredundant_many
 from trajopt.smoothing.result import BackendOutput
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -178,6 +178,12 @@ class OsqpOptions:
         ``solver="osqp"`` (the measured case): a solver chosen by name goes first for every
         QP.  Counted in ``info["fallback_rounds"]``; False: ``solver`` first (the sticky rule
         still applies).
+    fallback_first : bool
+        With ``solver="osqp"``, every QP (round 0's bare corridor QPs too) goes to
+        ``fallback_solver`` first, OSQP second.  False by default (round 0 stays OSQP's):
+        on the round-0 QPs of the bench routes Clarabel (without iterative refinement)
+        took about half OSQP's CPU (demo 34 against 73 ms for 23 QPs, paper001-2d-complex
+        93 / 210, -3d-simple 91 / 166, -3d-corridor 37 / 86; OSQP cold-started there).
     grow_corridors : int
         Passes of corridor growth along the curve after a round-0 (corridor QP) iterate that
         passes the sampled gate, static corridors only (:func:`_grow`: each corridor rebuilt
@@ -230,6 +236,11 @@ class OsqpOptions:
         tangential acceleration and the curvature bound on ``|c''|`` is spent on turning).
     turn_cone : bool
         Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
+    corner_chords : float
+        With > 0 (static scenes), the corner corridor at a turning waypoint ``w`` is grown
+        around the chord ``[w - f s e_in, w + f s e_out]`` (``f`` this value, ``s`` the
+        shorter adjacent segment) when that chord is free, so the curve may cut the corner
+        inside it; else (and with 0) around the outward bisector as described above.
     prune_rows : bool
         Leave the redundant rows of each corridor out of the QPs (no vertex of the corridor
         on their plane, :func:`~trajopt.smoothing.corridors.irredundant`): the same feasible
@@ -253,6 +264,7 @@ class OsqpOptions:
     solver: str = "osqp"
     fallback_solver: str | None = "clarabel"
     linearised_fallback_first: bool = True
+    fallback_first: bool = False
     grow_corridors: int = 0
     max_iterations: int = 6
     continuity: int = 2
@@ -266,7 +278,8 @@ class OsqpOptions:
     speed_floor: float = 0.9
     turn_cone: bool = False
     curvature_cones: bool = True
-    prune_rows: bool = True
+    prune_rows: bool = False
+    corner_chords: float = 0.0
     homotopy: float = 0.0
     corner_corridors: bool = True
     corner_pieces: int = 1
@@ -309,6 +322,7 @@ class OsqpOptions:
             "w_jerk",
             "time_slack",
             "elastic",
+            "corner_chords",
         ):
             v = getattr(self, name)
             if (
@@ -345,6 +359,8 @@ class OsqpOptions:
             raise _bad("curvature_cones", "must be a bool", self.curvature_cones)
         if not isinstance(self.prune_rows, bool):
             raise _bad("prune_rows", "must be a bool", self.prune_rows)
+        if not isinstance(self.fallback_first, bool):
+            raise _bad("fallback_first", "must be a bool", self.fallback_first)
         if not isinstance(self.linearised_fallback_first, bool):
             raise _bad(
                 "linearised_fallback_first", "must be a bool", self.linearised_fallback_first
@@ -363,14 +379,64 @@ class _Layout:
     origin: np.ndarray
     scale: float
     dim: int
-    #: corridor rows kept in the QP (:func:`_corridor_rows`), by ``id`` of the corridor
-    kept: dict[int, tuple[Corridor, np.ndarray, np.ndarray]] = dataclasses.field(
+    #: corridor rows kept in the QP (:func:`_corridor_rows`), by ``(id(corridor), pruned)``
+    kept: dict[tuple[int, bool], tuple[Corridor, np.ndarray, np.ndarray]] = dataclasses.field(
         default_factory=dict
     )
+    #: the corridor block of the QP rows (:func:`_corridor_block`): key, corridors, arrays
+    block: Any = None
 
     @property
     def n(self) -> int:
         return int(self.owner.shape[0])
+
+
+def _corridor_block(
+    lay: _Layout, prune: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The corridor rows of every control point of every piece: ``(cols (R, d), vals (R, d),
+    rhs (R,), row norms (R,))`` (:func:`_corridor_rows` of each piece's corridor for its 4
+    control points, the joints shared).  Cached on the layout until its corridors or
+    pieces change."""
+    d = lay.dim
+    key = (lay.owner.tobytes(), prune, len(lay.corridors))
+    hit = lay.block
+    if (
+        hit is not None
+        and hit[0] == key
+        and all(a is b for a, b in zip(hit[1], lay.corridors, strict=True))
+    ):
+        return hit[2]
+    cl, vl, rl, nl = [], [], [], []
+    for kc, cor in enumerate(lay.corridors):
+        idx = np.flatnonzero(lay.owner == kc)
+        if not len(idx):
+            continue
+        A, c = _corridor_rows(lay, cor, prune)
+        m = A.shape[0]
+        pts = np.arange(3 * int(idx[0]), 3 * int(idx[-1]) + 4)
+        k = len(pts)
+        cols = (pts[:, None, None] * d + np.arange(d)[None, None, :]).repeat(m, axis=1)
+        cl.append(cols.reshape(k * m, d))
+        vl.append(np.tile(A, (k, 1)))
+        rl.append(np.tile(c, k))
+        nl.append(np.tile(np.linalg.norm(A, axis=1), k))
+    out = (
+        np.concatenate(cl) if cl else np.zeros((0, d), dtype=np.intp),
+        np.concatenate(vl) if vl else np.zeros((0, d)),
+        np.concatenate(rl) if rl else np.zeros(0),
+        np.concatenate(nl) if nl else np.zeros(0),
+    )
+    lay.block = (key, list(lay.corridors), out)
+    return out
+
+
+def _prune_all(lay: _Layout, cors: list[Corridor]) -> None:
+    """Fill :attr:`_Layout.kept` for ``cors`` at once (:func:`irredundant_many`)."""
+    masks = irredundant_many([c.A for c in cors], [c.c for c in cors], 1e-9 * lay.scale)
+    for cor, keep in zip(cors, masks, strict=True):
+        A = cor.A[keep]
+        lay.kept[(id(cor), True)] = (cor, A, (cor.c[keep] - A @ lay.origin) / lay.scale)
 
 
 def _corridor_rows(lay: _Layout, cor: Corridor, prune: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -382,16 +448,14 @@ def _corridor_rows(lay: _Layout, cor: Corridor, prune: bool) -> tuple[np.ndarray
     of the rows, of -2d-complex 61 %, all redundant by an LP test too).  Cached per
     corridor object for the rounds of a smoothing.
     """
-    hit = lay.kept.get(id(cor))
-    if hit is not None and hit[0] is cor:
-        return hit[1], hit[2]
-    A, c = cor.A, cor.c
-    if prune:
-        keep = irredundant(A, c, 1e-9 * lay.scale)
-        A, c = A[keep], c[keep]
-    out = (A, (c - A @ lay.origin) / lay.scale)
-    lay.kept[id(cor)] = (cor, *out)
-    return out
+    hit = lay.kept.get((id(cor), prune))
+    if hit is None or hit[0] is not cor:
+        if prune:
+            _prune_all(lay, [cor])
+        else:
+            lay.kept[(id(cor), False)] = (cor, cor.A, (cor.c - cor.A @ lay.origin) / lay.scale)
+        hit = lay.kept[(id(cor), prune)]
+    return hit[1], hit[2]
 
 
 def _var(i: int, k: int, d: int) -> int:
@@ -584,24 +648,18 @@ def _inequalities(
     """
     d, n = lay.dim, lay.n
     rows = _Rows(_nvar(lay))
-    norms: list[float] = []
+    norms: list[np.ndarray] = []
     fam: dict[str, slice] = {}
     ref = lay.init if prev is None else prev
 
     def mark(name: str, start: int) -> None:
         fam[name] = slice(start, len(rows))
 
-    # corridors
+    # corridors (the same block in every round of a layout: cached on it)
     s0 = len(rows)
-    for kc, cor in enumerate(lay.corridors):
-        idx = np.flatnonzero(lay.owner == kc)
-        A, c = _corridor_rows(lay, cor, opts.prune_rows)
-        m = A.shape[0]
-        pts = np.arange(3 * int(idx[0]), 3 * int(idx[-1]) + 4)
-        cols = (pts[:, None, None] * d + np.arange(d)[None, None, :]).repeat(m, axis=1)
-        k = len(pts)
-        rows.add_bulk(cols.reshape(k * m, d), np.tile(A, (k, 1)), np.tile(c, k))
-        norms.extend(np.tile(np.linalg.norm(A, axis=1), k).tolist())
+    cols_c, vals_c, rhs_c, norm_c = _corridor_block(lay, opts.prune_rows)
+    rows.add_bulk(cols_c, vals_c, rhs_c)
+    norms.append(norm_c)
     mark("corridor", s0)
 
     pend_i: list[int] = []
@@ -622,7 +680,7 @@ def _inequalities(
         cols = (3 * pi[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
         vals = (coef[:, :, None] * vec[:, None, :]).reshape(len(pi), -1)
         rows.add_bulk(cols.reshape(len(pi), -1), vals, rhs)
-        norms.extend(np.linalg.norm(vals, axis=1).tolist())
+        norms.append(np.linalg.norm(vals, axis=1))
 
     def flush() -> None:
         if not pend_i:
@@ -734,7 +792,7 @@ def _inequalities(
 
     G = rows.matrix()
     h_true = rows.rhs_array()
-    h = h_true - opts.tol * np.array(norms)
+    h = h_true - opts.tol * (np.concatenate(norms) if norms else np.zeros(0))
     return G, h, h_true, fam
 
 
@@ -1305,6 +1363,8 @@ class _Item:
     length: float
     corner: bool
     depth: int = 0
+    #: a chord corner (``corner_chords``): the bisector corner to fall back to, ``(a, b)``
+    alt: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _pad(opts: OsqpOptions, problem: SmoothProblem, length: float) -> float:
@@ -1353,7 +1413,17 @@ def _segments_with_corridors(
                     float(np.linalg.norm(w[k] - w[k - 1])), float(np.linalg.norm(w[k + 1] - w[k]))
                 )
                 est = max(rmin * theta, 0.5 * seg / opts.pieces_per_corridor)
-                todo.append(_Item(w[k], w[k] + delta * out, ta, ta, opts.corner_pieces, est, True))
+                if opts.corner_chords > 0.0 and times is None:
+                    # the chord across the corner; the bisector corner if it is not free
+                    dc = opts.corner_chords * seg
+                    p, q = w[k] - dc * e1, w[k] + dc * e2
+                    alt = (w[k].copy(), w[k] + delta * out)
+                    est_c = max(float(np.linalg.norm(q - p)), 1e-9)
+                    todo.append(_Item(p, q, ta, ta, opts.corner_pieces, est_c, True, 0, alt))
+                else:
+                    todo.append(
+                        _Item(w[k], w[k] + delta * out, ta, ta, opts.corner_pieces, est, True)
+                    )
         todo.append(_Item(w[k], w[k + 1], ta, tb, opts.pieces_per_corridor, 0.0, False))
     cors: list[Corridor] = []
     items: list[_Item] = []
@@ -1377,6 +1447,15 @@ def _segments_with_corridors(
         if pre is not None:
             cor = pre
         else:
+            cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+        if it.corner and it.alt is not None:
+            if cor.room >= -tol_room:
+                cors.append(cor)
+                items.append(it)
+                continue
+            it.a, it.b = it.alt  # the chord is not free: the bisector corner instead
+            it.alt = None
+            L = float(np.linalg.norm(it.b - it.a))
             cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
         if it.corner:
             for _ in range(3):
@@ -1413,7 +1492,7 @@ def _layout(
     init, owner, lens = [], [], []
     for k, (cor, it) in enumerate(zip(cors, items, strict=True)):
         a = (cor.a - origin) / scale
-        b = (cor.b - origin) / scale if not it.corner else a
+        b = (cor.b - origin) / scale if (not it.corner or it.alt is not None) else a
         m = it.pieces
         for j in range(m):
             p0 = a + (b - a) * (j / m)
@@ -1584,9 +1663,8 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     t, tc = time.perf_counter(), time.process_time()
     cors, items = _segments_with_corridors(problem, opts)
     lay = _layout(problem, opts, cors, items)
-    if opts.prune_rows:
-        for cor in cors:  # the corridors' rows for the QPs (cached), timed as corridor work
-            _corridor_rows(lay, cor, True)
+    if opts.prune_rows:  # the corridors' rows for the QPs (cached), timed as corridor work
+        _prune_all(lay, cors)
     _acc(timings, cpu, "corridors", t, tc)
     info: dict[str, Any] = {
         "corridors": len(cors),
@@ -1834,8 +1912,9 @@ def _solve_verified(
     solvers = [opts.solver]
     fb = opts.fallback_solver
     if info.get("sticky_fallback") or (
-        opts.linearised_fallback_first and opts.solver == "osqp" and fb and fb != opts.solver
-        and _linearised(qp) and _installed(fb)
+        opts.solver == "osqp" and fb and fb != opts.solver
+        and ((opts.linearised_fallback_first and _linearised(qp)) or opts.fallback_first)
+        and _installed(fb)
     ):  # fmt: skip
         # ``solver`` already gave up on a linearised QP of this smoothing (its successors are
         # as hard), or a linearised QP, which OSQP does not solve within its cap: the
