@@ -992,56 +992,60 @@ def _add_slacks(qp: QPData, lay: _Layout, opts: OsqpOptions, d: int) -> None:
     violating curve, around which the next round linearises.  A curve whose slacks are not 0
     keeps the limits only if the certificate says so.
     """
-    from scipy.sparse import csc_matrix, hstack, vstack
+    from scipy.sparse import csc_matrix
 
     nx = qp.P.shape[0]
     n = lay.n
     ndir = ball_directions(d)[0].shape[0]
     cols: dict[str, slice] = {}
     r_idx: list[np.ndarray] = []
-    c_idx: list[np.ndarray] = []
     k = nx
     for fam, per, skip in (("pitch", 6, 0), ("curvature", 3 + 2 * ndir, 3)):
         sl = qp.families.get(fam)
         if sl is None or sl.stop - sl.start != n * per:
             continue
-        rows = sl.start + np.arange(n * per).reshape(n, per)[:, skip:]
-        r_idx.append(rows.ravel())
-        c_idx.append(np.repeat(k + np.arange(n), per - skip))
+        r_idx.append(sl.start + np.arange(n * per).reshape(n, per)[:, skip:])  # (n, per - skip)
         cols[fam] = slice(k, k + n)
         k += n
     ns = k - nx
     if ns == 0:
         return
     m = qp.G.shape[0]
-    r = np.concatenate(r_idx)
-    c = np.concatenate(c_idx) - nx
-    S = csc_matrix((-np.ones(len(r)), (r, c)), shape=(m, ns))
-    G = hstack([qp.G, S], format="csc")
-    nonneg = hstack([csc_matrix((ns, nx)), -_speye(ns)], format="csc")
-    qp.G = vstack([G, nonneg], format="csc")
+    # CSC columns appended directly (no hstack / vstack): slack column j holds -1 in the rows
+    # of its piece's family (ascending) and -1 in its own new row m + j (sigma_j >= 0)
+    G = qp.G.tocsc()
+    per_col = [np.concatenate([r, (m + off + np.arange(n))[:, None]], axis=1)
+               for off, r in zip(range(0, ns, n), r_idx, strict=True)]  # fmt: skip
+    new_rows = np.concatenate([pc.reshape(-1) for pc in per_col])
+    counts = np.concatenate([np.full(n, pc.shape[1]) for pc in per_col])
+    indptr = np.concatenate([G.indptr, G.indptr[-1] + np.cumsum(counts)])
+    qp.G = csc_matrix(
+        (
+            np.concatenate([G.data, -np.ones(len(new_rows))]),
+            np.concatenate([G.indices, new_rows]),
+            indptr,
+        ),
+        shape=(m + ns, nx + ns),
+    )
     qp.h = np.concatenate([qp.h, np.zeros(ns)])
     qp.h_true = np.concatenate([qp.h_true, np.zeros(ns)])
     qp.families["slack"] = slice(m, m + ns)
-    qp.P = _block_diag_zero(qp.P, ns)
+    qp.P = _zero_columns(qp.P, ns, ns)
     qp.q = np.concatenate([qp.q, np.full(ns, opts.elastic)])
-    qp.A = hstack([qp.A, csc_matrix((qp.A.shape[0], ns))], format="csc")
+    qp.A = _zero_columns(qp.A, ns, 0)
     if qp.lb is not None and qp.ub is not None:
         qp.lb = np.concatenate([qp.lb, np.zeros(ns)])
         qp.ub = np.concatenate([qp.ub, np.full(ns, 1e6)])
     qp.slack_cols = cols
 
 
-def _speye(n: int) -> Any:
-    from scipy.sparse import eye
+def _zero_columns(M: Any, ncol: int, nrow: int) -> Any:
+    """``M`` (CSC) with ``ncol`` zero columns and ``nrow`` zero rows appended."""
+    from scipy.sparse import csc_matrix
 
-    return eye(n, format="csc")
-
-
-def _block_diag_zero(P: Any, ns: int) -> Any:
-    from scipy.sparse import block_diag, csc_matrix
-
-    return block_diag([P, csc_matrix((ns, ns))], format="csc")
+    M = M.tocsc()
+    indptr = np.concatenate([M.indptr, np.full(ncol, M.indptr[-1])])
+    return csc_matrix((M.data, M.indices, indptr), shape=(M.shape[0] + nrow, M.shape[1] + ncol))
 
 
 # --------------------------------------------------------------------------- solve
