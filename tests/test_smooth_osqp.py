@@ -805,3 +805,34 @@ def test_pruned_rows_give_the_same_qp_solution() -> None:
         vals.append((qp.G.shape[0], float(0.5 * x @ (qp.P @ x) + qp.q @ x)))
     assert vals[1][0] <= vals[0][0]
     assert abs(vals[0][1] - vals[1][1]) <= 1e-6 * abs(vals[0][1])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_corner_chords_certify_and_contain_their_chords(dim: int) -> None:
+    """corner_chords: each corner corridor is grown around a free chord across the corner
+    (its segment inside it) or is the bisector corner; the smoothing certifies."""
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.problem import SmoothProblem
+
+    sc, path = (_scene_3d(), PATH_3D) if dim == 3 else (_scene_2d(), PATH_2D)
+    opts = OsqpOptions(corner_chords=0.5)
+    prob = SmoothProblem(path, sc)
+    cors, items = m._segments_with_corridors(prob, opts)
+    corners = [(c, it) for c, it in zip(cors, items, strict=True) if it.corner]
+    assert corners
+    for cor, it in corners:
+        if it.alt is not None:  # a chord corner: the chord is free, so inside its corridor
+            assert cor.room >= -1e-6 * prob.clearance
+            assert np.all(cor.contains(np.stack([it.a, it.b]), tol=1e-9))
+    res = trajopt.smooth(path, sc, "osqp", corner_chords=0.5)
+    assert res.ok, res.message
+
+
+def test_fallback_first_gives_every_qp_to_the_fallback() -> None:
+    """fallback_first: round 0 goes to clarabel as well; the result certifies."""
+    sc = _scene_3d()
+    res = trajopt.smooth(PATH_3D, sc, "osqp", fallback_first=True)
+    assert res.ok, res.message
+    assert res.info["qp_solvers"][0] == "clarabel"
+    base = trajopt.smooth(PATH_3D, sc, "osqp")
+    assert base.info["qp_solvers"][0] == "osqp"

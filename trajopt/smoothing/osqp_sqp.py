@@ -241,6 +241,10 @@ class OsqpOptions:
         around the chord ``[w - f s e_in, w + f s e_out]`` (``f`` this value, ``s`` the
         shorter adjacent segment) when that chord is free, so the curve may cut the corner
         inside it; else (and with 0) around the outward bisector as described above.
+        >= 0; 0 (off) by default: with 0.25 the curves of the bench routes are 0.1-0.8 %
+        shorter (median per scene, all 8 built-in scenes, the same certified seeds), but
+        the solve of paper001-2d-complex took 3-5 ms more per path and no length target
+        was met by it; 0.5 lengthened demo's curves.
     prune_rows : bool
         Leave the redundant rows of each corridor out of the QPs (no vertex of the corridor
         on their plane, :func:`~trajopt.smoothing.corridors.irredundant`): the same feasible
