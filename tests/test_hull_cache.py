@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import subprocess
 import sys
@@ -36,16 +37,25 @@ def _same(a: HullFaces, b: HullFaces) -> None:
 
 
 def _entry(cache: Path) -> Path:
-    (path,) = cache.rglob("*.npz")
+    (path,) = cache.rglob("*.f8")
     return path
 
 
-def _rewrite(path: Path, **change: np.ndarray) -> None:
-    with np.load(path) as z:
-        data = {k: z[k] for k in z.files}
-    data.update(change)
-    with path.open("wb") as f:
-        np.savez(f, **data)
+def _craft(points: np.ndarray, normals, offsets, loops, vertices, tol: float) -> HullFaces | None:
+    """Store a hand-made entry for ``points`` and load it back."""
+    faces = HullFaces(
+        np.asarray(normals, dtype=float),
+        np.asarray(offsets, dtype=float),
+        tuple(np.asarray(lp, dtype=np.int64) for lp in loops),
+        np.asarray(vertices, dtype=float),
+        tol,
+    )
+    hull_cache.store(points, faces)
+    return hull_cache.load(points)
+
+
+def _cube(lo: float, hi: float) -> np.ndarray:
+    return np.array(list(itertools.product([lo, hi], repeat=3)), dtype=float)
 
 
 @pytest.mark.parametrize("points", [CUBE, PENTAGON], ids=["cube", "pentagon"])
@@ -60,48 +70,94 @@ def test_round_trip_is_bit_for_bit(cache: Path, points: np.ndarray) -> None:
     assert hull_cache.load(other) is None
 
 
-def test_corrupted_or_foreign_entries_are_misses(cache: Path) -> None:
+def test_damaged_files_are_misses(cache: Path) -> None:
     built = convex_hull_faces(CUBE)
     hull_cache.store(CUBE, built)
     path = _entry(cache)
     good = path.read_bytes()
-
-    path.write_bytes(good[: len(good) // 2])  # truncated
+    for bad in (good[: len(good) // 2], good[:-8], b"not an entry", b"", good + good[-8:]):
+        path.write_bytes(bad)
+        assert hull_cache.load(CUBE) is None
+    raw = np.frombuffer(good, dtype="<f8").copy()
+    for word, value in ((0, 1.0), (1, 2.0), (2, 1e12), (4, 2.5), (5, np.nan), (5, -1.0)):
+        damaged = raw.copy()
+        damaged[word] = value  # magic, dimension, a count, the tolerance
+        path.write_bytes(damaged.tobytes())
+        assert hull_cache.load(CUBE) is None, word
+    damaged = raw.copy()
+    damaged[-1] = 0.5  # a corner index that is not an integer
+    path.write_bytes(damaged.tobytes())
     assert hull_cache.load(CUBE) is None
-    path.write_bytes(b"not an npz")
-    assert hull_cache.load(CUBE) is None
-
-    lens = np.fromiter(map(len, built.loops), dtype=np.int64)
-    cat = np.concatenate(built.loops)
-    # a face dropped: every remaining check passes, but the surface is open
-    path.write_bytes(good)
-    _rewrite(
-        path,
-        normals=built.normals[1:],
-        offsets=built.offsets[1:],
-        loop_lens=lens[1:],
-        loop_cat=cat[lens[0] :],
-    )
-    assert hull_cache.load(CUBE) is None
-    # a corner that is not one of the points (the box grown by 1 m upwards)
-    path.write_bytes(good)
-    grown = built.vertices.copy()
-    grown[grown[:, 2] == 5.0, 2] = 6.0
-    off = built.offsets.copy()
-    off[built.normals[:, 2] > 0.5] += 1.0
-    _rewrite(path, vertices=grown, offsets=off)
-    assert hull_cache.load(CUBE) is None
-    # a face pushed outwards (corners no longer on their plane)
-    path.write_bytes(good)
-    _rewrite(path, offsets=built.offsets + 0.5)
-    assert hull_cache.load(CUBE) is None
-    # wrong dtype
-    path.write_bytes(good)
-    _rewrite(path, loop_cat=cat.astype(np.int32))
-    assert hull_cache.load(CUBE) is None
-    # and the intact entry loads again
     path.write_bytes(good)
     _same(hull_cache.load(CUBE), built)
+
+
+def test_wrong_faces_are_misses(cache: Path) -> None:
+    """Entries that pass the self-check alone (the review's cases) are refused."""
+    built = convex_hull_faces(CUBE)
+    lens = [len(lp) for lp in built.loops]
+    # a face dropped: the surface is open
+    assert (
+        _craft(
+            CUBE, built.normals[1:], built.offsets[1:], built.loops[1:], built.vertices, built.tol
+        )
+        is None
+    )
+    # every face pushed outwards, the tolerance raised to match
+    assert (
+        _craft(CUBE, built.normals, built.offsets + 0.5, built.loops, built.vertices, 0.5) is None
+    )
+    # the loops of a small interior cube with the planes of the outer one, a huge tolerance
+    outer, inner = _cube(0.0, 2.0), _cube(0.9, 1.1)
+    pts = np.vstack([outer, inner])
+    hi = convex_hull_faces(inner)
+    assert (
+        _craft(pts, hi.normals, (pts @ hi.normals.T).max(axis=0), hi.loops, hi.vertices, 1.0)
+        is None
+    )
+    # a flat square closed by two triangulations, one per side
+    sq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    up, dn = [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]
+    loops = [[0, 1, 2], [0, 2, 3], [1, 0, 3], [1, 3, 2]]
+    assert _craft(sq, [up, up, dn, dn], [0.0] * 4, loops, sq, 0.0) is None
+    # a double cover: the six squares plus a second sheet of triangles on the same planes
+    g = np.array(list(itertools.product([0.0, 1.0, 2.0], repeat=3)))
+    pts = g[np.any(g != 1.0, axis=1)]
+    h = convex_hull_faces(pts)
+    idx = {tuple(r): k for k, r in enumerate(pts)}
+    loops2, nrm = [], []
+    for n, lp in zip(h.normals, h.loops, strict=True):
+        loops2.append([idx[tuple(h.vertices[i])] for i in lp])
+        nrm.append(n)
+        ring = [h.vertices[i] for i in lp]
+        rim = [q for a, b in zip(ring, ring[1:] + ring[:1], strict=True) for q in (a, (a + b) / 2)]
+        centre = idx[tuple(np.ones(3) + n)]
+        for a, b in zip(rim, rim[1:] + rim[:1], strict=True):
+            loops2.append([centre, idx[tuple(a)], idx[tuple(b)]])
+            nrm.append(n)
+    nrm_a = np.array(nrm)
+    assert _craft(pts, nrm_a, (pts @ nrm_a.T).max(axis=0), loops2, pts, h.tol) is None
+    # a corner that is not one of the points
+    grown = built.vertices.copy()
+    grown[grown[:, 2] == 5.0, 2] = 6.0
+    assert _craft(CUBE, built.normals, built.offsets, built.loops, grown, built.tol) is None
+    assert sum(lens) == sum(len(lp) for lp in built.loops)
+    # and the builder's own entry loads
+    hull_cache.store(CUBE, built)
+    _same(hull_cache.load(CUBE), built)
+
+
+def test_no_home_directory(monkeypatch: pytest.MonkeyPatch) -> None:
+    for var in ("TRAJOPT_CACHE_DIR", "XDG_CACHE_HOME"):
+        monkeypatch.delenv(var, raising=False)
+
+    def no_home() -> Path:
+        raise RuntimeError("Could not determine home directory.")
+
+    monkeypatch.setattr(Path, "home", staticmethod(no_home))
+    assert hull_cache.cache_dir() is None
+    hull_cache.store(CUBE, convex_hull_faces(CUBE))  # no error: no cache
+    assert hull_cache.load(CUBE) is None
 
 
 def test_switched_off_and_unwritable(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -159,14 +215,12 @@ def test_a_loaded_scene_packs_the_same_from_the_cache(
     path.write_text(_scene_text(dim))
     first = load_scene(path)
     a = pack_obstacles(first.obstacles, dim)
-    entries = sorted(cache.rglob("*.npz"))
+    entries = sorted(cache.rglob("*.f8"))
     assert len(entries) == (3 if dim == 3 else 2)
     stamp = [p.stat().st_mtime_ns for p in entries]
     second = load_scene(path)
     b = pack_obstacles(second.obstacles, dim)
-    assert [
-        p.stat().st_mtime_ns for p in sorted(cache.rglob("*.npz"))
-    ] == stamp  # read, not rebuilt
+    assert [p.stat().st_mtime_ns for p in sorted(cache.rglob("*.f8"))] == stamp  # read, not rebuilt
     for f in a._fields:
         x, y = getattr(a, f), getattr(b, f)
         if isinstance(x, np.ndarray):

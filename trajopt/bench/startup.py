@@ -28,8 +28,8 @@ Figures (targets of issue 6):
    retime and certify: the whole pipeline) on ``full_scenes``: at most
    2 s wall (issue 7's guide) and 200 MB peak RSS.
 
-The suite never touches the user's numba cache: every run uses a temporary
-``NUMBA_CACHE_DIR`` (removed afterwards).  The machine's load changes wall
+The suite never touches the user's numba or hull cache: every run uses a
+temporary ``NUMBA_CACHE_DIR`` and ``TRAJOPT_CACHE_DIR`` (removed afterwards).  The machine's load changes wall
 times (a shared 2-core machine can double them), CPU times much less; both
 are printed.
 """
@@ -237,6 +237,7 @@ class _Runner:
         env = dict(os.environ)
         if cache != self.warm_cache or self.st.isolated:
             env["NUMBA_CACHE_DIR"] = str(cache)
+            env["TRAJOPT_CACHE_DIR"] = str(cache)  # the hull cache too: a cold run builds them
         env.update(self.st.extra_env)
         return env
 

@@ -11,14 +11,19 @@ are built once and kept on disk: :func:`load` and :func:`store`, used by
 a loaded scene (at most :data:`MAX_ENTRIES_PER_SCENE` of them; larger files
 are built in batches as before and not cached).
 
-Nothing loaded is trusted.  An entry is used only when it proves to be the
-hull of exactly these points: its vertices are rows of the points (bit for
-bit), and :func:`~trajopt.world.hull.check_hull_faces` passes against every
-point (unit normals, strictly convex loops winding once, corners on their
-planes within the construction's tolerance, every point inside every face):
-a convex polytope spanned by a subset of the points and containing them all
-is their hull.  Anything else (a missing, truncated, foreign or corrupted
-file, another layout) is a miss, and the faces are built again.
+Nothing loaded is trusted.  An entry is used only when it passes checks
+that make a truncated, corrupted, stale or foreign file a miss (:func:`load`):
+its vertices are rows of the points (bit for bit); its tolerance is the one
+the builder derives from them; every loop corner lies on its face's plane and
+every point inside every face (:func:`~trajopt.world.hull.check_hull_faces`),
+with each offset the support value of the points; no two faces share a plane
+(the builder merges them); the loops close up into one oriented surface
+(every directed edge has its reverse in another face; 2D: one cycle through
+every vertex); and the width across every face is at least the flatness
+threshold.  Faces on supporting planes, one per plane, that close up are
+the hull's facets.  Anything else is a miss, and the faces are built again.
+(The checks are not a defence against someone who can write to the cache:
+numba's cache of executable code lives beside it.)
 
 Key: SHA-256 of the points' float64 bytes and shape, the default tolerances
 (:data:`~trajopt.world.hull.MERGE_TOL_REL`,
@@ -29,17 +34,19 @@ entry is therefore bit for bit what the builder gives on this installation.
 
 Location: ``$TRAJOPT_CACHE_DIR/hulls`` if set, else
 ``$XDG_CACHE_HOME/trajopt/hulls`` or ``~/.cache/trajopt/hulls``.
-``TRAJOPT_HULL_CACHE=0`` turns the cache off.  Files are written atomically
-(a temporary file renamed over the entry); a directory that cannot be
-written (read-only home) is silently a cache that always misses.
+``TRAJOPT_HULL_CACHE=0`` turns the cache off.  An entry is one raw
+little-endian float64 file (header, then the arrays; read with one
+``numpy.fromfile``), written atomically (a temporary file renamed over the
+entry); a directory that cannot be found or written (no home, read-only)
+is silently a cache that always misses.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +55,10 @@ from trajopt.world import hull as _hull_mod
 from trajopt.world.hull import (
     MERGE_TOL_REL,
     MIN_RELATIVE_WIDTH,
+    ULP_FACTOR,
+    WIDTH_OVER_TOL,
     HullFaces,
-    HullSelfCheckError,
+    _diameter,
     check_hull_faces,
 )
 
@@ -60,7 +69,12 @@ __all__ = ["MAX_ENTRIES_PER_SCENE", "cache_dir", "enabled", "load", "store"]
 MAX_ENTRIES_PER_SCENE = 512
 
 #: Layout version of an entry (bump when the stored arrays change).
-_LAYOUT = b"hullfaces-1"
+_LAYOUT = b"hullfaces-2"
+
+#: First word of an entry file.
+_MAGIC = 7.0312019e9
+
+_EPS = float(np.finfo(float).eps)
 
 _salt: bytes | None = None
 
@@ -70,14 +84,18 @@ def enabled() -> bool:
     return os.environ.get("TRAJOPT_HULL_CACHE", "1") != "0"
 
 
-def cache_dir() -> Path:
-    """The directory of the entries (see the module docstring)."""
+def cache_dir() -> Path | None:
+    """The directory of the entries (see the module docstring); ``None`` without a home."""
     root = os.environ.get("TRAJOPT_CACHE_DIR")
     if root:
         return Path(root) / "hulls"
     xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "trajopt" / "hulls"
+    if xdg:
+        return Path(xdg) / "trajopt" / "hulls"
+    try:
+        return Path.home() / ".cache" / "trajopt" / "hulls"
+    except (RuntimeError, KeyError, OSError):  # no HOME and no passwd entry (containers)
+        return None
 
 
 def _code_salt() -> bytes:
@@ -102,9 +120,12 @@ def _key(points: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def _path(points: np.ndarray) -> Path:
+def _path(points: np.ndarray) -> Path | None:
+    root = cache_dir()
+    if root is None:
+        return None
     k = _key(points)
-    return cache_dir() / k[:2] / f"{k}.npz"
+    return root / k[:2] / f"{k}.f8"
 
 
 def _closed(loops: tuple[np.ndarray, ...], n_vertices: int, d: int) -> bool:
@@ -145,7 +166,7 @@ def _closed(loops: tuple[np.ndarray, ...], n_vertices: int, d: int) -> bool:
 
 
 def load(points: np.ndarray) -> HullFaces | None:
-    """The cached faces of ``points`` (k, d), verified as their hull, or ``None``.
+    """The cached faces of ``points`` (k, d), if an entry passes every check, else ``None``.
 
     Parameters
     ----------
@@ -157,70 +178,111 @@ def load(points: np.ndarray) -> HullFaces | None:
     -------
     HullFaces or None
         ``None`` when the cache is off, the entry is missing, or it fails any
-        check (see the module docstring).
+        check (see the module docstring).  Never raises.
     """
     if not enabled():
         return None
-    pts = np.asarray(points, dtype=float)
     try:
-        with np.load(_path(pts), allow_pickle=False) as z:
-            normals, offsets = z["normals"], z["offsets"]
-            lens, cat = z["loop_lens"], z["loop_cat"]
-            vertices, tol = z["vertices"], float(z["tol"])
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
-        return None  # missing, truncated or not an entry: a miss
+        pts = np.asarray(points, dtype=float)
+        path = _path(pts)
+        if path is None:
+            return None
+        faces = _decode(np.fromfile(path, dtype="<f8"), pts.shape[1])
+        return faces if faces is not None and _verified(faces, pts) else None
+    except Exception:  # an unreadable or malformed entry (any error) is a miss
+        return None
+
+
+def _decode(raw: np.ndarray, d: int) -> HullFaces | None:
+    """The arrays of an entry file (see :func:`store`), or ``None`` if the layout is off."""
+    if raw.size < 6 or raw[0] != _MAGIC or raw[1] != d:
+        return None
+    f, v, c, tol = raw[2], raw[3], raw[4], float(raw[5])
+    if not all(x == int(x) and 0 <= x < 2**31 for x in (f, v, c)):
+        return None
+    f, v, c = int(f), int(v), int(c)
+    sizes = [f * d, f, v * d, f, c]
+    if raw.size != 6 + sum(sizes):
+        return None
+    parts = np.split(raw[6:], np.cumsum(sizes)[:-1])
+    normals, offsets = parts[0].reshape(f, d), parts[1]
+    vertices = parts[2].reshape(v, d)
+    lens_f, cat_f = parts[3], parts[4]
+    lens, cat = lens_f.astype(np.int64), cat_f.astype(np.int64)
+    if not (np.array_equal(lens, lens_f) and np.array_equal(cat, cat_f)):
+        return None
+    if np.any(lens < 0) or int(lens.sum()) != c or (c and (cat.min() < 0 or cat.max() >= v)):
+        return None
+    if not (math.isfinite(tol) and tol >= 0.0) or f == 0:
+        return None
+    loops = tuple(np.split(cat, np.cumsum(lens)[:-1]))
+    return HullFaces(normals.copy(), offsets.copy(), loops, vertices.copy(), tol)
+
+
+def _verified(h: HullFaces, pts: np.ndarray) -> bool:
+    """Whether ``h`` passes every check of the module docstring against ``pts``."""
     d = pts.shape[1]
-    if (
-        normals.dtype != np.float64
-        or normals.ndim != 2
-        or normals.shape[1] != d
-        or offsets.shape != (normals.shape[0],)
-        or vertices.ndim != 2
-        or vertices.shape[1] != d
-        or lens.shape != (normals.shape[0],)
-        or lens.dtype != np.int64
-        or cat.dtype != np.int64
-        or int(lens.sum()) != cat.size
-        or np.any(lens < 0)
-        or (cat.size and (cat.min() < 0 or cat.max() >= len(vertices)))
-        or not np.isfinite(tol)
-    ):
-        return None
     rows = {r.tobytes() for r in np.ascontiguousarray(pts)}
-    if any(v.tobytes() not in rows for v in np.ascontiguousarray(vertices)):
-        return None  # a corner that is not one of the points
-    loops = tuple(np.split(cat, np.cumsum(lens)[:-1])) if len(lens) else ()
-    if not _closed(loops, len(vertices), d):
-        return None
-    faces = HullFaces(normals, offsets, loops, vertices, tol)
-    try:
-        check_hull_faces(faces, pts)
-    except HullSelfCheckError:
-        return None
-    return faces
+    if any(r.tobytes() not in rows for r in np.ascontiguousarray(h.vertices)):
+        return False  # a corner that is not one of the points
+    # the builder's tolerance, from the same points (its diameter is over qhull's vertices,
+    # which may include points within tau of a kept corner: equal up to a relative 1e-6)
+    mag = float(np.abs(pts).max())
+    diam = _diameter(h.vertices - 0.5 * (pts.min(axis=0) + pts.max(axis=0)))
+    tau = max(MERGE_TOL_REL * diam, ULP_FACTOR * _EPS * mag)
+    if not abs(h.tol - tau) <= 1e-6 * tau:
+        return False
+    check_hull_faces(h, pts)  # raises HullSelfCheckError (a miss)
+    slack = 64.0 * _EPS * max(mag, 1e-300)
+    proj = pts @ h.normals.T  # (k, F)
+    if np.any(h.offsets > proj.max(axis=0) + slack):
+        return False  # a face above every point: not a support value
+    width = float((h.offsets - proj.min(axis=0)).min())
+    if not width >= max(MIN_RELATIVE_WIDTH * diam, WIDTH_OVER_TOL * tau):
+        return False  # flat, or thinner than the flatness rule
+    same = (h.normals @ h.normals.T > 1.0 - 1e-12) & (
+        np.abs(h.offsets[:, None] - h.offsets[None, :]) <= 4.0 * tau + slack
+    )
+    np.fill_diagonal(same, False)
+    if np.any(same):
+        return False  # two faces on one plane (a double cover, an unmerged face)
+    return _closed(h.loops, len(h.vertices), d)
 
 
 def store(points: np.ndarray, faces: HullFaces) -> None:
-    """Write ``faces`` as the entry of ``points``; any ``OSError`` is ignored (no cache)."""
+    """Write ``faces`` as the entry of ``points``; any ``OSError`` is ignored (no cache).
+
+    The file is one float64 array: ``[magic, d, F, V, C, tol]``, then the
+    normals (F, d), the offsets (F,), the vertices (V, d), the loop lengths
+    (F,) and the loops' corner indices (C,) (integers, exact in float64).
+    """
     if not enabled():
         return
-    path = _path(np.asarray(points, dtype=float))
+    try:
+        path = _path(np.asarray(points, dtype=float))
+    except Exception:  # e.g. no home directory: no cache
+        return
+    if path is None:
+        return
+    d = np.asarray(faces.vertices).shape[1]
     lens = np.fromiter(map(len, faces.loops), dtype=np.int64, count=len(faces.loops))
-    cat = np.concatenate(faces.loops).astype(np.int64) if faces.loops else np.zeros(0, np.int64)
+    cat = np.concatenate(faces.loops) if faces.loops else np.zeros(0, np.int64)
+    raw = np.concatenate(
+        [
+            [_MAGIC, d, len(lens), len(faces.vertices), cat.size, float(faces.tol)],
+            np.asarray(faces.normals, dtype=float).ravel(),
+            np.asarray(faces.offsets, dtype=float).ravel(),
+            np.asarray(faces.vertices, dtype=float).ravel(),
+            lens.astype(float),
+            cat.astype(float),
+        ]
+    ).astype("<f8")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".f8")
         try:
             with os.fdopen(fd, "wb") as f:
-                np.savez(
-                    f,
-                    normals=np.asarray(faces.normals, dtype=np.float64),
-                    offsets=np.asarray(faces.offsets, dtype=np.float64),
-                    loop_lens=lens,
-                    loop_cat=cat,
-                    vertices=np.asarray(faces.vertices, dtype=np.float64),
-                    tol=np.float64(faces.tol),
-                )
+                f.write(raw.tobytes())
             os.replace(tmp, path)
         except BaseException:
             os.unlink(tmp)

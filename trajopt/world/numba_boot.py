@@ -12,10 +12,15 @@ this machine kind, about a quarter of a warm ``trajopt plan``, for code
 the front of ``sys.meta_path``, removed right after), and then sets
 ``_HAVE_BLAS`` to what the probe would have found: whether scipy's
 ``linalg/cython_blas`` extension is installed (a file lookup; scipy is a
-dependency of trajopt, so it is).  numba's behaviour is therefore unchanged:
+dependency of trajopt, so it is).  numba's behaviour is otherwise unchanged:
 the functions that do use BLAS (``np.dot`` and the ``np.linalg`` family)
 call numba's ``ensure_blas`` when they are compiled, which imports
-``scipy.linalg`` then.  Nothing is done when the module is already imported
+``scipy.linalg`` then and runs numba's guard against a scipy built for the
+other LAPACK integer width (``_check_lapack_int_width``); what changes is
+that, on such a broken install, functions that use no BLAS still compile
+(the probe would have refused every first compile).  The finder refuses
+only the thread that installed it: another thread importing ``scipy.linalg``
+meanwhile is not affected.  Nothing is done when the module is already imported
 (numba used before trajopt), or when ``scipy.linalg`` already is (nothing to
 save).  Every module of trajopt and sampling that defines numba functions
 calls :func:`ensure` at import, before any of them can compile.
@@ -24,18 +29,24 @@ calls :func:`ensure` at import, before any of them can compile.
 from __future__ import annotations
 
 import importlib.abc
+import importlib.machinery
 import sys
+import threading
 from pathlib import Path
 
 __all__ = ["ensure"]
 
 
 class _NoScipyLinalg(importlib.abc.MetaPathFinder):
-    """Refuses ``scipy.linalg`` (and its submodules) while installed."""
+    """Refuses ``scipy.linalg`` (and its submodules) to the installing thread only."""
 
-    refused = False
+    def __init__(self) -> None:
+        self.thread = threading.get_ident()
+        self.refused = False
 
     def find_spec(self, fullname: str, path: object = None, target: object = None) -> None:
+        if threading.get_ident() != self.thread:
+            return None  # another thread's import goes through untouched
         if fullname == "scipy.linalg" or fullname.startswith("scipy.linalg."):
             self.refused = True
             raise ModuleNotFoundError(f"{fullname} deferred by trajopt.world.numba_boot")
@@ -43,10 +54,11 @@ class _NoScipyLinalg(importlib.abc.MetaPathFinder):
 
 
 def _blas_installed() -> bool:
-    """Whether ``scipy.linalg.cython_blas`` is importable, judged from the files (no import)."""
+    """Whether the extension ``scipy.linalg.cython_blas`` is installed (a file lookup, no import)."""
     import scipy  # the base package only (numba has imported it already)
 
-    return any(any(Path(p, "linalg").glob("cython_blas*")) for p in scipy.__path__)
+    names = [f"cython_blas{suffix}" for suffix in importlib.machinery.EXTENSION_SUFFIXES]
+    return any(Path(p, "linalg", n).is_file() for p in scipy.__path__ for n in names)
 
 
 def ensure() -> None:

@@ -99,13 +99,15 @@ _HULLS: dict[int, _RefHull] = {}
 
 
 #: Largest point count whose hull :func:`_ref_hull` enumerates itself (``C(n, 3)``
-#: triples against ``n`` points: 9,880 x 40 at the limit, a few ms); above it, qhull.
-ENUMERATE_MAX = 40
+#: triples against ``n`` points: 1.6 ms at 8 points, about 10 ms at 24); above it, qhull.
+ENUMERATE_MAX = 24
 
-#: Largest classification uncertainty of an accepted facet plane, relative to
-#: the points' spread ``L``: a triple whose rounding bound exceeds it, and that
-#: is not clearly separated from the points, sends the obstacle to qhull.
-_PLANE_TOL = 1e-9
+#: Largest rounding bound ``delta`` of an accepted facet plane, relative to the
+#: points' spread ``L`` (about 450 eps: triangles with an angle of at least ~2 deg): a
+#: triple whose bound exceeds it, and that is not clearly separated from the
+#: points, sends the obstacle to qhull.  The enumerated hull is within
+#: ``2 _PLANE_TOL L`` of the exact hull of the points.
+_PLANE_TOL = 1e-13
 
 _EPS = float(np.finfo(float).eps)
 
@@ -136,13 +138,17 @@ def _enumerated_hull(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     all others on one side; conversely every such plane supports the hull.
     For every ``d``-subset (3D: triples, 2D: pairs) the unit normal ``a`` and
     the values ``v_k = a . (y_k - y_i)`` are computed, with the rounding bound
-    ``delta = 8 eps L (1 + L^(d-1) / |n|)`` (``n`` the unnormalised normal,
-    ``L = 2 max |y_k|`` bounds every difference).  A subset is *rejected*
+    ``delta = 16 eps L (1 + |e_0| |e_1| / |n|)`` (3D; 2D: ``16 eps L``; ``n``
+    the unnormalised normal ``e_0 x e_1``, ``L = 2 max_k |y_k|`` bounds every
+    difference): a difference of floats is exact to ``eps`` of itself, so
+    the normal's direction is exact to about ``eps / sin`` of the triangle's
+    angle, and ``v_k`` to that times ``|y_k - y_i| <= L``.  A subset is *rejected*
     when points lie beyond ``delta`` on both sides, *accepted* when all
     ``v_k <= delta`` (``a`` outward; or all ``>= -delta``, flipped) and
-    ``delta <= _PLANE_TOL L``; otherwise (a near-degenerate subset that is
-    not clearly rejected, or a flat point set) the function returns ``None``
-    and the caller uses qhull.  So every facet of the true hull is found
+    ``delta <= _PLANE_TOL L``.  A subset that is neither (too ill-conditioned
+    to classify) must have all its points on the plane of one accepted face,
+    whose polygon then covers it; otherwise, or for a flat point set, the
+    function returns ``None`` and the caller uses qhull.  So every facet of the true hull is found
     (its vertex subsets are exactly supporting) and every accepted plane
     supports the hull to within ``_PLANE_TOL L``.  Each distinct on-plane set
     (``|v_k| <= delta``) becomes one face: 3D, its points projected on the
@@ -161,41 +167,43 @@ def _enumerated_hull(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     if L == 0.0:
         return None
     if d == 3:
-        i, j, k = np.array(list(combinations(range(n), 3))).T
+        sub = np.array(list(combinations(range(n), 3)))
+        i, j, k = sub.T
         e0, e1 = y[j] - y[i], y[k] - y[i]
         nrm = np.cross(e0, e1)
-        big = L * L
+        cond = np.linalg.norm(e0, axis=1) * np.linalg.norm(e1, axis=1)
     else:
-        i, j = np.array(list(combinations(range(n), 2))).T
+        sub = np.array(list(combinations(range(n), 2)))
+        i, j = sub.T
         e = y[j] - y[i]
         nrm = np.stack([e[:, 1], -e[:, 0]], axis=1)
-        big = L
+        cond = np.linalg.norm(nrm, axis=1)  # a perpendicular is exact: no amplification
     size = np.linalg.norm(nrm, axis=1)
     keep = size > 0.0  # an exactly degenerate subset spans no plane: every facet has another
-    i, nrm, size = i[keep], nrm[keep], size[keep]
+    sub, i, nrm, size, cond = sub[keep], i[keep], nrm[keep], size[keep], cond[keep]
     a = nrm / size[:, None]
-    v = a @ y.T - np.einsum("td,td->t", a, y[i])[:, None]  # (S, n)
-    delta = 8.0 * _EPS * L * (1.0 + big / size)
+    v = (y[None, :, :] - y[i][:, None, :]) @ a[:, :, None]  # (S, n, 1): differences first
+    v = v[:, :, 0]
+    delta = 16.0 * _EPS * L * (1.0 + cond / size)
     vmax, vmin = v.max(axis=1), v.min(axis=1)
     rejected = (vmax > delta) & (vmin < -delta)
-    if np.any(~rejected & (delta > _PLANE_TOL * L)):
-        return None  # an ill-conditioned subset that might be a facet: qhull decides
     outward = vmax <= delta
     inward = vmin >= -delta
     if np.any(outward & inward):
         return None  # all points on one plane: flat (the loader refuses these)
-    acc = np.flatnonzero(~rejected)
+    good = delta <= _PLANE_TOL * L
+    acc = np.flatnonzero(~rejected & good)
     sign = np.where(outward[acc], 1.0, -1.0)
     on = np.abs(v[acc]) <= delta[acc][:, None]
     normals_out: list[np.ndarray] = []
     offsets_out: list[float] = []
     tris: list[np.ndarray] = []
-    seen: set[bytes] = set()
-    for r in np.argsort(-size[acc], kind="stable"):  # best-conditioned plane of each face first
+    seen: dict[bytes, int] = {}
+    for r in np.argsort(delta[acc], kind="stable"):  # best-conditioned plane of each face first
         key = on[r].tobytes()
         if key in seen:
             continue
-        seen.add(key)
+        seen[key] = int(r)
         s = acc[r]
         an = sign[r] * a[s]
         c = -float(an @ y[i[s]])
@@ -219,6 +227,17 @@ def _enumerated_hull(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
             normals_out.append(an)
             offsets_out.append(c)
             tris.append(f)
+    # An ill-conditioned subset that is not clearly rejected may be a facet the
+    # accepted planes miss (a sliver face); it is harmless only when its points
+    # all lie on one accepted face (then that face's polygon covers it).
+    amb = np.flatnonzero(~rejected & ~good)
+    if amb.size:
+        if not seen:
+            return None
+        masks = on[np.fromiter(seen.values(), dtype=np.int64)]  # (F, n)
+        covered = masks[:, sub[amb]].all(axis=2).any(axis=0)
+        if not covered.all():
+            return None  # qhull decides
     return np.array(normals_out), np.array(offsets_out), np.array(tris)
 
 
