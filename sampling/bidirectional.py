@@ -89,7 +89,7 @@ from numba import njit
 
 from sampling.apf import amplify_nb, apf_direction_nb, blocking_obstacle_nb
 from sampling.api import PlannerOutput, Problem
-from sampling.fastcall import BoundChunk
+from sampling.fastcall import BoundChunk, NativeArgs, load_native, native_size
 from sampling.registry import Param, register_planner
 from sampling.rrt import default_step
 from sampling.seeding import _I63, SeededStream
@@ -152,6 +152,8 @@ COMBINE_SUM, COMBINE_MIXTURE = 0, 1
 
 # chunk status
 RUNNING, FOUND, NEED_ROOM = 0, 1, 2
+#: Chunk status: the argument blob does not have the size of its type (a misuse).
+BAD_ARGS = 3
 
 #: Empty amplification state and APF scratch of the modes without APF (never written).
 _NO_APF = {
@@ -436,26 +438,17 @@ def _found(
 
 
 @njit(cache=True, _nrt=False, no_cfunc_wrapper=True)  # (called from Python only)
-def bidir_chunk(
-    ts: TreeArrays,
-    tg: TreeArrays,
-    data: Any,
-    rs: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    start: np.ndarray,
-    goal: np.ndarray,
-    prm: np.ndarray,
-    iprm: np.ndarray,
-    cnt: np.ndarray,
-    amp: np.ndarray,
-    amp_iter: np.ndarray,
-    ibuf: np.ndarray,
-    dbuf: np.ndarray,
-    gbuf: np.ndarray,
-    path: np.ndarray,
-) -> tuple[int, int]:
+def bidir_chunk(blob: np.ndarray, tref: Any) -> tuple[int, int]:
     """Run up to ``cnt[C_KITER]`` iterations; return ``(used, status)``.
+
+    The arguments -- ``(ts, tg, data, rs, lo, hi, start, goal, prm, iprm,
+    cnt, amp, amp_iter, ibuf, dbuf, gbuf, path)``: the two trees
+    (:class:`sampling.tree.TreeArrays`), the checker's data, the xoshiro
+    state, the sampling box, the roots, the parameter and counter arrays, the
+    amplification state, the APF scratch and the path buffer -- come
+    pre-unboxed in ``blob`` (:class:`sampling.fastcall.NativeArgs`, type
+    ``tref``): a call unboxes one array instead of 71 (issue 9).  Status
+    :data:`BAD_ARGS` when ``blob`` is not of ``tref``'s size.
 
     With ``cnt[C_INIT] != INIT_NONE`` the call starts a run: it empties both
     trees (:func:`sampling.tree.reset_nb`), zeroes ``cnt`` and the
@@ -478,6 +471,27 @@ def bidir_chunk(
     compose.  Preconditions: both trees have a root; ``cnt[C_NEW_S]``,
     ``cnt[C_NEW_G]`` index nodes of them.
     """
+    if blob.shape[0] != native_size(tref):
+        return 0, BAD_ARGS
+    (
+        ts,
+        tg,
+        data,
+        rs,
+        lo,
+        hi,
+        start,
+        goal,
+        prm,
+        iprm,
+        cnt,
+        amp,
+        amp_iter,
+        ibuf,
+        dbuf,
+        gbuf,
+        path,
+    ) = load_native(blob, tref)
     d = min(lo.shape[0], 3)
     k_iter = cnt[C_KITER]
     init = cnt[C_INIT]
@@ -799,6 +813,10 @@ class BidirRun:
             *self.apf,
             self.path,
         )
+        #: The chunk's two arguments: ``args`` pre-unboxed (sampling.fastcall.NativeArgs).
+        native = NativeArgs(self.args)
+        self.cargs = (native.blob, native.tref)
+        self._native = native
         # the smallest capacity of the two trees (both empty at the start of a run)
         self.room0 = min(self.ts.cap, self.tg.cap)
 
@@ -833,16 +851,16 @@ class BidirRun:
         if self.fn is None and needs_warmup(bidir_chunk):  # first call in this process:
             cnt[C_KITER] = 0  # (compilation or cache load is not charged)
             tp = time.perf_counter()
-            found = self.call(*self.args)[1] == FOUND  # empties, seeds, adds the roots
+            found = self.call(*self.cargs)[1] == FOUND  # empties, seeds, adds the roots
             t0 += time.perf_counter() - tp
         elif self.room0 >= min(k, 4096) + self.need:
             # the usual case: the first chunk without any further Python
             cnt[C_KITER] = k
             fn = self.fn
             if fn is not None:  # the argument tuple is built here: its types never change
-                used, status = fn(*self.args)
+                used, status = fn(*self.cargs)
             else:
-                used, status = self.call(*self.args)
+                used, status = self.call(*self.cargs)
                 self.fn = getattr(self.call, "entry", None)
             found = status == FOUND
         else:  # small max_nodes: the general loop below reserves first, as before
@@ -895,7 +913,9 @@ class BidirRun:
             if caps != (ts.cap, tg.cap) or self.args[-1] is not self.path:
                 self._bind()
             cnt[C_KITER] = k
-            used, status = self.call(*self.args)
+            used, status = self.call(*self.cargs)
+            if status == BAD_ARGS:
+                raise RuntimeError("bidir_chunk: the argument blob does not match its type")
             started = True
             clock.record(used)
             if status == FOUND:

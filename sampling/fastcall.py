@@ -26,13 +26,38 @@ contiguity of the arrays are the caller's promise, kept by construction in
 dtypes, C-contiguous, also when it grows: ``tests/test_front_fixed_cost.py``).
 Resolution happens after an ordinary dispatcher call (which compiles or
 loads the overload when needed), so results are bit for bit the dispatcher's.
+
+Pre-unboxed arguments (:class:`NativeArgs`)
+-------------------------------------------
+Even through the entry point, every call unboxes each array again (its
+object, size, data pointer, shape and strides: about 0.1 us an array, several
+times that with the caches cold, and the chunk has 71 of them).  The
+arguments of one run never change between calls, so :class:`NativeArgs`
+writes their *native* representation -- what numba's unboxing of the tuple
+produces -- once into a byte array, and the compiled function reads the
+tuple back from it (:func:`load_native`, one load) given the tuple's numba
+type as a ``TypeRef`` argument (which unboxes to nothing).  A call then
+unboxes one array.  The representation of an array of ``ndim`` dimensions
+is numba's array data model, ``(meminfo, parent, nitems, itemsize, data,
+shape[ndim], strides[ndim])``, all 8-byte words, a tuple's the concatenation
+of its members' (so only tuples of arrays are accepted, and the compiled
+side checks the byte count, :func:`native_size`).  ``meminfo`` is null, as
+numba's unboxing leaves it in code compiled without NRT (``_nrt=False``):
+the compiled function never owns or frees the arrays.  The byte array holds
+raw pointers: the arrays must stay alive and in place while it is used
+(:class:`NativeArgs` keeps a reference to the tuple).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["BoundChunk"]
+import numpy as np
+from numba import typeof, types
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array
+
+__all__ = ["BoundChunk", "NativeArgs", "load_native", "native_size"]
 
 
 class BoundChunk:
@@ -88,3 +113,71 @@ class BoundChunk:
         except (AttributeError, KeyError, TypeError):
             return d
         return entry if callable(entry) else d
+
+
+@intrinsic
+def load_native(typingctx: Any, blob: Any, tref: Any) -> Any:
+    """The value of type ``tref`` whose native representation ``blob`` (uint8, C) holds.
+
+    Compiled code only; ``blob`` must hold :func:`native_size` ``(tref)`` bytes
+    written by :class:`NativeArgs` for a value of exactly that type.
+    """
+    ty = tref.instance_type
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        arr = make_array(sig.args[0])(context, builder, args[0])
+        dm = context.data_model_manager[ty]
+        ptr = builder.bitcast(arr.data, dm.get_data_type().as_pointer())
+        return dm.from_data(builder, builder.load(ptr))
+
+    return ty(blob, tref), codegen
+
+
+@intrinsic
+def native_size(typingctx: Any, tref: Any) -> Any:
+    """Bytes of the native representation of a value of type ``tref`` (a compile-time constant)."""
+    ty = tref.instance_type
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        dm = context.data_model_manager[ty]
+        return context.get_constant(types.intp, context.get_abi_sizeof(dm.get_data_type()))
+
+    return types.intp(tref), codegen
+
+
+def _words(value: Any, out: list[int]) -> None:
+    if isinstance(value, tuple):
+        for v in value:
+            _words(v, out)
+        return
+    if type(value) is not np.ndarray:
+        raise TypeError(f"NativeArgs: only tuples of numpy arrays, got {type(value).__name__}")
+    out += (0, id(value), value.size, value.itemsize, value.ctypes.data)
+    out += value.shape
+    out += value.strides
+
+
+class NativeArgs:
+    """A tuple of arrays in its native (unboxed) form, for :func:`load_native` (see above).
+
+    Parameters
+    ----------
+    args : tuple
+        Arrays and tuples (named or not) of arrays, nested.  Kept alive here.
+
+    Attributes
+    ----------
+    blob : numpy.ndarray, uint8
+        The native words.
+    tref : numba type
+        ``numba.typeof(args)``: pass it with ``blob`` (it becomes a ``TypeRef``).
+    """
+
+    __slots__ = ("args", "blob", "tref")
+
+    def __init__(self, args: tuple[Any, ...]) -> None:
+        words: list[int] = []
+        _words(args, words)
+        self.args = args
+        self.blob = np.array(words, dtype=np.int64).view(np.uint8)
+        self.tref = typeof(args)
