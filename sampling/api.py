@@ -115,8 +115,9 @@ class PlannerOutput:
     iterations, nodes, collision_checks : int
     time_to_first_s : float or None
         Seconds from the start of the run to the first solution.
-    cost_history : list of (float, float)
-        ``(time_s, best_cost_m)`` each time the best solution improved.
+    cost_history : list of (float, float), or numpy.ndarray of shape (k, 2)
+        ``(time_s, best_cost_m)`` each time the best solution improved (an
+        array is used as it is: it must be the planner's own, float64).
     extra : dict
         Planner-specific statistics.
     """
@@ -248,6 +249,10 @@ def plan(
             {"nodes": out.nodes, "iterations": out.iterations, "time_s": elapsed},
         )
     hist = out.cost_history
+    if type(hist) is np.ndarray:  # (a planner may hand over its own fresh (k, 2) array)
+        hist_arr = hist
+    else:
+        hist_arr = np.array(hist, dtype=float).reshape(-1, 2) if hist else np.zeros((0, 2))
     extra = out.extra
     values = {
         "status": status,
@@ -260,7 +265,7 @@ def plan(
         "collision_checks": out.collision_checks,
         "time_s": elapsed,
         "time_to_first_s": out.time_to_first_s,
-        "cost_history": np.array(hist, dtype=float).reshape(-1, 2) if hist else np.zeros((0, 2)),
+        "cost_history": hist_arr,
         "extra": extra,
         "message": str(extra.get("message", "")) if "message" in extra else "",
     }
@@ -304,6 +309,7 @@ def _path_fields_ok() -> bool:
 
 
 _FAST_PATH = _path_fields_ok()
+_F64 = np.dtype(np.float64)
 
 
 def _make_path(waypoints: np.ndarray, planner: str, seed: int, info: dict[str, Any]) -> Path:
@@ -317,11 +323,11 @@ def _make_path(waypoints: np.ndarray, planner: str, seed: int, info: dict[str, A
     if (
         not _FAST_PATH
         or type(w) is not np.ndarray
-        or w.dtype != np.float64
+        or w.dtype is not _F64  # (no dtype conversion: the builtin descriptor, or the slow path)
         or w.base is not None
-        or w.ndim != 2
-        or w.shape[0] < 1
-        or w.shape[1] not in (2, 3)
+        or len(shape := w.shape) != 2
+        or shape[0] < 1
+        or shape[1] not in (2, 3)
     ):
         return Path(waypoints, planner=planner, seed=seed, info=info)
     w.setflags(write=False)

@@ -126,14 +126,13 @@ C_ITER, C_CHECKS, C_SWAP, C_JOINS, C_REJECT, C_GRAFT, C_AMP, C_APF, C_NEW_S, C_N
 C_S, C_G = 10, 11  # the connection found (node of T_s, node of T_g)
 C_FALLBACK = 12
 C_PATH = 13  # waypoints written to the path buffer when FOUND
-# inputs of a call: iterations to run, and the start of a run (read, then zeroed)
-C_KITER = 14  # iterations of this chunk
-C_INIT = 15  # INIT_*: continue, or start a run (empty the trees, zero cnt, maybe seed)
-C_SEED = 16  # INIT_SEED: the seed (< 2**63) the xoshiro state is SplitMix64 of
+C_NODES_S = 14  # output: nodes of T_s when the chunk returned
+C_NODES_G = 15  # output: nodes of T_g when the chunk returned
 C_RETRY = 17  # blocked steps retried at the short length (P_RETRY)
 _N_CNT = 18
 
-# cnt[C_INIT]: continue the run / start one with ``rs`` as given / start one seeded from C_SEED
+# the chunk's ``init`` argument: continue the run / start one with ``rs`` as given / start one
+# seeded from the ``seed`` argument
 INIT_NONE, INIT_STATE, INIT_SEED = 0, 1, 2
 
 # float64 parameters (``prm``)
@@ -438,8 +437,8 @@ def _found(
 
 
 @njit(cache=True, _nrt=False, no_cfunc_wrapper=True)  # (called from Python only)
-def bidir_chunk(blob: np.ndarray, tref: Any) -> tuple[int, int]:
-    """Run up to ``cnt[C_KITER]`` iterations; return ``(used, status)``.
+def bidir_chunk(blob: np.ndarray, tref: Any, k_iter: int, init: int, seed: int) -> tuple[int, int]:
+    """Run up to ``k_iter`` iterations; return ``(used, status)``.
 
     The arguments -- ``(ts, tg, data, rs, lo, hi, start, goal, prm, iprm,
     cnt, amp, amp_iter, ibuf, dbuf, gbuf, path)``: the two trees
@@ -450,10 +449,10 @@ def bidir_chunk(blob: np.ndarray, tref: Any) -> tuple[int, int]:
     ``tref``): a call unboxes one array instead of 71 (issue 9).  Status
     :data:`BAD_ARGS` when ``blob`` is not of ``tref``'s size.
 
-    With ``cnt[C_INIT] != INIT_NONE`` the call starts a run: it empties both
+    With ``init != INIT_NONE`` the call starts a run: it empties both
     trees (:func:`sampling.tree.reset_nb`), zeroes ``cnt`` and the
     amplification state (``amp = 1``, ``amp_iter = 0``) and, with
-    ``INIT_SEED``, sets ``rs`` to the SplitMix64 words of ``cnt[C_SEED]``
+    ``INIT_SEED``, sets ``rs`` to the SplitMix64 words of ``seed`` (< 2**63)
     (:func:`sampling.tree.seed_state_nb`, the words
     :class:`sampling.seeding.SeededStream` gives), so a repeated query costs
     one call and no Python set-up.  The first call of a run (both trees
@@ -493,11 +492,9 @@ def bidir_chunk(blob: np.ndarray, tref: Any) -> tuple[int, int]:
         path,
     ) = load_native(blob, tref)
     d = min(lo.shape[0], 3)
-    k_iter = cnt[C_KITER]
-    init = cnt[C_INIT]
     if init != INIT_NONE:  # a new run on reused arrays
         if init == INIT_SEED:
-            seed_state_nb(cnt[C_SEED], rs)
+            seed_state_nb(seed, rs)
         for j in range(cnt.shape[0]):
             cnt[j] = 0
         for r in range(2):  # (one call site: inlined once)
@@ -549,6 +546,8 @@ def bidir_chunk(blob: np.ndarray, tref: Any) -> tuple[int, int]:
         if used >= k_iter:
             break
         if ts.meta[META_CAP] - ts.meta[META_N] < need or tg.meta[META_CAP] - tg.meta[META_N] < need:
+            cnt[C_NODES_S] = ts.meta[META_N]
+            cnt[C_NODES_G] = tg.meta[META_N]
             return used, NEED_ROOM
         used += 1
         cnt[C_ITER] += 1
@@ -648,6 +647,8 @@ def bidir_chunk(blob: np.ndarray, tref: Any) -> tuple[int, int]:
                 cnt[C_NEW_G] = nw
             b = nw
             steps -= 1
+    cnt[C_NODES_S] = ts.meta[META_N]
+    cnt[C_NODES_G] = tg.meta[META_N]
     if found:
         _found(ts, tg, cnt, prm, path)
         return used, FOUND
@@ -708,7 +709,7 @@ class BidirRun:
     the APF state and the argument tuple of the compiled chunk -- so a
     repeated query (:meth:`solve`) costs a few lines of Python and, when it
     ends in the first chunk (most easy queries), one compiled call that also
-    empties the trees and seeds the random state (``cnt[C_INIT]``).  Issue 9:
+    empties the trees and seeds the random state (its ``init`` argument).  Issue 9:
     on a query of 10-100 iterations, interleaved with other work (cold
     caches), every Python statement and every freshly allocated array of
     the set-up costs 1-4 us.
@@ -775,6 +776,9 @@ class BidirRun:
         self.cfg = cfg
         self.problem = problem
         self.step = step
+        self.retry = retry
+        self.sat = cfg.mode == MODE_SAT
+        self.d0 = fp[P_D0]
         self.t_hat = t_hat
         self.need = 2 * max_chain + 4
         self.prm = np.array(fp)
@@ -833,12 +837,13 @@ class BidirRun:
             t0 = time.perf_counter()  # the solve starts here: everything below is charged
         cnt = self.cnt
         cfg = self.cfg
+        seed = 0
         if type(rng) is SeededStream and rng._state == rng.seed < _I63:
-            cnt[C_SEED] = rng.seed  # seeded inside the chunk (sampling.tree.seed_state_nb)
-            cnt[C_INIT] = INIT_SEED
+            seed = rng.seed  # seeded inside the chunk (sampling.tree.seed_state_nb)
+            init = INIT_SEED
         else:
             self.rs[:] = rng_state(rng)
-            cnt[C_INIT] = INIT_STATE
+            init = INIT_STATE
         if budget == self._k_budget:  # the first chunk's size (ChunkClock's), per budget
             k = self._k
         else:
@@ -849,33 +854,31 @@ class BidirRun:
         found = False
         used = 0
         if self.fn is None and needs_warmup(bidir_chunk):  # first call in this process:
-            cnt[C_KITER] = 0  # (compilation or cache load is not charged)
-            tp = time.perf_counter()
-            found = self.call(*self.cargs)[1] == FOUND  # empties, seeds, adds the roots
+            tp = time.perf_counter()  # (compilation or cache load is not charged)
+            found = self.call(*self.cargs, 0, init, seed)[1] == FOUND  # empties, seeds, roots
             t0 += time.perf_counter() - tp
         elif self.room0 >= min(k, 4096) + self.need:
             # the usual case: the first chunk without any further Python
-            cnt[C_KITER] = k
             fn = self.fn
             if fn is not None:  # the argument tuple is built here: its types never change
-                used, status = fn(*self.cargs)
+                used, status = fn(*self.cargs, k, init, seed)
             else:
-                used, status = self.call(*self.cargs)
+                used, status = self.call(*self.cargs, k, init, seed)
                 self.fn = getattr(self.call, "entry", None)
             found = status == FOUND
         else:  # small max_nodes: the general loop below reserves first, as before
-            if cnt[C_INIT] != INIT_STATE:  # the stream's words are not drawn yet: draw them once
+            if init != INIT_STATE:  # the stream's words are not drawn yet: draw them once
                 self.rs[:] = rng_state(rng)
             self.ts.reset()
             self.tg.reset()
-            cnt.fill(0)  # (C_INIT = INIT_NONE)
+            cnt.fill(0)
             if self.apf[0].shape[0]:
                 self.apf[0].fill(1.0)
                 self.apf[1].fill(0)
         t_first: float | None = None
         message = "time budget spent"
         if found:
-            waypoints = self.path[: int(cnt[C_PATH])].copy()
+            waypoints = self.path[: cnt.item(C_PATH)].copy()
             t_first = time.perf_counter() - t0
         else:
             clock = ChunkClock(budget)
@@ -884,7 +887,7 @@ class BidirRun:
                 clock._last = t0
                 clock.record(used)
             found, message = self._grow(clock, used > 0)
-            waypoints = self.path[: int(cnt[C_PATH])].copy() if found else None
+            waypoints = self.path[: cnt.item(C_PATH)].copy() if found else None
             if found:
                 t_first = clock.now()
         return self._output(waypoints, t_first, message)
@@ -894,7 +897,6 @@ class BidirRun:
         cfg = self.cfg
         ts, tg = self.ts, self.tg
         need = self.need
-        cnt = self.cnt
         while True:
             if started and clock.expired():  # (a first chunk adds the roots: it always runs)
                 return False, "time budget spent"
@@ -912,8 +914,7 @@ class BidirRun:
                 self.path = np.empty((ts.cap + tg.cap, self.path.shape[1]))
             if caps != (ts.cap, tg.cap) or self.args[-1] is not self.path:
                 self._bind()
-            cnt[C_KITER] = k
-            used, status = self.call(*self.cargs)
+            used, status = self.call(*self.cargs, k, INIT_NONE, 0)
             if status == BAD_ARGS:
                 raise RuntimeError("bidir_chunk: the argument blob does not match its type")
             started = True
@@ -924,9 +925,10 @@ class BidirRun:
     def _output(
         self, waypoints: np.ndarray | None, t_first: float | None, message: str
     ) -> PlannerOutput:
-        c = self.cnt.tolist()  # (one conversion instead of one numpy scalar per counter)
-        n_s = int(self.ts.arrays.meta[META_N])
-        n_g = int(self.tg.arrays.meta[META_N])
+        # one conversion, no numpy scalar (each costs microseconds with cold caches, issue 9)
+        c = self.cnt.tolist()
+        n_s = c[C_NODES_S]
+        n_g = c[C_NODES_G]
         extra: dict[str, Any] = {
             "step": self.step,
             "nodes_start": n_s,
@@ -936,16 +938,16 @@ class BidirRun:
             "grafted": c[C_GRAFT],
             "t_hat_s": self.t_hat,
         }
-        if self.prm[P_RETRY] > 0.0:
-            extra["retry_step"] = float(self.prm[P_RETRY])
+        if self.retry > 0.0:
+            extra["retry_step"] = self.retry
             extra["retried_steps"] = c[C_RETRY]
-        if self.cfg.mode == MODE_SAT:
+        if self.sat:
             extra["apf_evaluations"] = c[C_APF]
             extra["amplifications"] = c[C_AMP]
             extra["fallback_steps"] = c[C_FALLBACK]
-            extra["d0"] = float(self.prm[P_D0])
+            extra["d0"] = self.d0
         if t_first is not None:
-            cost_history = [(t_first, float(self.prm[P_LENGTH]))]
+            cost_history: Any = np.array([[t_first, self.prm.item(P_LENGTH)]])
         else:
             cost_history = []
             extra["message"] = f"no path: {message}"

@@ -72,7 +72,7 @@ def test_chunk_refuses_a_blob_of_the_wrong_size() -> None:
     plan(scene, "rrt-connect", seed=0, budget=60.0, problem=problem, max_iterations=5000)
     run = problem.workspace["rrt-connect"]
     blob, tref = run.cargs
-    assert B.bidir_chunk(blob[:-8], tref) == (0, B.BAD_ARGS)
+    assert B.bidir_chunk(blob[:-8], tref, 0, B.INIT_NONE, 0) == (0, B.BAD_ARGS)
 
 
 def test_rebuilt_blob_after_growth_gives_fresh_paths() -> None:
@@ -89,3 +89,20 @@ def test_rebuilt_blob_after_growth_gives_fresh_paths() -> None:
     run = problem.workspace["sat-rrt"]
     assert run.ts.cap > 1024 or run.tg.cap > 1024  # the trees did grow
     assert run._native.args is run.args  # the blob describes the current arrays
+
+
+def test_bidirectional_result_fields() -> None:
+    """The counters the chunk reports (node counts, the path length as cost history) agree
+    with the trees and the returned path."""
+    scene = _walls()
+    problem = Problem.from_scene(scene)
+    for planner in ("rrt-connect", "sat-rrt", "birrt"):
+        res = plan(scene, planner, seed=2, budget=60.0, problem=problem, max_iterations=5000)
+        run = problem.workspace[planner]
+        assert res.status == Status.OK
+        assert res.nodes == run.ts.n + run.tg.n
+        assert res.extra["nodes_start"] == run.ts.n and res.extra["nodes_goal"] == run.tg.n
+        assert res.cost_history.shape == (1, 2) and res.cost_history.dtype == np.float64
+        assert res.cost_history[0, 0] == res.time_to_first_s
+        assert res.cost_history[0, 1] == pytest.approx(res.length, rel=1e-12)
+        assert not res.path.waypoints.flags.writeable
