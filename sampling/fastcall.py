@@ -145,16 +145,25 @@ def native_size(typingctx: Any, tref: Any) -> Any:
     return types.intp(tref), codegen
 
 
-def _words(value: Any, out: list[int]) -> None:
+def _words(value: Any, out: list[int], key: list[Any]) -> None:
     if isinstance(value, tuple):
+        key.append((type(value), len(value)))
         for v in value:
-            _words(v, out)
+            _words(v, out, key)
         return
     if type(value) is not np.ndarray:
         raise TypeError(f"NativeArgs: only tuples of numpy arrays, got {type(value).__name__}")
     out += (0, id(value), value.size, value.itemsize, value.ctypes.data)
     out += value.shape
     out += value.strides
+    f = value.flags
+    key.append((value.dtype, value.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned))
+
+
+#: ``numba.typeof`` of an argument tuple, by the Python types, dtypes, dimensions and flags of
+#: its members: all that numba's type of a tuple of arrays depends on (``typeof`` of a tuple
+#: of 71 arrays takes milliseconds; a run's trees are rebound each time they grow).
+_TYPES: dict[tuple[Any, ...], Any] = {}
 
 
 class NativeArgs:
@@ -177,7 +186,12 @@ class NativeArgs:
 
     def __init__(self, args: tuple[Any, ...]) -> None:
         words: list[int] = []
-        _words(args, words)
+        key: list[Any] = []
+        _words(args, words, key)
         self.args = args
         self.blob = np.array(words, dtype=np.int64).view(np.uint8)
-        self.tref = typeof(args)
+        k = tuple(key)
+        tref = _TYPES.get(k)
+        if tref is None:
+            tref = _TYPES[k] = typeof(args)
+        self.tref = tref

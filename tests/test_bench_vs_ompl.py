@@ -226,6 +226,26 @@ def test_runlog_interrupt_and_resume_loses_nothing(tmp_path):
     assert len(_lines(path)) == 6
 
 
+def test_runlog_deferred_sync_writes_at_once_and_syncs_once(tmp_path, monkeypatch):
+    """Inside deferred_sync every record is in the file at once (a killed process loses
+    nothing); the fsync comes once, at the end of the outermost block."""
+    path = tmp_path / "runs.jsonl"
+    synced: list[int] = []
+    real = rec_mod.os.fsync
+    monkeypatch.setattr(rec_mod.os, "fsync", lambda fd: (synced.append(fd), real(fd)))
+    log = RunLog(path)
+    with pytest.raises(KeyboardInterrupt), log.deferred_sync():
+        with log.deferred_sync():  # nested: still deferred
+            log.run("a", lambda: {"v": 1})
+        log.run("b", lambda: {"v": 2})
+        assert [r["key"] for r in _lines(path)] == ["a", "b"] and not synced
+        assert len(RunLog(path)) == 2  # what a resumed run would read
+        raise KeyboardInterrupt
+    assert len(synced) == 1  # at the end, also when interrupted
+    log.run("c", lambda: {"v": 3})  # outside: synced at once, as before
+    assert len(synced) == 2 and len(RunLog(path)) == 3
+
+
 def test_runlog_torn_last_line_and_duplicates(tmp_path):
     path = tmp_path / "runs.jsonl"
     log = RunLog(path)

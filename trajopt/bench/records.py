@@ -7,7 +7,11 @@ key: a key already in the file is returned as recorded, otherwise the run is
 executed and its record appended at once (``write`` + ``flush`` +
 ``os.fsync``).  So an interrupted suite (Ctrl-C, a crash, a killed job) loses
 at most the run in progress, and running it again resumes where it stopped
-without repeating or duplicating a run.
+without repeating or duplicating a run.  Inside :meth:`RunLog.deferred_sync`
+the ``fsync`` waits for the end of the block (a timed loop: the sync puts the
+process to sleep and resumes it with cold caches, which the next timed run
+would pay); the records are still written and flushed at once, so a killed
+process loses nothing, only a machine crash may lose the block's records.
 
 A torn last line (the process was killed in the middle of a write) is
 ignored when the file is read, and the next append starts on a fresh line,
@@ -26,6 +30,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +87,8 @@ class RunLog:
         self.path = Path(path)
         self._index: dict[str, dict[str, Any]] = {}
         self.skipped_lines = 0
+        self._defer = 0  # nesting depth of deferred_sync
+        self._unsynced = False
         if fresh and self.path.exists():
             self.path.unlink()
         self._load()
@@ -142,9 +149,28 @@ class RunLog:
                     fh.write(b"\n")
             fh.write(line.encode("utf-8"))
             fh.flush()
-            os.fsync(fh.fileno())
+            if self._defer:
+                self._unsynced = True
+            else:
+                os.fsync(fh.fileno())
         self._index[key] = safe
         return safe
+
+    @contextmanager
+    def deferred_sync(self) -> Iterator[None]:
+        """Within the block, appends are written and flushed but synced once, at its end.
+
+        For timed loops (see the module docstring); blocks nest, the outermost syncs.
+        """
+        self._defer += 1
+        try:
+            yield
+        finally:
+            self._defer -= 1
+            if not self._defer and self._unsynced:
+                self._unsynced = False
+                with open(self.path, "rb") as fh:
+                    os.fsync(fh.fileno())
 
     def run(self, key: str, fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
         """The record of ``key``: from the file, or by calling ``fn()`` and appending.

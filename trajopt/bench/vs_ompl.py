@@ -873,14 +873,17 @@ class Runner:
             return ours_record(bench, planner, seed, budget, stop)
 
         out: list[list[dict[str, Any]]] = [[] for _ in configs]
-        for seed in range(self.seeds):
-            for j, c in enumerate(configs):
-                key = keys[j][seed]
-                if key in self.log:
-                    self.recalled += 1
-                else:
-                    self.ran += 1
-                out[j].append(self.log.run(key, functools.partial(measure, c, seed)))
+        # one fsync after the loop, not one before every timed run (each put the process to
+        # sleep and resumed it with cold caches: tens of microseconds on both sides, issue 9)
+        with self.log.deferred_sync():
+            for seed in range(self.seeds):
+                for j, c in enumerate(configs):
+                    key = keys[j][seed]
+                    if key in self.log:
+                        self.recalled += 1
+                    else:
+                        self.ran += 1
+                    out[j].append(self.log.run(key, functools.partial(measure, c, seed)))
         return out
 
     def _warmup(self, bench: Bench, impl: str, planner: str, motion: str = "exact") -> None:
