@@ -2,8 +2,9 @@
 
 A numba ``Dispatcher`` call first computes the type of every argument and
 looks the signature up among its overloads, then unboxes the arguments and
-runs the machine code.  A bidirectional chunk takes 18 arguments holding 72
-arrays (two trees of 14, the checker's 29, the buffers), and the typing
+runs the machine code.  A bidirectional chunk took 18 arguments holding 71
+arrays (two trees of 14, the checker's 29, the buffers; now pre-unboxed, see
+below), and the typing
 alone costs more than the unboxing: measured on ``paper000-env1``, a
 zero-iteration ``bidir_chunk`` call takes 10-17 us through the dispatcher and
 about 3 us through the overload's ``entry_point`` (the CPython wrapper numba

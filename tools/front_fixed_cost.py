@@ -2,19 +2,23 @@
 
 Usage::
 
-    PYTHONPATH=$PWD python tools/front_fixed_cost.py [planner] [--calls 60]
+    PYTHONPATH=$PWD python tools/front_fixed_cost.py [planner] [--calls 60] [--fsync]
 
 On the suite's 20 m cube (``trajopt.bench.vs_ompl.box_clutter(30)``), each measured call comes
 right after an OMPL RRTConnect run (which evicts the caches, as in the interleaved suite), in
 turn: a whole ``sampling.plan`` call (its ``time_to_first_s`` and the rest, "fixed"), the
 planner function alone (its time to first and what it does after), and nothing (the timer).
-Prints the medians in microseconds.
+Prints the medians in microseconds.  ``--fsync`` also writes and ``fsync`` s a line to a
+temporary file after each OMPL run, as the suite did before every timed run until issue 9's
+fourth round (the sync puts the process to sleep: a colder start).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import tempfile
 import time
 
 import sampling
@@ -28,6 +32,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("planner", nargs="?", default="rrt-connect")
     ap.add_argument("--calls", type=int, default=60)
+    ap.add_argument("--fsync", action="store_true", help="an fsync'd write before each call")
     a = ap.parse_args()
     bench = V.Bench(V.box_clutter(30), "cube")
     prob = bench.problem
@@ -45,8 +50,13 @@ def main() -> None:
             "timer only",
         )
     }
+    sync = tempfile.TemporaryFile() if a.fsync else None
     for seed in range(a.calls):
         ompl_plan(bench.peer_scene, "RRTConnect", seed=seed, budget=1, problem=bench.peer_problem)
+        if sync is not None:
+            sync.write(b"%d\n" % seed)
+            sync.flush()
+            os.fsync(sync.fileno())
         w = seed % 3
         if w == 0:
             t0 = time.perf_counter()
