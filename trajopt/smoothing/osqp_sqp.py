@@ -33,7 +33,8 @@ exact quadratic forms by the Bernstein Gram matrices) subject to
 - curvature (SQP rounds >= 1): ``u_i . q >= v_i`` (a speed floor along the
   previous iterate's chord direction ``u_i``) and the second-derivative
   control points ``w`` in an inner polytope of the ball of radius
-  ``rho_i = kappa_max v_i^2``.  Then ``|c'| >= u . c' >= v_i`` and
+  ``rho_i = kappa_max v_i^2`` (for Clarabel the ball itself, a second-order
+  cone: ``curvature_cones``).  Then ``|c'| >= u . c' >= v_i`` and
   ``|c''| <= rho_i`` for every u (convex hull), so
   ``kappa = |c' x c''| / |c'|^3 <= |c''| / |c'|^2 <= kappa_max``;
 - control-polygon turn (rounds >= 1, ``turn_cone=True``): the three legs of
