@@ -71,6 +71,8 @@ _INFEASIBLE = ("Infeasible_Problem_Detected",)
 _SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: IPOPT statuses of an iteration or time cap.
 _CAPPED = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
+#: Initial guesses of the first solve.
+_INITS = ("polyline", "osqp")
 
 
 def _fail(field: str, rule: str, value: Any) -> InvalidParameterError:
@@ -128,6 +130,16 @@ class CasadiOptions:
     ipopt_options : dict or tuple of (name, value) pairs
         Extra IPOPT options (``{"mu_strategy": "monotone"}``); part of the
         cache key.
+    init : str
+        Initial guess of the first solve: ``"polyline"`` (default: control points
+        spread along the pruned polyline by arc length) or ``"osqp"`` (the
+        ``osqp`` smoother's curve for the same path, refitted by least squares to
+        this spline's knots, :func:`_fit_controls`; its time is part of the
+        call, ``timings["init"]``; when osqp returns no certified curve the
+        polyline guess is used and ``info["init"]`` says so).
+    init_fallback : bool
+        With ``init="osqp"``: when the warm-started solves end without a
+        certified curve, solve once more from the polyline guess (default True).
     """
 
     n_control: int | None = None
@@ -151,6 +163,8 @@ class CasadiOptions:
     knot_spacing: tuple[float, ...] | None = None
     cold_retry: bool = True
     ipopt_options: Any = ()
+    init: str = "polyline"
+    init_fallback: bool = True
 
     def __post_init__(self) -> None:
         def integer(name: str, lo: int) -> None:
@@ -201,8 +215,11 @@ class CasadiOptions:
                 )
             object.__setattr__(self, "knot_spacing", tuple(float(x) for x in ks))
 
-        if not isinstance(self.cold_retry, bool):
-            raise _fail("cold_retry", "must be True or False", self.cold_retry)
+        for name in ("cold_retry", "init_fallback"):
+            if not isinstance(getattr(self, name), bool):
+                raise _fail(name, "must be True or False", getattr(self, name))
+        if self.init not in _INITS:
+            raise _fail("init", f"must be one of {', '.join(_INITS)}", self.init)
         raw = self.ipopt_options
         items = raw.items() if isinstance(raw, dict) else raw
         try:
@@ -269,6 +286,76 @@ def _initial_controls(w: np.ndarray, knots: np.ndarray) -> np.ndarray:
     p = _polyline_at(w, greville)
     p[0], p[-1] = w[0], w[-1]
     return p
+
+
+def _fit_controls(
+    curve: Any,
+    knots: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    per_span: int = 8,
+    by_arc: bool = False,
+) -> np.ndarray:
+    """Control points of the clamped cubic spline on ``knots`` nearest to ``curve`` (m).
+
+    ``curve`` (any curve over ``[0, 1]``, e.g. the ``osqp`` smoother's
+    piecewise Bezier) is sampled at ``y_k = curve(u_k)``, ``per_span`` points per
+    knot span: ``u_k = s_k`` (the spline keeps the curve's parameter: exact when
+    ``curve`` is a C2 piecewise cubic whose breakpoints are among the knots), or
+    with ``by_arc`` ``sigma(u_k) = s_k``, ``sigma`` the normalised arc length
+    (a fit of about constant speed).  The interior control points solve
+
+    .. math:: \\min_P \\sum_k |\\sum_i N_i(s_k) P_i - y_k|^2,
+              \\quad P_0 = \\text{start},\\ P_{n-1} = \\text{goal}.
+
+    Returns an array of shape (n, d).
+    """
+    inner_knots = np.unique(knots[3:-3])
+    frac = (np.arange(per_span) + 0.5) / per_span
+    s_fit = (inner_knots[:-1, None] + np.diff(inner_knots)[:, None] * frac).ravel()
+    u_fit = s_fit
+    if by_arc:
+        u = np.linspace(0.0, 1.0, 64 * inner_knots.size + 1)
+        pts = np.asarray(curve(u), float)
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        if cum[-1] > 0:
+            u_fit = np.interp(s_fit * cum[-1], cum, u)
+    y = np.asarray(curve(u_fit), float)
+    b = _basis(knots, s_fit, 0)
+    rhs = y - np.outer(b[:, 0], start) - np.outer(b[:, -1], goal)
+    inner, *_ = np.linalg.lstsq(b[:, 1:-1], rhs, rcond=None)
+    return np.vstack([start, inner, goal])
+
+
+def _osqp_guess(
+    problem: SmoothProblem, opts: CasadiOptions
+) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """The ``osqp`` smoother's certified curve for ``problem`` as a clamped cubic B-spline.
+
+    osqp's curve is a C2 piecewise cubic Bezier on breakpoints ``b``, that is
+    a cubic B-spline on the knots ``b`` (simple interior knots).  Knots are
+    inserted at the midpoints of the widest spans until the control count is
+    a multiple of 4 and at least ``min_control`` (so that few sizes are
+    built), and the control points are fitted exactly
+    (:func:`_fit_controls`).  Returns the control points (m), the knots and
+    ``"osqp"``, or ``None, None`` and why not (``"polyline (osqp: <status>)"``)
+    when osqp has no certified curve.
+    """
+    from trajopt.smoothing.osqp_sqp import OsqpOptions, smooth_osqp
+
+    out = smooth_osqp(problem, OsqpOptions())
+    if out.curve is None or Status(out.status) is not Status.OK:
+        return None, None, f"polyline (osqp: {Status(out.status).value})"
+    breaks = np.asarray(out.curve.breaks, float)
+    n = breaks.size + 2
+    target = max(opts.min_control, 4 * math.ceil(n / 4))
+    while breaks.size + 2 < target:
+        j = int(np.argmax(np.diff(breaks)))
+        breaks = np.insert(breaks, j + 1, 0.5 * (breaks[j] + breaks[j + 1]))
+    knots = np.concatenate([[0.0, 0.0, 0.0], breaks, [1.0, 1.0, 1.0]])
+    w = problem.waypoints
+    ctrl = _fit_controls(out.curve, knots, np.asarray(w[0]), np.asarray(w[-1]))
+    return ctrl, knots, "osqp"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -535,16 +622,20 @@ def _refine_points(st: _Setup, curve: BSplineCurve, cert: Certificate) -> int:
 
 
 def _prepare(
-    problem: SmoothProblem, opts: CasadiOptions
+    problem: SmoothProblem, opts: CasadiOptions, knots: np.ndarray | None = None
 ) -> tuple[_Setup, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """The model (cached), the fixed data, the initial control points (m) and iterate, ``lbx, ubx``."""
+    """The model (cached), the fixed data, the initial control points (m) and iterate, ``lbx, ubx``.
+
+    ``knots``: the spline's knots (default: ``n_control`` and ``knot_spacing`` of ``opts``).
+    """
     from trajopt.smoothing._casadi_build import ModelKey, get_model
     from trajopt.smoothing.obstacle_bounds import shape_of
 
     w = problem.waypoints
     scene = problem.scene
-    n = opts.control_count(len(w))
-    knots = _knots(n, opts.knot_spacing)
+    if knots is None:
+        knots = _knots(opts.control_count(len(w)), opts.knot_spacing)
+    n = knots.size - 4
     shapes = [shape_of(ob) for ob in scene.obstacles]
     m_regular = opts.points_per_span
     if m_regular is None:
@@ -607,19 +698,58 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
         ``certify_rounds`` (s); ``iterations`` the IPOPT iterations of all solves;
         ``info`` the sizes, rounds and per-round statuses.
     """
-    from trajopt.certificate import certify
-
     t_start = time.perf_counter()
     opts = options
-    st, ctrl, x, lbx, ubx, build_s = _prepare(problem, opts)
-    scene = problem.scene
-    timings = {"build": build_s, "setup": 0.0, "solve": 0.0, "certify_rounds": 0.0}
+    init = "polyline"
+    guess = knots = None
+    t_init = 0.0
+    if opts.init == "osqp":
+        guess, knots, init = _osqp_guess(problem, opts)
+        t_init = time.perf_counter() - t_start
+    st, ctrl, x, lbx, ubx, build_s = _prepare(problem, opts, knots)
+    timings = {"build": build_s, "init": t_init, "setup": 0.0, "solve": 0.0, "certify_rounds": 0.0}
     rounds: list[dict[str, Any]] = []
-    iterations = 0
+    if guess is not None:
+        ctrl = guess
+        x = np.clip(((ctrl - st.origin) / st.scale).ravel(), lbx, ubx)
+    timings["setup"] += time.perf_counter() - t_start - build_s - t_init
+    out = _solve_rounds(st, ctrl, x, lbx, ubx, timings, rounds, 0)
+    certified = out.certificate is not None and out.certificate.ok
+    if init == "osqp" and opts.init_fallback and not certified:
+        # the warm-started solves did not certify: the polyline guess, from scratch
+        t1 = time.perf_counter()
+        st, ctrl, x, lbx, ubx, _ = _prepare(problem, opts)
+        timings["setup"] += time.perf_counter() - t1
+        for r in rounds:
+            r["init"] = "osqp"
+        out = _solve_rounds(st, ctrl, x, lbx, ubx, timings, rounds, out.iterations)
+        init = "osqp, then polyline"
+    out.info["init"] = init
+    return out
+
+
+def _solve_rounds(
+    st: _Setup,
+    ctrl: np.ndarray,
+    x: np.ndarray,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+    timings: dict[str, float],
+    rounds: list[dict[str, Any]],
+    iterations: int,
+) -> BackendOutput:
+    """The first solve from ``x`` and the refinement rounds (see :func:`smooth_casadi`).
+
+    ``timings`` and ``rounds`` are added to; ``iterations`` counts those before.
+    """
+    from trajopt.certificate import certify
+
+    opts, problem = st.options, st.problem
+    scene = problem.scene
     status_raw = ""
     cert = None
     curve = None
-    timings["setup"] += time.perf_counter() - t_start - build_s
+    pvec = lbg = None
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
     lbg_prev: np.ndarray | None = None
@@ -638,10 +768,11 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
             lam_x = np.zeros(x.size)
         lbg_prev = lbg
         t2 = time.perf_counter()
-        sol = st.model.solver(
+        solver = st.model.solver
+        sol = solver(
             x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g
         )
-        stats = st.model.solver.stats()
+        stats = solver.stats()
         status_raw = str(stats.get("return_status", ""))
         iters = int(stats.get("iter_count", 0))
         retried = False
