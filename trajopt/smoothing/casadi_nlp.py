@@ -40,6 +40,14 @@ Moving obstacles are placed at the time the vehicle reaches each constraint
 point at cruise speed along the current iterate (frozen during one solve,
 updated every round); the certificate checks the result in space-time.
 
+Initial guess (``init``): the control points spread along the pruned
+polyline (default), or the ``osqp`` smoother's certified curve, a C2
+piecewise cubic that is exactly a cubic B-spline on its breakpoints
+(:func:`_osqp_guess`: the NLP then uses those knots, with knots inserted up
+to a multiple of 4 control points); the polyline guess when osqp has no
+certified curve, and once more from the polyline when the warm-started solves
+do not certify (``init_fallback``).
+
 IPOPT's "Solve_Succeeded" is never trusted: the status is ``ok`` only when
 the certificate of the returned curve holds.
 """
@@ -694,9 +702,12 @@ def smooth_casadi(problem: SmoothProblem, options: CasadiOptions) -> BackendOutp
         otherwise (no curve for the last two without one to show; the message
         names the limit the iterate breaks most).  ``backend_status`` is
         IPOPT's raw return status of the last solve; ``timings`` has
-        ``build`` (0 when the build was cached), ``setup``, ``solve`` and
+        ``build`` (0 when the build was cached), ``init`` (the osqp smoother's
+        call with ``init="osqp"``, else 0), ``setup``, ``solve`` and
         ``certify_rounds`` (s); ``iterations`` the IPOPT iterations of all solves;
-        ``info`` the sizes, rounds and per-round statuses.
+        ``info`` the sizes, rounds and per-round statuses, and ``init``: the
+        guess used (``"polyline"``, ``"osqp"``, ``"polyline (osqp: <status>)"``
+        or ``"osqp, then polyline"``).
     """
     t_start = time.perf_counter()
     opts = options
