@@ -10,6 +10,10 @@ backend's), IPOPT iterations, rounds, ok.  Medians per scene.  No KTO here (see
 ``tools/bench_smoothing_subset.py`` for the ratios)::
 
     PYTHONPATH=$PWD python tools/casadi_scene_times.py --scenes demo paper001-3d-simple --seeds 20
+    PYTHONPATH=$PWD python tools/casadi_scene_times.py --options '{"init": "osqp"}'
+
+The summary line counts the initial guesses used (``info["init"]``: ``osqp``, ``polyline (osqp:
+infeasible)``, ``osqp, then polyline``...).
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ def main() -> None:
     for name in args.scenes:
         scene = load_bench(name).scene
         cpu, wall, its, oks, bad = [], [], [], 0, []
+        inits: dict[str, int] = {}
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             path = routes[name].get(str(seed))
             if path is None:
@@ -78,6 +83,8 @@ def main() -> None:
             wall.append(time.perf_counter() - w0)
             its.append(res.iterations)
             oks += bool(res.ok)
+            init = str(res.info.get("init", "polyline"))
+            inits[init] = inits.get(init, 0) + 1
             if not res.ok:
                 bad.append((seed, str(res.status), res.message[:80]))
             if args.verbose:
@@ -90,7 +97,7 @@ def main() -> None:
             f"{name}: ok {oks}/{len(cpu)}  CPU median {statistics.median(cpu) * 1e3:.0f} ms "
             f"(range {min(cpu) * 1e3:.0f}-{max(cpu) * 1e3:.0f})  wall median "
             f"{statistics.median(wall) * 1e3:.0f} ms  iterations median {statistics.median(its)}"
-            f" (max {max(its)})"
+            f" (max {max(its)})  init {inits}"
         )
         for b in bad:
             print("   not ok:", *b)
