@@ -584,11 +584,70 @@ def test_direct_clarabel_is_the_qpsolvers_clarabel() -> None:
     _, x, _ = m._solve(qp, "osqp", None)
     prev = m._snap(lay, x, *(((w - lay.origin) / lay.scale) for w in (sc.start, sc.goal)), 2)
     qp = m.build_qp(lay, prev, prob, opts, {"pitch": True, "curvature": True}, trust=True)
-    f1, x1, r1 = m._solve_clarabel(qp, {"verbose": False})
+    f1, x1, r1 = m._solve_clarabel(qp, {"verbose": False}, cones=False)
     f2, x2, r2 = m._solve_qpsolvers(qp, "clarabel", None, {"verbose": False})
     assert (f1, r1) == (f2, r2) and f1
     assert x1 is not None and x2 is not None
     assert np.max(np.abs(x1 - np.asarray(x2))) <= 1e-9
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_curvature_cones_match_cvxpy_and_bound_the_hull(dim: int) -> None:
+    """The linearised QP with its curvature balls as second-order cones (Clarabel) has the
+    optimum of the same model in cvxpy (rows without the replaced polytope rows, plus
+    ``|w| <= rho + sigma``), its solution passes the exact residual check, every
+    second-derivative control point lies in its ball, and the cone form is never more
+    constrained than the inner polytope (objective <= the polytope QP's)."""
+    import cvxpy as cp
+
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.constraints import D2
+    from trajopt.smoothing.problem import SmoothProblem
+
+    if dim == 3:
+        sc, path = _scene_3d(), PATH_3D
+    else:
+        sc, path = _scene_2d(), PATH_2D
+    prob = SmoothProblem(path, sc)
+    opts = OsqpOptions()
+    cors, items = m._segments_with_corridors(prob, opts)
+    lay = m._layout(prob, opts, cors, items)
+    qp = m.build_qp(lay, None, prob, opts, {}, trust=False)
+    _, x, _ = m._solve(qp, "osqp", None)
+    ends = [(w - lay.origin) / lay.scale for w in (sc.start, sc.goal)]
+    prev = m._snap(lay, x, *ends, 2)
+    use = {"pitch": True, "curvature": True}
+    qp = m.build_qp(lay, prev, prob, opts, use, trust=False)
+    assert qp.cones is not None
+    assert qp.cones.replaces.size == 2 * lay.n * m.ball_directions(dim)[0].shape[0]
+    f, xc, raw = m._solve_clarabel(qp, dict(m._SOLVER_DEFAULTS["clarabel"]))
+    assert f and xc is not None, raw
+    ctrl = m._snap(lay, xc, *ends, 2)
+    assert m._check_residuals(qp, lay, ctrl, xc, 1e3 * opts.tol, cones=True) is None
+    # the hull argument: |w_{i,k}| <= rho_i + sigma_i for the snapped control points
+    rho = qp.cones.h_true[:: qp.cones.dim][::2]
+    sig = np.maximum(xc[qp.slack_cols["curvature"]], 0.0)
+    w = np.einsum("kj,njd->nkd", D2, ctrl)
+    assert np.all(np.linalg.norm(w, axis=2) <= (rho + sig)[:, None] + 1e-9)
+    # cvxpy: the same conic model
+    keep = np.ones(qp.G.shape[0], dtype=bool)
+    keep[qp.cones.replaces] = False
+    z = cp.Variable(qp.P.shape[0])
+    Gc, hc, k = qp.cones.G.toarray(), qp.cones.h, qp.cones.dim
+    cons = [qp.G.toarray()[keep] @ z <= qp.h[keep], qp.A.toarray() @ z == qp.b]
+    for j in range(0, Gc.shape[0], k):
+        s = hc[j : j + k] - Gc[j : j + k] @ z
+        cons.append(cp.norm(s[1:]) <= s[0])
+    P = qp.P.toarray()
+    pr = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(P)) + qp.q @ z), cons)
+    pr.solve(solver=cp.CLARABEL)
+    assert pr.status == "optimal"
+    ours = float(0.5 * xc @ P @ xc + qp.q @ xc)
+    assert abs(ours - float(pr.value)) <= 1e-6 * abs(float(pr.value)) + 1e-9
+    # the polytope is inside the ball: the cone QP's optimum is not worse
+    f2, xp, _ = m._solve_clarabel(qp, {"verbose": False}, cones=False)
+    assert f2 and xp is not None
+    assert ours <= float(0.5 * xp @ P @ xp + qp.q @ xp) + 1e-7 * abs(ours)
 
 
 def test_corridor_growth_keeps_the_certificate_and_never_lengthens() -> None:
@@ -678,3 +737,102 @@ def test_linearised_qps_go_to_the_fallback_first(
     assert True in firsts, "this path needs linearised rounds"
     assert firsts[True] == ("clarabel" if first else "osqp")
     assert r.info["qp_solvers"][0] == "osqp"
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), dim=st.sampled_from([2, 3]))
+def test_irredundant_rows_keep_the_same_corridor(seed: int, dim: int) -> None:
+    """``irredundant`` drops only rows the others imply (checked by an LP: max a_r x over the
+    kept rows <= c_r) and keeps every row an LP finds needed; real corridors of random
+    segments among many obstacles, with duplicated rows and box-only corridors."""
+    from scipy.optimize import linprog
+
+    from trajopt.smoothing.corridors import build_corridors, irredundant
+
+    rng = np.random.default_rng(seed)
+    obs = [_obstacle(k % (3 if dim == 2 else 4), rng, dim, False) for k in range(12)]
+    sc = scene_from_dict(
+        {
+            "version": 1,
+            "name": "irredundant",
+            "bounds": {"min": [0.0] * dim, "max": [100.0] * dim},
+            "start": [1.0] * dim,
+            "goal": [99.0] * dim,
+            "vehicle": {"radius": 1.0},
+            "obstacles": [ob.to_dict() for ob in obs],
+        }
+    )
+    a = rng.uniform(5, 95, size=(6, dim))
+    b = a + rng.normal(size=(6, dim)) * 15.0
+    cors = build_corridors(sc, a, b, 1.5, rng.uniform(2.0, 30.0, size=6))
+    for cor in cors:
+        A, c = cor.A, cor.c
+        if len(A) > 2 * dim and rng.random() < 0.5:  # a duplicated obstacle row
+            A, c = np.vstack([A, A[-1:]]), np.concatenate([c, c[-1:]])
+        keep = irredundant(A, c, 1e-9 * 100.0)
+        if cor.room < 0.0:
+            continue
+        free = [(None, None)] * dim
+        for r in range(len(A)):
+            others = np.delete(np.arange(len(A)), r)
+            if not keep[r]:  # implied by the kept rows
+                res = linprog(-A[r], A_ub=A[keep], b_ub=c[keep], bounds=free)
+                assert res.status == 0
+                assert -res.fun <= c[r] + 1e-7, (r, -res.fun, c[r])
+            else:
+                # a kept row touches the corridor (a vertex on its plane): without it the
+                # polytope reaches its plane at least
+                res = linprog(-A[r], A_ub=A[others], b_ub=c[others], bounds=free)
+                assert res.status in (0, 3)  # 3: unbounded without it (a box row)
+                assert res.status == 3 or -res.fun >= c[r] - 1e-6
+
+
+def test_pruned_rows_give_the_same_qp_solution() -> None:
+    """prune_rows drops only redundant corridor rows: the round-0 QP has the same optimum."""
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.problem import SmoothProblem
+
+    sc = _scene_3d()
+    prob = SmoothProblem(PATH_3D, sc)
+    vals = []
+    for prune in (False, True):
+        opts = OsqpOptions(prune_rows=prune)
+        cors, items = m._segments_with_corridors(prob, opts)
+        lay = m._layout(prob, opts, cors, items)
+        qp = m.build_qp(lay, None, prob, opts, {}, trust=False)
+        f, x, raw = m._solve_clarabel(qp, {"verbose": False})
+        assert f and x is not None, raw
+        vals.append((qp.G.shape[0], float(0.5 * x @ (qp.P @ x) + qp.q @ x)))
+    assert vals[1][0] <= vals[0][0]
+    assert abs(vals[0][1] - vals[1][1]) <= 1e-6 * abs(vals[0][1])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_corner_chords_certify_and_contain_their_chords(dim: int) -> None:
+    """corner_chords: each corner corridor is grown around a free chord across the corner
+    (its segment inside it) or is the bisector corner; the smoothing certifies."""
+    from trajopt.smoothing import osqp_sqp as m
+    from trajopt.smoothing.problem import SmoothProblem
+
+    sc, path = (_scene_3d(), PATH_3D) if dim == 3 else (_scene_2d(), PATH_2D)
+    opts = OsqpOptions(corner_chords=0.5)
+    prob = SmoothProblem(path, sc)
+    cors, items = m._segments_with_corridors(prob, opts)
+    corners = [(c, it) for c, it in zip(cors, items, strict=True) if it.corner]
+    assert corners
+    for cor, it in corners:
+        if it.alt is not None:  # a chord corner: the chord is free, so inside its corridor
+            assert cor.room >= -1e-6 * prob.clearance
+            assert np.all(cor.contains(np.stack([it.a, it.b]), tol=1e-9))
+    res = trajopt.smooth(path, sc, "osqp", corner_chords=0.5)
+    assert res.ok, res.message
+
+
+def test_fallback_first_gives_every_qp_to_the_fallback() -> None:
+    """fallback_first: round 0 goes to clarabel as well; the result certifies."""
+    sc = _scene_3d()
+    res = trajopt.smooth(PATH_3D, sc, "osqp", fallback_first=True)
+    assert res.ok, res.message
+    assert res.info["qp_solvers"][0] == "clarabel"
+    base = trajopt.smooth(PATH_3D, sc, "osqp")
+    assert base.info["qp_solvers"][0] == "osqp"

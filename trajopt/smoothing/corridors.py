@@ -45,6 +45,8 @@ Choice of the normals (a heuristic: soundness does not depend on it)
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -62,6 +64,8 @@ __all__ = [
     "build_corridor",
     "build_corridors",
     "chebyshev_center",
+    "irredundant",
+    "irredundant_many",
     "shapes_of",
     "support",
 ]
@@ -752,6 +756,172 @@ def build_corridors(
             )
         )
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _triples(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Index arrays ``i < j < k`` of all triples of ``m`` rows."""
+    t = np.array(list(itertools.combinations(range(m), 3)), dtype=np.intp).reshape(-1, 3)
+    for a in (t[:, 0], t[:, 1], t[:, 2]):
+        a.setflags(write=False)
+    return t[:, 0], t[:, 1], t[:, 2]
+
+
+def irredundant(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """Rows of a corridor ``{x : A x <= c}`` (d = 2 or 3) that may bound it.
+
+    Two exact steps, each dropping only rows whose removal leaves the polytope unchanged:
+
+    1. *Pairs with the box.*  The corridor's first ``2 d`` rows are its box
+       ``lo <= x <= hi`` (:func:`build_corridors`).  Row ``r`` is dropped when the box cut
+       by one other row ``q`` lies inside it: by LP duality, for any ``lambda >= 0``,
+       ``max {a_r x : x in box, a_q x <= c_q} <= lambda c_q + max_{x in box} (a_r -
+       lambda a_q) . x``, evaluated at ``lambda = 0`` and at the breakpoints
+       ``a_rj / a_qj``; dropped when some value is ``<= c_r - tol``.  (Rows that drop
+       each other this way both contain the box, so dropping all such rows is safe.)
+    2. *Vertices.*  Among the remaining rows, every ``d`` rows with independent normals
+       meet in a point; the points inside the polytope (within ``tol``) are its vertices,
+       and a row on whose plane no vertex lies (within ``tol``) defines no facet, so it is
+       dropped (a facet of a full-dimensional polytope carries at least ``d`` vertices).
+
+    Every tolerance errs on the side of keeping a row.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (m, d)
+        Unit row normals; rows ``0 .. 2d-1`` the box rows ``+e_0, -e_0, +e_1, ...``
+        (else only step 2 is applied).
+    c : numpy.ndarray, shape (m,)
+    tol : float
+        Length tolerance (the units of ``c``), e.g. ``1e-9`` of the polytope's size.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (m,)
+        True for the rows to keep; all True for another dimension, or when the rows
+        have no vertex (an empty polytope: nothing is dropped).
+    """
+    return irredundant_many([A], [c], tol)[0]
+
+
+def irredundant_many(As: list[np.ndarray], cs: list[np.ndarray], tol: float) -> list[np.ndarray]:
+    """:func:`irredundant` of several polytopes of one dimension at once (the same masks).
+
+    Each step runs once over all of them, padded to the largest row count with copies
+    of a row already there (a copy drops nothing -- the pair bound of a row with its
+    copy is the row itself, not below it -- and adds no vertex, only repeats), which
+    saves numpy's per-call overhead: the corridors of a route cost one pass.
+    """
+    out = [np.ones(len(c), dtype=bool) for c in cs]
+    if not As:
+        return out
+    d = np.asarray(As[0]).shape[1]
+    if d not in (2, 3):
+        return out
+    eye = np.eye(d)
+    box = np.stack([eye, -eye], axis=1).reshape(2 * d, d)
+    # step 1 over the polytopes with their box rows first
+    sel = [
+        q
+        for q, (A, c) in enumerate(zip(As, cs, strict=True))
+        if len(c) > 2 * d
+        and np.array_equal(np.asarray(A)[: 2 * d], box)
+        and np.all(-np.asarray(c)[1 : 2 * d : 2] <= np.asarray(c)[0 : 2 * d : 2])
+    ]
+    if sel:
+        M = max(len(cs[q]) for q in sel)
+        Ap, cp = _padded([As[q] for q in sel], [cs[q] for q in sel], M)
+        keep1 = _pairwise_keep(Ap, cp, tol)
+        for r, q in enumerate(sel):
+            out[q] = keep1[r, : len(cs[q])]
+            out[q][: 2 * d] = True
+    # step 2 over the remaining rows of every polytope with more than d + 1 of them
+    idx = [np.flatnonzero(k) for k in out]
+    sel2 = [q for q in range(len(As)) if len(idx[q]) > d + 1]
+    if sel2:
+        M2 = max(len(idx[q]) for q in sel2)
+        Ap, cp = _padded(
+            [np.asarray(As[q])[idx[q]] for q in sel2], [np.asarray(cs[q])[idx[q]] for q in sel2], M2
+        )
+        keep2 = _vertex_keep(Ap, cp, tol)
+        for r, q in enumerate(sel2):
+            k2 = keep2[r, : len(idx[q])]
+            out[q][idx[q][~k2]] = False
+    return out
+
+
+def _padded(As: list[np.ndarray], cs: list[np.ndarray], M: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stack polytopes to (K, M, d), (K, M), padding each with copies of its first row."""
+    d = np.asarray(As[0]).shape[1]
+    A = np.empty((len(As), M, d))
+    c = np.empty((len(As), M))
+    for r, (Ai, ci) in enumerate(zip(As, cs, strict=True)):
+        m = len(ci)
+        A[r, :m], c[r, :m] = Ai, ci
+        A[r, m:], c[r, m:] = Ai[0], ci[0]
+    return A, c
+
+
+def _pairwise_keep(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """Step 1 of :func:`irredundant` for (K, M, d) polytopes whose rows ``0 .. 2d-1`` are
+    their boxes: False for the rows the box and one other row cut off, (K, M)."""
+    K, M, d = A.shape
+    hi = c[:, 0 : 2 * d : 2]  # (K, d)
+    lo = -c[:, 1 : 2 * d : 2]
+    # lambda candidates for each ordered pair (r, q): 0 and a_rj / a_qj > 0, (K, M, M, d + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = A[:, :, None, :] / A[:, None, :, :]
+    pos = np.isfinite(ratio) & (ratio > 0.0)
+    lam = np.concatenate([np.zeros((K, M, M, 1)), np.where(pos, ratio, 0.0)], axis=3)
+    g = A[:, :, None, None, :] - lam[..., None] * A[:, None, :, None, :]  # (K, M, M, d+1, d)
+    sup = np.sum(np.maximum(g * hi[:, None, None, None, :], g * lo[:, None, None, None, :]), axis=4)
+    f = lam * c[:, None, :, None] + sup
+    best = np.min(f, axis=3)  # (K, M, M): an upper bound of max a_r x over box ∩ {q}
+    best[:, np.arange(M), np.arange(M)] = np.inf
+    return np.asarray(~np.any(best <= (c - tol)[:, :, None], axis=2))
+
+
+def _vertex_keep(A: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """Step 2 of :func:`irredundant` for (K, M, d) polytopes: True for the rows some vertex
+    lies on (every row of a polytope without a vertex), (K, M)."""
+    K, M, d = A.shape
+    if d == 2:
+        i, j = _pairs(M)
+        Ai, Aj, ci, cj = A[:, i], A[:, j], c[:, i], c[:, j]
+        det = Ai[..., 0] * Aj[..., 1] - Ai[..., 1] * Aj[..., 0]  # (K, T)
+        ok = np.abs(det) > 1e-12
+        den = np.where(ok, det, 1.0)
+        x = np.empty((K, len(i), 2))
+        x[..., 0] = (ci * Aj[..., 1] - cj * Ai[..., 1]) / den
+        x[..., 1] = (Ai[..., 0] * cj - Aj[..., 0] * ci) / den
+    else:
+        i, j, k = _triples(M)
+        a0, a1, a2 = A[..., 0], A[..., 1], A[..., 2]
+        C = np.empty((K, M, M, 3))  # C[:, p, q] = A_p x A_q
+        C[..., 0] = a1[:, :, None] * a2[:, None, :] - a2[:, :, None] * a1[:, None, :]
+        C[..., 1] = a2[:, :, None] * a0[:, None, :] - a0[:, :, None] * a2[:, None, :]
+        C[..., 2] = a0[:, :, None] * a1[:, None, :] - a1[:, :, None] * a0[:, None, :]
+        jk = C[:, j, k]  # (K, T, 3)
+        det = np.einsum("ktd,ktd->kt", A[:, i], jk)
+        ok = np.abs(det) > 1e-12
+        den = np.where(ok, det, 1.0)
+        # Cramer: x = (c_i A_j x A_k + c_j A_k x A_i + c_k A_i x A_j) / det
+        num = c[:, i, None] * jk + c[:, j, None] * C[:, k, i] + c[:, k, None] * C[:, i, j]
+        x = num / den[..., None]
+    ax = np.einsum("ktd,kmd->ktm", x, A)  # (K, T, M)
+    vert = ok & np.all(ax <= c[:, None, :] + tol, axis=2)  # (K, T)
+    keep = np.any((ax >= c[:, None, :] - tol) & vert[..., None], axis=1)  # (K, M)
+    keep[~np.any(vert, axis=1)] = True  # no vertex: nothing is dropped
+    return np.asarray(keep)
+
+
+@functools.lru_cache(maxsize=64)
+def _pairs(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays ``i < j`` of all pairs of ``m`` rows."""
+    i, j = np.triu_indices(m, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
 
 
 def chebyshev_center(corridor: Corridor) -> tuple[np.ndarray, float]:
