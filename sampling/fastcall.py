@@ -185,6 +185,12 @@ class NativeArgs:
 
     __slots__ = ("args", "blob", "tref")
 
+    def __reduce__(self) -> Any:
+        raise TypeError("NativeArgs holds raw pointers into its arrays: it cannot be copied")
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+        raise TypeError("NativeArgs holds raw pointers into its arrays: it cannot be copied")
+
     def __init__(self, args: tuple[Any, ...]) -> None:
         words: list[int] = []
         key: list[Any] = []

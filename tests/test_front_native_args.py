@@ -106,3 +106,64 @@ def test_bidirectional_result_fields() -> None:
         assert res.cost_history[0, 0] == res.time_to_first_s
         assert res.cost_history[0, 1] == pytest.approx(res.length, rel=1e-12)
         assert not res.path.waypoints.flags.writeable
+
+
+def test_node_counts_when_a_run_ends_on_max_nodes() -> None:
+    """No path exists: every run ends on ``max_nodes`` (right after the trees asked for room);
+    the reported counts are the trees' own, for a reused problem as for a fresh one."""
+    s = scene_from_dict(
+        {
+            "version": 1,
+            "name": "blocked",
+            "bounds": {"min": [0, 0], "max": [100, 100]},
+            "start": [5, 5],
+            "goal": [95, 95],
+            "vehicle": {"radius": 0.5},
+            "obstacles": [{"rectangle": {"center": [50, 50], "size": [6, 300]}}],
+        }
+    )
+    for planner in ("rrt-connect", "sat-rrt"):
+        problem = Problem.from_scene(s)
+        for seed in (0, 1, 0):
+            res = plan(s, planner, seed=seed, budget=60, problem=problem, step=1.0, max_nodes=2500)
+            run = problem.workspace[planner]
+            fresh = plan(s, planner, seed=seed, budget=60, step=1.0, max_nodes=2500)
+            assert res.status != Status.OK
+            assert res.nodes == run.ts.n + run.tg.n
+            assert (res.nodes, res.iterations, res.message) == (
+                fresh.nodes,
+                fresh.iterations,
+                fresh.message,
+            )
+
+
+def test_cached_types_are_numbas() -> None:
+    """The type cache is keyed finely enough: each tuple gets exactly ``numba.typeof``'s type,
+    also right after a tuple of the same shapes with other flags."""
+    from numba import typeof
+
+    base = np.arange(24.0).reshape(4, 6)
+    ro = base.copy()
+    ro.setflags(write=False)
+    variants = [
+        (base, np.zeros(3)),
+        (np.asfortranarray(base), np.zeros(3)),
+        (base[:, ::2], np.zeros(3)),
+        (base[::-1], np.zeros(3)),
+        (ro, np.zeros(3)),
+        (base, np.zeros((0, 3))[:, 0]),
+        (base, np.zeros(3, np.int32)),
+    ]
+    for args in variants + variants[::-1]:
+        assert NativeArgs(args).tref == typeof(args)
+
+
+def test_native_args_refuse_copies() -> None:
+    import copy
+    import pickle
+
+    na = NativeArgs((np.arange(3.0),))
+    with pytest.raises(TypeError, match="raw pointers"):
+        copy.deepcopy(na)
+    with pytest.raises(TypeError, match="raw pointers"):
+        pickle.dumps(na)
