@@ -54,7 +54,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Sequence
 from itertools import combinations
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -84,6 +84,44 @@ def _times(t: float | np.ndarray | None, n: int) -> np.ndarray:
     return tt
 
 
+class _Seg(NamedTuple):
+    """Segments ``a``-``a + ab`` (T, d) with ``den = |ab|^2`` (1 where 0), for :func:`_seg_dist`."""
+
+    a: np.ndarray
+    ab: np.ndarray
+    den: np.ndarray
+
+
+def _segs(a: np.ndarray, b: np.ndarray) -> _Seg:
+    ab = b - a
+    len2 = np.einsum("td,td->t", ab, ab)
+    return _Seg(a, ab, np.where(len2 > 0.0, len2, 1.0))
+
+
+class _TriPre(NamedTuple):
+    """What :func:`_tri_dist` needs of the triangles alone, computed once per hull."""
+
+    a: np.ndarray  # (T, 3) first corners
+    ok: np.ndarray  # (T,) non-degenerate
+    inv: np.ndarray  # (T,) 1 / |n|^2 (0 where degenerate), n = e0 x e1
+    n_x_e0: np.ndarray  # (T, 3)
+    e1_x_n: np.ndarray  # (T, 3)
+    edges: tuple[_Seg, _Seg, _Seg]  # a-b, b-c, c-a
+
+
+def _tri_pre(tri: np.ndarray) -> _TriPre:
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    e0, e1 = b - a, c - a
+    nrm = np.cross(e0, e1)  # (T, 3)
+    nn = np.einsum("td,td->t", nrm, nrm)
+    ok = nn > 0.0
+    inv = np.where(ok, 1.0 / np.where(ok, nn, 1.0), 0.0)
+    # (e0 x w) . n = w . (n x e0);  (w x e1) . n = w . (e1 x n)
+    return _TriPre(
+        a, ok, inv, np.cross(nrm, e0), np.cross(e1, nrm), (_segs(a, b), _segs(b, c), _segs(c, a))
+    )
+
+
 class _RefHull(NamedTuple):
     """The reference's own hull of a polytope's raw points (see the module docstring)."""
 
@@ -91,6 +129,7 @@ class _RefHull(NamedTuple):
     normals: np.ndarray  # (T, d), unit outward
     offsets: np.ndarray  # (T,): a_t . y + c_t, c_t = offsets
     tri: np.ndarray  # (T, d, d): vertex rows of each facet (centred)
+    pre: _TriPre | _Seg  # the triangles' (3D) or edges' (2D) own quantities
 
 
 #: Reference hulls by ``id`` of the obstacle; an entry is dropped when its
@@ -255,7 +294,8 @@ def _ref_hull(ob: Polyhedron) -> _RefHull:
         normals, offsets, tri = found
     else:
         normals, offsets, tri = _qhull_facets(y)
-    h = _RefHull(centre=centre, normals=normals, offsets=offsets, tri=tri)
+    pre = _segs(tri[:, 0], tri[:, 1]) if pts.shape[1] == 2 else _tri_pre(tri)
+    h = _RefHull(centre=centre, normals=normals, offsets=offsets, tri=tri, pre=pre)
     try:
         weakref.finalize(ob, _HULLS.pop, key, None)
     except TypeError:  # not weakly referenceable (a subclass with __slots__): no cache
@@ -275,42 +315,36 @@ def _qhull_facets(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return eq[:, :d] / scale[:, None], eq[:, d] / scale, hull.points[hull.simplices]
 
 
-def _seg_dist_pairs(y: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from each point ``y`` (n, d) to each segment ``a``-``b`` (T, d), shape (n, T)."""
-    ab = b - a
-    w = y[:, None, :] - a[None, :, :]
-    len2 = np.einsum("td,td->t", ab, ab)
-    s = np.einsum("ntd,td->nt", w, ab) / np.where(len2 > 0.0, len2, 1.0)
-    s = np.clip(s, 0.0, 1.0)
-    return np.linalg.norm(w - s[..., None] * ab[None, :, :], axis=2)
+def _seg_dist(y: np.ndarray, seg: _Seg, w: np.ndarray | None = None) -> np.ndarray:
+    """Distance from each point ``y`` (n, d) to each segment of ``seg`` (T), shape (n, T).
 
-
-def _tri_dist(y: np.ndarray, tri: np.ndarray, plane: np.ndarray) -> np.ndarray:
-    """Closed-form distance from each point ``y`` (n, 3) to each triangle ``tri`` (T, 3, 3), (n, T).
-
-    ``plane`` (n, T) holds the signed distances of the points to the facet
-    planes (the hull's facet planes, accurate even for sliver triangles, whose
-    own cross product is not).  The projection of ``y`` is inside the
-    triangle when its barycentric coordinates, from the sub-areas
-    ``(e0 x w) . n / |n|^2`` and ``(w x e1) . n / |n|^2`` with ``n = e0 x e1``,
-    are non-negative; then the distance is ``|plane|``, else the nearest of
-    the three edges.  A misclassified projection (a sliver of width ``h``)
-    costs at most ``h``.
+    ``w`` is ``y - seg.a`` (n, T, d) when the caller has it.
     """
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    e0, e1 = b - a, c - a
-    nrm = np.cross(e0, e1)  # (T, 3)
-    nn = np.einsum("td,td->t", nrm, nrm)
-    ok = nn > 0.0
-    inv = np.where(ok, 1.0 / np.where(ok, nn, 1.0), 0.0)
-    w = y[:, None, :] - a[None, :, :]  # (n, T, 3)
-    # (e0 x w) . n = w . (n x e0);  (w x e1) . n = w . (e1 x n)
-    wc = np.einsum("ntd,td->nt", w, np.cross(nrm, e0)) * inv  # weight of c
-    wb = np.einsum("ntd,td->nt", w, np.cross(e1, nrm)) * inv  # weight of b
-    inside = ok & (wb >= 0.0) & (wc >= 0.0) & (wb + wc <= 1.0)
-    edge = np.minimum(
-        np.minimum(_seg_dist_pairs(y, a, b), _seg_dist_pairs(y, b, c)), _seg_dist_pairs(y, c, a)
-    )
+    if w is None:
+        w = y[:, None, :] - seg.a[None, :, :]
+    s = np.einsum("ntd,td->nt", w, seg.ab) / seg.den
+    s = np.clip(s, 0.0, 1.0)
+    return np.linalg.norm(w - s[..., None] * seg.ab[None, :, :], axis=2)
+
+
+def _tri_dist(y: np.ndarray, pre: _TriPre, plane: np.ndarray) -> np.ndarray:
+    """Closed-form distance from each point ``y`` (n, 3) to each triangle (T), shape (n, T).
+
+    ``pre`` holds the triangles' own quantities (:func:`_tri_pre`), ``plane``
+    (n, T) the signed distances of the points to the facet planes (the hull's
+    facet planes, accurate even for sliver triangles, whose own cross product
+    is not).  The projection of ``y`` is inside the triangle when its
+    barycentric coordinates, from the sub-areas ``(e0 x w) . n / |n|^2`` and
+    ``(w x e1) . n / |n|^2`` with ``n = e0 x e1``, are non-negative; then the
+    distance is ``|plane|``, else the nearest of the three edges.  A
+    misclassified projection (a sliver of width ``h``) costs at most ``h``.
+    """
+    w = y[:, None, :] - pre.a[None, :, :]  # (n, T, 3)
+    wc = np.einsum("ntd,td->nt", w, pre.n_x_e0) * pre.inv  # weight of c
+    wb = np.einsum("ntd,td->nt", w, pre.e1_x_n) * pre.inv  # weight of b
+    inside = pre.ok & (wb >= 0.0) & (wc >= 0.0) & (wb + wc <= 1.0)
+    ab, bc, ca = pre.edges
+    edge = np.minimum(np.minimum(_seg_dist(y, ab, w), _seg_dist(y, bc)), _seg_dist(y, ca))
     return np.where(inside, np.minimum(np.abs(plane), edge), edge)
 
 
@@ -329,9 +363,9 @@ def _polytope_signed(ob: Polyhedron, q: np.ndarray) -> np.ndarray:
         for lo in range(0, outside.size, chunk):
             blk = yo[lo : lo + chunk]
             if y.shape[1] == 2:
-                dist = _seg_dist_pairs(blk, h.tri[:, 0], h.tri[:, 1])
+                dist = _seg_dist(blk, cast(_Seg, h.pre))
             else:
-                dist = _tri_dist(blk, h.tri, blk @ h.normals.T + h.offsets)
+                dist = _tri_dist(blk, cast(_TriPre, h.pre), blk @ h.normals.T + h.offsets)
             best[lo : lo + chunk] = dist.min(axis=1)
         out = out.copy()
         out[outside] = np.maximum(best, lower)
