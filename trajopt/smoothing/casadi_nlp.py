@@ -780,9 +780,7 @@ def _solve_rounds(
         lbg_prev = lbg
         t2 = time.perf_counter()
         solver = st.model.solver
-        sol = solver(
-            x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g
-        )
+        sol = solver(x0=x, p=pvec, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g)
         stats = solver.stats()
         status_raw = str(stats.get("return_status", ""))
         iters = int(stats.get("iter_count", 0))
