@@ -33,7 +33,8 @@ exact quadratic forms by the Bernstein Gram matrices) subject to
 - curvature (SQP rounds >= 1): ``u_i . q >= v_i`` (a speed floor along the
   previous iterate's chord direction ``u_i``) and the second-derivative
   control points ``w`` in an inner polytope of the ball of radius
-  ``rho_i = kappa_max v_i^2``.  Then ``|c'| >= u . c' >= v_i`` and
+  ``rho_i = kappa_max v_i^2`` (for Clarabel the ball itself, a second-order
+  cone: ``curvature_cones``).  Then ``|c'| >= u . c' >= v_i`` and
   ``|c''| <= rho_i`` for every u (convex hull), so
   ``kappa = |c' x c''| / |c'|^3 <= |c''| / |c'|^2 <= kappa_max``;
 - control-polygon turn (rounds >= 1, ``turn_cone=True``): the three legs of
@@ -105,7 +106,7 @@ from trajopt.core.bspline_ops import hodograph, split_bezier
 from trajopt.core.errors import BackendUnavailableError, InvalidParameterError
 from trajopt.core.status import Status
 from trajopt.smoothing.constraints import D1, D2, D3, ball_directions, bernstein_gram
-from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors
+from trajopt.smoothing.corridors import Corridor, build_corridor, build_corridors, irredundant_many
 from trajopt.smoothing.result import BackendOutput
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -133,7 +134,11 @@ _SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
         "verbose": False,
     },
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000, "verbose": False},
-    "clarabel": {"verbose": False},
+    # no iterative refinement of the KKT solves: 32 % less CPU on the 27 linearised QPs of
+    # paper001-3d-simple (bench routes), the same statuses, residuals within 1e-12 of the
+    # sound bounds; a solution that fails the residual check is solved again with it
+    # (``precise``)
+    "clarabel": {"verbose": False, "iterative_refinement_enable": False},
     "highs": {},
     "daqp": {},
     "proxqp": {"eps_abs": 1e-10},
@@ -174,6 +179,12 @@ class OsqpOptions:
         ``solver="osqp"`` (the measured case): a solver chosen by name goes first for every
         QP.  Counted in ``info["fallback_rounds"]``; False: ``solver`` first (the sticky rule
         still applies).
+    fallback_first : bool
+        With ``solver="osqp"``, every QP (round 0's bare corridor QPs too) goes to
+        ``fallback_solver`` first, OSQP second.  False by default (round 0 stays OSQP's):
+        on the round-0 QPs of the bench routes Clarabel (without iterative refinement)
+        took about half OSQP's CPU (demo 34 against 73 ms for 23 QPs, paper001-2d-complex
+        93 / 210, -3d-simple 91 / 166, -3d-corridor 37 / 86; OSQP cold-started there).
     grow_corridors : int
         Passes of corridor growth along the curve after a round-0 (corridor QP) iterate that
         passes the sampled gate, static corridors only (:func:`_grow`: each corridor rebuilt
@@ -226,6 +237,25 @@ class OsqpOptions:
         tangential acceleration and the curvature bound on ``|c''|`` is spent on turning).
     turn_cone : bool
         Constrain the control-polygon legs by ``max_turn_deg`` (rounds >= 1).
+    corner_chords : float
+        With > 0 (static scenes), the corner corridor at a turning waypoint ``w`` is grown
+        around the chord ``[w - f s e_in, w + f s e_out]`` (``f`` this value, ``s`` the
+        shorter adjacent segment) when that chord is free, so the curve may cut the corner
+        inside it; else (and with 0) around the outward bisector as described above.
+        >= 0; 0 (off) by default: with 0.25 the curves of the bench routes are 0.1-0.8 %
+        shorter (median per scene, all 8 built-in scenes, the same certified seeds), but
+        the solve of paper001-2d-complex took 3-5 ms more per path and no length target
+        was met by it; 0.5 lengthened demo's curves.
+    prune_rows : bool
+        Leave the redundant rows of each corridor out of the QPs (no vertex of the corridor
+        on their plane, :func:`~trajopt.smoothing.corridors.irredundant`): the same feasible
+        set with about half the corridor rows on the paper-001 scenes.
+    curvature_cones : bool
+        When Clarabel solves a linearised QP, bound each second-derivative point by the
+        exact ball ``|w| <= rho_i (+ sigma_i)`` as a second-order cone instead of the
+        inner polytope ``m_l . w <= beta rho_i`` (2 x 26 rows per piece in 3D, 2 x 8 in
+        2D): the same sound bound with more room (no factor ``beta``) and far fewer rows
+        (:func:`_ball_cones`).  Other solvers (OSQP, qpsolvers backends) get the polytope.
     time_slack : float
         Half-width added to each corridor's time window, as a fraction of the
         polyline's flight time at cruise speed (>= 0).
@@ -239,6 +269,7 @@ class OsqpOptions:
     solver: str = "osqp"
     fallback_solver: str | None = "clarabel"
     linearised_fallback_first: bool = True
+    fallback_first: bool = False
     grow_corridors: int = 0
     max_iterations: int = 6
     continuity: int = 2
@@ -251,6 +282,9 @@ class OsqpOptions:
     trust_region: float = 0.5
     speed_floor: float = 0.9
     turn_cone: bool = False
+    curvature_cones: bool = True
+    prune_rows: bool = False
+    corner_chords: float = 0.0
     homotopy: float = 0.0
     corner_corridors: bool = True
     corner_pieces: int = 1
@@ -293,6 +327,7 @@ class OsqpOptions:
             "w_jerk",
             "time_slack",
             "elastic",
+            "corner_chords",
         ):
             v = getattr(self, name)
             if (
@@ -325,6 +360,12 @@ class OsqpOptions:
             raise _bad("reparametrise", "must be a bool", self.reparametrise)
         if not isinstance(self.turn_cone, bool):
             raise _bad("turn_cone", "must be a bool", self.turn_cone)
+        if not isinstance(self.curvature_cones, bool):
+            raise _bad("curvature_cones", "must be a bool", self.curvature_cones)
+        if not isinstance(self.prune_rows, bool):
+            raise _bad("prune_rows", "must be a bool", self.prune_rows)
+        if not isinstance(self.fallback_first, bool):
+            raise _bad("fallback_first", "must be a bool", self.fallback_first)
         if not isinstance(self.linearised_fallback_first, bool):
             raise _bad(
                 "linearised_fallback_first", "must be a bool", self.linearised_fallback_first
@@ -343,10 +384,83 @@ class _Layout:
     origin: np.ndarray
     scale: float
     dim: int
+    #: corridor rows kept in the QP (:func:`_corridor_rows`), by ``(id(corridor), pruned)``
+    kept: dict[tuple[int, bool], tuple[Corridor, np.ndarray, np.ndarray]] = dataclasses.field(
+        default_factory=dict
+    )
+    #: the corridor block of the QP rows (:func:`_corridor_block`): key, corridors, arrays
+    block: Any = None
 
     @property
     def n(self) -> int:
         return int(self.owner.shape[0])
+
+
+def _corridor_block(
+    lay: _Layout, prune: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The corridor rows of every control point of every piece: ``(cols (R, d), vals (R, d),
+    rhs (R,), row norms (R,))`` (:func:`_corridor_rows` of each piece's corridor for its 4
+    control points, the joints shared).  Cached on the layout until its corridors or
+    pieces change."""
+    d = lay.dim
+    key = (lay.owner.tobytes(), prune, len(lay.corridors))
+    hit = lay.block
+    if (
+        hit is not None
+        and hit[0] == key
+        and all(a is b for a, b in zip(hit[1], lay.corridors, strict=True))
+    ):
+        return hit[2]
+    cl, vl, rl, nl = [], [], [], []
+    for kc, cor in enumerate(lay.corridors):
+        idx = np.flatnonzero(lay.owner == kc)
+        if not len(idx):
+            continue
+        A, c = _corridor_rows(lay, cor, prune)
+        m = A.shape[0]
+        pts = np.arange(3 * int(idx[0]), 3 * int(idx[-1]) + 4)
+        k = len(pts)
+        cols = (pts[:, None, None] * d + np.arange(d)[None, None, :]).repeat(m, axis=1)
+        cl.append(cols.reshape(k * m, d))
+        vl.append(np.tile(A, (k, 1)))
+        rl.append(np.tile(c, k))
+        nl.append(np.tile(np.linalg.norm(A, axis=1), k))
+    out = (
+        np.concatenate(cl) if cl else np.zeros((0, d), dtype=np.intp),
+        np.concatenate(vl) if vl else np.zeros((0, d)),
+        np.concatenate(rl) if rl else np.zeros(0),
+        np.concatenate(nl) if nl else np.zeros(0),
+    )
+    lay.block = (key, list(lay.corridors), out)
+    return out
+
+
+def _prune_all(lay: _Layout, cors: list[Corridor]) -> None:
+    """Fill :attr:`_Layout.kept` for ``cors`` at once (:func:`irredundant_many`)."""
+    masks = irredundant_many([c.A for c in cors], [c.c for c in cors], 1e-9 * lay.scale)
+    for cor, keep in zip(cors, masks, strict=True):
+        A = cor.A[keep]
+        lay.kept[(id(cor), True)] = (cor, A, (cor.c[keep] - A @ lay.origin) / lay.scale)
+
+
+def _corridor_rows(lay: _Layout, cor: Corridor, prune: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, c)`` of a corridor in the layout's scaled coordinates, its redundant rows dropped.
+
+    With ``prune`` the rows on which no vertex of the corridor lies
+    (:func:`~trajopt.smoothing.corridors.irredundant`) are left out: the polytope, and so
+    every QP's feasible set, is the same (on the bench routes of paper001-3d-simple 48 %
+    of the rows, of -2d-complex 61 %, all redundant by an LP test too).  Cached per
+    corridor object for the rounds of a smoothing.
+    """
+    hit = lay.kept.get((id(cor), prune))
+    if hit is None or hit[0] is not cor:
+        if prune:
+            _prune_all(lay, [cor])
+        else:
+            lay.kept[(id(cor), False)] = (cor, cor.A, (cor.c - cor.A @ lay.origin) / lay.scale)
+        hit = lay.kept[(id(cor), prune)]
+    return hit[1], hit[2]
 
 
 def _var(i: int, k: int, d: int) -> int:
@@ -380,10 +494,30 @@ class QPData:
     slack_cols: dict[str, slice] = dataclasses.field(default_factory=dict)
     #: the verified solution's slacks (set by :func:`_solve_verified`), by family
     slack_value: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    #: the curvature balls as second-order cones (:func:`_ball_cones`), or ``None``
+    cones: BallCones | None = None
 
     @property
     def n_slack(self) -> int:
         return sum(sl.stop - sl.start for sl in self.slack_cols.values())
+
+
+@dataclass
+class BallCones:
+    """The curvature-ball rows of a QP as second-order cones (Clarabel's form).
+
+    Cone ``j`` is ``s_j = h[j (d+1) : (j+1)(d+1)] - G[same rows] x`` in
+    ``{(t, z) : |z| <= t}``: ``t = rho_i + sigma_i`` (tightened by ``tol`` in ``h``,
+    sound in ``h_true``), ``z = w_k`` the second-derivative point ``k`` of piece ``i``.
+    ``replaces`` are the rows of the QP's ``G`` (the inner polytope of the same balls)
+    left out when the cones are used.
+    """
+
+    G: Any
+    h: np.ndarray
+    h_true: np.ndarray
+    dim: int
+    replaces: np.ndarray
 
 
 class _Rows:
@@ -510,29 +644,27 @@ def _inequalities(
     problem: SmoothProblem,
     opts: OsqpOptions,
     use: dict[str, bool],
+    balls: dict[str, Any] | None = None,
 ) -> tuple[Any, np.ndarray, np.ndarray, dict[str, slice]]:
-    """G, h (tightened), h_true and the row range of each family."""
+    """G, h (tightened), h_true and the row range of each family.
+
+    ``balls``, when given, receives the curvature radii ``"rho"`` (n,) of the
+    linearised round (for :func:`_ball_cones`).
+    """
     d, n = lay.dim, lay.n
     rows = _Rows(_nvar(lay))
-    norms: list[float] = []
+    norms: list[np.ndarray] = []
     fam: dict[str, slice] = {}
     ref = lay.init if prev is None else prev
 
     def mark(name: str, start: int) -> None:
         fam[name] = slice(start, len(rows))
 
-    # corridors
+    # corridors (the same block in every round of a layout: cached on it)
     s0 = len(rows)
-    for kc, cor in enumerate(lay.corridors):
-        idx = np.flatnonzero(lay.owner == kc)
-        A = cor.A
-        c = (cor.c - A @ lay.origin) / lay.scale
-        m = A.shape[0]
-        pts = np.arange(3 * int(idx[0]), 3 * int(idx[-1]) + 4)
-        cols = (pts[:, None, None] * d + np.arange(d)[None, None, :]).repeat(m, axis=1)
-        k = len(pts)
-        rows.add_bulk(cols.reshape(k * m, d), np.tile(A, (k, 1)), np.tile(c, k))
-        norms.extend(np.tile(np.linalg.norm(A, axis=1), k).tolist())
+    cols_c, vals_c, rhs_c, norm_c = _corridor_block(lay, opts.prune_rows)
+    rows.add_bulk(cols_c, vals_c, rhs_c)
+    norms.append(norm_c)
     mark("corridor", s0)
 
     pend_i: list[int] = []
@@ -553,7 +685,7 @@ def _inequalities(
         cols = (3 * pi[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
         vals = (coef[:, :, None] * vec[:, None, :]).reshape(len(pi), -1)
         rows.add_bulk(cols.reshape(len(pi), -1), vals, rhs)
-        norms.extend(np.linalg.norm(vals, axis=1).tolist())
+        norms.append(np.linalg.norm(vals, axis=1))
 
     def flush() -> None:
         if not pend_i:
@@ -616,6 +748,8 @@ def _inequalities(
         )
         v = np.maximum(v, 0.25 * opts.speed_floor * chord)
         rho = ki * v * v
+        if balls is not None:
+            balls["rho"] = rho
         nd = mdirs.shape[0]
         per = 3 + 2 * nd
         # per piece: 3 speed rows D1[k] . (-u) <= -v, then for k in 0, 1 the ball rows
@@ -663,7 +797,7 @@ def _inequalities(
 
     G = rows.matrix()
     h_true = rows.rhs_array()
-    h = h_true - opts.tol * np.array(norms)
+    h = h_true - opts.tol * (np.concatenate(norms) if norms else np.zeros(0))
     return G, h, h_true, fam
 
 
@@ -774,7 +908,8 @@ def build_qp(
     start = (problem.waypoints[0] - lay.origin) / lay.scale
     goal = (problem.waypoints[-1] - lay.origin) / lay.scale
     A, b = _equalities(lay, start, goal, opts.continuity)
-    G, h, h_true, fam = _inequalities(lay, prev, problem, opts, use)
+    balls: dict[str, Any] = {}
+    G, h, h_true, fam = _inequalities(lay, prev, problem, opts, use, balls)
     lb = ub = None
     if trust and prev is not None:
         chords = np.maximum(
@@ -789,7 +924,66 @@ def build_qp(
     qp = QPData(P, q, G, h, h_true, A, b, lb, ub, fam)
     if opts.elastic > 0.0 and not strict:
         _add_slacks(qp, lay, opts, problem.dim)
+    if opts.curvature_cones and "rho" in balls:
+        qp.cones = _ball_cones(qp, lay, balls["rho"], opts.tol)
     return qp
+
+
+def _ball_cones(qp: QPData, lay: _Layout, rho: np.ndarray, tol: float) -> BallCones:
+    """The curvature balls ``|w_{i,k}| <= rho_i + sigma_i`` as second-order cones.
+
+    ``w_{i,k} = sum_j D2[k, j] P_{i,j}`` (k = 0, 1) are the second-derivative control
+    points of piece ``i`` (scaled coordinates, shape (d,)); ``|c''| <= rho_i`` on the
+    piece follows from the convex hull, as for the inner polytope ``m_l . w <= beta rho_i``
+    of the QP's rows, which these cones replace (:attr:`BallCones.replaces`) when Clarabel
+    solves the QP.  ``sigma_i`` is the piece's curvature slack (elastic mode, else 0).
+    The cone's ``t`` is tightened by ``tol |D2[k]|`` in ``h``, as the rows are.
+
+    Parameters
+    ----------
+    qp : QPData
+        The QP with its curvature family (``3 + 2 L`` rows per piece: 3 speed rows, then
+        the ``L`` ball rows of ``w_0`` and of ``w_1``).
+    lay : _Layout
+    rho : numpy.ndarray, shape (n,)
+        The radii ``kappa_max v_i^2`` of the round.
+    tol : float
+    """
+    from scipy.sparse import csc_matrix
+
+    d, n = lay.dim, lay.n
+    nd = ball_directions(d)[0].shape[0]
+    per = 3 + 2 * nd
+    sl = qp.families["curvature"]
+    base = sl.start + per * np.arange(n)[:, None] + 3 + np.arange(2 * nd)[None, :]
+    replaces = base.ravel()
+    # cone (i, k): row 0 is t = rho_i + sigma_i, rows 1..d are z = w_{i,k}
+    nc = 2 * n
+    w = d + 1
+    ii = np.repeat(np.arange(n), 2)  # piece of each cone
+    kk = np.tile(np.arange(2), n)  # its second-derivative point
+    # z rows: -D2[k, j] at column (3 i + j) d + r (s = h - G x = w)
+    rows_z = (np.arange(nc) * w)[:, None, None] + 1 + np.arange(d)[None, None, :]  # (nc, 1, d)
+    rows_z = np.broadcast_to(rows_z, (nc, 4, d))
+    cols_z = ((3 * ii)[:, None, None] + np.arange(4)[None, :, None]) * d + np.arange(d)
+    vals_z = np.broadcast_to(-D2[kk][:, :, None], (nc, 4, d))
+    r_l, c_l, v_l = [rows_z.ravel()], [cols_z.ravel()], [vals_z.ravel()]
+    sc = qp.slack_cols.get("curvature")
+    if sc is not None:  # t = rho_i + sigma_i: -1 at the slack column
+        r_l.append(np.arange(nc) * w)
+        c_l.append(sc.start + ii)
+        v_l.append(-np.ones(nc))
+    ncol = qp.P.shape[0]
+    v = np.concatenate(v_l)
+    keep = v != 0.0
+    G = csc_matrix(
+        (v[keep], (np.concatenate(r_l)[keep], np.concatenate(c_l)[keep])), shape=(nc * w, ncol)
+    )
+    h_true = np.zeros(nc * w)
+    h_true[::w] = rho[ii]
+    h = h_true.copy()
+    h[::w] -= tol * np.linalg.norm(D2, axis=1)[kk] * math.sqrt(d)
+    return BallCones(G=G, h=h, h_true=h_true, dim=w, replaces=replaces)
 
 
 def _add_slacks(qp: QPData, lay: _Layout, opts: OsqpOptions, d: int) -> None:
@@ -803,56 +997,60 @@ def _add_slacks(qp: QPData, lay: _Layout, opts: OsqpOptions, d: int) -> None:
     violating curve, around which the next round linearises.  A curve whose slacks are not 0
     keeps the limits only if the certificate says so.
     """
-    from scipy.sparse import csc_matrix, hstack, vstack
+    from scipy.sparse import csc_matrix
 
     nx = qp.P.shape[0]
     n = lay.n
     ndir = ball_directions(d)[0].shape[0]
     cols: dict[str, slice] = {}
     r_idx: list[np.ndarray] = []
-    c_idx: list[np.ndarray] = []
     k = nx
     for fam, per, skip in (("pitch", 6, 0), ("curvature", 3 + 2 * ndir, 3)):
         sl = qp.families.get(fam)
         if sl is None or sl.stop - sl.start != n * per:
             continue
-        rows = sl.start + np.arange(n * per).reshape(n, per)[:, skip:]
-        r_idx.append(rows.ravel())
-        c_idx.append(np.repeat(k + np.arange(n), per - skip))
+        r_idx.append(sl.start + np.arange(n * per).reshape(n, per)[:, skip:])  # (n, per - skip)
         cols[fam] = slice(k, k + n)
         k += n
     ns = k - nx
     if ns == 0:
         return
     m = qp.G.shape[0]
-    r = np.concatenate(r_idx)
-    c = np.concatenate(c_idx) - nx
-    S = csc_matrix((-np.ones(len(r)), (r, c)), shape=(m, ns))
-    G = hstack([qp.G, S], format="csc")
-    nonneg = hstack([csc_matrix((ns, nx)), -_speye(ns)], format="csc")
-    qp.G = vstack([G, nonneg], format="csc")
+    # CSC columns appended directly (no hstack / vstack): slack column j holds -1 in the rows
+    # of its piece's family (ascending) and -1 in its own new row m + j (sigma_j >= 0)
+    G = qp.G.tocsc()
+    per_col = [np.concatenate([r, (m + off + np.arange(n))[:, None]], axis=1)
+               for off, r in zip(range(0, ns, n), r_idx, strict=True)]  # fmt: skip
+    new_rows = np.concatenate([pc.reshape(-1) for pc in per_col])
+    counts = np.concatenate([np.full(n, pc.shape[1]) for pc in per_col])
+    indptr = np.concatenate([G.indptr, G.indptr[-1] + np.cumsum(counts)])
+    qp.G = csc_matrix(
+        (
+            np.concatenate([G.data, -np.ones(len(new_rows))]),
+            np.concatenate([G.indices, new_rows]),
+            indptr,
+        ),
+        shape=(m + ns, nx + ns),
+    )
     qp.h = np.concatenate([qp.h, np.zeros(ns)])
     qp.h_true = np.concatenate([qp.h_true, np.zeros(ns)])
     qp.families["slack"] = slice(m, m + ns)
-    qp.P = _block_diag_zero(qp.P, ns)
+    qp.P = _zero_columns(qp.P, ns, ns)
     qp.q = np.concatenate([qp.q, np.full(ns, opts.elastic)])
-    qp.A = hstack([qp.A, csc_matrix((qp.A.shape[0], ns))], format="csc")
+    qp.A = _zero_columns(qp.A, ns, 0)
     if qp.lb is not None and qp.ub is not None:
         qp.lb = np.concatenate([qp.lb, np.zeros(ns)])
         qp.ub = np.concatenate([qp.ub, np.full(ns, 1e6)])
     qp.slack_cols = cols
 
 
-def _speye(n: int) -> Any:
-    from scipy.sparse import eye
+def _zero_columns(M: Any, ncol: int, nrow: int) -> Any:
+    """``M`` (CSC) with ``ncol`` zero columns and ``nrow`` zero rows appended."""
+    from scipy.sparse import csc_matrix
 
-    return eye(n, format="csc")
-
-
-def _block_diag_zero(P: Any, ns: int) -> Any:
-    from scipy.sparse import block_diag, csc_matrix
-
-    return block_diag([P, csc_matrix((ns, ns))], format="csc")
+    M = M.tocsc()
+    indptr = np.concatenate([M.indptr, np.full(ncol, M.indptr[-1])])
+    return csc_matrix((M.data, M.indices, indptr), shape=(M.shape[0] + nrow, M.shape[1] + ncol))
 
 
 # --------------------------------------------------------------------------- solve
@@ -869,6 +1067,8 @@ def _solve(
     settings = dict(_SOLVER_DEFAULTS.get(solver, {}))
     if precise and solver == "osqp":
         settings.update(eps_abs=1e-10, eps_rel=1e-10, max_iter=2000)
+    if precise and solver == "clarabel":
+        settings.update(iterative_refinement_enable=True)
     try:
         if solver == "osqp":
             found, x_sol, raw = _solve_osqp(qp, x0, settings)
@@ -954,7 +1154,9 @@ def _solve_osqp(
     return bool(found), x, str(res.info.status)
 
 
-def _solve_clarabel(qp: QPData, settings: dict[str, Any]) -> tuple[bool, np.ndarray | None, str]:
+def _solve_clarabel(
+    qp: QPData, settings: dict[str, Any], cones: bool = True
+) -> tuple[bool, np.ndarray | None, str]:
     """One Clarabel solve, called directly: ``(found, x, raw status)``.
 
     The same conic form qpsolvers' clarabel path builds (so the same solution): rows
@@ -962,26 +1164,38 @@ def _solve_clarabel(qp: QPData, settings: dict[str, Any]) -> tuple[bool, np.ndar
     (``ub``) with ``s >= 0``; ``found`` is ``Solved`` (never trusted: the caller checks
     the residuals), ``raw`` the status name ("Solved", "AlmostSolved", "PrimalInfeasible").
     Calling it directly saves qpsolvers' import (all its backends) and its conversions.
+    With ``cones`` and ``qp.cones`` (:func:`_ball_cones`), the curvature-ball rows of
+    ``G`` are replaced by their second-order cones, appended last.
     """
     import clarabel
     from scipy.sparse import eye, vstack
 
     n = qp.q.shape[0]
-    mats, rhs = [qp.G], [qp.h]
+    soc = qp.cones if cones else None
+    G0, h0 = qp.G, qp.h
+    if soc is not None:
+        keep = np.ones(G0.shape[0], dtype=bool)
+        keep[soc.replaces] = False
+        G0, h0 = G0[np.flatnonzero(keep)], h0[keep]
+    mats, rhs = [G0], [h0]
     if qp.lb is not None:
         mats.append(-eye(n, format="csc"))
         rhs.append(-qp.lb)
     if qp.ub is not None:
         mats.append(eye(n, format="csc"))
         rhs.append(qp.ub)
-    G = vstack(mats, format="csc") if len(mats) > 1 else qp.G
+    kinds = [clarabel.ZeroConeT(qp.b.shape[0]), clarabel.NonnegativeConeT(sum(map(len, rhs)))]
+    if soc is not None:
+        mats.append(soc.G)
+        rhs.append(soc.h)
+        kinds += [clarabel.SecondOrderConeT(soc.dim)] * (soc.h.shape[0] // soc.dim)
+    G = vstack(mats, format="csc") if len(mats) > 1 else G0
     h = np.concatenate(rhs)
-    cones = [clarabel.ZeroConeT(qp.b.shape[0]), clarabel.NonnegativeConeT(h.shape[0])]
     st = clarabel.DefaultSettings()
     for key, value in settings.items():
         setattr(st, key, value)
     solver = clarabel.DefaultSolver(
-        qp.P, qp.q, vstack([qp.A, G], format="csc"), np.concatenate([qp.b, h]), cones, st
+        qp.P, qp.q, vstack([qp.A, G], format="csc"), np.concatenate([qp.b, h]), kinds, st
     )
     res = solver.solve()
     found = res.status == clarabel.SolverStatus.Solved
@@ -1158,6 +1372,8 @@ class _Item:
     length: float
     corner: bool
     depth: int = 0
+    #: a chord corner (``corner_chords``): the bisector corner to fall back to, ``(a, b)``
+    alt: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _pad(opts: OsqpOptions, problem: SmoothProblem, length: float) -> float:
@@ -1206,7 +1422,17 @@ def _segments_with_corridors(
                     float(np.linalg.norm(w[k] - w[k - 1])), float(np.linalg.norm(w[k + 1] - w[k]))
                 )
                 est = max(rmin * theta, 0.5 * seg / opts.pieces_per_corridor)
-                todo.append(_Item(w[k], w[k] + delta * out, ta, ta, opts.corner_pieces, est, True))
+                if opts.corner_chords > 0.0 and times is None:
+                    # the chord across the corner; the bisector corner if it is not free
+                    dc = opts.corner_chords * seg
+                    p, q = w[k] - dc * e1, w[k] + dc * e2
+                    alt = (w[k].copy(), w[k] + delta * out)
+                    est_c = max(float(np.linalg.norm(q - p)), 1e-9)
+                    todo.append(_Item(p, q, ta, ta, opts.corner_pieces, est_c, True, 0, alt))
+                else:
+                    todo.append(
+                        _Item(w[k], w[k] + delta * out, ta, ta, opts.corner_pieces, est, True)
+                    )
         todo.append(_Item(w[k], w[k + 1], ta, tb, opts.pieces_per_corridor, 0.0, False))
     cors: list[Corridor] = []
     items: list[_Item] = []
@@ -1230,6 +1456,15 @@ def _segments_with_corridors(
         if pre is not None:
             cor = pre
         else:
+            cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
+        if it.corner and it.alt is not None:
+            if cor.room >= -tol_room:
+                cors.append(cor)
+                items.append(it)
+                continue
+            it.a, it.b = it.alt  # the chord is not free: the bisector corner instead
+            it.alt = None
+            L = float(np.linalg.norm(it.b - it.a))
             cor = build_corridor(sc, it.a, it.b, r, _pad(opts, problem, L), win(it.ta, it.tb))
         if it.corner:
             for _ in range(3):
@@ -1266,7 +1501,7 @@ def _layout(
     init, owner, lens = [], [], []
     for k, (cor, it) in enumerate(zip(cors, items, strict=True)):
         a = (cor.a - origin) / scale
-        b = (cor.b - origin) / scale if not it.corner else a
+        b = (cor.b - origin) / scale if (not it.corner or it.alt is not None) else a
         m = it.pieces
         for j in range(m):
             p0 = a + (b - a) * (j / m)
@@ -1289,9 +1524,19 @@ def _curve(lay: _Layout, ctrl_scaled: np.ndarray) -> PiecewiseBezier:
 
 
 def _check_residuals(
-    qp: QPData, lay: _Layout, ctrl: np.ndarray, x_raw: np.ndarray, tol: float
+    qp: QPData,
+    lay: _Layout,
+    ctrl: np.ndarray,
+    x_raw: np.ndarray,
+    tol: float,
+    cones: bool = False,
 ) -> str | None:
-    """None when the snapped solution meets the sound constraints, else a message."""
+    """None when the snapped solution meets the sound constraints, else a message.
+
+    ``cones``: the solution is one of the QP with its curvature balls as second-order
+    cones (:func:`_ball_cones`): those are checked exactly (``|z| <= t`` with the sound
+    ``h_true``) instead of the polytope rows they replace.
+    """
     eq = qp.A @ x_raw - qp.b
     if eq.size and not float(np.max(np.abs(eq))) <= tol:  # NaN fails too
         return f"equality residual {float(np.max(np.abs(eq))):.3g} > tol {tol:.3g}"
@@ -1299,6 +1544,13 @@ def _check_residuals(
     if qp.n_slack:
         x = np.concatenate([x, np.maximum(x_raw[len(x) :], 0.0)])  # more slack only loosens
     viol = qp.G @ x - qp.h_true
+    if cones and qp.cones is not None:
+        viol[qp.cones.replaces] = 0.0
+        sc = (qp.cones.h_true - qp.cones.G @ x).reshape(-1, qp.cones.dim)
+        gap = np.linalg.norm(sc[:, 1:], axis=1) - sc[:, 0]
+        if gap.size and not float(np.max(gap)) <= 1e-12:  # NaN fails too
+            k = int(np.argmax(np.where(np.isnan(gap), np.inf, gap)))
+            return f"curvature cone residual {float(gap[k]):.3g} > 0 (cone {k})"
     if viol.size and not float(np.max(viol)) <= 1e-12:  # NaN fails too
         k = int(np.argmax(np.where(np.isnan(viol), np.inf, viol)))
         fam = next((f for f, s in qp.families.items() if s.start <= k < s.stop), "?")
@@ -1420,6 +1672,8 @@ def _smooth_once(problem: SmoothProblem, opts: OsqpOptions) -> BackendOutput:
     t, tc = time.perf_counter(), time.process_time()
     cors, items = _segments_with_corridors(problem, opts)
     lay = _layout(problem, opts, cors, items)
+    if opts.prune_rows:  # the corridors' rows for the QPs (cached), timed as corridor work
+        _prune_all(lay, cors)
     _acc(timings, cpu, "corridors", t, tc)
     info: dict[str, Any] = {
         "corridors": len(cors),
@@ -1658,7 +1912,7 @@ def _solve_verified(
     x0: np.ndarray | None,
     info: dict[str, Any],
 ) -> tuple[str, np.ndarray | None, str, str]:
-    """Solve, snap and check the residuals; once more precisely (osqp), then the fallback solver.
+    """Solve, snap and check the residuals; once more precisely (osqp, clarabel), then the fallback.
 
     Returns ``(status, control points (n, 4, d) or None, raw status, message)`` with status
     ``ok`` (verified), ``infeasible`` (the solver proved it), ``unsolved`` or ``solver_error``
@@ -1667,8 +1921,9 @@ def _solve_verified(
     solvers = [opts.solver]
     fb = opts.fallback_solver
     if info.get("sticky_fallback") or (
-        opts.linearised_fallback_first and opts.solver == "osqp" and fb and fb != opts.solver
-        and _linearised(qp) and _installed(fb)
+        opts.solver == "osqp" and fb and fb != opts.solver
+        and ((opts.linearised_fallback_first and _linearised(qp)) or opts.fallback_first)
+        and _installed(fb)
     ):  # fmt: skip
         # ``solver`` already gave up on a linearised QP of this smoothing (its successors are
         # as hard), or a linearised QP, which OSQP does not solve within its cap: the
@@ -1681,15 +1936,20 @@ def _solve_verified(
         if k > 0 and name == fb and not _installed(fb):
             break
         status, x, raw = _solve(qp, name, _fit_len(x0, qp.P.shape[0]))
+        if name == "clarabel" and status in ("unsolved", "infeasible"):
+            # a verdict of the unrefined KKT solves is confirmed with refinement first
+            status, x, raw = _solve(qp, name, None, precise=True)
         if status == "ok" and x is not None:
             ctrl = _snap(lay, x, start, goal, opts.continuity)
-            msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol)
-            if msg_r is not None and name == "osqp":  # unpolished: once more, precisely
+            coned = name == "clarabel" and qp.cones is not None
+            msg_r = _check_residuals(qp, lay, ctrl, x, 1e3 * opts.tol, coned)
+            if msg_r is not None and name in ("osqp", "clarabel"):
+                # unpolished (osqp) or unrefined (clarabel): once more, precisely
                 st2, x2, raw2 = _solve(qp, name, x, precise=True)
                 if st2 == "ok" and x2 is not None:
                     x = x2
                     ctrl = _snap(lay, x2, start, goal, opts.continuity)
-                    msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol)
+                    msg_r = _check_residuals(qp, lay, ctrl, x2, 1e3 * opts.tol, coned)
                     raw = raw2
             if msg_r is None:
                 qp.slack_value = {f: np.maximum(x[sl], 0.0) for f, sl in qp.slack_cols.items()}
