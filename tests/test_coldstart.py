@@ -1,8 +1,9 @@
 """A first run's compile helper (``trajopt.coldstart``): same results, same specialisations.
 
 Two cold runs of the same plan in fresh processes, each from its own empty numba cache: one
-with the helper process (the default), one without (``TRAJOPT_COLD_HELPER=0``, the serial
-compile).  No timing is asserted (the figures are ``tools/cold_wall.py``'s); what is asserted
+with the helper process and numba's pipeline shortcuts (``trajopt.world.fastcompile``; both the
+default), one without either (``TRAJOPT_COLD_HELPER=0 TRAJOPT_FAST_COMPILE=0``: numba's own
+serial compile).  No timing is asserted (the figures are ``tools/cold_wall.py``'s); what is asserted
 holds however fast or slow the helper is: the paths are bit for bit the same, every internal
 kernel the planner uses has one specialisation and it is the one
 ``kernels.internal_signature`` names (so the helper compiles exactly what the planner looks
@@ -26,7 +27,7 @@ PROBE = textwrap.dedent(
     from trajopt import coldstart
     from trajopt.pipeline import plan_and_prune
     from trajopt.scenes import load_builtin
-    from trajopt.world import kernels
+    from trajopt.world import fastcompile, kernels
     import sampling
 
     scene = load_builtin(sys.argv[1])
@@ -42,12 +43,19 @@ PROBE = textwrap.dedent(
         if disp.overloads:
             want = kernels.internal_signature(name, data)
             sigs[name] = [list(map(str, k)) == list(map(str, want)) for k in disp.overloads]
+    from sampling import tree
+    small = {
+        name: [list(map(str, k)) == list(map(str, want)) for k in getattr(tree, name).overloads]
+        for name, want in coldstart.small_signatures(problem.checker).items()
+    }
     again = coldstart.begin(problem.checker, scene, sys.argv[2], problem.speed)
     print(json.dumps({
         "raw": out.raw.tolist(),
         "pruned": out.pruned.tolist(),
         "sigs": sigs,
         "warm_helper": again is not None,
+        "fast": fastcompile._installed,
+        "small": small,
     }))
     """
 )
@@ -61,6 +69,9 @@ def _cold(tmp_path_factory: pytest.TempPathFactory, helper: str) -> dict:
         NUMBA_CACHE_DIR=str(cache),
         TRAJOPT_COLD_HELPER=helper,
         TRAJOPT_COLD_LOG=str(log),
+        # the serial run is numba's own pipeline too (trajopt.world.fastcompile off): the paths
+        # compiled with the helper and the shortcuts must be those of the plain serial compile
+        TRAJOPT_FAST_COMPILE=helper,
     )
     out = subprocess.run(
         [sys.executable, "-c", PROBE, "paper001-3d-simple", "sat-rrt"],
@@ -91,6 +102,10 @@ def test_the_helper_ran(parallel: dict, serial: dict) -> None:
     assert serial["log"] == "", serial["log"]
 
 
+def test_the_shortcuts_were_on_in_the_parallel_run_only(parallel: dict, serial: dict) -> None:
+    assert parallel["fast"] is True and serial["fast"] is False
+
+
 def test_same_paths_bit_for_bit(parallel: dict, serial: dict) -> None:
     for key in ("raw", "pruned"):
         a, b = np.asarray(parallel[key]), np.asarray(serial[key])
@@ -103,6 +118,18 @@ def test_one_specialisation_each_the_named_one(run: str, request: pytest.Fixture
     # the point and segment kernels are used by every planner
     assert {"_sdf", "_point_free", "_segment_core"} <= set(sigs), sigs
     assert all(v == [True] for v in sigs.values()), sigs
+
+
+@pytest.mark.parametrize("run", ["parallel", "serial"])
+def test_the_helpers_small_functions_are_the_planners(
+    run: str, request: pytest.FixtureRequest
+) -> None:
+    """The tree's small functions the helper compiles first for the single-tree planners
+    (``small_signatures``) are the very specialisations the chunks use (one each; checked here on
+    the bidirectional chunk, which calls all of them), so a planner loads them."""
+    res = request.getfixturevalue(run)
+    assert all(v == [True] for v in res["small"].values()), res["small"]
+    assert "small functions skipped" not in res["log"], res["log"]
 
 
 def test_a_warm_process_starts_no_helper(parallel: dict) -> None:
@@ -226,13 +253,13 @@ def test_no_zombie_is_left(monkeypatch: pytest.MonkeyPatch) -> None:
     from trajopt import coldstart
     from trajopt.scenes import load_builtin
 
-    def quick(checker, scene, speed, near, wfd, rfd):  # type: ignore[no-untyped-def]
+    def quick(checker, scene, speed, steps, mine, wfd, rfd):  # type: ignore[no-untyped-def]
         os.write(wfd, b"p")
         os._exit(0)
 
     monkeypatch.setattr(coldstart, "_helper", quick)
     scene = load_builtin("demo")
-    fds = coldstart._fork_helper(None, scene, 1.0, False)
+    fds = coldstart._fork_helper(None, scene, 1.0, (), ())
     assert fds is not None
     rfd, wfd2 = fds
     os.close(wfd2)
@@ -241,3 +268,28 @@ def test_no_zombie_is_left(monkeypatch: pytest.MonkeyPatch) -> None:
     ch.close()
     with pytest.raises(ChildProcessError):
         os.waitpid(-1, os.WNOHANG)
+
+
+def test_every_split_is_complete_and_disjoint() -> None:
+    """Each planner kind's split names every step once, on one side, the narrow phase first;
+    every step has a token and a dispatcher with the one signature the planners ask for (no
+    compile here: the types only)."""
+    import sampling
+    from trajopt import coldstart
+    from trajopt.scenes import load_builtin
+
+    checker = sampling.Problem.from_scene(load_builtin("demo")).checker
+    for kind, (mine, helper) in coldstart.SPLITS.items():
+        assert not set(mine) & set(helper), kind
+        assert "_segment_core" in helper and "_sdf" in mine + helper, kind
+        assert mine[:1] == ("_sdf",), kind  # the chain's first link, this process's first
+        for name in mine + helper:
+            assert name in coldstart.TOKENS, name
+            if name == "small":
+                assert set(coldstart.small_signatures(checker)) and name not in mine, kind
+                continue
+            disp, sig = coldstart._dispatcher_and_signature(name, checker)
+            assert hasattr(disp, "compile") and len(sig) > 0, name
+    assert coldstart.split_for("no-such-planner") == coldstart.SPLITS["single"]
+    assert coldstart.split_for("sat-rrt") == coldstart.SPLITS["bidirectional"]
+    assert len(set(coldstart.TOKENS.values())) == len(coldstart.TOKENS)
