@@ -54,7 +54,7 @@ PROBE = textwrap.dedent(
         "pruned": out.pruned.tolist(),
         "sigs": sigs,
         "warm_helper": again is not None,
-        "fast": fastcompile._installed,
+        "fast": [fastcompile.installed_count, fastcompile._installed],
         "small": small,
     }))
     """
@@ -103,7 +103,8 @@ def test_the_helper_ran(parallel: dict, serial: dict) -> None:
 
 
 def test_the_shortcuts_were_on_in_the_parallel_run_only(parallel: dict, serial: dict) -> None:
-    assert parallel["fast"] is True and serial["fast"] is False
+    # the shortcuts were installed for the first run only, and removed after it
+    assert parallel["fast"] == [1, False] and serial["fast"] == [0, False]
 
 
 def test_same_paths_bit_for_bit(parallel: dict, serial: dict) -> None:
@@ -293,3 +294,31 @@ def test_every_split_is_complete_and_disjoint() -> None:
     assert coldstart.split_for("no-such-planner") == coldstart.SPLITS["single"]
     assert coldstart.split_for("sat-rrt") == coldstart.SPLITS["bidirectional"]
     assert len(set(coldstart.TOKENS.values())) == len(coldstart.TOKENS)
+
+
+def test_fastcompile_uninstall_gives_numba_its_pipeline_back() -> None:
+    from numba.core import codegen
+    from numba.core import inline_closurecall as icc
+
+    from trajopt.world import fastcompile
+
+    def current() -> tuple:
+        return (icc.copy, icc.InlineWorker.inline_ir, codegen.CPUCodeLibrary._optimize_functions)
+
+    before = current()
+    try:
+        assert fastcompile.install()
+        assert all(a is not b for a, b in zip(current(), before, strict=True))
+    finally:
+        fastcompile.uninstall()
+    assert all(a is b for a, b in zip(current(), before, strict=True))
+    fastcompile.uninstall()  # idempotent
+
+
+@pytest.mark.parametrize("value", ["0", "false", "OFF", "no"])
+def test_fastcompile_switch(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
+    from trajopt.world import fastcompile
+
+    monkeypatch.setenv(fastcompile.ENV_SWITCH, value)
+    assert fastcompile.install() is False
+    assert not fastcompile._installed

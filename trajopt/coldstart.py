@@ -459,6 +459,13 @@ def _fork_helper(
     return rfd, wfd2
 
 
+def end() -> None:
+    """After a first run's planning and pruning: numba's own pipeline again (no-op when warm)."""
+    from trajopt.world import fastcompile
+
+    fastcompile.uninstall()
+
+
 def begin(checker: Any, scene: Any, planner: str, speed: float) -> ColdStart | None:
     """On a first run, start the helper and compile this process's share; else do nothing.
 

@@ -481,44 +481,53 @@ def plan_and_prune(
     spec.resolve(params)
     cold = coldstart.begin(problem.checker, scene, planner, problem.speed)
     try:
-        res = sampling.plan(
-            scene, planner=planner, seed=seed, budget=budget, stop=stop, problem=problem, **params
-        )
-    except BaseException:
+        try:
+            res = sampling.plan(
+                scene,
+                planner=planner,
+                seed=seed,
+                budget=budget,
+                stop=stop,
+                problem=problem,
+                **params,
+            )
+        except BaseException:
+            if cold is not None:
+                cold.close()
+            raise
         if cold is not None:
-            cold.close()
-        raise
-    if cold is not None:
-        cold.planned(pruning=res.path is not None)
-    plan = PlanStage(
-        status=Status(res.status),
-        time_s=float(res.time_s),
-        nodes=res.nodes,
-        iterations=res.iterations,
-        collision_checks=res.collision_checks,
-        time_to_first_s=res.time_to_first_s,
-        length=None if res.path is None else res.path.length(),
-    )
-    if res.path is None:
-        return Planned(plan, None, None, None, plan.status)
-    raw = np.asarray(res.path.waypoints, float)
-    t0 = time.perf_counter()
-    try:
-        pruned = sampling.prune(
-            raw,
-            problem.checker,
-            speed=problem.speed,
-            mode=prune_mode,
-            max_pitch_deg=scene.vehicle.max_pitch_deg,  # paper 001: never steepen the path
+            cold.planned(pruning=res.path is not None)
+        plan = PlanStage(
+            status=Status(res.status),
+            time_s=float(res.time_s),
+            nodes=res.nodes,
+            iterations=res.iterations,
+            collision_checks=res.collision_checks,
+            time_to_first_s=res.time_to_first_s,
+            length=None if res.path is None else res.path.length(),
         )
-    except TrajoptError as exc:
-        # prune rejects a path that is not collision-free: a planner fault, so
-        # the file is still written, with the status and the reason.
-        st = PruneStage(time.perf_counter() - t0, status=Status.SOLVER_ERROR, message=str(exc))
-        return Planned(plan, st, raw, None, Status.worst(plan.status, Status.SOLVER_ERROR))
-    pruned = np.asarray(pruned, float)
-    st = PruneStage(time.perf_counter() - t0, polyline_length(pruned), len(pruned))
-    return Planned(plan, st, raw, pruned, None)
+        if res.path is None:
+            return Planned(plan, None, None, None, plan.status)
+        raw = np.asarray(res.path.waypoints, float)
+        t0 = time.perf_counter()
+        try:
+            pruned = sampling.prune(
+                raw,
+                problem.checker,
+                speed=problem.speed,
+                mode=prune_mode,
+                max_pitch_deg=scene.vehicle.max_pitch_deg,  # paper 001: never steepen the path
+            )
+        except TrajoptError as exc:
+            # prune rejects a path that is not collision-free: a planner fault, so
+            # the file is still written, with the status and the reason.
+            st = PruneStage(time.perf_counter() - t0, status=Status.SOLVER_ERROR, message=str(exc))
+            return Planned(plan, st, raw, None, Status.worst(plan.status, Status.SOLVER_ERROR))
+        pruned = np.asarray(pruned, float)
+        st = PruneStage(time.perf_counter() - t0, polyline_length(pruned), len(pruned))
+        return Planned(plan, st, raw, pruned, None)
+    finally:
+        coldstart.end()  # numba's own pipeline again (trajopt.world.fastcompile)
 
 
 def _smooth_stage(

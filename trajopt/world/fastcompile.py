@@ -3,7 +3,12 @@
 Installed by :func:`install` (``trajopt.coldstart.begin`` calls it when numba's cache lacks the
 planner's kernels, i.e. on a first run only; a warm process never installs it), for the numba
 versions they were checked against (:data:`CHECKED`; with any other, nothing is changed), unless
-``TRAJOPT_FAST_COMPILE=0``.
+``TRAJOPT_FAST_COMPILE`` is ``0`` (or ``false``, ``off``, ``no``); removed by :func:`uninstall`
+when the first run's planning and pruning are over (``trajopt.pipeline.plan_and_prune``), so
+numba code compiled later in the process -- a notebook user's own functions -- goes through
+numba's own pipeline (a read-only review found the first version left them installed: the
+user's ``cache=True`` functions compiled then got other machine code, kept on disk).  While
+installed they apply to every compile of the process, under numba's compiler lock.
 Measured in ``docs/benchmarks.md`` ("First run", fourth round).
 
 1. **One scope copy per inlined call** (same machine code, bit for bit).  numba's IR inliner
@@ -47,6 +52,14 @@ ENV_SWITCH = "TRAJOPT_FAST_COMPILE"
 
 _local = threading.local()
 _installed = False
+#: numba's originals while installed: ``(icc.copy, InlineWorker.inline_ir, _optimize_functions)``.
+_saved: tuple[Any, Any, Any] | None = None
+#: How many times :func:`install` installed the shortcuts in this process (for tests).
+installed_count = 0
+
+
+def _switched_off() -> bool:
+    return os.environ.get(ENV_SWITCH, "1").strip().lower() in ("0", "false", "off", "no")
 
 
 def _block_deepcopy(x: Any, memo: dict[int, Any] | None = None) -> Any:
@@ -72,16 +85,46 @@ def _block_deepcopy(x: Any, memo: dict[int, Any] | None = None) -> Any:
 
 
 def install() -> bool:
-    """Install both shortcuts in this process (idempotent); True if installed."""
-    global _installed
+    """Install both shortcuts in this process (idempotent); True if installed.
+
+    They stay until :func:`uninstall` (``trajopt.pipeline`` calls it when the first run's
+    planning and pruning are over), so numba code compiled later in the process (the user's
+    own, in a notebook) is compiled by numba's own pipeline.
+    """
+    global _installed, _saved, installed_count
     if _installed:
         return True
     import numba
     from numba.core import codegen
     from numba.core import inline_closurecall as icc
+    from numba.core.compiler_lock import global_compiler_lock
 
-    if os.environ.get(ENV_SWITCH, "1") == "0" or not numba.__version__.startswith(CHECKED):
+    if _switched_off() or not numba.__version__.startswith(CHECKED):
         return False
+    with global_compiler_lock:  # no compile of another thread sees half of it
+        _saved = (icc.copy, icc.InlineWorker.inline_ir, codegen.CPUCodeLibrary._optimize_functions)
+        _patch(icc, codegen)
+        _installed = True
+        installed_count += 1
+    return True
+
+
+def uninstall() -> None:
+    """Give numba back its own pipeline (a no-op when not installed)."""
+    global _installed, _saved
+    if not _installed or _saved is None:
+        return
+    from numba.core import codegen
+    from numba.core import inline_closurecall as icc
+    from numba.core.compiler_lock import global_compiler_lock
+
+    with global_compiler_lock:
+        icc.copy, icc.InlineWorker.inline_ir, codegen.CPUCodeLibrary._optimize_functions = _saved
+        _saved = None
+        _installed = False
+
+
+def _patch(icc: Any, codegen: Any) -> None:
     worker = icc.InlineWorker
     orig = worker.inline_ir
 
@@ -99,8 +142,6 @@ def install() -> bool:
     shim = types.ModuleType("copy")
     shim.__dict__.update(copy.__dict__)
     shim.deepcopy = _block_deepcopy  # type: ignore[attr-defined]
-    icc.copy = shim  # type: ignore[attr-defined]
-    worker.inline_ir = inline_ir  # type: ignore[method-assign]
-    codegen.CPUCodeLibrary._optimize_functions = _optimize_functions  # type: ignore[method-assign]
-    _installed = True
-    return True
+    icc.copy = shim
+    worker.inline_ir = inline_ir
+    codegen.CPUCodeLibrary._optimize_functions = _optimize_functions
