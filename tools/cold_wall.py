@@ -6,7 +6,7 @@ Usage::
     PYTHONPATH=$PWD python tools/cold_wall.py -- demo --out-dir /tmp/demo-out
 
 Each run is ``trajopt ARGS...`` in a fresh process (``trajopt.cli.main``, as the console script)
-from its own empty ``NUMBA_CACHE_DIR``, with ``TRAJOPT_COLD_HELPER`` set to each of ``--modes``
+from its own empty ``NUMBA_CACHE_DIR`` (and hull cache, ``TRAJOPT_CACHE_DIR``), with ``TRAJOPT_COLD_HELPER`` set to each of ``--modes``
 in turn (``1``: helper on, the default of the code; ``0``: off, the serial compile), the modes
 alternating so that both see the same load.  Printed per run: **wall** (spawn to exit),
 **main CPU** (user + system of the command's process alone, ``RUSAGE_SELF`` at its exit), **helper CPU** (its own
@@ -89,7 +89,11 @@ def main(argv: list[str]) -> int:
             fd, log = tempfile.mkstemp(prefix="cold-log-")
             os.close(fd)
             env = dict(
-                os.environ, NUMBA_CACHE_DIR=cache, TRAJOPT_COLD_HELPER=mode, TRAJOPT_COLD_LOG=log
+                os.environ,
+                NUMBA_CACHE_DIR=cache,
+                TRAJOPT_CACHE_DIR=cache,  # the hull cache empty too: a first run builds them
+                TRAJOPT_COLD_HELPER=mode,
+                TRAJOPT_COLD_LOG=log,
             )
             load = os.getloadavg()[0]
             w0 = time.perf_counter()

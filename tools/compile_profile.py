@@ -58,6 +58,7 @@ def main(argv: list[str]) -> int:
     args = ns.args[1:] if ns.args[:1] == ["--"] else ns.args
     cache = ns.cache or tempfile.mkdtemp(prefix="numba-cold-")
     os.environ["NUMBA_CACHE_DIR"] = cache
+    os.environ["TRAJOPT_CACHE_DIR"] = cache  # the hull cache empty too
 
     from numba.core import event
 
