@@ -135,3 +135,10 @@ def test_uncertified_warm_start_is_solved_again_from_the_polyline(
     )
     assert calls == [0]
     assert bad.status is Status.TIMEOUT and bad.curve is None
+
+
+@pytest.mark.parametrize("field", [{"n_control": 16}, {"knot_spacing": [1.0] * 13}])
+def test_init_osqp_refuses_a_size_it_would_ignore(field: dict) -> None:
+    name = next(iter(field))
+    with pytest.raises(InvalidParameterError, match=rf"casadi\.{name}: applies to init='polyline'"):
+        CasadiOptions(init="osqp", **field)

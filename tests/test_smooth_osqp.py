@@ -803,7 +803,7 @@ def test_pruned_rows_give_the_same_qp_solution() -> None:
         f, x, raw = m._solve_clarabel(qp, {"verbose": False})
         assert f and x is not None, raw
         vals.append((qp.G.shape[0], float(0.5 * x @ (qp.P @ x) + qp.q @ x)))
-    assert vals[1][0] <= vals[0][0]
+    assert vals[1][0] < vals[0][0]  # pruning dropped rows
     assert abs(vals[0][1] - vals[1][1]) <= 1e-6 * abs(vals[0][1])
 
 
@@ -836,3 +836,8 @@ def test_fallback_first_gives_every_qp_to_the_fallback() -> None:
     assert res.info["qp_solvers"][0] == "clarabel"
     base = trajopt.smooth(PATH_3D, sc, "osqp")
     assert base.info["qp_solvers"][0] == "osqp"
+
+
+def test_corner_chords_is_at_most_one() -> None:
+    with pytest.raises(InvalidParameterError, match=r"osqp\.corner_chords: must be <= 1"):
+        OsqpOptions(corner_chords=2.0)

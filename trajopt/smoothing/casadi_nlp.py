@@ -141,8 +141,12 @@ class CasadiOptions:
     init : str
         Initial guess of the first solve: ``"polyline"`` (default: control points
         spread along the pruned polyline by arc length) or ``"osqp"`` (the
-        ``osqp`` smoother's curve for the same path, refitted by least squares to
-        this spline's knots, :func:`_fit_controls`; its time is part of the
+        ``osqp`` smoother's curve for the same path: the NLP then takes osqp's
+        breakpoints as its knots, with knots inserted up to a multiple of 4
+        control points and at least ``min_control``, so the least-squares fit
+        :func:`_fit_controls` is exact for its C2 curve; ``n_control`` and
+        ``knot_spacing`` are refused with it, and ``max_control`` applies to
+        the polyline solve of the fallback only; its time is part of the
         call, ``timings["init"]``; when osqp returns no certified curve the
         polyline guess is used and ``info["init"]`` says so).
     init_fallback : bool
@@ -228,6 +232,14 @@ class CasadiOptions:
                 raise _fail(name, "must be True or False", getattr(self, name))
         if self.init not in _INITS:
             raise _fail("init", f"must be one of {', '.join(_INITS)}", self.init)
+        if self.init == "osqp":  # the knots are osqp's: a size given here would be ignored
+            for name in ("n_control", "knot_spacing"):
+                if getattr(self, name) is not None:
+                    raise _fail(
+                        name,
+                        "applies to init='polyline' only (init='osqp' takes osqp's knots)",
+                        getattr(self, name),
+                    )
         raw = self.ipopt_options
         items = raw.items() if isinstance(raw, dict) else raw
         try:

@@ -242,7 +242,7 @@ class OsqpOptions:
         around the chord ``[w - f s e_in, w + f s e_out]`` (``f`` this value, ``s`` the
         shorter adjacent segment) when that chord is free, so the curve may cut the corner
         inside it; else (and with 0) around the outward bisector as described above.
-        >= 0; 0 (off) by default: with 0.25 the curves of the bench routes are 0.1-0.8 %
+        In [0, 1]; 0 (off) by default: with 0.25 the curves of the bench routes are 0.1-0.8 %
         shorter (median per scene, all 8 built-in scenes, the same certified seeds), but
         the solve of paper001-2d-complex took 3-5 ms more per path and no length target
         was met by it; 0.5 lengthened demo's curves.
@@ -337,6 +337,8 @@ class OsqpOptions:
                 or v < 0
             ):
                 raise _bad(name, "must be a finite number >= 0", v)
+        if self.corner_chords > 1.0:  # beyond the neighbouring waypoints
+            raise _bad("corner_chords", "must be <= 1 (of the shorter segment)", self.corner_chords)
         if self.w_length + self.w_accel + self.w_jerk <= 0:
             raise _bad("w_length", "w_length + w_accel + w_jerk must be > 0", self.w_length)
         for name in ("trust_region", "tol"):
