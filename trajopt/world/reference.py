@@ -138,7 +138,7 @@ _HULLS: dict[int, _RefHull] = {}
 
 
 #: Largest point count whose hull :func:`_ref_hull` enumerates itself (``C(n, 3)``
-#: triples against ``n`` points: 1.6 ms at 8 points, about 10 ms at 24); above it, qhull.
+#: triples against ``n`` points: 2.6 ms CPU at 8 points, 9.3 ms at 24); above it, qhull.
 ENUMERATE_MAX = 24
 
 #: Largest rounding bound ``delta`` of an accepted facet plane, relative to the
